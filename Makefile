@@ -1,14 +1,21 @@
-# quadmpc: `make run` (the paper's scenarios) and `make test` each create .venv when needed.
+# quadmpc: `make run` (the paper's scenarios) and `make test` each create .venv when needed,
+# installing the tested versions pinned in constraints.txt (the lock); `make lock` refreshes it.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
+LOCK := constraints.txt
+# The tools that make the environment are pinned too: pip, and uv (which writes the lock).
+PIP_VERSION := 26.3.1
+UV_VERSION := 0.13.15
+# PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
+export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: run test lint format bench docs-figures clean
+.PHONY: run test lint format bench docs-figures lock clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet 'pip==$(PIP_VERSION)'
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
@@ -25,6 +32,14 @@ lint: $(STAMP)
 
 format: $(STAMP)
 	$(BIN)/ruff format . && $(BIN)/ruff check --fix .
+
+# Re-resolve every dependency (all extras, every platform, Python 3.11 and newer) to the newest
+# versions that pyproject.toml's ranges admit, then reinstall and test on them before committing.
+lock: $(STAMP)
+	$(BIN)/python -m pip install --quiet 'uv==$(UV_VERSION)'
+	$(BIN)/uv pip compile pyproject.toml --all-extras --universal --python-version 3.11 \
+	  --upgrade --quiet -o $(LOCK)
+	rm -f $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
