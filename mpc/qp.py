@@ -23,12 +23,18 @@ from quadmpc.mpc.errors import SolverError
 
 
 class QPSolution(NamedTuple):
-    """Result of one solve. ``ok`` is True only for an optimal, finite solution."""
+    """Result of one solve. ``ok`` is True only for an optimal, finite solution.
+
+    ``status`` is ``"solved"`` when ``ok``, else the failure; ``solver_status`` is the solver's
+    own word for the same answer (it may say ``"almost_solved"`` of an answer the backend has
+    checked and accepted), or ``""`` where the backend does not report it separately.
+    """
 
     z: np.ndarray
     ok: bool
     status: str
     iterations: int
+    solver_status: str = ""
 
 
 class QPBackend(Protocol):

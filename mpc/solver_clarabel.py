@@ -36,6 +36,17 @@ _STATUS = {
     _S.InsufficientProgress: "insufficient_progress",
     _S.Unsolved: "unsolved",
 }
+# Statuses whose point may be the optimum: accepted when it passes the checks (class docstring).
+_CANDIDATES = frozenset(
+    {
+        _S.Solved,
+        _S.AlmostSolved,
+        _S.MaxIterations,
+        _S.MaxTime,
+        _S.InsufficientProgress,
+        _S.NumericalError,
+    }
+)
 
 
 def _cone(kind: str, dim: int):
@@ -78,7 +89,32 @@ class ClarabelBackend:
     cone and every lambda_i >= 0 (then it satisfies the KKT conditions of the convex problem,
     so it is the exact optimum); a wrong guess is corrected a few times, else Clarabel's own
     point is returned and ``polish_failures`` counts it.
+
+    What counts as a solution is what the answer is, not what Clarabel calls it (its status on
+    borderline numerics differs between machines: the same step is ``Solved`` on one and
+    ``AlmostSolved`` on another). An answer is accepted (``ok``, status ``"solved"``) when
+
+    - the polish verified it: the KKT conditions above hold, primal feasibility to
+      ``1e-9 * (1 + max|b|)``, multipliers >= -1e-9 and stationarity to
+      ``1e-11 * (1 + max|b|)``; or
+    - Clarabel says ``Solved`` (its full-accuracy certificate, tol_feas = tol_gap = 1e-8 in its
+      own scaling), as before; or
+    - Clarabel's point with its duals y passes a KKT check at ``KKT_TOL`` = 1e-8 (the
+      tolerance of ``Solved``, in this scaling): s = b - A z in K and y in K (both cones are
+      self-dual) to ``KKT_TOL * (1 + max|b|)`` and ``KKT_TOL``, stationarity
+      ``max|P z + q + A' y| <= KKT_TOL * (1 + max|q|)``, complementarity
+      ``|s' y| <= KKT_TOL * (1 + |q' z|)``.
+
+    This is tried for ``Solved``, ``AlmostSolved``, ``MaxIterations``, ``MaxTime``,
+    ``InsufficientProgress`` and ``NumericalError``; an infeasibility certificate, a non-finite
+    point or a point that passes neither check is a failure (``ok`` False, the status is
+    Clarabel's, and the MPC applies Delta u = 0). ``QPSolution.solver_status`` keeps Clarabel's
+    own word either way.
     """
+
+    #: Relative tolerance of the KKT check of an unpolished answer that Clarabel did not call
+    #: ``Solved`` (the value of its own tol_feas, tol_gap_abs and tol_gap_rel).
+    KKT_TOL = 1e-8
 
     name = "clarabel"
 
@@ -154,14 +190,52 @@ class ClarabelBackend:
             )
         self._solver.update(q=c, b=b)
         sol = self._solver.solve()
-        z = np.asarray(sol.x)
-        name = _STATUS.get(sol.status, str(sol.status))
-        ok = sol.status == _S.Solved and z.shape == (self.n,) and math.isfinite(z @ z)
-        if sol.status == _S.Solved and not ok:
-            name = "non_finite"
-        if ok and self.polish:
-            z = self._polish(z, c, b)
-        return QPSolution(z=z, ok=ok, status=name, iterations=int(sol.iterations))
+        z = np.asarray(sol.x, dtype=np.float64)
+        raw = _STATUS.get(sol.status, str(sol.status))
+        iters = int(sol.iterations)
+        finite = z.shape == (self.n,) and math.isfinite(z @ z)
+        if sol.status not in _CANDIDATES or not finite:
+            name = "non_finite" if sol.status in _CANDIDATES else raw
+            return QPSolution(z=z, ok=False, status=name, iterations=iters, solver_status=raw)
+        if self.polish:
+            zp = self._polish(z, c, b)
+            if zp is not None:
+                return QPSolution(
+                    z=zp, ok=True, status="solved", iterations=iters, solver_status=raw
+                )
+        y = np.asarray(sol.z, dtype=np.float64)
+        if sol.status == _S.Solved or self.kkt_ok(z, y, c, b):
+            return QPSolution(z=z, ok=True, status="solved", iterations=iters, solver_status=raw)
+        return QPSolution(z=z, ok=False, status=raw, iterations=iters, solver_status=raw)
+
+    def _in_cones(self, v: np.ndarray, tol: float) -> bool:
+        """Whether v (k,) lies in the product cone K to ``tol`` (both cone kinds are self-dual)."""
+        for kind, rows in self._groups:
+            vb = v[rows]
+            if kind == "soc":
+                margin = vb[:, 0] - np.linalg.norm(vb[:, 1:], axis=1)
+            else:
+                margin = vb[:, 0]
+            if margin.size and margin.min() < -tol:
+                return False
+        return True
+
+    def kkt_ok(self, z: np.ndarray, y: np.ndarray, c: np.ndarray, b: np.ndarray) -> bool:
+        """The KKT check of a primal-dual pair (z, y) at relative tolerance ``KKT_TOL``.
+
+        Primal: s = b - A z in K; dual: y in K* = K; stationarity: P z + c + A' y = 0;
+        complementarity: s' y = 0 (see the class docstring for the scaling of each part).
+        """
+        tol = self.KKT_TOL
+        if y.shape != (self.k,) or not np.all(np.isfinite(y)):
+            return False
+        s = b - self._A @ z
+        if not (self._in_cones(s, tol * (1.0 + np.abs(b).max())) and self._in_cones(y, tol)):
+            return False
+        r = self._P @ z + c + self._A.T @ y
+        if np.abs(r).max() > tol * (1.0 + np.abs(c).max()):
+            return False
+        return abs(s @ y) <= tol * (1.0 + abs(c @ z))
 
     def _margins(self, z: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
         """Per group, how far s = b - A z lies inside each block: s_0 - ||s_1:|| or s (>= 0)."""
@@ -172,8 +246,9 @@ class ClarabelBackend:
             out.append(sb[:, 0] - np.linalg.norm(sb[:, 1:], axis=1) if kind == "soc" else sb[:, 0])
         return out
 
-    def _polish(self, z: np.ndarray, c: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Newton's method on the KKT system of the active cones; kept only if optimal."""
+    def _polish(self, z: np.ndarray, c: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """Newton's method on the KKT system of the active cones: the verified optimum, or None
+        (counted in ``polish_failures``) when no active set passed the check."""
         scale = 1.0 + np.abs(b).max()
         active = [m < 1e-6 * scale for m in self._margins(z, b)]
         for _ in range(3):
@@ -192,7 +267,7 @@ class ClarabelBackend:
             if done:
                 return zk
         self.polish_failures += 1
-        return z
+        return None
 
     def _newton(
         self, z: np.ndarray, c: np.ndarray, b: np.ndarray, active: list[np.ndarray], scale: float

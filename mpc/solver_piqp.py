@@ -17,6 +17,8 @@ from quadmpc.mpc.errors import SolverError
 from quadmpc.mpc.qp import QPSolution, check_qp_data
 
 _POLISH_TRIES = 4
+# Statuses that stopped short of a certificate but whose point may be polished to the optimum.
+_CANDIDATES = frozenset({piqp.PIQP_MAX_ITER_REACHED, piqp.PIQP_NUMERICS})
 
 _STATUS = {
     piqp.PIQP_SOLVED: "solved",
@@ -41,6 +43,11 @@ class PiqpBackend:
     if it is primal feasible with multipliers of the right signs, i.e. it satisfies the KKT
     conditions, so it is the exact optimum. Otherwise PIQP's own point is returned and
     ``polish_failures`` counts it.
+
+    A solution is what the answer is, not what PIQP calls it: an answer that stopped at the
+    iteration limit or on numerics (``max_iter``, ``numerics``) is still a solution when its
+    polish passes that KKT check (``ok``, status ``"solved"``, ``solver_status`` keeps PIQP's
+    word); without a verified polish it is a failure, and the MPC applies Delta u = 0.
 
     Because the polish does the last digits, PIQP runs without its Ruiz preconditioner and at
     eps = 1e-5 for the residuals and the duality gap: about 5 interior-point iterations per
@@ -102,13 +109,23 @@ class PiqpBackend:
         status = self._solver.solve()
         res = self._solver.result
         z = res.x
-        ok = status == piqp.PIQP_SOLVED and math.isfinite(z @ z)
-        name = _STATUS.get(status, str(status))
-        if status == piqp.PIQP_SOLVED and not ok:
-            name = "non_finite"
-        if ok and self.polish:
-            z = self._polish(z, res.z_l, res.z_u, c, h_l, h_u)
-        return QPSolution(z=z, ok=ok, status=name, iterations=int(res.info.iter))
+        raw = _STATUS.get(status, str(status))
+        iters = int(res.info.iter)
+        finite = math.isfinite(z @ z)
+        if status == piqp.PIQP_SOLVED and finite:
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u) if self.polish else None
+            z = z if zp is None else zp
+            return QPSolution(z=z, ok=True, status="solved", iterations=iters, solver_status=raw)
+        if status in _CANDIDATES and finite and self.polish:
+            # Stopped short (iteration limit, numerics) but its point may still name the active
+            # set: a polish that passes the KKT check is the exact optimum, whatever the status.
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u)
+            if zp is not None:
+                return QPSolution(
+                    z=zp, ok=True, status="solved", iterations=iters, solver_status=raw
+                )
+        name = "non_finite" if status == piqp.PIQP_SOLVED else raw
+        return QPSolution(z=z, ok=False, status=name, iterations=iters, solver_status=raw)
 
     def _polish(
         self,
@@ -118,14 +135,14 @@ class PiqpBackend:
         c: np.ndarray,
         h_l: np.ndarray,
         h_u: np.ndarray,
-    ) -> np.ndarray:
-        """Exact solution on the active set guessed from the duals; kept only if it is optimal.
+    ) -> np.ndarray | None:
+        """Exact solution on the active set guessed from the duals; None if none is optimal.
 
         With P^-1 precomputed, the KKT system of an active set reduces to the Schur complement
         (A_a P^-1 A_a') y = A_a z_0 - b_a with z_0 = -P^-1 c, and z = z_0 - P^-1 A_a' y. If the
         guess was wrong (a violated row, or a multiplier of the wrong sign) the set is corrected
         and solved again, a few times at most, as a primal-dual active-set method would; if it
-        still fails, PIQP's own point is returned and ``polish_failures`` counts it.
+        still fails, None is returned and ``polish_failures`` counts it.
         """
         A = self._A
         Az = A @ z
@@ -165,4 +182,4 @@ class PiqpBackend:
             act_u |= over
             act_l |= under
         self.polish_failures += 1
-        return z
+        return None

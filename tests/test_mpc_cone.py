@@ -106,7 +106,10 @@ def test_cone_steps_equal_an_independent_socp(fast_cone):
         r0 = rng.normal(scale=3.0, size=3)
         res0 = mpc.step(x0, r0)
         du0, f0, y0 = ref.solve(x0, x0, np.zeros(3), np.tile(r0, (cfg.N, 1)))
-        assert res0.ok and res0.status == "solved"
+        # What matters, whatever Clarabel called its answer on this machine (Solved here,
+        # AlmostSolved there): a solution, feasible, and the independent SOCP's optimum.
+        assert res0.ok
+        assert mpc.in_constraint_set(res0.thrust, tol=1e-6)
         np.testing.assert_allclose(res0.u, du0[0], atol=1e-6)
         np.testing.assert_allclose(res0.thrust, f0[0], atol=1e-6)
         np.testing.assert_allclose(res0.y_pred, y0, atol=1e-6)
@@ -159,6 +162,84 @@ def test_cone_picks_clarabel_and_rejects_qp_only_solvers():
         MPC(MPCConfig(constraint="circumscribed", facets=16), solver="clarabel")
     with pytest.raises(ConfigError, match=r"solver must be one of 'piqp', 'daqp', 'clarabel'"):
         MPC(cone, solver="gurobi")
+
+
+class _Relabelled:
+    """A Clarabel solver whose answers carry another status (the point and duals unchanged, or
+    the point moved by ``shift``): what another machine's Clarabel says of the same step."""
+
+    def __init__(self, solver, status, shift=0.0):
+        self._solver, self.status, self.shift = solver, status, shift
+
+    def update(self, **kw):
+        self._solver.update(**kw)
+
+    def solve(self):
+        sol = self._solver.solve()
+        status, shift = self.status, self.shift
+
+        class Answer:
+            x = np.asarray(sol.x) + shift
+            z = np.asarray(sol.z)
+            s = np.asarray(sol.s)
+            iterations = sol.iterations
+
+        Answer.status = status
+        return Answer
+
+
+def _two_steps(mpc):
+    x = np.array([0.3, -0.2, 0.0, 0.4, 3.0, 0.0])
+    first = mpc.step(x, np.array([2.0, -1.0, 3.5]))
+    return first, mpc.step(x + 0.01, np.array([4.0, 3.0, 6.0]))
+
+
+@pytest.mark.parametrize("polish", [True, False])
+def test_an_answer_called_almost_solved_that_is_optimal_is_a_solution(polish):
+    """Clarabel's AlmostSolved (or MaxIterations) on an answer that is the optimum: accepted,
+    by the polish's KKT check or (polish off) by the KKT check of Clarabel's point and duals; the
+    step equals the one Clarabel calls Solved. Today's code applied Delta u = 0 instead."""
+    import clarabel
+
+    cfg = MPCConfig(phi_max=PHI12, f_max=13.0, constraint="cone")
+    ref = MPC(cfg)
+    ref.backend.polish = polish
+    want = _two_steps(ref)
+    assert all(r.ok for r in want)
+    for status in (clarabel.SolverStatus.AlmostSolved, clarabel.SolverStatus.MaxIterations):
+        mpc = MPC(cfg)
+        mpc.backend.polish = polish
+        mpc.backend._solver = _Relabelled(mpc.backend._solver, status)
+        got = _two_steps(mpc)
+        for g, w in zip(got, want, strict=True):
+            assert g.ok and g.status == "solved"
+            np.testing.assert_allclose(g.u, w.u, atol=1e-9)
+            assert mpc.in_constraint_set(g.thrust, tol=1e-6)
+        assert mpc.backend.polish_failures == 0
+
+
+def test_an_almost_solved_answer_that_is_not_optimal_is_a_failure():
+    """The same status on a point 1e-3 away from the optimum, polish off: the KKT check refuses
+    it, the step falls back (Delta u = 0) and the failure keeps Clarabel's word."""
+    import clarabel
+
+    cfg = MPCConfig(phi_max=PHI12, f_max=13.0, constraint="cone")
+    mpc = MPC(cfg)
+    mpc.backend.polish = False
+    first = mpc.step(np.array([0.3, -0.2, 0.0, 0.4, 3.0, 0.0]), np.array([2.0, -1.0, 3.5]))
+    assert first.ok
+    mpc.backend._solver = _Relabelled(
+        mpc.backend._solver, clarabel.SolverStatus.AlmostSolved, shift=1e-3
+    )
+    res = mpc.step(np.array([0.31, -0.19, 0.01, 0.41, 3.01, 0.01]), np.array([4.0, 3.0, 6.0]))
+    assert not res.ok and res.status == "almost_solved"
+    np.testing.assert_array_equal(res.u, first.u)
+    # An infeasibility certificate is never a solution, whatever its point.
+    mpc.backend._solver = _Relabelled(
+        mpc.backend._solver._solver, clarabel.SolverStatus.PrimalInfeasible
+    )
+    res = mpc.step(np.array([0.31, -0.19, 0.01, 0.41, 3.01, 0.01]), np.array([4.0, 3.0, 6.0]))
+    assert not res.ok and res.status == "primal_infeasible"
 
 
 def test_cone_failure_falls_back_to_the_previous_input():

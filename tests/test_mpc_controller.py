@@ -194,6 +194,51 @@ def test_solver_failure_applies_zero_increment():
     assert mpc.in_linear_set(res.thrust)
 
 
+class _Relabelled:
+    """A PIQP solver that reports the iteration limit (or numerics) on answers it solved."""
+
+    def __init__(self, solver, status):
+        self._solver, self._status = solver, status
+
+    def update(self, **kw):
+        self._solver.update(**kw)
+
+    def solve(self):
+        self._solver.solve()
+        return self._status
+
+    @property
+    def result(self):
+        return self._solver.result
+
+
+def test_piqp_answer_stopped_short_but_polished_to_the_optimum_is_a_solution():
+    """The status is not the answer: PIQP's point labelled max_iter or numerics, polished and
+    KKT-checked, is the same step as the one it calls solved (today it fell back to Delta u = 0);
+    without the polish the label stands and the step falls back."""
+    import piqp
+
+    x = np.array([0.0, 0.1, 0.0, 0.0, 10.0, 0.0])
+    ref = MPC(MPCConfig())
+    ref.step(np.array([0, 0, 0, 0, 10.0, 0]), np.array([1.0, 0, 10]))
+    want = ref.step(x, np.array([5.0, 0, 10]))
+    for status, name in (
+        (piqp.PIQP_MAX_ITER_REACHED, "max_iter"),
+        (piqp.PIQP_NUMERICS, "numerics"),
+    ):
+        mpc = MPC(MPCConfig())
+        first = mpc.step(np.array([0, 0, 0, 0, 10.0, 0]), np.array([1.0, 0, 10]))
+        mpc.backend._solver = _Relabelled(mpc.backend._solver, status)
+        res = mpc.step(x, np.array([5.0, 0, 10]))
+        assert res.ok and res.status == "solved"
+        np.testing.assert_allclose(res.u, want.u, atol=1e-9)
+        mpc.backend.polish = False
+        res = mpc.step(x, np.array([5.0, 0, 10]))
+        assert not res.ok and res.status == name
+        assert mpc.in_linear_set(res.thrust)
+        assert first.ok
+
+
 def test_unknown_solver_is_an_error():
     from quadmpc.mpc.errors import SolverError
 
@@ -265,7 +310,7 @@ def test_piqp_polish_is_exact_and_plain_piqp_is_not():
 
 def test_polish_corrects_a_wrong_active_set_guess():
     """Given PIQP's point with its duals thrown away, the active-set correction still ends at
-    the exact optimum, or returns the point it was given and counts a failure."""
+    the exact optimum, or returns None (no verified optimum) and counts a failure."""
     rng = np.random.default_rng(12)
     cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
     mpc = MPC(cfg)
@@ -287,5 +332,5 @@ def test_polish_corrects_a_wrong_active_set_guess():
             np.testing.assert_allclose(z, ref, atol=1e-9)
             exact += 1
         else:
-            np.testing.assert_array_equal(z, start)
+            assert z is None
     assert exact >= 10
