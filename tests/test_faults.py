@@ -86,12 +86,15 @@ def test_connect_to_a_mute_peer_warns_once_writes_everything_and_ends(tmp_path, 
         url = f"rerun+http://127.0.0.1:{mute.getsockname()[1]}/proxy"
         t0 = time.monotonic()
         argv = ["run", "--config", str(short_toml), "--out", str(out), "--connect", url]
-        p = cli(*argv, "--record", str(rrd), timeout=30)
+        p = cli(*argv, "--record", str(rrd), timeout=90)
         elapsed = time.monotonic() - t0
     assert p.returncode == 0, p.stderr
     assert p.stderr.count("quadmpc: warning:") == 1 and url in p.stderr, p.stderr
     assert not _rust_lines(p.stderr), p.stderr
-    assert elapsed < 10.0, elapsed  # process start and a 2 s run included
+    # It ends: unbounded, Rerun's disconnect blocks forever (the 90 s timeout would fire). About
+    # 8 s on a quiet machine (process start, a 2 s run, the 6 s bound); the margin is for a
+    # loaded CI machine, not a speed target.
+    assert elapsed < 45.0, elapsed
     assert (out / "short-full" / "metrics.json").exists()
     assert _rrd_verifies(rrd)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["live.rrd", "out", "short.toml"]

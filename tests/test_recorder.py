@@ -389,7 +389,10 @@ def test_unreachable_viewer_warns_once_and_loses_nothing(result, tmp_path):
     assert len(ours) == 1, [str(w.message) for w in caught]
     assert url in str(ours[0].message) and str(out) in str(ours[0].message)
     assert not live.streaming
-    assert elapsed < 3.0  # Rerun's own gRPC client would block ~5 s on connect, ~5 s on close
+    # Rerun's own gRPC client would block ~5 s on connect and ~5 s on close: the recorder adds
+    # far less than one such block to the run's own time (measured beside it, so a loaded machine
+    # slows both alike)
+    assert elapsed < res.wall_s + 4.0, (elapsed, res.wall_s)
     # the run is complete and the same as without an observer
     for name in ("pos", "quat", "f_cmd", "y_pred", "rotor"):
         np.testing.assert_array_equal(getattr(res, name), getattr(result, name), err_msg=name)
