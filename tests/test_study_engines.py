@@ -74,15 +74,74 @@ def test_serial_table_has_one_row_per_run_with_factors_and_metrics(serial_table)
     )
 
 
-def test_local_two_workers_gives_the_same_table(tmp_path, serial_table):
-    out = tmp_path / "o"
-    p = _study(tmp_path)
+@pytest.fixture(scope="module")
+def local_out(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("local")
+    out = tmp / "o"
+    p = _study(tmp)
     assert main(["study", str(p), "--out", str(out), "--engine", "local", "--jobs", "2"]) == 0
+    return out
+
+
+def test_local_two_workers_gives_the_same_table(local_out, serial_table):
+    out = local_out
     assert _no_timing(_table(out)).equals(_no_timing(serial_table))
     summary = (out / "twelve" / "summary.md").read_text()
     assert "## mpc.N = 20, run.mode = full" in summary and "Worst 2 by" in summary
     figs = {f.name for f in (out / "twelve" / "figures").iterdir()}
     assert {"box-rms_error_settled_m.png", "scatter-max_tilt_act_deg.png", "violations.png"} <= figs
+
+
+def _processes_naming(text: str) -> list[int]:
+    """Processes whose command line holds ``text`` (Linux /proc)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    found.append(int(d.name))
+            except OSError:
+                continue
+    return found
+
+
+@pytest.mark.ray
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux /proc")
+def test_ray_engine_without_address_from_a_fresh_process_gives_the_local_table(tmp_path, local_out):
+    """Audit item 3: `quadmpc study FILE --engine ray` (no --address, no cluster running) started
+    Ray in a thread and died after 64 s ("Failed to connect to GCS within 60 seconds")."""
+    import shutil
+    import tempfile
+
+    pytest.importorskip("ray")
+    p = _study(tmp_path)
+    out = tmp_path / "o"
+    # a private, short Ray temp folder (unix socket paths are limited to about 107 bytes)
+    ray_tmp = tempfile.mkdtemp(prefix="qray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["RAY_TMPDIR"] = ray_tmp
+    script = Path(sys.executable).with_name("quadmpc")
+    exe = [str(script)] if script.exists() else [sys.executable, "-m", "quadmpc.sim.cli"]
+    try:
+        r = subprocess.run(
+            [*exe, "study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=env,
+        )
+        assert r.returncode == 0, r.stderr
+        assert "12 runs (12 run now)" in r.stdout and "Traceback" not in r.stderr
+        assert _no_timing(_table(out)).equals(_no_timing(_table(local_out)))
+        deadline = time.monotonic() + 20  # the study shut its cluster down
+        while time.monotonic() < deadline and _processes_naming(ray_tmp):
+            time.sleep(0.2)
+        assert not _processes_naming(ray_tmp), "the study left its Ray cluster running"
+    finally:
+        for pid in _processes_naming(ray_tmp):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
 
 
 @pytest.mark.ray
@@ -91,6 +150,8 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
     p = _study(tmp_path)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     try:
+        # the check before a join (--address host:port) passes for a real Ray head
+        engine._check_reachable(ray.get_runtime_context().gcs_address, "join it")
         out = tmp_path / "o"
         assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
         assert _no_timing(_table(out)).equals(_no_timing(serial_table))
@@ -279,28 +340,56 @@ def test_sigterm_ends_a_serial_study_like_ctrl_c(tmp_path):
 
 @pytest.mark.ray
 def test_a_ray_address_that_is_not_a_cluster_fails_in_bounded_time(tmp_path):
-    """Review finding: --address at a live non-Ray port (an HTTP server) hung for minutes."""
+    """Review finding: --address at a live non-Ray port (an HTTP server) hung for minutes; and
+    (audit item 17) Ray printed its own warning line before ours: the user sees only ours."""
     import http.server
+    import socket
     import threading
 
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
     threading.Thread(target=srv.serve_forever, daemon=True).start()
+    silent = socket.socket()  # accepts connections (the kernel's backlog), never answers
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(8)
     try:
         p = _study(tmp_path)
-        address = f"127.0.0.1:{srv.server_address[1]}"
         cmd = [sys.executable, "-m", "quadmpc.sim.cli", "study", str(p), "--out", str(tmp_path)]
         env = {**os.environ, "QUADMPC_RAY_JOIN_TIMEOUT": "8"}
-        t0 = time.monotonic()
-        r = subprocess.run(
-            [*cmd, "--engine", "ray", "--address", address],
-            capture_output=True,
-            text=True,
-            timeout=90,
-            env=env,
-        )
-        assert time.monotonic() - t0 < 60
-        assert r.returncode == 2
-        assert "quadmpc: error: --engine ray: cannot join the Ray cluster at" in r.stderr
-        assert not (tmp_path / "twelve").exists()
+        for port, why in (
+            (srv.server_address[1], "is not a Ray cluster"),
+            (silent.getsockname()[1], "no answer within"),
+        ):
+            address = f"127.0.0.1:{port}"
+            t0 = time.monotonic()
+            r = subprocess.run(
+                [*cmd, "--engine", "ray", "--address", address],
+                capture_output=True,
+                text=True,
+                timeout=90,
+                env=env,
+            )
+            assert time.monotonic() - t0 < 60
+            assert r.returncode == 2
+            assert r.stderr.startswith(
+                f"quadmpc: error: --engine ray: cannot join the Ray cluster at {address}: "
+            ), r.stderr
+            assert r.stderr.count("\n") == 1 and why in r.stderr, r.stderr
+            assert not (tmp_path / "twelve").exists()
     finally:
         srv.shutdown()
+        silent.close()
+
+
+@pytest.mark.ray
+def test_ray_client_address_without_ray_client_is_one_line(tmp_path, capsys, monkeypatch):
+    """Audit item 14: ray://host:port needs Ray Client (grpcio, from ray[client])."""
+    pytest.importorskip("ray")
+    monkeypatch.setitem(sys.modules, "grpc", None)  # `import grpc` raises ImportError
+    out = tmp_path / "o"
+    p = _study(tmp_path)
+    rc = main(["study", str(p), "--out", str(out), "--engine", "ray", "--address", "ray://h:1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1, err
+    assert err.startswith("quadmpc: error: --address ray://h:1: ray:// needs Ray Client")
+    assert "pip install 'quadmpc[ray]'" in err
+    assert not out.exists()

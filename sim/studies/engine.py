@@ -317,7 +317,38 @@ def run_ray(
 
 
 RAY_JOIN_TIMEOUT_S = 60.0
-"""How long joining or starting a Ray cluster may take [s] (env QUADMPC_RAY_JOIN_TIMEOUT)."""
+"""How long joining a running Ray cluster may take [s] (env QUADMPC_RAY_JOIN_TIMEOUT)."""
+
+RAY_PROBE_TIMEOUT_S = 5.0
+"""How long the address check before joining waits for a connection and an answer [s]."""
+
+
+def ray_client_available() -> bool:
+    """Whether Ray Client (``ray://``) can be used: it needs ``grpcio``, which ``ray[client]``
+    installs and a plain ``ray`` does not (Ray's own check, ``get_ray_client_dependency_error``,
+    is this import)."""
+    try:
+        import grpc  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _join_timeout() -> float:
+    from quadmpc.mpc.errors import QuadmpcError
+
+    text = os.environ.get("QUADMPC_RAY_JOIN_TIMEOUT")
+    if text is None:
+        return RAY_JOIN_TIMEOUT_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0 or math.isinf(value):
+        raise QuadmpcError(
+            f"QUADMPC_RAY_JOIN_TIMEOUT must be a number of seconds > 0, got {text!r}"
+        )
+    return value
 
 
 def start_ray(jobs: int | None, address: str | None) -> None:
@@ -325,14 +356,45 @@ def start_ray(jobs: int | None, address: str | None) -> None:
 
     A cluster that cannot be joined or started is a QuadmpcError (one line), raised before the
     study writes anything.
+
+    - ``address`` None: ``ray.init(address="local")`` starts a new cluster in this process, from
+      the calling (main) thread. Ray cannot start one from another thread: it fails after about
+      64 s with "Failed to connect to GCS within 60 seconds" and ends the process.
+    - ``host:port`` or ``ray://host:port``: :func:`_check_reachable` first (a TCP connection and
+      an HTTP/2 answer within :data:`RAY_PROBE_TIMEOUT_S`), so that a port with no server or a
+      server that is not gRPC (hence not Ray) fails in seconds, before Ray prints anything of
+      its own; then ``ray.init(address=...)`` in a daemon thread with a bounded join
+      (:data:`RAY_JOIN_TIMEOUT_S`; joining, unlike starting, works from a thread).
+    - ``auto``: the bounded join only (Ray finds the running cluster itself).
     """
     import ray
 
     from quadmpc.mpc.errors import QuadmpcError
 
-    where = f"join the Ray cluster at {address}" if address else "start a local Ray cluster"
-    if address is not None and address != "auto":
-        _check_reachable(address, where)
+    if address is None:
+        try:
+            ray.init(
+                address="local",  # a new cluster for the study, even if another one runs here
+                num_cpus=jobs or default_jobs(),
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level="ERROR",
+            )
+        except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+            msg = " ".join(str(exc).split())[:300]
+            raise QuadmpcError(
+                f"--engine ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}"
+            ) from None
+        return
+    where = f"join the Ray cluster at {address}"
+    if address.startswith("ray://") and not ray_client_available():
+        raise QuadmpcError(
+            f"--address {address}: ray:// needs Ray Client, which is not installed; "
+            "pip install 'quadmpc[ray]' (it brings ray[client])"
+        )
+    timeout = _join_timeout()
+    if address != "auto":
+        _check_reachable(address, where, timeout=min(RAY_PROBE_TIMEOUT_S, timeout))
     import sys
     import threading
 
@@ -340,22 +402,13 @@ def start_ray(jobs: int | None, address: str | None) -> None:
 
     def init() -> None:
         try:
-            if address is None:
-                ray.init(
-                    num_cpus=jobs or default_jobs(),
-                    include_dashboard=False,
-                    log_to_driver=False,
-                    logging_level="ERROR",
-                )
-            else:
-                ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+            ray.init(address=address, log_to_driver=False, logging_level="ERROR")
         except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
             failure.append(exc)
 
-    # A port that accepts TCP but is no Ray cluster (any other server) makes ray.init retry
-    # for minutes: it gets a bounded time, then the study ends with one line. Nothing has
-    # been written yet, and Ray's own threads may still be stuck, so the process exits at once.
-    timeout = float(os.environ.get("QUADMPC_RAY_JOIN_TIMEOUT", RAY_JOIN_TIMEOUT_S))
+    # A gRPC server that is no Ray cluster makes ray.init retry for minutes: it gets a bounded
+    # time, then the study ends with one line. Nothing has been written yet, and Ray's own
+    # threads may still be stuck, so the process exits at once.
     t = threading.Thread(target=init, daemon=True)
     t.start()
     t.join(timeout)
@@ -373,10 +426,20 @@ def start_ray(jobs: int | None, address: str | None) -> None:
         raise QuadmpcError(f"--engine ray: cannot {where}: {type(exc).__name__}: {msg}") from None
 
 
-def _check_reachable(address: str, where: str, timeout: float = 5.0) -> None:
-    """A TCP connection to ``host:port`` (or ``ray://host:port``) within ``timeout`` seconds.
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+"""The HTTP/2 client connection preface and an empty SETTINGS frame (RFC 9113, sec. 3.4)."""
 
-    Ray itself retries an unreachable address for minutes; this fails in seconds instead.
+
+def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOUT_S) -> None:
+    """A Ray cluster seems to answer at ``host:port`` (or ``ray://host:port``) within
+    ``timeout`` seconds: a TCP connection, then an HTTP/2 answer to the client preface.
+
+    Ray's head (GCS) and its client server are gRPC servers, and a gRPC server answers the
+    HTTP/2 preface with a SETTINGS frame (frame type 4 on stream 0, RFC 9113 sec. 3.4 and 6.5).
+    Anything else (an HTTP/1 server's reply, a closed connection, silence) is not Ray. Ray
+    itself retries such an address for minutes, printing its own log lines meanwhile; this
+    fails in seconds instead. With ``RAY_USE_TLS`` set the answer is encrypted: only the TCP
+    connection is checked.
     """
     import socket
 
@@ -387,10 +450,27 @@ def _check_reachable(address: str, where: str, timeout: float = 5.0) -> None:
     if not sep or not host or not port.isdigit():
         raise QuadmpcError(f"--address must be auto, host:port or ray://host:port, got {address!r}")
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout):
-            pass
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+                return
+            sock.sendall(_H2_PREFACE)
+            answer = b""
+            while len(answer) < 9:
+                part = sock.recv(9 - len(answer))
+                if not part:
+                    break
+                answer += part
+    except TimeoutError:
+        raise QuadmpcError(
+            f"--engine ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)"
+        ) from None
     except OSError as exc:
         raise QuadmpcError(f"--engine ray: cannot {where}: {exc}") from None
+    if len(answer) < 9 or answer[3] != 4:
+        raise QuadmpcError(
+            f"--engine ray: cannot {where}: the server there is not a Ray cluster "
+            "(it does not answer as gRPC)"
+        )
 
 
 def engine(name: str) -> Callable[..., Iterator[list[Row]]]:
