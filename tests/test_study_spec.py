@@ -1,5 +1,7 @@
 """Study files: seeds and draws, dotted paths, and bad input (exit 2 before any run)."""
 
+import os
+
 import pytest
 
 from quadmpc.sim.cli import main
@@ -311,3 +313,16 @@ def test_what_a_run_checks_first_stops_the_study_before_it_starts(body, match, t
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
     assert not (tmp_path / "o" / "v").exists()
+
+
+@pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o027, 0o640)])
+def test_study_files_get_the_same_mode(tmp_path, capsys, umask, mode):
+    """Audit item 11: runs.parquet was 0600 (mkstemp), summary.md and study.json 0644."""
+    old = os.umask(umask)
+    try:
+        rc, _, folder = _run_small(tmp_path, capsys)
+    finally:
+        os.umask(old)
+    assert rc == 0
+    for name in ("runs.parquet", "summary.md", "study.json"):
+        assert (folder / name).stat().st_mode & 0o777 == mode, name
