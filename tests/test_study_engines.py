@@ -393,3 +393,66 @@ def test_ray_client_address_without_ray_client_is_one_line(tmp_path, capsys, mon
     assert err.startswith("quadmpc: error: --address ray://h:1: ray:// needs Ray Client")
     assert "pip install 'quadmpc[ray]'" in err
     assert not out.exists()
+
+
+def test_a_second_study_into_the_same_folder_is_refused_while_the_first_runs(tmp_path):
+    """Audit item 5: two studies into one --out and name both ran and both exited 0 (one's
+    study.json over the other's rows); now the folder is locked while a study writes in it."""
+    p = _study(tmp_path, LONG.replace("seed = 5", "seed = 3"))
+    out = tmp_path / "o"
+    folder = out / "twelve"
+    cmd = [sys.executable, "-m", "quadmpc.sim.cli", "study", "--out", str(out)]
+    first = subprocess.Popen(
+        [*cmd, str(p), "--engine", "serial"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (folder / "study.json").exists():
+            time.sleep(0.05)
+        meta = (folder / "study.json").read_bytes()
+        (tmp_path / "x").mkdir()
+        other = _study(tmp_path / "x", LONG)
+        for argv in ([str(other)], [str(p), "--resume"]):  # seed 5; the same study resumed
+            r = subprocess.run([*cmd, *argv], capture_output=True, text=True, timeout=60)
+            assert first.poll() is None, "the first study must still run"
+            assert r.returncode == 2, r.stderr
+            assert r.stderr.count("\n") == 1, r.stderr
+            assert f"{folder} is in use by another quadmpc study (process {first.pid})" in r.stderr
+        assert (folder / "study.json").read_bytes() == meta  # the first one's, untouched
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    from quadmpc.sim.studies import runner
+
+    runner._check_unlocked(folder)  # the system released the lock of the killed study
+
+
+def test_jobs_above_the_cores_is_one_warning_and_at_most_one_worker_per_run(
+    tmp_path, monkeypatch, capsys
+):
+    """Audit item 10: --jobs 1000 for 80 runs on 2 cores started 80 workers without a word."""
+    pids = tmp_path / "pids"
+    real = engine.simulate
+
+    def simulate(spec):  # forked workers inherit the patch: each notes its process id
+        with pids.open("a") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return real(spec)
+
+    monkeypatch.setattr(engine, "simulate", simulate)
+    monkeypatch.setattr(engine, "default_jobs", lambda: 1)  # this machine has 1 core
+    text = STUDY.replace("runs = 3", "runs = 1").replace("duration = 2.0", "duration = 0.5")
+    text = text.replace("settle_time = 1.0", "settle_time = 0.2")
+    p = _study(tmp_path, text)
+    out = tmp_path / "o"
+    assert main(["study", str(p), "--out", str(out), "--jobs", "1000"]) == 0
+    err = capsys.readouterr().err
+    assert err == (
+        "quadmpc: warning: --jobs 1000 is more than the cores here (1): 4 worker processes "
+        "(one per run to do) will share them\n"
+    )
+    assert len(set(pids.read_text().split())) <= 4
+    assert _table(out).num_rows == 4

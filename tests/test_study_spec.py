@@ -1,5 +1,6 @@
 """Study files: seeds and draws, dotted paths, and bad input (exit 2 before any run)."""
 
+import json
 import os
 
 import pytest
@@ -313,6 +314,184 @@ def test_what_a_run_checks_first_stops_the_study_before_it_starts(body, match, t
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
     assert not (tmp_path / "o" / "v").exists()
+
+
+def test_a_study_that_stopped_before_its_first_row_simply_starts_again(
+    tmp_path, capsys, monkeypatch
+):
+    """Audit item 4: a folder holding only study.json (nothing computed) refused a rerun."""
+    real = Table.write
+
+    def full(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Table, "write", full)
+    rc, cap, folder = _run_small(tmp_path, capsys)
+    assert rc == 1 and "No space left on device" in cap.err
+    assert (folder / "study.json").exists() and not (folder / "runs.parquet").exists()
+    monkeypatch.setattr(Table, "write", real)
+    p = _file(tmp_path, extra="seed = 11")  # even a changed study: nothing was computed
+    rc, cap, _ = _run_small(tmp_path, capsys, path=p)
+    assert rc == 0, cap.err
+    assert "2 runs (2 run now)" in cap.out
+    assert json.loads((folder / "study.json").read_text())["seed"] == 11
+    rc, cap, _ = _run_small(tmp_path, capsys, path=p)  # now it holds results: refused
+    assert rc == 2 and "give --resume" in cap.err
+
+
+def _two_studies(tmp_path, capsys):
+    """The same study name with seeds 3 and 4 in two --out folders; their study folders."""
+    folders = []
+    for seed in (3, 4):
+        d = tmp_path / f"s{seed}"
+        d.mkdir()
+        p = _file(d, extra=f"seed = {seed}")
+        out = d / "out"
+        assert main(["study", str(p), "--out", str(out), "--engine", "serial"]) == 0
+        folders.append((p, out, out / "bad"))
+    capsys.readouterr()
+    return folders
+
+
+def _resume_refused(capsys, p, out, match):
+    table = out / "bad" / "runs.parquet"
+    before = table.read_bytes()
+    assert main(["study", str(p), "--out", str(out), "--engine", "serial", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("quadmpc: error: --resume: ") and err.count("\n") == 1, err
+    assert str(table) in err and match in err, err
+    assert table.read_bytes() == before  # nothing overwritten
+
+
+def test_resume_checks_that_the_table_is_this_studys(tmp_path, capsys):
+    """Audit item 5: a foreign runs.parquet copied in was accepted ("82 of 80 runs")."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    (p3, out3, f3), (p4, out4, f4) = _two_studies(tmp_path, capsys)
+    (f4 / "runs.parquet").write_bytes((f3 / "runs.parquet").read_bytes())  # seed 3's rows
+    _resume_refused(capsys, p4, out4, "holds the rows of another study")
+    t = pq.read_table(f3 / "runs.parquet")  # seed 3's own table, this digest, bad indices
+    pq.write_table(pa.concat_tables([t, t]), f3 / "runs.parquet")
+    _resume_refused(capsys, p3, out3, "two rows with index 0")
+    i = t.column_names.index("index")
+    moved = t.set_column(i, "index", pa.array([0, 7], t.schema.field("index").type))
+    pq.write_table(moved.replace_schema_metadata(t.schema.metadata), f3 / "runs.parquet")
+    _resume_refused(capsys, p3, out3, "index 7, outside this study's 0..1")
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated"])
+def test_a_damaged_table_is_one_line_on_resume(tmp_path, capsys, damage):
+    """Audit item 6: an empty or truncated runs.parquet gave a traceback (ArrowInvalid)."""
+    rc, _, folder = _run_small(tmp_path, capsys)
+    assert rc == 0
+    table = folder / "runs.parquet"
+    data = table.read_bytes()
+    table.write_bytes(b"" if damage == "empty" else data[: len(data) // 2])
+    _resume_refused(capsys, tmp_path / "bad.toml", tmp_path / "out", "it is damaged")
+
+
+def test_keep_runs_into_a_runs_path_that_is_a_file_stops_before_the_first_run(
+    tmp_path, capsys, monkeypatch
+):
+    """Audit item 7: `runs` a file gave 80 error rows with their metrics dropped, exit 0."""
+    real = Table.write
+
+    def full(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Table, "write", full)  # a study that stopped before its first row
+    rc, _, folder = _run_small(tmp_path, capsys)
+    assert rc == 1 and (folder / "study.json").exists()
+    monkeypatch.setattr(Table, "write", real)
+    (folder / "runs").write_text("not a folder")
+    simulated = []
+    monkeypatch.setattr(engine, "simulate", simulated.append)
+    rc, cap, _ = _run_small(tmp_path, capsys, "--resume", "--keep-runs")
+    assert rc == 1 and cap.err == (
+        f"quadmpc: error: --keep-runs: cannot write run folders into {folder / 'runs'}: "
+        "it exists and is not a folder\n"
+    ), cap.err
+    assert simulated == []  # found before the first run
+    assert (folder / "runs").read_text() == "not a folder"
+    assert not (folder / "runs.parquet").exists()
+
+
+def test_keep_runs_write_failure_keeps_the_row_exits_1_and_resume_writes_it(
+    tmp_path, capsys, monkeypatch
+):
+    """Audit item 7, the lead's choice: the metrics stay in the row, exit 1 with one line naming
+    the folder, and --resume --keep-runs writes the missing run folder (and runs nothing else)."""
+    from quadmpc.sim.output import folders
+
+    real_write, real_simulate = folders.write_run, engine.simulate
+    simulated = []
+
+    def write_run(res, out, name=None, extras=None):
+        if name == "run-000001":
+            raise OSError(28, "No space left on device")
+        return real_write(res, out, name=name, extras=extras)
+
+    def simulate(spec):
+        simulated.append(spec.index)
+        return real_simulate(spec)
+
+    monkeypatch.setattr(folders, "write_run", write_run)
+    monkeypatch.setattr(engine, "simulate", simulate)
+    rc, cap, folder = _run_small(tmp_path, capsys, "--keep-runs")
+    assert rc == 1, cap.err
+    assert cap.err.count("\n") == 1 and cap.err.startswith(
+        f"quadmpc: error: --keep-runs: 1 run folder could not be written into {folder / 'runs'} "
+        "(run-000001: [Errno 28] No space left on device)"
+    ), cap.err
+    t = Table(folder / "runs.parquet", "", [])
+    t.load()
+    rows = dict(t.rows)
+    assert [rows[i]["status"] for i in (0, 1)] == ["ok", "ok"]
+    assert rows[1]["rms_error_settled_m"] is not None  # the metrics were kept
+    assert sorted(f.name for f in (folder / "runs").iterdir()) == ["run-000000"]
+    monkeypatch.setattr(folders, "write_run", real_write)
+    simulated.clear()
+    rc, cap, _ = _run_small(tmp_path, capsys, "--keep-runs", "--resume")
+    assert rc == 0, cap.err
+    assert simulated == [1]  # only the run whose folder was missing
+    assert sorted(f.name for f in (folder / "runs").iterdir()) == ["run-000000", "run-000001"]
+    assert (
+        json.loads((folder / "runs" / "run-000001" / "metrics.json").read_text())[
+            "rms_error_settled_m"
+        ]
+        == rows[1]["rms_error_settled_m"]
+    )
+    t = Table(folder / "runs.parquet", "", [])
+    t.load()
+    assert t.rows == rows  # the stored rows stay as they were (wall times included)
+
+
+def test_resume_record_sweeps_what_a_killed_record_left(tmp_path, capsys):
+    """Audit item 8: SIGKILL during --record left worst/.run-*.tmp behind for good."""
+    import subprocess
+    import sys
+
+    p = _file(tmp_path, extra="")
+    p.write_text(p.read_text() + '[output]\nworst = { by = "max_error_m", count = 1 }\n')
+    rc, _, folder = _run_small(tmp_path, capsys, path=p)
+    assert rc == 0
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = [
+        folder / "worst" / f".run-000001.{dead.pid}.k1ll3d.tmp",  # a recording cut off
+        folder / "runs" / f".run-000000.{dead.pid}.k1ll3d.tmp",
+        folder / f".summary.md.{dead.pid}.k1ll3d.tmp",
+    ]
+    live = folder / "worst" / f".run-000000.{os.getpid()}.alive1.tmp"  # a live writer's
+    for d in (*stale, live):
+        d.mkdir(parents=True)
+        (d / "recording.rrd").write_bytes(b"half")
+    rc, cap, _ = _run_small(tmp_path, capsys, "--resume", "--record", path=p)
+    assert rc == 0, cap.err
+    assert not any(d.exists() for d in stale)
+    assert live.exists()
+    assert any(f.name.startswith("run-") for f in (folder / "worst").iterdir())
 
 
 @pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o027, 0o640)])

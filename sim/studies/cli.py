@@ -35,4 +35,14 @@ def cmd_study(args: argparse.Namespace) -> int:
         f"study {study.name}: {res.total} runs ({res.ran} run now{skipped}), {res.failed} failed, "
         f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {args.engine} -> {res.folder}/summary.md"
     )
+    if res.unwritten:  # --keep-runs: the runs are in the table, some of their folders are not
+        n = len(res.unwritten)
+        first = next(iter(res.unwritten.values()))
+        print(
+            f"quadmpc: error: --keep-runs: {n} run folder{'s' * (n > 1)} could not be written "
+            f"into {res.folder / 'runs'} ({first}); their rows and metrics are in runs.parquet, "
+            "and --resume --keep-runs writes the missing folders",
+            file=sys.stderr,
+        )
+        return 1
     return 0

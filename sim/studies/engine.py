@@ -28,7 +28,8 @@ from quadmpc.sim.studies.spec import RunSpec
 ENGINES = ("local", "serial", "ray")
 
 Row = dict[str, Any]
-"""What a run gives back: index, status, error, run_wall_s and ``metric.<name>`` values."""
+"""What a run gives back: index, status, error, run_wall_s and ``metric.<name>`` values (and
+``write_error`` when its folder could not be written)."""
 
 
 def flatten(metrics: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -53,19 +54,32 @@ def simulate(spec: RunSpec) -> Any:
     return run(spec.scenario, spec.settings)
 
 
+def run_folder_name(index: int) -> str:
+    """The name of run ``index``'s folder in ``runs/`` (``keep_dir``) and ``worst/``."""
+    return f"run-{index:06d}"
+
+
 def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
-    """Run ``spec`` and return its row; never raises for a failing run (only for Ctrl-C)."""
+    """Run ``spec`` and return its row; never raises for a failing run (only for Ctrl-C).
+
+    With ``keep_dir`` the run's folder is written there; if that write fails, the row keeps
+    the run's status and metrics and says why in ``write_error`` (the study reports it).
+    """
     from quadmpc.sim.run.metrics import compute
 
     t0 = time.perf_counter()
     row: Row = {"index": spec.index, "status": "ok", "error": ""}
     try:
         res = simulate(spec)
+        m = None
         if keep_dir is not None:
             from quadmpc.sim.output.folders import write_run
 
-            _, m = write_run(res, Path(keep_dir), name=f"run-{spec.index:06d}")
-        else:
+            try:
+                _, m = write_run(res, Path(keep_dir), name=run_folder_name(spec.index))
+            except OSError as exc:  # the run is done: its row keeps the metrics
+                row["write_error"] = f"{run_folder_name(spec.index)}: {_one_line(exc)}"
+        if m is None:
             m = compute(res)
         if m.get("status") == "diverged":  # the run ended early: a failure row with the cause
             row["status"] = "diverged"
@@ -164,7 +178,7 @@ def run_local(
     task: Callable[..., Row] | None = None,
     **_: Any,
 ) -> Iterator[list[Row]]:
-    """Runs in ``jobs`` worker processes (fork where the platform has it).
+    """Runs in ``jobs`` worker processes (fork where the platform has it), at most one per run.
 
     A worker that dies is replaced: its current run gets a ``killed`` row, the rest of its chunk
     goes back into the queue. ``task(spec, keep_dir) -> row`` is what a worker does with each
@@ -174,7 +188,7 @@ def run_local(
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
-    jobs = jobs or default_jobs()
+    jobs = max(1, min(jobs or default_jobs(), len(specs)))  # no idle worker processes
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     queue = deque(chunks(specs, jobs))
     workers: dict[Any, dict[str, Any]] = {}  # conn -> {proc, chunk, got}

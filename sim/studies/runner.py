@@ -8,14 +8,24 @@ continued with ``resume`` (same study file only) or refused.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import functools
 import json
 import math
+import os
 import sys
 import time
-from dataclasses import dataclass, replace
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
+
+try:
+    import fcntl
+except ImportError:  # not on a POSIX system: no study folder lock
+    fcntl = None  # type: ignore[assignment]
 
 from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.studies import engine as engines
@@ -111,37 +121,208 @@ class Outcome:
     write_s: float
     run_s: float  # sum of the runs' own wall times (run_wall_s) of this invocation
     summary_s: float
+    unwritten: dict[int, str] = field(default_factory=dict)
+    """--keep-runs: runs whose folder could not be written (index -> why); their rows are kept."""
 
 
-def _prepare(folder: Path, study: Study, resume: bool) -> None:
+LOCK_NAME = ".quadmpc-study.lock"
+"""The study folder's lock file: one study at a time writes into a folder (see :func:`_locked`)."""
+
+
+def _computed(folder: Path) -> bool:
+    """Whether ``folder`` holds anything a study computed: the table or a run folder."""
+    if (folder / "runs.parquet").exists():
+        return True
+    for sub in ("runs", "worst"):
+        try:
+            if any(e.name.startswith("run-") for e in (folder / sub).iterdir()):
+                return True
+        except OSError:  # absent, or not a folder
+            continue
+    return False
+
+
+def _bookkeeping(entry: Path) -> bool:
+    """The lock file, or a temporary file left by a killed writer: not results."""
+    from quadmpc.sim.output.folders import temp_owner
+
+    name = entry.name
+    return (
+        name == LOCK_NAME
+        or temp_owner(entry) is not None
+        or (name.startswith(".runs.") and name.endswith(".parquet.tmp"))
+    )
+
+
+def _prepare(folder: Path, study: Study, resume: bool) -> Table:
+    """Check what ``folder`` holds before the study writes into it; return the rows done.
+
+    Only reads: it runs once before anything starts (bad input fails fast) and again under the
+    folder's lock (what it says then is what the study acts on). A folder that holds a table or
+    run folders is continued with ``resume`` only, with the same study (digest) and a table
+    whose rows are this study's (:meth:`Table.load`); one that holds only ``study.json`` (a
+    study that stopped before its first row: nothing was computed) simply starts again.
+    """
+    table = Table(folder / "runs.parquet", study.digest, list(metric_names()))
+    if not folder.exists():
+        return table
+    if not folder.is_dir():
+        raise QuadmpcError(f"--out: {folder} exists and is not a folder")
     meta = folder / "study.json"
-    if folder.exists():
-        if not folder.is_dir():
-            raise QuadmpcError(f"--out: {folder} exists and is not a folder")
-        if meta.exists():
-            if not resume:
-                raise QuadmpcError(
-                    f"{folder} already holds results of study {study.name!r}; give --resume to "
-                    "continue it, or another --out (nothing was changed)"
-                )
-            try:
-                old = json.loads(meta.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise QuadmpcError(f"--resume: cannot read {meta}: {exc}") from None
-            if old.get("digest") != study.digest:
-                raise QuadmpcError(
-                    f"--resume: the study (its file, or the scenario file it names) changed "
-                    f"since {folder} was started (its digest differs); resume only with the same "
-                    "files, or use another --out"
-                )
-            # a table write that a killed study left half done: runs.parquet itself is intact
-            # (it is replaced by a rename), the temporary file is garbage
-            for tmp in folder.glob(".runs.*.parquet.tmp"):
-                tmp.unlink(missing_ok=True)
-        elif any(folder.iterdir()):
+    if not meta.exists():
+        if any(not _bookkeeping(e) for e in folder.iterdir()):
             raise QuadmpcError(
                 f"{folder} exists and is not a study folder (no study.json); nothing was changed"
             )
+        return table
+    if not _computed(folder):
+        return table
+    if not resume:
+        raise QuadmpcError(
+            f"{folder} already holds results of study {study.name!r}; give --resume to "
+            "continue it, or another --out (nothing was changed)"
+        )
+    try:
+        old = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise QuadmpcError(f"--resume: cannot read {meta}: {exc}") from None
+    if not isinstance(old, dict) or old.get("digest") != study.digest:
+        raise QuadmpcError(
+            f"--resume: the study (its file, or the scenario file it names) changed "
+            f"since {folder} was started (its digest differs); resume only with the same "
+            "files, or use another --out"
+        )
+    table.load(study.total)
+    return table
+
+
+def _lock_error(folder: Path, fd: int) -> QuadmpcError:
+    try:
+        pid = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    except OSError:
+        pid = ""
+    who = f" (process {pid})" if pid.isdigit() else ""
+    return QuadmpcError(
+        f"--out: {folder} is in use by another quadmpc study{who}; wait for it to end, or give "
+        "another --out (nothing was changed)"
+    )
+
+
+def _check_unlocked(folder: Path) -> None:
+    """Refuse at once a folder that another study holds (before a Ray cluster starts)."""
+    if fcntl is None:
+        return
+    try:
+        fd = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CLOEXEC)
+    except OSError:  # no lock file (no study ever ran there), or not writable: _locked says
+        return
+    try:
+        try:
+            fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno in (errno.EACCES, errno.EAGAIN):
+                raise _lock_error(folder, fd) from None
+    finally:
+        os.close(fd)  # releases a lock taken here
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """Hold ``folder``'s lock while the study writes into it; a second study is refused.
+
+    A POSIX record lock (``lockf``) on :data:`LOCK_NAME`: the system releases it when this
+    process ends, also by SIGKILL, and forked workers do not inherit it (a resume right after
+    a kill is not refused by an orphaned worker). The file stays (removing a lock file races
+    with a process that has it open); it holds the owner's process id for the message. Where
+    ``fcntl`` is missing (Windows) there is no lock.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    if fcntl is None:
+        yield
+        return
+    fd = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+    try:
+        try:
+            fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno in (errno.EACCES, errno.EAGAIN):
+                raise _lock_error(folder, fd) from None
+            raise
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _sweep(folder: Path) -> None:
+    """Remove what killed writers left (under the lock, before the study writes).
+
+    Temporary files and folders of :mod:`quadmpc.sim.output.folders` (``.<name>.<pid>.*.tmp``,
+    whose process is gone) in the study folder, ``runs/`` and ``worst/`` (a run folder or a
+    recording cut off by SIGKILL), and a half-written table ``.runs.*.parquet.tmp`` (only this
+    study writes the table, and it holds the lock).
+    """
+    from quadmpc.sim.output.folders import remove_stale_temps
+
+    for sub in (folder, folder / "runs", folder / "worst"):
+        remove_stale_temps(sub)
+    for tmp in folder.glob(".runs.*.parquet.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+def _has_result(row: dict[str, Any]) -> bool:
+    """Whether the run behind ``row`` finished with a result (its metrics are in the row)."""
+    return row.get("scenario") is not None
+
+
+def _todo(
+    runs: list[RunSpec], table: Table, keep_dir: Path | None
+) -> tuple[list[RunSpec], set[int]]:
+    """The runs to do: those without a row, and with ``keep_dir`` (--keep-runs) those with a
+    result but no run folder (a write that failed earlier; their rows are kept as they are)."""
+    rewrite = set()
+    if keep_dir is not None:
+        rewrite = {
+            i
+            for i, r in table.rows.items()
+            if _has_result(r) and not (keep_dir / engines.run_folder_name(i)).is_dir()
+        }
+    return [s for s in runs if s.index not in table.rows or s.index in rewrite], rewrite
+
+
+def _workers(jobs: int | None, engine: str, address: str | None, n: int) -> int | None:
+    """``--jobs`` capped at the ``n`` runs to do (at least 1; default: the cores); a one-line
+    warning when more workers than this machine's cores would share them."""
+    if engine == "serial" or (engine == "ray" and address is not None and jobs is None):
+        return jobs  # serial: no workers; a cluster joined: its own CPUs
+    cores = engines.default_jobs()
+    capped = max(1, min(jobs or cores, n))
+    if jobs is not None and capped > cores and (engine == "local" or address is None):
+        per_run = " (one per run to do)" if capped < jobs else ""
+        warnings.warn(
+            f"--jobs {jobs} is more than the cores here ({cores}): {capped} worker processes"
+            f"{per_run} will share them",
+            stacklevel=3,
+        )
+    return capped
+
+
+def _check_run_folders(keep_dir: Path) -> None:
+    """--keep-runs: ``runs/`` must be a folder this process can write, before the first run."""
+    import tempfile
+
+    from quadmpc.sim.cli import OutputError
+
+    try:
+        keep_dir.mkdir(exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=keep_dir, prefix=".quadmpc-probe-"):
+            pass
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        if keep_dir.exists() and not keep_dir.is_dir():
+            why = "it exists and is not a folder"
+        raise OutputError(f"--keep-runs: cannot write run folders into {keep_dir}: {why}") from None
 
 
 def run(
@@ -155,7 +336,13 @@ def run(
     record: bool = False,
     stream: TextIO | None = None,
 ) -> Outcome:
-    """Carry out ``study`` into ``out/<name>/``; bad input raises before anything runs."""
+    """Carry out ``study`` into ``out/<name>/``; bad input raises before anything runs.
+
+    The study folder is locked while the study writes into it (:func:`_locked`): a second study
+    into the same folder is refused. With ``keep_runs`` a run folder that cannot be written
+    leaves its row (with metrics) in the table and is listed in :attr:`Outcome.unwritten`;
+    resuming with ``keep_runs`` writes the missing folders again.
+    """
     t_start = time.perf_counter()
     if engine not in engines.ENGINES:
         raise QuadmpcError(f"--engine must be one of {', '.join(engines.ENGINES)}, got {engine!r}")
@@ -167,9 +354,12 @@ def run(
     if out.exists() and not out.is_dir():
         raise QuadmpcError(f"--out: {out} exists and is not a folder")
     folder = out / study.name
-    _prepare(folder, study, resume)
+    _check_unlocked(folder)
+    table = _prepare(folder, study, resume)
     runs = specs_mod.expand(study)  # every run validated: a StudyError (exit 2) stops it here
     validate_s = time.perf_counter() - t_start
+    todo, _ = _todo(runs, table, folder / "runs" if keep_runs else None)
+    jobs = _workers(jobs, engine, address, len(todo))
     ray_started = False
     if engine == "ray":  # join or start the cluster before anything is written
         import ray
@@ -178,20 +368,23 @@ def run(
             engines.start_ray(jobs, address)
             ray_started = True
     try:
-        return _run(
-            study,
-            runs,
-            folder,
-            engine,
-            jobs,
-            address,
-            resume,
-            keep_runs,
-            record,
-            stream,
-            t_start,
-            validate_s,
-        )
+        with _locked(folder):
+            table = _prepare(folder, study, resume)  # what holds now, under the lock
+            _sweep(folder)
+            return _run(
+                study,
+                runs,
+                table,
+                folder,
+                engine,
+                jobs,
+                address,
+                keep_runs,
+                record,
+                stream,
+                t_start,
+                validate_s,
+            )
     finally:
         if ray_started:
             import ray
@@ -202,11 +395,11 @@ def run(
 def _run(
     study: Study,
     runs: list[RunSpec],
+    table: Table,
     folder: Path,
     engine: str,
     jobs: int | None,
     address: str | None,
-    resume: bool,
     keep_runs: bool,
     record: bool,
     stream: TextIO | None,
@@ -216,42 +409,54 @@ def _run(
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
 
     # from here on only write failures (OSError, exit 1) stop the study
-    folder.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "name": study.name,
-        "digest": study.digest,
-        "runs": study.total,
-        "seed": study.seed,
-        "study": study.raw,
-        "scenario_file": study.source or None,
-    }
-    if not (folder / "study.json").exists():
+    fresh = not _computed(folder)  # nothing computed yet: (re)write study.json
+    keep_dir = folder / "runs" if keep_runs else None
+    if keep_dir is not None:
+        _check_run_folders(keep_dir)
+    if fresh or not (folder / "study.json").exists():
+        meta = {
+            "name": study.name,
+            "digest": study.digest,
+            "runs": study.total,
+            "seed": study.seed,
+            "study": study.raw,
+            "scenario_file": study.source or None,
+        }
         write_file_atomically(folder / "study.json", json.dumps(meta, indent=2, default=str) + "\n")
-    table = Table(folder / "runs.parquet", study.digest, list(metric_names()))
-    if resume:
-        table.load()
-    todo = [s for s in runs if s.index not in table.rows]
+    todo, rewrite = _todo(runs, table, keep_dir)
     by_index: dict[int, RunSpec] = {s.index: s for s in runs}
     if runs:  # factor column order of the study, also for rows read back
         table.add_factor_names(runs[0].factors)
-    progress = Progress(study.total, len(table.rows), stream)
-    failed = sum(r["status"] not in summary.FINISHED for r in table.rows.values())
+    progress = Progress(study.total, len(table.rows) - len(rewrite), stream)
+
+    def failures() -> int:
+        return sum(r["status"] not in summary.FINISHED for r in table.rows.values())
+
+    failed = failures()
     write_s = run_s = 0.0
-    keep_dir = str(folder / "runs") if keep_runs else None
-    batches = engines.engine(engine)(todo, keep_dir=keep_dir, jobs=jobs, address=address)
+    unwritten: dict[int, str] = {}
+    batches = engines.engine(engine)(
+        todo, keep_dir=None if keep_dir is None else str(keep_dir), jobs=jobs, address=address
+    )
     try:
-        if not todo and not (folder / "runs.parquet").exists():
+        if not todo and not table.path.exists():
             table.write()
         for batch in batches:
             t0 = time.perf_counter()
             for row in batch:
-                table.add(row, by_index[row["index"]])
-                failed += row["status"] not in summary.FINISHED
+                i = row["index"]
+                if i in rewrite:  # run again for its folder only: the stored row stays
+                    rewrite.discard(i)
+                else:
+                    table.add(row, by_index[i])
+                if row.get("write_error"):
+                    unwritten[i] = row["write_error"]
                 w = row.get("run_wall_s", math.nan)
                 run_s += 0.0 if math.isnan(w) else w
             table.write()
+            failed = failures()
             write_s += time.perf_counter() - t0
-            progress.update(len(table.rows), failed)
+            progress.update(len(table.rows) - len(rewrite), failed)
     finally:
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
@@ -273,6 +478,7 @@ def _run(
         write_s=write_s,
         run_s=run_s,
         summary_s=time.perf_counter() - t0,
+        unwritten=dict(sorted(unwritten.items())),
     )
 
 
@@ -299,7 +505,7 @@ def _record_worst(
             record(res, folder / "recording.rrd")
 
         try:
-            write_run(res, out, name=f"run-{spec.index:06d}", extras=extras)
+            write_run(res, out, name=engines.run_folder_name(spec.index), extras=extras)
         except RuntimeError as exc:  # Rerun reports I/O failures as RuntimeError
             if isinstance(exc, QuadmpcError):
                 raise

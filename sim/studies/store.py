@@ -22,10 +22,19 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from quadmpc.mpc.errors import QuadmpcError
+
 TIMING_COLUMNS = ("wall_s", "real_time_factor", "qp_median_us", "qp_p99_us", "run_wall_s")
 """Columns that measure time: they differ between two runs of the same study."""
 
 ID_COLUMNS = ("index", "point", "draw", "seed")
+
+DIGEST_KEY = b"quadmpc.study_digest"
+"""The parquet metadata key that holds the digest of the study that wrote the table."""
+
+
+class TableError(QuadmpcError):
+    """``runs.parquet`` cannot be read, or its rows are not this study's (``--resume``)."""
 
 
 def factor_columns(factors: dict[str, Any]) -> dict[str, Any]:
@@ -58,14 +67,49 @@ class Table:
         self.rows: dict[int, dict[str, Any]] = {}
         self.factor_names: list[str] = []
 
-    def load(self) -> None:
-        """Read the rows already on disk (for --resume)."""
+    def load(self, total: int | None = None) -> None:
+        """Read the rows already on disk (for --resume).
+
+        With ``total`` (the study's number of runs) the table must belong to this study: the
+        digest in its metadata is :attr:`digest`, and every ``index`` is in ``0..total-1`` and
+        appears once. A file that cannot be read, or fails these checks, is a :class:`TableError`
+        (one line naming the file and what to do); nothing is loaded then.
+        """
         if not self.path.exists():
             return
-        t = pq.read_table(self.path)
+        what = "move it away (or restore it) to run the study again, or give another --out"
+        try:
+            t = pq.read_table(self.path)
+            cols = t.column_names
+            missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
+            if missing:
+                raise ValueError(f"no column {missing[0]!r}")
+            indices = t.column("index").to_pylist()
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            why = " ".join(str(exc).split())[:200] or type(exc).__name__
+            raise TableError(
+                f"--resume: cannot read {self.path} ({why}): it is damaged or not a study "
+                f"table; {what}"
+            ) from None
+        if total is not None:
+            digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
+            if digest != self.digest:
+                raise TableError(
+                    f"--resume: {self.path} holds the rows of another study (its digest is not "
+                    f"this study's, which study.json names); {what}"
+                )
+            seen: set[int] = set()
+            for i in indices:
+                if not isinstance(i, int) or not 0 <= i < total:
+                    raise TableError(
+                        f"--resume: {self.path} has a row with index {i!r}, outside this "
+                        f"study's 0..{total - 1}; {what}"
+                    )
+                if i in seen:
+                    raise TableError(f"--resume: {self.path} has two rows with index {i}; {what}")
+                seen.add(i)
         for r in t.to_pylist():
             self.rows[int(r["index"])] = r
-        cols = t.column_names
         first = cols.index("seed") + 1
         self.factor_names = list(cols[first : cols.index("status")])
 
@@ -106,7 +150,7 @@ class Table:
         cols = self.columns()
         data = {c: _column([r.get(c) for r in rows]) for c in cols}
         t = pa.table(data) if rows else pa.table({c: pa.array([], pa.null()) for c in cols})
-        return t.replace_schema_metadata({"quadmpc.study_digest": self.digest})
+        return t.replace_schema_metadata({DIGEST_KEY: self.digest})
 
     def write(self) -> None:
         """Replace runs.parquet with the current rows (atomically)."""
