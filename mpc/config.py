@@ -42,6 +42,8 @@ F_MAX_LIMIT = 1e5
 """Largest allowed thrust bound f_max [N]."""
 WEIGHT_MAX = 1e6
 """Largest allowed cost weight (mu, rho)."""
+FACETS_RANGE = (3, 64)
+"""Allowed numbers of pyramid facets (a triangle to a 64-gon)."""
 
 
 @dataclass(frozen=True)
@@ -138,8 +140,9 @@ class MPCConfig:
             raise ConfigError(f"M (control horizon) must be <= 50, got {self.M}")
         if self.N > 500:
             raise ConfigError(f"N (prediction horizon) must be <= 500, got {self.N}")
-        if not 3 <= self.facets <= 64:
-            raise ConfigError(f"facets must be in [3, 64], got {self.facets}")
+        if not FACETS_RANGE[0] <= self.facets <= FACETS_RANGE[1]:
+            lo, hi = FACETS_RANGE
+            raise ConfigError(f"facets must be in [{lo}, {hi}], got {self.facets}")
         if not isinstance(self.constraint, str) or self.constraint not in CONSTRAINT_SETS:
             names = ", ".join(repr(c) for c in CONSTRAINT_SETS)
             raise ConfigError(f"constraint must be one of {names}, got {self.constraint!r}")

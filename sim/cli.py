@@ -15,10 +15,10 @@ import sys
 import threading
 import time
 import warnings
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, NoReturn
 
+from quadmpc.mpc.config import FACETS_RANGE
 from quadmpc.mpc.errors import QuadmpcError, SimulationError
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.scenarios import Scenario
@@ -39,6 +39,21 @@ def _positive_int(name: str):
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
         if v < 1:
             raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+        return v
+
+    return conv
+
+
+def _int_in(name: str, lo: int, hi: int):
+    """An argparse type: an integer in [lo, hi], else a message naming the option and range."""
+
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be in [{lo}, {hi}], got {v}")
         return v
 
     return conv
@@ -106,7 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--facets",
-        type=_positive_int("--facets"),
+        type=_int_in("--facets", *FACETS_RANGE),
         default=None,
         help="faces of the pyramid, 3-64 (default: the scenario's; 4, the paper's)",
     )
@@ -371,12 +386,59 @@ def cmd_list() -> int:
     return 0
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+CLI_OPTIONS = {
+    "N": "--N",
+    "M": "--M",
+    "constraint": "--constraint",
+    "facets": "--facets",
+    "tilt_margin_deg": "--tilt-margin",
+    "solver": "--solver",
+    "rotor_lag_tau": "--rotor-lag",
+    "mode": "--mode",
+}
+"""The run settings the command line sets: field (as messages name it) -> option."""
+
+MPC_ONLY_OPTIONS = ("--N", "--M", "--constraint", "--facets", "--tilt-margin", "--solver")
+"""Options PX4's position controller has no use for (no horizon, thrust set or QP solver)."""
+
+
+def _given(args: argparse.Namespace) -> dict[str, Any]:
+    """The run settings given on the command line, by field name (see CLI_OPTIONS)."""
+    values = {
+        "N": args.N,
+        "M": args.M,
+        "constraint": args.constraint,
+        "facets": args.facets,
+        "tilt_margin_deg": args.tilt_margin,
+        "solver": args.solver,
+        "rotor_lag_tau": args.rotor_lag,
+        "mode": args.mode,
+    }
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _in_cli_words(exc: QuadmpcError, given: dict[str, Any]) -> QuadmpcError:
+    """A configuration error whose message starts with a field the command line gave, with the
+    field named as its option (``tilt_margin_deg must be ...`` -> ``--tilt-margin must be ...``)."""
+    message = str(exc)
+    head = message.split(" ", 1)[0]
+    if head in given:
+        return type(exc)(CLI_OPTIONS[head] + message[len(head) :])
+    return exc
+
+
+def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any]:
+    """The runs of ``quadmpc run`` and their settings, resolved from the scenario (or file) and
+    the options, without running anything; QuadmpcError (exit 2) for bad input.
+
+    An option that does not apply to the run is refused (MPC options with ``--controller px4``,
+    ``--facets`` and ``--solver`` with the cone), so that it cannot look as if it had an effect;
+    the same setting from a scenario file is a warning (the file may serve both controllers).
+    Run names come from the result (:mod:`quadmpc.sim.run.naming`), never from the options.
+    """
     from quadmpc.sim.run.config_file import load
 
-    _check_out(args.out)
     base_run: dict[str, Any] = {}
-    paper = args.config is None
     if args.config is not None:
         if args.scenario is not None:
             raise QuadmpcError("give either a scenario name or --config, not both")
@@ -389,31 +451,68 @@ def cmd_run(args: argparse.Namespace) -> int:
     swept = {"sweep-N": "N", "sweep-M": "M"}.get(args.scenario or "")
     if swept is not None and getattr(args, swept) is not None:
         raise QuadmpcError(f"--{swept}: {args.scenario} sweeps {swept} itself; give only the other")
-    changes = {k: v for k, v in (("N", args.N), ("M", args.M)) if v is not None}
-    if changes:
-        todo = tuple(_retag(s.with_mpc(**changes), paper) for s in todo)
-    thrust_set = {
-        k: v
-        for k, v in (
-            ("constraint", args.constraint),
-            ("facets", args.facets),
-            ("tilt_margin_deg", args.tilt_margin),
-        )
-        if v is not None
+    given = _given(args)
+    mpc_changes = {
+        k: given[k] for k in ("N", "M", "constraint", "facets", "tilt_margin_deg") if k in given
     }
-    if thrust_set:  # the run is named after its thrust set (as reproduce's comparison does)
-        tag = (
-            (f"-{args.constraint}" if args.constraint is not None else "")
-            + (f"-f{args.facets}" if args.facets is not None else "")
-            + (f"-margin{args.tilt_margin:g}" if args.tilt_margin is not None else "")
-        )
-        todo = tuple(replace(s.with_mpc(**thrust_set), name=f"{s.name}{tag}") for s in todo)
-    settings = _settings(base_run, args)
+    try:
+        if mpc_changes:
+            todo = tuple(s.with_mpc(**mpc_changes) for s in todo)
+        settings = _settings(base_run, args)
+    except QuadmpcError as exc:
+        raise _in_cli_words(exc, given) from None
+    options = [CLI_OPTIONS[k] for k in given]
+    if settings.controller != "mpc":
+        bad = [o for o in MPC_ONLY_OPTIONS if o in options]
+        if bad:
+            raise QuadmpcError(
+                f"{bad[0]} does not apply to controller {settings.controller} (PX4's position "
+                "controller has no horizon, thrust set or QP solver); leave it out"
+            )
+        if swept is not None:
+            raise QuadmpcError(
+                f"{args.scenario} sweeps the MPC's horizon {swept}, which controller "
+                f"{settings.controller} does not have (its runs would all be the same); run "
+                "pulse instead"
+            )
+    for s in todo:
+        if settings.controller == "mpc" and s.mpc.constraint == "cone":
+            for option, why in (("--facets", "has no facets"), ("--solver", "runs on Clarabel")):
+                if option in options:
+                    raise QuadmpcError(
+                        f"{option} does not apply to constraint cone (the cone {why}); leave it out"
+                    )
+    return todo, settings
+
+
+def ignored_settings(todo: tuple[Scenario, ...], settings: Any) -> list[str]:
+    """One warning line per setting of a scenario file that the run ignores (PX4's controller
+    and the MPC's options, the cone and ``facets``); never part of the run name."""
+    from quadmpc.sim.run import naming
+
+    where = f"controller {settings.controller}" if settings.controller != "mpc" else "the cone"
+    lines: dict[str, str] = {}
+    for s in todo:
+        for key, value in naming.not_applicable(s.mpc, settings):
+            value = list(value) if isinstance(value, tuple) else value
+            lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
+    return list(lines.values())
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    _check_out(args.out)
+    todo, settings = plan_run(args)
+    given = _given(args)
     # validate every configuration before running anything (what each run checks first)
     from quadmpc.sim.run.cascade import validate
 
     for s in todo:
-        validate(s, settings)
+        try:
+            validate(s, settings)
+        except QuadmpcError as exc:
+            raise _in_cli_words(exc, given) from None
+    for line in ignored_settings(todo, settings):
+        warnings.warn(line, stacklevel=1)
     live = None
     if args.spawn:
         live = {"spawn": True}
@@ -452,7 +551,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         diverged += metrics["status"] == "diverged"
         done[res.name] = res
-    if args.plot and swept is not None:
+    if args.plot and args.scenario in SWEEPS:
         _sweep_figure(args.scenario, done, args.out)
     return DIVERGED if diverged else 0
 
@@ -479,35 +578,25 @@ def _sweep_figure(sweep: str, runs: dict[str, Any], out: Path) -> Path | None:
 
 
 def _run_name(sc: Scenario, settings: Any) -> str:
-    from quadmpc.sim.run.cascade import run_name
+    from quadmpc.sim.run.naming import run_name
 
-    return run_name(sc.name, settings.mode, settings.preview, settings.controller)
-
-
-def _retag(sc: Scenario, paper: bool) -> Scenario:
-    """Name a run by its horizons: the paper's pulses as the sweeps name them
-    (``pulse-N20-M10``), any other scenario with the horizons added to its own name."""
-    N, M = sc.mpc.N, sc.mpc.M
-    if paper and sc.name.startswith("pulse"):
-        return replace(sc, name=scenarios.pulse(N=N, M=M).name)
-    return replace(sc, name=f"{sc.name}-N{N}-M{M}")
+    return run_name(sc, settings)
 
 
 def reproduce_plan() -> list[tuple[Scenario, Any]]:
     """Every paper scenario and sweep in both modes, plus the spiral with preview."""
     from quadmpc.sim.run.cascade import RunSettings
 
-    unique: dict[str, Scenario] = {}
-    for name in PAPER:
-        unique[name] = scenarios.get(name)
-    for name in SWEEPS:
-        for sc in scenarios.sweep(name):
-            unique.setdefault(sc.name, sc)
+    unique: dict[str, Scenario] = {}  # by ideal-mode run name: the sweeps' N = 70, M = 10 is pulse
+    for sc in [scenarios.get(name) for name in PAPER] + [
+        sc for name in SWEEPS for sc in scenarios.sweep(name)
+    ]:
+        unique.setdefault(_run_name(sc, RunSettings(mode="ideal")), sc)
     plan = []
     for mode in ("ideal", "full"):
         for sc in unique.values():
             plan.append((sc, RunSettings(mode=mode)))
-        plan.append((unique["spiral"], RunSettings(mode=mode, preview=True)))
+        plan.append((scenarios.spiral(), RunSettings(mode=mode, preview=True)))
     return plan
 
 

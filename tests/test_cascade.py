@@ -22,8 +22,8 @@ def runs():
         for name in PAPER:
             out[(name, mode)] = run(scenarios.get(name), RunSettings(mode=mode))
         for sc in (*scenarios.sweep("sweep-N"), *scenarios.sweep("sweep-M")):
-            if sc.name != "pulse":
-                out[(sc.name, mode)] = run(sc, RunSettings(mode=mode))
+            if (sc.mpc.N, sc.mpc.M) != (70, 10):  # keyed as the sweeps' runs are named
+                out[(f"pulse-N{sc.mpc.N}-M{sc.mpc.M}", mode)] = run(sc, RunSettings(mode=mode))
     out[("spiral-preview", "full")] = run(
         scenarios.spiral(), RunSettings(mode="full", preview=True)
     )

@@ -32,6 +32,8 @@ f_max = 13.0
 [run]
 mode = "full"
 """
+SHORT_RUN = "short-N30-M10-full"
+"""SHORT's run folder: its horizon N = 30 is not the default 70, so the name says so."""
 
 
 @pytest.fixture()
@@ -51,7 +53,7 @@ def test_list(capsys):
 def test_run_user_scenario_writes_the_three_files(tmp_path, short_toml):
     out = tmp_path / "out"
     assert main(["run", "--config", str(short_toml), "--out", str(out)]) == 0
-    folder = out / "short-full"
+    folder = out / SHORT_RUN
     with (folder / "timeseries.csv").open() as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == CSV_COLUMNS
@@ -81,10 +83,10 @@ def test_run_user_scenario_writes_the_three_files(tmp_path, short_toml):
 def test_config_toml_reruns_the_same_run(tmp_path, short_toml):
     a, b = tmp_path / "a", tmp_path / "b"
     assert main(["run", "--config", str(short_toml), "--out", str(a)]) == 0
-    again = a / "short-full" / "config.toml"
+    again = a / SHORT_RUN / "config.toml"
     assert main(["run", "--config", str(again), "--out", str(b)]) == 0
-    ma = json.loads((a / "short-full" / "metrics.json").read_text())
-    mb = json.loads((b / "short-full" / "metrics.json").read_text())
+    ma = json.loads((a / SHORT_RUN / "metrics.json").read_text())
+    mb = json.loads((b / SHORT_RUN / "metrics.json").read_text())
     for k in ("rms_error_m", "max_error_m", "max_tilt_act_deg", "max_f_cmd_N"):
         assert mb[k] == pytest.approx(ma[k], rel=1e-9, abs=1e-12)
 
@@ -96,8 +98,8 @@ def test_config_toml_reruns_the_same_run(tmp_path, short_toml):
         (["run", "pulse", "--N", "5"], r"N \(prediction horizon\) must be >= M = 10, got 5"),
         (["run", "pulse", "--M", "0"], "--M must be >= 1"),
         (["run", "pulse", "--N", "abc"], "--N must be an integer"),
-        (["run", "pulse", "--rotor-lag", "-1"], r"rotor_lag_tau must be in \(0, 1\] s"),
-        (["run", "pulse", "--rotor-lag", "1e6"], r"rotor_lag_tau must be in \(0, 1\] s"),
+        (["run", "pulse", "--rotor-lag", "-1"], r"--rotor-lag must be in \(0, 1\] s"),
+        (["run", "pulse", "--rotor-lag", "1e6"], r"--rotor-lag must be in \(0, 1\] s"),
         (["run"], "give a scenario name"),
     ],
 )
@@ -306,14 +308,14 @@ def test_run_folders_get_the_usual_permissions(tmp_path, short_toml):
         assert main(["run", "--config", str(short_toml), "--out", str(out)]) == 0
     finally:
         os.umask(old)
-    assert (out / "short-full").stat().st_mode & 0o777 == 0o755
-    assert (out / "short-full" / "metrics.json").stat().st_mode & 0o777 == 0o644
+    assert (out / SHORT_RUN).stat().st_mode & 0o777 == 0o755
+    assert (out / SHORT_RUN / "metrics.json").stat().st_mode & 0o777 == 0o644
 
 
 def test_failed_run_leaves_earlier_results_intact(tmp_path, short_toml, monkeypatch):
     out = tmp_path / "out"
     assert main(["run", "--config", str(short_toml), "--out", str(out)]) == 0
-    folder = out / "short-full"
+    folder = out / SHORT_RUN
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
 
     import quadmpc.sim.output.folders as output
@@ -325,7 +327,7 @@ def test_failed_run_leaves_earlier_results_intact(tmp_path, short_toml, monkeypa
     assert main(["run", "--config", str(short_toml), "--out", str(out)]) == 1
     after = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert after == before
-    assert sorted(p.name for p in out.iterdir()) == ["short-full"]  # no temporary left
+    assert sorted(p.name for p in out.iterdir()) == [SHORT_RUN]  # no temporary left
 
 
 def test_console_script_bad_input_no_traceback(tmp_path):
@@ -342,10 +344,10 @@ def test_console_script_bad_input_no_traceback(tmp_path):
 def test_run_plot_writes_figures_inside_the_run_folder(tmp_path, short_toml):
     out = tmp_path / "out"
     assert main(["run", "--config", str(short_toml), "--out", str(out), "--plot"]) == 0
-    figs = sorted(p.name for p in (out / "short-full" / "figures").iterdir())
+    figs = sorted(p.name for p in (out / SHORT_RUN / "figures").iterdir())
     assert figs == ["constraints.png", "path3d.png", "position.png"]
     for name in figs:
-        assert (out / "short-full" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (out / SHORT_RUN / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, capsys):
@@ -368,8 +370,9 @@ def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, c
     assert main(["reproduce", "--out", str(out), "--record"]) == 0
     printed = capsys.readouterr().out
     report = (out / "report.md").read_text()
-    for sc, st in full_plan:
-        name = f"{sc.name}-{st.mode}" + ("-preview" if st.preview else "")
+    names = [cli._run_name(sc, st) for sc, st in full_plan]
+    assert len(set(names)) == 20 and "pulse-N20-M10-full" in names and "pulse-full" in names
+    for name in names:
         assert (out / name / "metrics.json").exists()
         assert (out / name / "recording.rrd").stat().st_size > 0
         assert name in printed and f"| {name} |" in report
@@ -420,7 +423,7 @@ def test_unreachable_viewer_is_a_warning_and_the_run_is_written(tmp_path, short_
     assert main([*argv, "--record", str(rrd)]) == 0
     err = capsys.readouterr().err
     assert err.count("quadmpc: warning:") == 1 and url in err
-    assert (out / "short-full" / "metrics.json").exists()
+    assert (out / SHORT_RUN / "metrics.json").exists()
     assert _entity_rows(rrd)["/world/vehicle"] == 2000
 
 
@@ -443,5 +446,5 @@ def test_solver_failures_are_a_warning_line(tmp_path, short_toml, monkeypatch, c
     monkeypatch.setattr(solver_piqp.PiqpBackend, "solve", failing)
     assert main(["run", "--config", str(short_toml), "--out", str(tmp_path / "o")]) == 0
     err = capsys.readouterr().err
-    assert "quadmpc: warning: short-full: 40 of 40 MPC steps fell back" in err
+    assert f"quadmpc: warning: {SHORT_RUN}: 40 of 40 MPC steps fell back" in err
     assert "(max_iter)" in err

@@ -103,11 +103,11 @@ def test_the_thrust_set_flags_of_quadmpc_run(tmp_path, capsys):
     assert (out / "short-f8-margin2-full").is_dir()
     capsys.readouterr()
     for bad, match in (
-        (["--facets", "2"], "facets must be in [3, 64]"),
-        (["--tilt-margin", "20"], "tilt_margin_deg must be in [0, phi_max)"),
+        (["--facets", "2"], "--facets must be in [3, 64]"),
+        (["--tilt-margin", "20"], "--tilt-margin must be in [0, phi_max)"),
         (["--constraint", "ball"], "invalid choice"),
     ):
-        with pytest.raises(SystemExit) if bad[0] == "--constraint" else nullcontext():
+        with pytest.raises(SystemExit) if bad[0] != "--tilt-margin" else nullcontext():
             code = main(["run", "--config", str(toml), *bad, "--out", str(out)])
             assert code == 2
         assert match in capsys.readouterr().err

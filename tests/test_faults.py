@@ -40,6 +40,8 @@ N = 30
 [run]
 mode = "full"
 """
+SHORT_RUN = "short-N30-M10-full"
+"""SHORT's run folder: its horizon N = 30 is not the default 70, so the name says so."""
 
 
 @pytest.fixture()
@@ -92,7 +94,7 @@ def test_connect_to_a_mute_peer_warns_once_writes_everything_and_ends(tmp_path, 
     assert p.stderr.count("quadmpc: warning:") == 1 and url in p.stderr, p.stderr
     assert not _rust_lines(p.stderr), p.stderr
     assert elapsed < 10.0, elapsed  # process start and a 2 s run included
-    assert (out / "short-full" / "metrics.json").exists()
+    assert (out / SHORT_RUN / "metrics.json").exists()
     assert _rrd_verifies(rrd)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["live.rrd", "out", "short.toml"]
 
@@ -139,7 +141,7 @@ def test_spawn_starts_the_viewer_executable(tmp_path, short_toml):
         assert "--port=9876" in marker.read_text()
         assert p.returncode == 0, p.stderr
         assert "does not listen" not in p.stderr and "spawn() call ignored" not in p.stderr
-        assert (tmp_path / "out" / "short-full" / "metrics.json").exists()
+        assert (tmp_path / "out" / SHORT_RUN / "metrics.json").exists()
     finally:
         if marker.exists():
             for line in marker.read_text().splitlines():
@@ -166,7 +168,7 @@ def test_a_listener_that_is_not_a_viewer_gives_only_the_one_warning(tmp_path, sh
         server.server_close()
     assert p.returncode == 0, p.stderr
     lines = p.stderr.splitlines()
-    assert [ln for ln in lines if not ln.startswith("[1/1] short-full")] == [
+    assert [ln for ln in lines if not ln.startswith(f"[1/1] {SHORT_RUN}")] == [
         next(ln for ln in lines if ln.startswith("quadmpc: warning:"))
     ], p.stderr
     assert url in p.stderr and "\x1b[" not in p.stderr  # no coloured Rust log lines
@@ -227,7 +229,7 @@ def test_a_recording_that_does_not_fit_leaves_the_run_folder(
     assert main(["run", "--config", str(short_toml), "--out", str(out), "--record", str(rrd)]) == 1
     err = capsys.readouterr().err
     assert "No space left on device" in err and str(rrd) in err, err
-    assert (out / "short-full" / "metrics.json").exists()
+    assert (out / SHORT_RUN / "metrics.json").exists()
 
 
 def test_reproduce_record_keeps_run_folders_when_a_recording_does_not_fit(
@@ -311,10 +313,10 @@ def _dead_pid() -> int:
 def test_a_stale_temp_folder_of_a_dead_process_is_removed_by_the_next_run(tmp_path, short_toml):
     out = tmp_path / "out"
     dead, live = _dead_pid(), os.getpid()
-    stale = out / f".short-full.{dead}.abc123.tmp"
+    stale = out / f".{SHORT_RUN}.{dead}.abc123.tmp"
     other_stale = out / f".pulse-ideal.{dead}.def456.tmp"
     stale_rrd = tmp_path / f".x.rrd.{dead}.0a1b2c3d.tmp"
-    owned = out / f".short-full.{live}.xyz789.tmp"
+    owned = out / f".{SHORT_RUN}.{live}.xyz789.tmp"
     for d in (stale, other_stale, owned):
         d.mkdir(parents=True)
         (d / "timeseries.csv").write_text("t\n")
@@ -323,7 +325,7 @@ def test_a_stale_temp_folder_of_a_dead_process_is_removed_by_the_next_run(tmp_pa
     assert main([*argv, "--record", str(tmp_path / "x.rrd")]) == 0
     assert not stale.exists() and not other_stale.exists() and not stale_rrd.exists()
     assert owned.exists()  # a live process (this one) owns it
-    assert (out / "short-full" / "metrics.json").exists()
+    assert (out / SHORT_RUN / "metrics.json").exists()
 
 
 def test_temp_names_carry_the_owner_pid(tmp_path):

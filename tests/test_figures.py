@@ -56,7 +56,9 @@ def _short_abrupt() -> scenarios.Scenario:
 @pytest.fixture(scope="module")
 def runs() -> dict[str, RunResult]:
     """Every run the paper figures draw, shortened, keyed by RunResult.name."""
-    pulses = {sc.name: sc for name in ("sweep-N", "sweep-M") for sc in scenarios.sweep(name)}
+    pulses = {
+        (sc.mpc.N, sc.mpc.M): sc for name in ("sweep-N", "sweep-M") for sc in scenarios.sweep(name)
+    }
     plan = [
         (replace(sc, duration=SHORT), RunSettings(mode=mode))
         for sc in pulses.values()

@@ -46,21 +46,22 @@ __all__ = [
 
 
 class ThrustSet(NamedTuple):
-    """One entry of the comparison: a label, the MPC changes and the controller."""
+    """One entry of the comparison: a label, the MPC changes and the controller (the run is
+    named by :func:`quadmpc.sim.run.naming.run_name`: ``pulse-f8-full``, ``pulse-cone-full``,
+    ``pulse-full-px4``)."""
 
     label: str
-    tag: str  # run-name suffix
     mpc: dict[str, Any]
     controller: str = "mpc"
 
 
 SETS: tuple[ThrustSet, ...] = (
-    ThrustSet("pyramid 4", "", {}),
-    ThrustSet("pyramid 8", "f8", {"facets": 8}),
-    ThrustSet("pyramid 16", "f16", {"facets": 16}),
-    ThrustSet("circumscribed 4", "circ4", {"constraint": "circumscribed"}),
-    ThrustSet("cone", "cone", {"constraint": "cone"}),
-    ThrustSet("PX4", "", {}, "px4"),
+    ThrustSet("pyramid 4", {}),
+    ThrustSet("pyramid 8", {"facets": 8}),
+    ThrustSet("pyramid 16", {"facets": 16}),
+    ThrustSet("circumscribed 4", {"constraint": "circumscribed"}),
+    ThrustSet("cone", {"constraint": "cone"}),
+    ThrustSet("PX4", {}, "px4"),
 )
 """The compared sets, in table order."""
 
@@ -98,11 +99,7 @@ def comparison_plan() -> list[Case]:
             for ts in SETS:
                 settings = RunSettings(mode=mode, preview=preview, controller=ts.controller)
                 try:
-                    sc = base
-                    if ts.mpc:
-                        sc = replace(
-                            base, name=f"{base.name}-{ts.tag}", mpc=replace(base.mpc, **ts.mpc)
-                        )
+                    sc = replace(base, mpc=replace(base.mpc, **ts.mpc)) if ts.mpc else base
                 except ConfigError as exc:
                     out.append(Case(name, preview, mode, ts, None, str(exc)))
                     continue
@@ -197,10 +194,10 @@ def markdown_table(
 
 def run_name_of(case: Case) -> str:
     """The run (and folder) name of a case that can run."""
-    from quadmpc.sim.run.cascade import run_name
+    from quadmpc.sim.run.naming import run_name
 
     sc, st = case.run  # type: ignore[misc]
-    return run_name(sc.name, st.mode, st.preview, st.controller)
+    return run_name(sc, st)
 
 
 COLOURS = {

@@ -31,7 +31,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from quadmpc.sim.run import scenarios
-from quadmpc.sim.run.cascade import RunResult
+from quadmpc.sim.run.cascade import RunResult, RunSettings
 from quadmpc.sim.run.metrics import step_edges, step_metrics, tilt_deg
 from quadmpc.sim.run.scenarios import Pulse, Scenario, Steps
 
@@ -396,7 +396,9 @@ def _ref3d(ax: Any, run: RunResult) -> None:
 
 
 def _pulse_name(N: int, M: int, mode: str) -> str:
-    return f"{scenarios.pulse(N=N, M=M).name}-{mode}"
+    from quadmpc.sim.run.naming import run_name
+
+    return run_name(scenarios.pulse(N=N, M=M), RunSettings(mode=mode))
 
 
 def _step_label(run: RunResult, lab: str) -> str:

@@ -198,18 +198,16 @@ class RunResult:
 
     @property
     def name(self) -> str:
-        """Run name: scenario name, mode, preview flag and controller (a folder name)."""
-        s = self.settings
-        return run_name(self.scenario.name, s.mode, s.preview, s.controller)
+        """Run name (a folder name): :func:`quadmpc.sim.run.naming.run_name`."""
+        return run_name(self.scenario, self.settings)
 
 
-def run_name(scenario: str, mode: str, preview: bool, controller: str = "mpc") -> str:
-    """The name of a run (and of its folder): ``<scenario>-<mode>[-preview][-px4]``."""
-    return (
-        f"{scenario}-{mode}"
-        + ("-preview" if preview else "")
-        + ("" if controller == "mpc" else f"-{controller}")
-    )
+def run_name(scenario: Scenario, settings: RunSettings) -> str:
+    """The name of a run (and of its folder), ``<scenario>[-<tags>]-<mode>[-preview][-px4]``,
+    from its resolved configuration (:mod:`quadmpc.sim.run.naming`)."""
+    from quadmpc.sim.run import naming
+
+    return naming.run_name(scenario, settings)
 
 
 def make_controller(cfg: MPCConfig, settings: RunSettings) -> Any:

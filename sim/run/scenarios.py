@@ -444,14 +444,18 @@ FAST_MPC = replace(PULSE_MPC, phi_max=math.radians(12.0), f_max=13.0)  # decisio
 
 
 def pulse(N: int = 70, M: int = 10) -> Scenario:
-    """Fig. 6: the pulse in x from [0, 0, 10] for 20 s (decision 7)."""
+    """Fig. 6: the pulse in x from [0, 0, 10] for 20 s (decision 7).
+
+    Named ``pulse`` whatever the horizons: a run's name adds them (``pulse-N20-M10-full``,
+    :mod:`quadmpc.sim.run.naming`) when they differ from the paper's N = 70, M = 10.
+    """
     return Scenario(
-        name="pulse" if (N, M) == (70, 10) else f"pulse-N{N}-M{M}",
+        name="pulse",
         duration=20.0,
         r0=(0.0, 0.0, 10.0),
         reference=Pulse(),
         mpc=replace(PULSE_MPC, N=N, M=M),
-        description=f"Fig. 6: 1 m pulse in x, 1 s to 11 s, from [0, 0, 10] (N={N}, M={M})",
+        description="Fig. 6: 1 m pulse in x, 1 s to 11 s, from [0, 0, 10]",
     )
 
 

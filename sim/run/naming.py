@@ -1,0 +1,121 @@
+"""Run names: one rule, from the resolved configuration of a run (README "Run names").
+
+A run (and its folder) is named ``<scenario>[-<tags>]-<mode>[-preview][-<controller>]``.
+``<scenario>`` is the scenario's own name (a paper scenario's, or a scenario file's ``name`` /
+file stem); the tags name, in this order, each setting a run can change from the command line
+(``quadmpc run --N ... --rotor-lag``) or from the same keys of a scenario file, when its value
+differs from the default (which is every paper scenario's):
+
+========================  ==================  ======================================
+setting                   default             tag
+========================  ==================  ======================================
+``mpc.N``, ``mpc.M``      70, 10              ``N<N>-M<M>`` (both, as the sweeps)
+``mpc.constraint``        ``"pyramid"``       ``circumscribed`` / ``cone``
+``mpc.facets``            4                   ``f<facets>`` (not with the cone)
+``mpc.tilt_margin_deg``   0                   ``margin<deg>``
+``run.solver``            ``"piqp"``          ``daqp`` (not with the cone)
+``run.rotor_lag_tau``     none                ``lag<tau>``
+========================  ==================  ======================================
+
+A setting that does not apply to the run is never in its name: PX4's position controller
+(``controller = "px4"``) has no horizon, thrust set, cost weights or QP solver, and the cone
+has no facets and is always solved by Clarabel (:func:`not_applicable` lists what a run
+ignores, so that the command line can refuse or warn). Numbers are written exactly (the
+shortest text that reads back as the same float), so two runs whose tagged settings differ
+never share a folder. Everything else a scenario file sets (its reference, limits, conditions)
+belongs to the scenario it names: two files with the same ``name`` are one scenario.
+
+Pure Python: nothing here imports the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, fields
+from typing import Any
+
+from quadmpc.mpc.config import MPCConfig
+
+__all__ = ["DEFAULT_MPC", "not_applicable", "run_name", "run_tags"]
+
+DEFAULT_MPC = MPCConfig()
+"""The MPC settings the tags are taken against: the paper's (Sec. 4), every paper scenario's
+horizons and thrust set."""
+
+_MPC_ONLY = ("N", "M", "constraint", "facets", "tilt_margin_deg", "mu", "rho")
+"""MPCConfig fields that only the MPC uses (PX4's controller reads mass, g, ts and the limits)."""
+
+
+def _default(settings: Any, name: str) -> Any:
+    """The declared default of a ``RunSettings`` field (read from the dataclass itself)."""
+    f = {f.name: f for f in fields(settings)}[name]
+    return f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
+
+
+def number(v: float) -> str:
+    """A number for a name: ``2`` for 2.0, else the shortest text that reads back exactly."""
+    v = float(v)
+    short = format(v, "g")
+    return short if float(short) == v else repr(v)
+
+
+def not_applicable(mpc: MPCConfig, settings: Any) -> list[tuple[str, Any]]:
+    """The settings, as ``(TOML key, value)``, that differ from the default and that this run
+    ignores: every MPC-only one (and the solver) under PX4's controller; facets under the cone.
+
+    Parameters
+    ----------
+    mpc : MPCConfig
+        The scenario's MPC settings.
+    settings : RunSettings
+        How it is run (controller, solver).
+    """
+    out: list[tuple[str, Any]] = []
+    solver_changed = settings.solver != _default(settings, "solver")
+    if settings.controller != "mpc":
+        for name in _MPC_ONLY:
+            if getattr(mpc, name) != getattr(DEFAULT_MPC, name):
+                out.append((f"mpc.{name}", getattr(mpc, name)))
+        if solver_changed:
+            out.append(("run.solver", settings.solver))
+        return out
+    if mpc.constraint == "cone" and mpc.facets != DEFAULT_MPC.facets:
+        out.append(("mpc.facets", mpc.facets))  # (a QP solver with the cone is an error)
+    return out
+
+
+def run_tags(mpc: MPCConfig, settings: Any) -> list[str]:
+    """The tags of a run's name (module docstring), in order; empty for the defaults."""
+    tags: list[str] = []
+    d = DEFAULT_MPC
+    if settings.controller == "mpc":
+        if (mpc.N, mpc.M) != (d.N, d.M):
+            tags.append(f"N{mpc.N}-M{mpc.M}")
+        if mpc.constraint != d.constraint:
+            tags.append(mpc.constraint)
+        if mpc.constraint != "cone" and mpc.facets != d.facets:
+            tags.append(f"f{mpc.facets}")
+        if mpc.tilt_margin_deg != d.tilt_margin_deg:
+            tags.append(f"margin{number(mpc.tilt_margin_deg)}")
+        if mpc.constraint != "cone" and settings.solver != _default(settings, "solver"):
+            tags.append(settings.solver)
+    if settings.rotor_lag_tau is not None:
+        tags.append(f"lag{number(settings.rotor_lag_tau)}")
+    return tags
+
+
+def run_name(scenario: Any, settings: Any) -> str:
+    """The name of a run and of its folder: ``<scenario>[-<tags>]-<mode>[-preview][-px4]``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``name`` and ``mpc`` are read.
+    settings : RunSettings
+        Its ``mode``, ``preview``, ``controller``, ``solver`` and ``rotor_lag_tau`` are read.
+    """
+    parts = [scenario.name, *run_tags(scenario.mpc, settings), settings.mode]
+    if settings.preview:
+        parts.append("preview")
+    if settings.controller != "mpc":
+        parts.append(settings.controller)
+    return "-".join(parts)
