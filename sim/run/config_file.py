@@ -11,6 +11,8 @@ The file (every key optional unless said; an unknown key or a bad value is an er
     [reference]                     # required unless `base` is given
     shape = "helix"                 # pulse | helix | steps | waypoints
     radius = 2.0                    # shape parameters (see sim.scenarios)
+    yaw_deg = 30                    # heading: one number, or one per step / waypoint
+                                    # (without `shape`, the table extends the base's reference)
 
     [[disturbance]]                 # any number; forces add up where they overlap
     t_start = 30.0
@@ -74,6 +76,7 @@ _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude"} | {
     "estimator",
 }
 _ESTIMATORS = ("none", "kalman")
+_GUST_KEYS = ("t_start", "duration", "amplitude")  # every key of a [[wind.gust]] is required
 _SHAPES = {"pulse": Pulse, "helix": Helix, "steps": Steps, "waypoints": Waypoints}
 # mass and g come from the MJCF, preview from [run]; the tilt limit is given in degrees
 # mass and g are the MPC's own model (default: the MJCF's nominal values), preview from [run];
@@ -92,9 +95,12 @@ def _unknown(where: str, got: dict[str, Any], allowed: set[str]) -> None:
 
 
 def _reference(d: dict[str, Any]) -> Any:
-    if not isinstance(d, dict):
-        raise ConfigError("[reference] must be a table")
     shape = d.get("shape")
+    if "shape" not in d:
+        raise ConfigError(
+            f"reference.shape is needed (one of {', '.join(sorted(_SHAPES))}): without a base "
+            "scenario there is no reference to extend"
+        )
     if not isinstance(shape, str) or shape not in _SHAPES:
         raise ConfigError(
             f"reference.shape must be one of {', '.join(sorted(_SHAPES))}, got {shape!r}"
@@ -165,8 +171,16 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
             raise ConfigError(f"{path}: give a [reference] table or a base scenario")
         sc = Scenario(name="user", duration=10.0, r0=(0.0, 0.0, 0.0), reference=Pulse())
     changes: dict[str, Any] = {}
-    if "reference" in d:
-        changes["reference"] = _reference(d["reference"])
+    ref_table = d.get("reference")
+    if ref_table is not None:
+        if not isinstance(ref_table, dict):
+            raise ConfigError("[reference] must be a table")
+        # without `shape` the table extends the base scenario's reference (its keys override
+        # the base's, e.g. a heading on the paper's pulse); with `shape` it replaces it
+        extends = "shape" not in ref_table and base_name is not None
+        if extends:
+            ref_table = {"shape": sc.reference.kind, **sc.reference.params(), **ref_table}
+        changes["reference"] = _reference(ref_table)
     if "duration" in d:
         changes["duration"] = finite_number("duration", d["duration"])
     if "initial_position" in d:
@@ -199,9 +213,9 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
                 )
             )
         changes["disturbances"] = tuple(steps)
-    if "reference" in d and "yaw_deg" in d["reference"]:
-        changes["heading"] = _heading(d["reference"]["yaw_deg"], changes["reference"])
-    elif "reference" in d:
+    if ref_table is not None and "yaw_deg" in ref_table:
+        changes["heading"] = _heading(ref_table["yaw_deg"], changes["reference"])
+    elif ref_table is not None and not extends:
         changes["heading"] = None  # a new reference drops the base's heading
     changes["conditions"] = _conditions(d, sc.conditions)
     if "mpc" in d:
@@ -299,6 +313,13 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
         gusts = w.pop("gust", ())
         if isinstance(gusts, dict) or not isinstance(gusts, tuple):
             raise ConfigError("wind.gust must be an array of tables [[wind.gust]]")
+        for i, g in enumerate(gusts):
+            missing = [k for k in _GUST_KEYS if isinstance(g, dict) and k not in g]
+            if missing:
+                raise ConfigError(
+                    f"wind.gust[{i}] needs {', '.join(_GUST_KEYS[:-1])} and {_GUST_KEYS[-1]}; "
+                    f"missing: {', '.join(missing)}"
+                )
         w["gusts"] = tuple(
             {k: (tuple(v) if isinstance(v, list) else v) for k, v in g.items()}
             if isinstance(g, dict)

@@ -389,10 +389,10 @@ class Heading:
         if any(abs(v) > 3600.0 for v in ys):
             raise ConfigError(f"reference.yaw_deg must be within +-3600 deg, got {list(ys)!r}")
         ts = tuple(float(t) for t in self.times)
-        if len(ys) > 1 and len(ts) != len(ys):
+        if (len(ys) > 1 or ts) and len(ts) != len(ys):
             raise ConfigError(
-                f"reference.yaw_deg: {len(ys)} values need as many steps or waypoints, "
-                f"the reference has {len(ts)}"
+                f"reference.yaw_deg: a list needs one value per step or waypoint, "
+                f"{len(ts)} here, got {len(ys)} (one number holds one heading throughout)"
             )
         object.__setattr__(self, "yaw_deg", ys)
         object.__setattr__(self, "times", ts if len(ys) > 1 else ())
