@@ -139,6 +139,8 @@ def test_bad_random_exits_2_before_running(capsys, tmp_path, no_runs, random, ma
         ("colour = 1", "unknown key 'colour'"),
         ('scenario = "x.toml"', "exactly one of base"),
         ("runs = 0", "runs must be an integer"),
+        # the seed's path is named, not "the base scenario" (which is fine)
+        ('seed_path = "nope.seed"', "study bad: seed_path = 'nope.seed': scenario: unknown key"),
     ],
 )
 def test_bad_study_keys_exit_2(capsys, tmp_path, no_runs, extra, match):
@@ -151,6 +153,19 @@ def test_bad_study_keys_exit_2(capsys, tmp_path, no_runs, extra, match):
         text = extra + "\n" + text
     p.write_text(text)
     _bad(capsys, tmp_path, [p], match)
+
+
+def test_a_heading_factor_on_a_paper_scenario(tmp_path):
+    """``reference.yaw_deg`` as a factor on ``base = "pulse"``: the pulse, with each heading."""
+    from quadmpc.sim.run import scenarios
+
+    text = (
+        'name = "turn"\nbase = "pulse"\nseed = 1\n[set]\nduration = 1.0\n'
+        '[grid]\n"reference.yaw_deg" = [0, 45]\n'
+    )
+    runs = spec.expand(spec.loads(text, "test", tmp_path, NAMES))
+    assert [r.scenario.heading.yaw_deg for r in runs] == [(0.0,), (45.0,)]
+    assert all(r.scenario.reference == scenarios.pulse().reference for r in runs)
 
 
 def test_unknown_study_name_and_missing_file(capsys, tmp_path, no_runs):

@@ -37,6 +37,7 @@ the others' draws. The run's own seed (the ``seed`` column) is
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -442,6 +443,15 @@ class _Reader:
         return sc, settings
 
 
+def _fine_without_seed(study: Study, index: int, reader: _Reader) -> bool:
+    """Whether run ``index`` reads without its seed written at ``seed_path``."""
+    try:
+        reader(dataclasses.replace(study, seed_path=None).run_table(index))
+    except (QuadmpcError, StudyError, TypeError, ValueError):
+        return False
+    return True
+
+
 def expand(study: Study, indices: list[int] | None = None) -> list[RunSpec]:
     """Every run (or those of ``indices``) with its validated configuration.
 
@@ -460,6 +470,8 @@ def expand(study: Study, indices: list[int] | None = None) -> list[RunSpec]:
             except (QuadmpcError, TypeError, ValueError) as exc:
                 msg = str(exc)
                 what = f"run {i} ({_describe(factors)})" if factors else "the base scenario"
+                if study.seed_path is not None and _fine_without_seed(study, i, reader):
+                    what = f"seed_path = {study.seed_path!r}"  # the seed's path, not the base
                 raise StudyError(f"study {study.name}: {what}: {msg}") from None
             point, draw = divmod(i, study.runs)
             out.append(RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings))
