@@ -26,8 +26,13 @@ def test_readme_first_lines_give_the_two_commands():
     assert "make run" in first and "make test" in first
 
 
+def _python_block(marker: str) -> str:
+    (code,) = [b for b in _blocks("python") if marker in b]
+    return code
+
+
 def test_readme_python_example_runs(capsys):
-    (code,) = _blocks("python")
+    code = _python_block("MPCConfig")
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
     res = scope["res"]
@@ -101,3 +106,83 @@ def test_model_readme_rotor_drag_matches_the_mjcf():
     assert f'data="{k[0]:g} {k[1]:g} {k[2]:g}"' in README
     for name in ("LICENSE", "CHANGELOG.md", "quadrotor.png"):
         assert f"`{name}`" in text
+
+
+def test_readme_reads_runs_parquet_with_pyarrow(tmp_path, monkeypatch, capsys):
+    """The runs.parquet snippet, on the README's own example study (shortened to 1 s runs)."""
+    (study,) = re.findall(r"~~~toml\n(.*?)~~~", README, flags=re.S)
+    short = study.replace("duration = 4.0", "duration = 1.0")
+    short = short.replace("settle_time = 2.0", "settle_time = 0.5")
+    assert short.count("= 1.0") > study.count("= 1.0")  # both replaced
+    monkeypatch.chdir(tmp_path)  # the snippet reads results/robust-pulse/runs.parquet
+    (tmp_path / "robust.toml").write_text(short)
+    assert main(["study", "robust.toml", "--engine", "serial"]) == 0
+    capsys.readouterr()
+    scope: dict = {}
+    exec(compile(_python_block("runs.parquet"), "README.md", "exec"), scope)
+    out = capsys.readouterr().out.splitlines()
+    assert scope["runs"].num_rows == 8 and scope["ok"].num_rows == 8  # 2 N x 2 modes x 2 draws
+    assert out[0].startswith("8 runs; columns ['index', 'point', 'draw', 'seed'")
+    assert out[1].startswith("8 ok, rms settled ")
+    assert scope["worst"]["max_tilt_act_deg"] == max(scope["ok"]["max_tilt_act_deg"].to_pylist())
+    assert out[2].startswith("worst tilt: run ")
+
+
+def test_readme_run_names_are_what_the_command_writes(monkeypatch, tmp_path):
+    """Every ``quadmpc run ... # -> results/NAME/`` line of the README names the folder that
+    command writes (the run itself replaced by a record of its name)."""
+    from types import SimpleNamespace
+
+    import quadmpc.sim.cli as cli
+    from quadmpc.sim.run.cascade import RunResult
+
+    names: list[str] = []
+
+    def fake_run_one(sc, settings, out, label, **kwargs):
+        names.append(RunResult.name.fget(SimpleNamespace(scenario=sc, settings=settings)))
+        return {"status": "ok"}, SimpleNamespace(name=names[-1])
+
+    monkeypatch.setattr(cli, "_run_one", fake_run_one)
+    lines = re.findall(r"^quadmpc run ([^#\n]*?)\s+#[^\n]*?-> results/([^/\s]+)/", README, re.M)
+    assert len(lines) >= 6
+    for argv, name in lines:
+        names.clear()
+        assert main(["run", *argv.split(), "--out", str(tmp_path / "o")]) == 0, argv
+        assert names == [name], argv
+
+
+def test_readme_cone_cost_matches_its_table():
+    """The claim under the constraint-set table: the cone's median solve time against the
+    square pyramid's, over the full-mode rows the README prints."""
+    medians: dict[tuple[str, str], float] = {}
+    for row in re.findall(r"^\| (.+?) \| full \| (pyramid 4|cone) \| (.+) \|$", README, re.M):
+        case, label, rest = row
+        solve = rest.split(" | ")[-2]  # "median / p99 [us]"
+        medians[(case, label)] = float(solve.split(" / ")[0])
+    cases = {c for c, _ in medians}
+    assert cases == {"pulse", "spiral", "spiral (preview)", "abrupt"}
+    ratios = [medians[(c, "cone")] / medians[(c, "pyramid 4")] for c in cases]
+    lo, hi = re.search(r"The exact cone costs ([\d.]+)-([\d.]+) times", README).groups()
+    assert (f"{min(ratios):.1f}", f"{max(ratios):.1f}") == (lo, hi)
+
+
+def test_readme_robustness_line_names_what_the_study_draws():
+    """The README's one-line comment on ``quadmpc study robustness`` against the built-in study:
+    every random factor is named, and the filter it turns on."""
+    from quadmpc.sim.studies.builtin import BUILTIN
+
+    study = tomllib.loads(BUILTIN["robustness"])
+    words = {
+        "initial_position": "start",
+        "mpc.phi_max_deg": "tilt limit",
+        "run.rotor_lag_tau": "rotor lag",
+        "vehicle.mass_kg": "mass",
+        "wind.mean": "wind",
+        "sensors.position_noise_m": "mocap noise",
+    }
+    assert set(study["random"]) == set(words)  # a new factor needs a word here and in README
+    (comment,) = re.findall(r"^quadmpc study robustness .*?# (.*)$", README, re.M)
+    assert comment.startswith(f"{study['runs']} draws: ")
+    for word in words.values():
+        assert word in comment, word
+    assert study["set"]["estimator.kind"] == "kalman" and "Kalman filter on" in comment
