@@ -136,7 +136,8 @@ def _parser() -> argparse.ArgumentParser:
         "--controller",
         choices=("mpc", "px4"),
         default=None,
-        help="outer loop: the paper's MPC, or PX4's position controller as a baseline "
+        help="outer loop: the paper's MPC, or PX4's position controller as a baseline, "
+        "which takes none of --N, --M, --constraint, --facets, --tilt-margin, --solver "
         "(default: mpc)",
     )
     run.add_argument(
