@@ -75,7 +75,7 @@ def test_a_rotor_lag_the_vehicle_cannot_fly_with_diverges(tmp_path, capsys):
         ["run", "abrupt", "--rotor-lag", "0.3", "--out", str(tmp_path / "out")],
     )
     assert code == DIVERGED
-    m = json.loads((tmp_path / "out" / "abrupt-full" / "metrics.json").read_text())
+    m = json.loads((tmp_path / "out" / "abrupt-lag0.3-full" / "metrics.json").read_text())
     assert m["status"] == "diverged"
     assert m["diverged_cause"].startswith(("flipped", "left the", "MuJoCo", "non-finite"))
     assert 0 < m["diverged_at_s"] < 60
