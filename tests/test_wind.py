@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_lyapunov
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.wind import (
@@ -16,6 +16,8 @@ from quadmpc.sim.conditions.wind import (
     Gust,
     WindConfig,
     _chain_discretisation,
+    _first_order,
+    _second_order,
     dryden_intensities,
     dryden_scales,
     gust_series,
@@ -157,6 +159,53 @@ def test_turbulence_autocorrelation_shapes(long_series):
         assert rho_v[k] == pytest.approx((1 - tau / (2 * T_v)) * math.exp(-tau / T_v), abs=0.03)
     # the lateral form crosses zero at tau = 2 T_v; the longitudinal one never does
     assert rho_v[round(1.5 * T_v / dt)] > 0 > rho_v[round(3 * T_v / dt)]
+
+
+def _van_loan(x: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition and one-step noise covariance of the normalised v/w chain over ``x = dt/T``."""
+    A = np.array([[-1.0, 0.0], [1.0, -1.0]])
+    B = np.array([[1.0], [0.0]])
+    M = np.zeros((4, 4))
+    M[:2, :2], M[:2, 2:], M[2:, 2:] = -A, B @ B.T, A.T
+    E = expm(M * x)
+    Phi = E[2:, 2:].T
+    return Phi, Phi @ E[:2, 2:]
+
+
+@pytest.mark.parametrize(("T", "dt"), [(67.37, 0.001), (10.0, 0.001), (1.0, 0.02), (0.148, 0.05)])
+def test_v_and_w_start_stationary_by_the_discrete_lyapunov_equation(T, dt):
+    """The seeding's covariance is the discretised chain's stationary one (scipy's solver)."""
+    Phi, Q = _van_loan(dt / T)
+    P = solve_discrete_lyapunov(Phi, Q)  # P = Phi P Phi^T + Q
+    c = np.array([math.sqrt(3.0), 1.0 - math.sqrt(3.0)])  # output row (module docstring)
+    sigma = 1.7
+    # y_0 and y_1 are linear in the four normals of the first two columns: their variances are
+    # the sums of squares of the responses to the unit vectors
+    y = []
+    for j in range(4):
+        xi = np.zeros((2, 3))
+        xi[j % 2, j // 2] = 1.0
+        y.append(_second_order(sigma, T, dt, xi)[:2])
+    y = np.array(y)
+    var0, var1 = (y[:, 0] ** 2).sum(), (y[:, 1] ** 2).sum()
+    assert c @ P @ c == pytest.approx(1.0, rel=1e-9)  # the spectrum integrates to sigma^2
+    assert var0 == pytest.approx(sigma**2 * (c @ P @ c), rel=1e-9)
+    assert var1 == pytest.approx(var0, rel=1e-9)  # and it stays there: stationary
+    # y_0's response to the first column's two normals is c . L e_i, with L L^T = P
+    np.testing.assert_allclose(y[:2, 0] / sigma, c @ np.linalg.cholesky(P), rtol=1e-9)
+
+
+def test_the_variance_at_t0_over_many_seeds_is_sigma_squared():
+    """60,000 independent starts (the v of a hovering vehicle, V = 1 m/s: T_v = 67 s)."""
+    rng = np.random.default_rng(2024)
+    n = 60_000
+    T_u, T_v, _ = WindConfig(turbulence="light").time_constants
+    XI = rng.standard_normal((n, 2, 2))
+    v0 = np.array([_second_order(1.0, T_v, 0.001, xi)[0] for xi in XI])
+    u0 = np.array([_first_order(1.0, T_u, 0.001, xi[0])[0] for xi in XI])
+    # the sample variance of n unit normals has a std of sqrt(2 / n) = 0.0058
+    assert v0.var() == pytest.approx(1.0, abs=0.025)
+    assert u0.var() == pytest.approx(1.0, abs=0.025)
 
 
 def test_level_sets_the_intensity():

@@ -56,7 +56,9 @@ the stationary distribution, so the series is stationary from ``t = 0``:
   ``y = sigma sqrt(T) (sqrt(3) z1 + (1 - sqrt(3)) z2)`` (partial fractions of
   ``(1 + sqrt(3) T s) / (1 + T s)^2``), with transition ``exp(-x) [[1, 0], [x, 1]]``,
   ``x = dt / T``, and noise covariance ``[[J0, J1], [J1, J2]] / T``,
-  ``J_n = int_0^x u^n exp(-2u) du`` (series for small ``x``, so no digits cancel).
+  ``J_n = int_0^x u^n exp(-2u) du`` (series for small ``x``, so no digits cancel); the start
+  is drawn from the chain's stationary covariance ``[[1/2, 1/4], [1/4, 1/4]] / T``
+  (``_CHAIN_STATIONARY_FACTOR``), so ``Var(y) = sigma^2`` at every sample.
 
 Gusts: the discrete 1-cosine shape of MIL-F-8785C sec. 3.7.4, ``v = (v_m / 2)(1 - cos(pi x /
 d_m))`` for ``0 <= x <= d_m``, which rises to ``v_m`` and stays there; here the *full* 1-cosine
@@ -312,6 +314,21 @@ def _chain_discretisation(x: float) -> tuple[Vec3, Vec3]:
 
 _S3 = math.sqrt(3.0)
 
+_CHAIN_STATIONARY_FACTOR = (
+    (math.sqrt(0.5), 0.0),
+    (0.5 * math.sqrt(0.5), 0.5 * math.sqrt(0.5)),
+)
+"""Lower Cholesky factor of the chain's stationary covariance (the v/w start).
+
+The normalised chain ``z' = A z + B xi`` with ``A = [[-1, 0], [1, -1]]``, ``B = [1, 0]^T`` (time
+in units of T, states scaled by ``sqrt(T)``) has the stationary covariance ``P`` of the Lyapunov
+equation ``A P + P A^T + B B^T = 0``: ``P11 = 1/2``, ``P12 = P11 / 2 = 1/4``, ``P22 = P12 = 1/4``,
+so ``chol(P) = [[s, 0], [s/2, s/2]]`` with ``s = sqrt(1/2)``. The exact discretisation keeps
+that covariance (``P = Phi P Phi^T + Q`` for every ``dt``), so a start drawn from it is
+stationary, and the output ``sigma (sqrt(3) z1 + (1 - sqrt(3)) z2)`` has variance
+``sigma^2 (3/2 + sqrt(3) (1 - sqrt(3)) / 2 + (1 - sqrt(3))^2 / 4) = sigma^2`` from ``t = 0``.
+"""
+
 
 def _first_order(sigma: float, T: float, dt: float, xi: np.ndarray) -> list[float]:
     """u-type Dryden series (stationary AR(1)) from n + 1 unit normals ``xi``."""
@@ -329,10 +346,9 @@ def _first_order(sigma: float, T: float, dt: float, xi: np.ndarray) -> list[floa
 def _second_order(sigma: float, T: float, dt: float, xi: np.ndarray) -> list[float]:
     """v/w-type Dryden series from a (2, n + 1) array of unit normals ``xi``."""
     (p11, p21, p22), (l11, l21, l22) = _chain_discretisation(dt / T)
-    # stationary start: covariance [[1/2, 1/4], [1/4, 1/4]], Cholesky [[s, 0], [s/2, 1/2]]
-    s = math.sqrt(0.5)
-    z1 = s * float(xi[0, 0])
-    z2 = 0.5 * s * float(xi[0, 0]) + 0.5 * float(xi[1, 0])
+    (s11, _), (s21, s22) = _CHAIN_STATIONARY_FACTOR
+    z1 = s11 * float(xi[0, 0])
+    z2 = s21 * float(xi[0, 0]) + s22 * float(xi[1, 0])
     e1 = (l11 * xi[0, 1:]).tolist()
     e2 = (l21 * xi[0, 1:] + l22 * xi[1, 1:]).tolist()
     c1, c2 = sigma * _S3, sigma * (1.0 - _S3)
