@@ -132,6 +132,37 @@ def test_com_offset_and_inertia_change_the_compiled_model_only():
     assert res.status == "ok" and _err(res, 10.0, 16.0).max() < 0.01
 
 
+def test_position_is_the_body_origin_and_com_position_the_centre_of_mass():
+    """With the centre of mass moved, the free joint's position is the body origin, not the CoM;
+    MuJoCo's own ``xpos`` / ``xipos`` and scipy's rotation are the references."""
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    from quadmpc.sim.run.plant import Plant
+
+    c = np.array([0.05, -0.02, 0.03])
+    p = Plant(vehicle=VehicleConfig(com_offset_m=tuple(c)))
+    b = p.params.body_id
+    p.reset((1.0, 2.0, 3.0))
+    rot = Rotation.from_rotvec([0.3, -0.4, 1.2])
+    q0 = p.params.qpos_adr
+    p.qpos[q0 + 3 : q0 + 7] = rot.as_quat(scalar_first=True)
+    mujoco.mj_forward(p.model, p.data)
+    np.testing.assert_allclose(p.position(), p.data.xpos[b], atol=1e-12)
+    np.testing.assert_allclose(p.com_position(), p.data.xipos[b], atol=1e-12)
+    np.testing.assert_allclose(p.com_position() - p.position(), rot.apply(c), atol=1e-12)
+    assert np.linalg.norm(p.com_position() - p.position()) == pytest.approx(np.linalg.norm(c))
+    # current after a step too (from qpos, where MuJoCo's xipos lags until mj_forward)
+    p.step(20)
+    q = Rotation.from_quat(p.quaternion(), scalar_first=True)
+    np.testing.assert_allclose(p.com_position(), p.position() + q.apply(c), atol=1e-12)
+    # the nominal vehicle's centre of mass is its origin
+    n = Plant()
+    n.reset((1.0, 2.0, 3.0))
+    n.qpos[q0 + 3 : q0 + 7] = rot.as_quat(scalar_first=True)
+    np.testing.assert_allclose(n.com_position(), n.position(), atol=1e-15)
+
+
 # ----------------------------------------------------------------------- wind and drag
 def test_a_steady_wind_is_held_without_offset_tilting_into_it():
     """2 m/s along +x: drag 0.447 * 2 = 0.89 N along +x, held by a 5.2 deg tilt towards -x."""

@@ -45,7 +45,10 @@ class VehicleConfig:
         Factors on the MJCF's principal moments of inertia (x, y, z), each in [0.1, 10].
     com_offset_m : 3 floats
         The centre of mass moved in the body frame [m], each within +-0.2 m. The thrust of the
-        rotors then acts about the moved centre: a constant disturbing torque at hover.
+        rotors then acts about the moved centre: a constant disturbing torque at hover. The
+        body origin stays the point that is measured, controlled and logged (``Plant.position``,
+        as a motion-capture system tracks the body frame); ``Plant.com_position`` gives the
+        centre of mass.
     rotor_thrust_scale : 4 floats
         Rotor i produces ``scale_i`` times its command (thrust and yaw torque, both proportional
         to the rotor speed squared), each in (0, 1.5]: e.g. 0.8 for a worn motor. The limit

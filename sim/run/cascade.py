@@ -152,7 +152,8 @@ class RunResult:
     world frame, at t_k; ``yaw_ref`` (K,) the heading command [rad] (zeros without one).
 
     Physics-rate arrays (n = K * steps per period samples, t_i = i dt, state at the start of
-    step i and the force applied during it): ``t_phys`` (n,); ``pos`` (n, 3) [m];
+    step i and the force applied during it): ``t_phys`` (n,); ``pos`` (n, 3) [m], the body
+    origin (:meth:`Plant.position`; not the centre of mass under ``[vehicle] com_offset_m``);
     ``quat`` (n, 4) (w, x, y, z); ``rotor`` (n, 4) rotor thrusts [N] (zeros in ideal mode);
     ``f_act`` (n, 3) the real thrust vector [N], world frame (body z times the rotor sum; in
     ideal mode the applied force); ``saturated`` (n,) mixer saturation flags. ``rotor`` is what

@@ -155,11 +155,31 @@ class Plant:
 
     # --------------------------------------------------------------- state
     def position(self) -> np.ndarray:
-        """Centre-of-mass position [m], world frame, shape (3,)."""
+        """Position of the body frame's origin [m], world frame, shape (3,).
+
+        The free joint's position (``qpos[0:3]``): the point a motion-capture system tracks and
+        the one the controllers are given (:meth:`state`). It is the centre of mass only while
+        the centre of mass sits at the origin, as in the MJCF; ``[vehicle] com_offset_m`` moves
+        the centre of mass away from it (:meth:`com_position`).
+        """
         return self.qpos[self._q : self._q + 3].copy()
 
+    def com_position(self) -> np.ndarray:
+        """Centre-of-mass position [m], world frame, shape (3,): ``p + R c``.
+
+        ``p`` the body origin (:meth:`position`), ``R`` the attitude (body -> world), ``c`` the
+        centre of mass in the body frame (the compiled model's ``body_ipos``: zero for the MJCF,
+        ``com_offset_m`` for a :class:`VehicleConfig` that moves it). Computed from ``qpos``, so
+        it is current right after :meth:`step` (MuJoCo's ``xipos`` is not until ``mj_forward``).
+        """
+        q = self._q
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, self.qpos[q + 3 : q + 7])
+        return self.qpos[q : q + 3] + R.reshape(3, 3) @ self.model.body_ipos[self._body]
+
     def velocity(self) -> np.ndarray:
-        """Linear velocity [m/s], world frame, shape (3,)."""
+        """Linear velocity of the body frame's origin [m/s], world frame, shape (3,) (the free
+        joint's ``qvel[0:3]``; the centre of mass moves at it plus ``omega x R c``)."""
         return self.qvel[self._v : self._v + 3].copy()
 
     def quaternion(self) -> np.ndarray:
@@ -171,7 +191,9 @@ class Plant:
         return self.qvel[self._v + 3 : self._v + 6].copy()
 
     def state(self) -> np.ndarray:
-        """The paper's x = [r_x, v_x, r_y, v_y, r_z, v_z] (eq. 5), shape (6,)."""
+        """The paper's x = [r_x, v_x, r_y, v_y, r_z, v_z] (eq. 5), shape (6,), with r and v
+        those of the body origin (:meth:`position`, :meth:`velocity`): the paper's r is the
+        centre of mass, which is the origin for the MJCF's vehicle."""
         x = np.empty(6)
         x[0::2] = self.qpos[self._q : self._q + 3]
         x[1::2] = self.qvel[self._v : self._v + 3]
