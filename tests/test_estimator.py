@@ -268,3 +268,139 @@ def test_a_constant_acceleration_bias_is_estimated_and_leaves_no_position_offset
             assert offset < 0.2 * SIG_P  # no offset beyond a fraction of the noise
         else:
             assert offset > SIG_P  # the plain filter is pulled off by the unmodelled bias
+
+
+# ------------------------------------------------------------ the input lag and the latency
+def _augmented(tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """``s' = A s + B u`` for ``s = (x1, x2, v, p)``: the lag chain, then two integrators."""
+    A = np.array(
+        [
+            [-1 / tau, 0.0, 0.0, 0.0],
+            [1 / tau, -1 / tau, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ]
+    )
+    return A, np.array([1 / tau, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(("tau", "h"), [(0.04, 0.001), (0.04, 0.01), (0.04, 0.05), (0.3, 2.0)])
+def test_lag_response_is_the_exact_solution_of_the_lag_chain(tau, h):
+    """Against scipy's matrix exponential of the chain with its integrals (Van Loan's trick)."""
+    from scipy.linalg import expm
+
+    from quadmpc.sim.conditions.estimator import lag_response
+
+    rng = np.random.default_rng(7)
+    A, B = _augmented(tau)
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4] = A, B  # the input as a fifth, constant state
+    E = expm(M * h)
+    for _ in range(5):
+        x1, x2, u = rng.normal(size=3)
+        s = E @ np.array([x1, x2, 0.0, 0.0, u])
+        first, second, y1, y2 = lag_response(tau, h, u, x1, x2)
+        np.testing.assert_allclose([y1, y2, first, second], s[:4], rtol=1e-10, atol=1e-15)
+    assert lag_response(0.0, h, 2.0, 5.0, 7.0) == (2.0 * h, h * h, 2.0, 2.0)  # no lag: a = u
+
+
+def test_predict_over_pieces_is_the_double_integrator_of_the_commands():
+    """A command that changes inside the window: each piece integrated in turn, analytically."""
+    kf = KalmanFilter(PLAIN(accel_noise_mps2=0.1), T, SIG_P)
+    kf.step(1.0, 2.0, 3.0, 0.0, 0.0, 0.0)
+    kf.step(1.0 + 0.5 * T, 2.0, 3.0, 0.0, 0.0, 0.0)  # starts moving along x
+    p0, v0 = np.array(kf.estimate()[:3]), np.array(kf.estimate()[3:])
+    pieces = [(0.007, 1.0, 0.0, -2.0), (0.013, -0.5, 0.3, 0.0)]
+    p, v = p0.copy(), v0.copy()
+    for h, *u in pieces:
+        p, v = p + h * v + 0.5 * h * h * np.array(u), v + h * np.array(u)
+    np.testing.assert_allclose(kf.predict_over(pieces), [*p, *v], rtol=0, atol=1e-14)
+    assert kf.predict_over([]) == kf.estimate()
+    # with the bias state and a lag on x: the bias adds b t, b t^2 / 2; the lag is lag_response
+    from quadmpc.sim.conditions.estimator import lag_response
+
+    kf = KalmanFilter(KalmanConfig(enabled=True), T, SIG_P, lag_s=(0.04, 0.0, 0.0))
+    kf.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(1, 30):
+        kf.step(0.01 * k * k * T * T, 0.0, 0.0, 1.0, 0.0, 0.0)  # u_x = 1 from the start
+    x, b = kf.estimate(), kf.bias()
+    # the filter's lag state after 29 periods under u_x = 1, from rest
+    y1 = y2 = 0.0
+    for _ in range(29):
+        _, _, y1, y2 = lag_response(0.04, T, 1.0, y1, y2)
+    tau_total, dp, dv, a1, a2 = 0.0, 0.0, 0.0, y1, y2
+    for h, ux, _, _ in pieces:
+        first, second, a1, a2 = lag_response(0.04, h, ux, a1, a2)
+        dp, dv = dp + h * dv + second, dv + first
+        tau_total += h
+    want_px = x[0] + tau_total * x[3] + 0.5 * tau_total**2 * b[0] + dp
+    want_vx = x[3] + tau_total * b[0] + dv
+    got = kf.predict_over(pieces)
+    assert got[0] == pytest.approx(want_px, abs=1e-14) and got[3] == pytest.approx(want_vx)
+    assert kf.estimate() == x  # the state is unchanged
+
+
+def test_covariance_ahead_is_the_matrix_propagation():
+    cfg = KalmanConfig(enabled=True, accel_noise_mps2=0.3, bias_drift_mps2=0.05)
+    kf = KalmanFilter(cfg, T, SIG_P)
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        kf.step(*rng.normal(0, SIG_P, 3), 0.1, 0.0, 0.0)
+    p = kf._P  # the full (p, v, b) posterior
+    P = np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]], [p[2], p[4], p[5]]])
+    tau = 0.023
+    F = np.array([[1.0, tau, tau * tau / 2], [0.0, 1.0, tau], [0.0, 0.0, 1.0]])
+    G = np.array([[tau * tau / 2], [tau], [0.0]])
+    Q = 0.3**2 * G @ G.T + np.diag([0.0, 0.0, 0.05**2 * tau])
+    Pa = F @ P @ F.T + Q
+    assert kf.covariance_ahead(tau) == pytest.approx([Pa[0, 0], Pa[0, 1], Pa[1, 1]], rel=1e-12)
+    assert kf.covariance_ahead(0.0) == kf.covariance
+
+
+def _simulate_lagged(n: int, tau: float, sig_a: float, seed: int):
+    """Truth whose acceleration is the command through ``1 / (1 + tau s)^2`` plus DWNA noise
+    (the full cascade's horizontal axes), integrated exactly by the matrix exponential."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(seed)
+    t = T * np.arange(n)
+    u = np.column_stack([np.sign(np.sin(2.0 * t)), np.sin(3.0 * t), 0.5 * np.cos(t)])
+    A, B = _augmented(tau)
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4] = A, B
+    E = expm(M * T)
+    s = np.zeros((3, 4))  # per axis (x1, x2, v, p)
+    p, v = np.zeros((n, 3)), np.zeros((n, 3))
+    for k in range(n - 1):
+        for ax in range(3):
+            s[ax] = (E @ np.r_[s[ax], u[k, ax]])[:4]
+        w = sig_a * rng.standard_normal(3)
+        s[:, 3] += 0.5 * T * T * w
+        s[:, 2] += T * w
+        p[k + 1], v[k + 1] = s[:, 3], s[:, 2]
+    z = p + SIG_P * rng.standard_normal((n, 3))
+    return p, v, u, z
+
+
+def test_the_lag_model_makes_the_filter_consistent_where_the_plain_one_is_not():
+    """Lagged truth: with ``lag_s`` the NEES of (p, v) averages 2; without, far above it."""
+    tau, sig_a, n, burn = 0.04, 0.1, 6000, 300
+    p, v, u, z = _simulate_lagged(n, tau, sig_a, seed=8)
+    out = {}
+    for lag in (tau, 0.0):
+        kf = KalmanFilter(PLAIN(accel_noise_mps2=sig_a), T, SIG_P, lag_s=(lag, lag, lag))
+        est, covs = _run(kf, z, u)
+        ep, ev = est[burn:, :3] - p[burn:], est[burn:, 3:] - v[burn:]
+        a, b, c = (covs[burn:, i : i + 1] for i in range(3))
+        out[lag] = ((ep**2 * c - 2 * ep * ev * b + ev**2 * a) / (a * c - b * b)).mean()
+    assert out[tau] == pytest.approx(2.0, abs=0.25)
+    assert out[0.0] > 10.0
+
+
+def test_bad_lag_values():
+    with pytest.raises(ConfigError, match=r"estimator\.attitude_lag_s must be >= 0"):
+        KalmanConfig(attitude_lag_s=-0.01)
+    with pytest.raises(ConfigError, match=r"estimator\.attitude_lag_s must be in \[0, 1\] s"):
+        KalmanConfig(attitude_lag_s=2.0)
+    with pytest.raises(ConfigError, match=r"lag_s must be 3 times in \[0, 1\] s"):
+        KalmanFilter(KalmanConfig(), T, SIG_P, lag_s=(0.1, 0.1))
