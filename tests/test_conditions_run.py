@@ -237,6 +237,135 @@ def test_latency_shifts_what_the_controller_sees_by_exactly_the_stated_steps():
     assert not np.array_equal(res.x_est[10:, 0::2], res.x[10:, 0::2])
 
 
+def _rms_norm(a: np.ndarray) -> float:
+    return float(np.sqrt((np.linalg.norm(a, axis=1) ** 2).mean()))
+
+
+def test_with_latency_the_filter_gives_the_mpc_the_present_not_the_past():
+    """20 ms latency, 1 mm noise at 100 Hz, the filter on: the state the MPC reads is the
+    filter's estimate brought forward over the latency with the commands applied since, so it
+    is the vehicle's position now, not 20 ms ago (independent reference: the true state)."""
+    from quadmpc.sim.conditions.sensors import SensorModel
+
+    L, spm = 20, 50
+    sens = SensorConfig(position_noise_m=0.001, rate_hz=100.0, latency_s=0.02, seed=1)
+    sc = _with(
+        replace(scenarios.get("pulse"), duration=3.0),
+        sensors=sens,
+        estimator=KalmanConfig(enabled=True),
+    )
+    res = run(sc)
+    k = np.arange(1, res.t.size)
+    now, past, seen = res.x[k][:, 0::2], res.pos[k * spm - L], res.x_est[k][:, 0::2]
+    moving = res.t[k] >= 1.0  # from the pulse's edge on
+    delay = _rms_norm((past - now)[moving])  # what the pure delay is worth: about 1 cm
+    assert delay > 0.005
+    assert _rms_norm((seen - now)[moving]) < 0.15 * delay
+    assert _rms_norm((seen - past)[moving]) > 0.8 * delay
+    # before the first sample arrives (step L) the MPC sees what the sensor delivers, the
+    # delay line's step-0 sample, not the true state
+    m0 = SensorModel(sens, res.dt, 1).position_velocity(0, *res.pos[0], 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(res.x_est[0], np.array(m0)[[0, 3, 1, 4, 2, 5]])
+    assert not np.array_equal(res.x_est[0], res.x[0])
+
+
+def test_the_attitude_lag_model_describes_the_cascade():
+    """The filter's input model: in full mode the real horizontal acceleration is the command
+    through ``1 / (1 + s / wn)^2`` (the attitude loop's critically damped response), not the
+    command itself. Reference: the simulator's thrust (rotor sum along the real body z)."""
+    from quadmpc.sim.conditions.estimator import lag_response
+
+    res = run(replace(scenarios.get("pulse"), duration=3.0))
+    m, g, spm, dt = res.mpc_config.mass, res.mpc_config.g, 50, res.dt
+    a = res.f_act / m - np.array([0.0, 0.0, g])
+    u = np.repeat(res.f_cmd / m - np.array([0.0, 0.0, g]), spm, axis=0)[: a.shape[0]]
+    tau = 1.0 / RunSettings().gains.wn[0]
+    lagged = np.empty_like(u)  # the model's mean acceleration over each physics step
+    x1 = [0.0, 0.0, 0.0]
+    x2 = [0.0, 0.0, 0.0]
+    for i in range(u.shape[0]):
+        for ax in range(3):
+            dv, _, x1[ax], x2[ax] = lag_response(
+                tau if ax < 2 else 0.0, dt, u[i, ax], x1[ax], x2[ax]
+            )
+            lagged[i, ax] = dv / dt
+    err_u = np.sqrt(((a - u) ** 2).mean(axis=0))
+    err_lag = np.sqrt(((a - lagged) ** 2).mean(axis=0))
+    assert err_u[0] > 0.05  # the pulse's edge: the commanded tilt comes late
+    assert err_lag[0] < 0.2 * err_u[0]
+    assert err_lag[1] <= max(0.2 * err_u[1], 1e-3)
+    assert err_lag[2] == pytest.approx(err_u[2])  # no lag on the thrust magnitude
+
+
+def _kalman_example(seed: int, lag: float | None = None):
+    sens = SensorConfig(position_noise_m=0.01, rate_hz=100.0, seed=seed)
+    sc = _with(
+        replace(scenarios.get("pulse"), duration=6.0),
+        sensors=sens,
+        estimator=KalmanConfig(enabled=True, attitude_lag_s=lag),
+    )
+    return run(sc)
+
+
+def test_the_filter_covariance_is_honest_in_full_mode():
+    """The README's kalman example: the NEES of (p, v) averages about 2 (chi-square, 2 degrees
+    of freedom) with the attitude-lag model; the filter that takes u itself as the
+    acceleration (``attitude_lag_s = 0``) is overconfident (NEES about 35)."""
+    from quadmpc.sim.run.metrics import nees
+
+    lagged = [_kalman_example(seed) for seed in range(3)]
+    plain = [_kalman_example(seed, lag=0.0) for seed in range(3)]
+    m_lag = [compute(r) for r in lagged]
+    m_plain = [compute(r) for r in plain]
+    assert 1.0 < np.mean([m["estimation_nees"] for m in m_lag]) < 3.0
+    assert np.mean([m["estimation_nees"] for m in m_plain]) > 10.0
+    err = [m["estimation_error_rms_m"] for m in m_lag]
+    err_plain = [m["estimation_error_rms_m"] for m in m_plain]
+    assert np.mean(err) < 0.6 * np.mean(err_plain)
+    # the metric against a per-sample solve with the covariance the filter reported
+    r = lagged[0]
+    e = r.x_est - r.x
+    ref = []
+    for k in range(r.t.size):
+        P11, P12, P22 = r.x_cov[k]
+        P = np.array([[P11, P12], [P12, P22]])
+        for ax in range(3):
+            d = e[k, 2 * ax : 2 * ax + 2]
+            ref.append(d @ np.linalg.solve(P, d))
+    assert m_lag[0]["estimation_nees"] == pytest.approx(np.mean(ref), rel=1e-9)
+    assert nees(r).shape == (r.t.size, 3)
+    assert compute(run(replace(scenarios.get("pulse"), duration=0.5)))["estimation_nees"] is None
+
+
+def test_the_readme_kalman_example_reports_an_honest_nees(tmp_path):
+    """The user's path: the README's kalman example with ``quadmpc run --config`` in a fresh
+    process; metrics.json says ``estimation_nees`` (about 2; 33 before the lag model)."""
+    import re
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    (text,) = [
+        t
+        for t in re.findall(r"```toml\n(.*?)```", readme, flags=re.S)
+        if tomllib.loads(t).get("name") == "kalman"
+    ]
+    (tmp_path / "kalman.toml").write_text(text)
+    exe = Path(sys.executable).parent / "quadmpc"
+    res = subprocess.run(
+        [str(exe), "run", "--config", "kalman.toml", "--out", "out"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    m = json.loads((tmp_path / "out" / "kalman-full" / "metrics.json").read_text())
+    assert 1.0 < m["estimation_nees"] < 3.0
+
+
 # ----------------------------------------------------------------------- heading
 @settings(max_examples=200, deadline=None)
 @given(
@@ -329,6 +458,10 @@ def test_timeseries_gets_the_condition_columns(tmp_path):
         ("[sensors]\nlatency_s = 0.0015\n", r"sensors.latency_s = 0.0015 s must be a whole"),
         ("[sensors]\nrate_hz = 300\n", r"sensors.rate_hz"),
         ("[estimator]\nkind = 'ekf'\n", r"estimator.kind must be one of"),
+        (
+            "[estimator]\nkind = 'kalman'\nattitude_lag_s = 5\n",
+            r"^quadmpc: error: estimator.attitude_lag_s must be in \[0, 1\] s, got 5",
+        ),
         ("[aero]\ndrag = [1, 2]\n", r"aero.drag must have 3 entries"),
         ("[wind]\nspeed = 3\n", r"\[wind\]: unknown key 'speed'"),
         ("[run]\nmode = 'ideal'\n[reference]\nshape = 'pulse'\nyaw_deg = 10\n", r"yaw_deg"),
@@ -380,3 +513,20 @@ def test_the_filter_bias_state_removes_the_offset_of_a_heavier_vehicle():
         )
     )
     assert worse["rms_error_settled_m"] > 5 * m["rms_error_settled_m"]
+
+
+def test_the_readme_nees_study_file_is_valid_and_runs():
+    """``docs/kalman_nees.toml`` (the README's NEES/tracking table) cannot rot: every run
+    validates, and its first run reports the NEES (about 2) it tabulates."""
+    from pathlib import Path
+
+    from quadmpc.sim.studies import engine, runner, spec
+
+    study = runner.load(str(Path(__file__).resolve().parent.parent / "docs" / "kalman_nees.toml"))
+    assert study.total == 200 and "estimation_nees" in study.metrics
+    assert study.grid["estimator.attitude_lag_s"] == [0.0, 0.04]
+    assert 1.0 / RunSettings().gains.wn[0] == 0.04  # the grid's 0.04 is the default's lag
+    specs = spec.expand(study)  # every run validated
+    lagged = next(s for s in specs if s.factors["estimator.attitude_lag_s"] == 0.04)
+    row = engine.execute(lagged)
+    assert row["status"] == "ok" and 1.0 < row["metric.estimation_nees"] < 3.0

@@ -148,8 +148,11 @@ class RunResult:
     ``qp_status`` (K,) str; ``qp_ok`` (K,) bool; ``qp_iter`` (K,); ``qp_time`` (K,) [s];
     ``y_pred`` (K, N, 3) the MPC's predicted positions r(k+1..k+N) [m];
     ``x_est`` (K, 6) the state the MPC used (``x`` itself unless sensors or an estimator are
-    on); ``wind`` (K, 3) the wind at the vehicle [m/s] and ``f_drag`` (K, 3) the drag force [N],
-    world frame, at t_k; ``yaw_ref`` (K,) the heading command [rad] (zeros without one).
+    on); ``x_cov`` (K, 3) with the Kalman filter, the covariance ``(P11, P12, P22)`` per axis
+    [m^2, m^2/s, m^2/s^2] the filter gives that state (NaN before its first sample; None
+    without the filter); ``wind`` (K, 3) the wind at the vehicle [m/s] and ``f_drag`` (K, 3)
+    the drag force [N], world frame, at t_k; ``yaw_ref`` (K,) the heading command [rad]
+    (zeros without one).
 
     Physics-rate arrays (n = K * steps per period samples, t_i = i dt, state at the start of
     step i and the force applied during it): ``t_phys`` (n,); ``pos`` (n, 3) [m], the body
@@ -191,6 +194,7 @@ class RunResult:
     f_drag: np.ndarray | None = None
     yaw_ref: np.ndarray | None = None
     divergence: Divergence | None = None
+    x_cov: np.ndarray | None = None
 
     @property
     def status(self) -> str:
@@ -364,7 +368,7 @@ def run(
     plant.reset(scenario.r0)
 
     t0 = time.perf_counter()
-    loop = _Loop(plant, scenario, mpc, cfg, K, spm)
+    loop = _Loop(plant, scenario, mpc, cfg, K, spm, settings)
     loop.observer = observer
     # The loops allocate only small lists and tuples that never form cycles; the cyclic
     # garbage collector's passes over the growing logs cost ~1 us per step, so it is paused.
@@ -390,7 +394,9 @@ class _Env:
     skip all of it.
     """
 
-    def __init__(self, plant: Plant, sc: Scenario, n: int, spm: int) -> None:
+    def __init__(
+        self, plant: Plant, sc: Scenario, n: int, spm: int, settings: RunSettings | None = None
+    ) -> None:
         c = sc.conditions
         dt = plant.timestep
         drag = c.drag(plant.params.rotor_drag)
@@ -410,17 +416,43 @@ class _Env:
             or any(c.sensors.gyro_bias_radps)
         )
         self.kf = (
-            KalmanFilter(c.estimator, c.sensors.sample_period(dt), c.sensors.position_noise_m)
+            KalmanFilter(
+                c.estimator,
+                c.sensors.sample_period(dt),
+                c.sensors.position_noise_m,
+                lag_s=_filter_lag(c.estimator.attitude_lag_s, settings),
+            )
             if c.estimator.enabled
             else None
         )
+
+
+def _filter_lag(lag: float | None, settings: RunSettings | None) -> tuple[float, float, float]:
+    """The filter's input lag per world axis: the thrust direction follows the attitude loop's
+    critically damped ``wn^2 / (s + wn)^2`` (:class:`AttitudeGains`), so the horizontal
+    acceleration lags the command by ``1 / (1 + s / wn)^2``; the magnitude does not lag (z).
+    ``lag`` (``estimator.attitude_lag_s``) None: ``1 / wn`` of roll/pitch in full mode, none
+    in ideal mode."""
+    if lag is None:
+        if settings is None or settings.mode != "full":
+            return (0.0, 0.0, 0.0)
+        wn_x, wn_y, _ = settings.gains.wn
+        lag = 2.0 / (wn_x + wn_y)
+    return (lag, lag, 0.0)
 
 
 class _Loop:
     """The time loops and their logs (kept in lists of floats, turned into arrays once)."""
 
     def __init__(
-        self, plant: Plant, sc: Scenario, mpc: MPC, cfg: MPCConfig, K: int, spm: int
+        self,
+        plant: Plant,
+        sc: Scenario,
+        mpc: MPC,
+        cfg: MPCConfig,
+        K: int,
+        spm: int,
+        settings: RunSettings | None = None,
     ) -> None:
         self.plant, self.sc, self.mpc, self.cfg, self.K, self.spm = plant, sc, mpc, cfg, K, spm
         self.observer: Observer | None = None
@@ -447,7 +479,11 @@ class _Loop:
         self.laglog = array("d")  # lagged rotors' real thrusts (4)
         # external force by physics step index: {n: total force from step n on}
         self.forces = sc.force_schedule(self.dt, K * spm)
-        self.env = _Env(plant, sc, K * spm, spm)
+        self.env = _Env(plant, sc, K * spm, spm, settings)
+        # with the filter: the (P11, P12, P22) per axis of the state the MPC used, and the
+        # physics step the filter's estimate describes (its latest sample's)
+        self.x_cov = np.full((K, 3), np.nan) if self.env.kf is not None else None
+        self.kf_at = 0
         self.divergence: Divergence | None = None
         self.n_keep = K * spm  # physics samples kept (fewer when the run diverged)
         self.k_keep = K  # MPC samples kept
@@ -481,16 +517,40 @@ class _Loop:
         if kf is None:
             self.seen = m
         elif env.sm.fresh(n):
-            # the sample is from step n - L; the acceleration applied before it is the MPC's
-            # u of the period that contains step n - L - 1 (u = 0 before the first)
-            j = (n - env.latency - 1) // self.spm
-            self.seen = kf.step(m[0], m[1], m[2], *(self.u_hist[j] if j >= 0 else (0.0,) * 3))
+            # the sample is from step s = n - L; the commands since the last sample's step
+            s = n - env.latency
+            kf.step_over(m[0], m[1], m[2], self._pieces(self.kf_at, s))
+            self.kf_at = s
+        elif kf.count == 0:  # no sample has arrived yet: the delay line's initial measurement
+            self.seen = m
+
+    def _pieces(self, a: int, b: int) -> list[tuple[float, float, float, float]]:
+        """The commands applied over physics steps ``a .. b-1``: ``(h, ux, uy, uz)`` per MPC
+        period touched (step ``j`` runs under the u of period ``j // spm``)."""
+        spm, dt, out = self.spm, self.dt, []
+        while a < b:
+            end = min(b, (a // spm + 1) * spm)
+            out.append(((end - a) * dt, *self.u_hist[a // spm]))
+            a = end
+        return out
+
+    def _estimate_now(self, k: int, n: int) -> Any:
+        """The filter's estimate brought to step ``n`` (the present): the latest sample's
+        estimate extrapolated over the latency (and hold) window with the commands applied
+        since, which are known (:meth:`KalmanFilter.predict_over`); its covariance goes to
+        ``x_cov[k]``."""
+        kf = self.env.kf
+        if kf.count == 0:
+            return self.seen
+        pieces = self._pieces(self.kf_at, n)
+        self.x_cov[k] = kf.covariance_ahead((n - self.kf_at) * self.dt)
+        return kf.predict_over(pieces)
 
     def _mpc_step(self, k: int, n: int) -> Any:
         x = self.plant.state()
         self.xs[k] = x
-        if self.seen is not None:  # a measurement or an estimate, not the true state
-            p = self.seen
+        p = self.seen if self.env.kf is None else self._estimate_now(k, n)
+        if p is not None:  # a measurement or an estimate, not the true state
             x = np.array((p[0], p[3], p[1], p[4], p[2], p[5]))
         self.x_est[k] = x
         env = self.env
@@ -702,6 +762,7 @@ class _Loop:
             qp_time=self.qp_time[:kk],
             y_pred=self.y_pred[:kk],
             x_est=self.x_est[:kk],
+            x_cov=None if self.x_cov is None else self.x_cov[:kk],
             wind=self.wind[:kk],
             f_drag=self.f_drag[:kk],
             yaw_ref=self.yaw_ref[:kk],

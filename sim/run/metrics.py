@@ -62,6 +62,11 @@ def condition_metrics(run: RunResult) -> dict[str, Any]:
       this vehicle: it sinks (or climbs) whatever the controller does.
     - ``estimation_error_rms_m`` / ``_max_m`` (and ``_mps`` for velocity): what the MPC used
       against the true state, at the MPC samples (0 when it read the true state).
+    - ``estimation_nees``: with the Kalman filter, the mean normalised estimation error squared
+      of the (position, velocity) the MPC used, per axis and MPC sample, against the
+      covariance the filter gave it (:func:`nees`); 2 for an honest filter (a chi-square mean
+      with 2 degrees of freedom, Bar-Shalom, Li, Kirubarajan 2001, sec. 5.4.2), above it when
+      the filter is overconfident. None without the filter.
     - ``heading_error_rms_deg`` / ``_max_deg``: real heading against the command, after the
       settle time (None without a heading command).
     - ``wind_mean_mps``, ``wind_hold_tilt_deg`` (the tilt that holds the vehicle against the
@@ -93,6 +98,7 @@ def condition_metrics(run: RunResult) -> dict[str, Any]:
             "estimation_error_rms_mps": _stat(_rms, dv),
             "estimation_error_max_mps": _stat(_max, dv),
         }
+    out["estimation_nees"] = None if run.x_cov is None else _stat(np.mean, nees(run))
     if sc.heading is not None:
         spm = round(cfg.ts / run.dt)
         real_yaw = yaw_deg(run.quat[::spm][: run.t.size])
@@ -119,6 +125,24 @@ def condition_metrics(run: RunResult) -> dict[str, Any]:
     else:
         out |= {"wind_mean_mps": None, "wind_hold_tilt_deg": None, "wind_beyond_limits": None}
     return out
+
+
+def nees(run: RunResult) -> np.ndarray:
+    """NEES of the (position, velocity) the MPC used, per MPC sample and axis, shape (K, 3).
+
+    ``e^T P^-1 e`` with ``e = (p_est - p, v_est - v)`` of one axis and ``P`` the filter's
+    ``(P11, P12, P22)`` for it (``RunResult.x_cov``); samples without a covariance (before the
+    filter's first sample) or with a singular one are left out, so the result may be shorter.
+    Empty without the filter.
+    """
+    if run.x_cov is None:
+        return np.empty((0, 3))
+    e = run.x_est - run.x
+    dp, dv = e[:, 0::2], e[:, 1::2]
+    a, b, c = (run.x_cov[:, i : i + 1] for i in range(3))
+    det = a * c - b * b
+    ok = np.isfinite(det[:, 0]) & (det[:, 0] > 0.0)
+    return ((c * dp * dp - 2.0 * b * dp * dv + a * dv * dv) / det)[ok]
 
 
 def _violations(tilt: np.ndarray, mag: np.ndarray, phi_deg: float, f_min: float, f_max: float):
