@@ -21,7 +21,7 @@ Order of calls in the 1 kHz cascade, per physics step ``i`` (``t = i dt``)::
     W   = wind_series(wind_cfg, dt, n).tolist()          # list of [wx, wy, wz], world frame
     drag = aero_cfg.force_function()                     # or None when aero_cfg.enabled is False
     sm  = SensorModel(sensor_cfg, dt, n)                 # pre-draws every noise sample
-    kf  = KalmanFilter(kalman_cfg, sensor_cfg.sample_period(dt), sigma_p)  # if enabled
+    kf  = KalmanFilter(kalman_cfg, sensor_cfg.sample_period(dt), sigma_p, lag_s)  # if enabled
     # each physics step i, before mj_step
     wx, wy, wz = W[i]
     fx, fy, fz = drag(qw, qx, qy, qz, vx - wx, vy - wy, vz - wz)  # -> d.xfrc_applied[body, :3]
@@ -31,8 +31,9 @@ Order of calls in the 1 kHz cascade, per physics step ``i`` (``t = i dt``)::
     mq = sm.attitude(i, qw, qx, qy, qz)                   # inner loop's attitude (onboard)
     mw = sm.gyro(i, wx_b, wy_b, wz_b)                     # inner loop's body rates (onboard)
     if kf is not None and sm.fresh(i):                    # a new position sample arrived
-        est = kf.step(mp[0], mp[1], mp[2], ux, uy, uz)    # u: commanded acceleration, eq. (4)
-    # each MPC step (every Ts): the MPC's state = est (or mp when the filter is off)
+        kf.step_over(mp[0], mp[1], mp[2], pieces)         # the commands (eq. 4) since the last
+    # each MPC step (every Ts): the MPC's state = kf.predict_over(the commands since the
+    # latest sample's step), the estimate brought to now (or mp when the filter is off)
 """
 
 from __future__ import annotations
