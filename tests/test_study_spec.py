@@ -311,3 +311,155 @@ def test_what_a_run_checks_first_stops_the_study_before_it_starts(body, match, t
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
     assert not (tmp_path / "o" / "v").exists()
+
+
+# --------------------------------------------------------------------------- issue 9: validation
+def test_nominal_params_are_what_the_lag_model_gives_without_compiling_it():
+    """The one compiled model per step gives the parameters of the model compiled with the lag
+    (the independent reference), and refuses a lag below the step with load_model's message."""
+    import dataclasses
+
+    import numpy as np
+
+    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.sim.run import model
+
+    for tau, dt in ((None, None), (0.02, None), (0.004, 0.002)):
+        ref = model.vehicle_params(model.load_model(rotor_lag_tau=tau, timestep=dt))
+        got = model.nominal_params(rotor_lag_tau=tau, timestep=dt)
+        for f in dataclasses.fields(ref):
+            a, b = getattr(ref, f.name), getattr(got, f.name)
+            assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
+    with pytest.raises(ConfigError) as ref_err:
+        model.load_model(rotor_lag_tau=0.001, timestep=0.002)
+    with pytest.raises(ConfigError) as got_err:
+        model.nominal_params(rotor_lag_tau=0.001, timestep=0.002)
+    assert str(got_err.value) == str(ref_err.value)
+
+
+def test_runs_that_each_draw_a_rotor_lag_validate_on_one_compiled_model():
+    """The robustness study draws a lag per run: its 200 runs compiled 200 models (20 ms each)."""
+    from quadmpc.sim.run import model
+
+    st = runner.load("robustness")
+    lags = {r.settings.rotor_lag_tau for r in spec.expand(st, list(range(3)))}
+    assert len(lags) == 3  # a distinct lag per run, so no cache of compiled models can help
+    before = model._compiled.cache_info()
+    runs = spec.expand(st)
+    after = model._compiled.cache_info()
+    assert len(runs) == 200
+    assert after.misses - before.misses <= 1 and after.currsize <= before.currsize + 1
+
+
+def test_each_distinct_configuration_is_read_once_and_runs_get_their_own_name(monkeypatch):
+    """A 2-point grid with one choice factor over 50 draws has 4 configurations, not 100 runs'
+    worth; the runs that repeat one get the objects the reader gives for their own table."""
+    text = """
+name = "rep"
+base = "pulse"
+seed = 3
+runs = 50
+[set]
+duration = 1.0
+[grid]
+"mpc.N" = [20, 40]
+[random]
+"mpc.M" = { choice = [5, 10] }
+"""
+    st = spec.loads(text, "rep", None, NAMES)
+    reads = []
+    real = spec._Reader.__call__
+
+    def counting(self, table):
+        reads.append(table["name"])
+        return real(self, table)
+
+    monkeypatch.setattr(spec._Reader, "__call__", counting)
+    runs = spec.expand(st)
+    assert len(runs) == 100
+    distinct = {(r.factors["mpc.N"], r.factors["mpc.M"]) for r in runs}
+    assert len(reads) == len(distinct) == 4
+    monkeypatch.setattr(spec._Reader, "__call__", real)
+    with spec._Reader() as reader:
+        for r in runs[::7]:
+            sc, settings = reader(st.run_table(r.index))  # each run's own table, read alone
+            assert r.scenario == sc and r.settings == settings
+            assert r.scenario.name == f"rep-{r.index:06d}"
+
+
+def test_a_big_grid_is_not_listed_point_by_point():
+    """A 500 x 2000 grid: a run's factors come from its index, not from a list of 10^6 points
+    (the list alone took most of a minute and hundreds of MB before the first run was read)."""
+    import itertools
+
+    grid = {"mpc.N": list(range(1, 501)), "mpc.phi_max_deg": [6 + i / 500 for i in range(2000)]}
+    text = f'name = "big"\nbase = "pulse"\n[set]\n"mpc.M" = 1\n[grid]\n"mpc.N" = {grid["mpc.N"]}\n'
+    text += f'"mpc.phi_max_deg" = {grid["mpc.phi_max_deg"]}\n'
+    st = spec.loads(text, "big", None, NAMES)
+    assert st.total == 10**6
+    runs = spec.expand(st, [0, 1, 999, 1000, 123_456, 999_999])
+    assert not st._points  # nothing listed
+    combos = list(itertools.product(*grid.values()))  # the independent order: itertools
+    for r in runs:
+        assert (r.factors["mpc.N"], r.factors["mpc.phi_max_deg"]) == combos[r.index]
+        assert r.scenario.mpc.N == combos[r.index][0]
+
+
+def test_validation_shows_progress_on_a_terminal_only():
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    st = study(runs=40)
+    tty, pipe = Tty(), io.StringIO()
+    spec.expand(st, stream=tty)
+    spec.expand(st, stream=pipe)
+    assert "validating: 80/80 runs (80 distinct configurations read)" in tty.getvalue()
+    assert tty.getvalue().endswith("\n") and pipe.getvalue() == ""
+
+
+def test_a_bad_level_fails_after_one_run_per_level_not_after_the_runs_before_it(monkeypatch):
+    """The last level of the first factor of a 50 x 50 grid is bad: run 2450 is the first run
+    with it, and the 2450 runs before it used to be read first (a minute per 10^4 runs)."""
+    n_levels = [*range(20, 69), 501]
+    phi = [6 + i / 20 for i in range(50)]
+    text = (
+        f'name = "late"\nbase = "pulse"\n[grid]\n"mpc.N" = {n_levels}\n"mpc.phi_max_deg" = {phi}\n'
+    )
+    st = spec.loads(text, "late", None, NAMES)
+    reads = []
+    real = spec._Reader.__call__
+
+    def counting(self, table):
+        reads.append(table["name"])
+        return real(self, table)
+
+    monkeypatch.setattr(spec._Reader, "__call__", counting)
+    with pytest.raises(spec.StudyError) as e:
+        spec.expand(st)
+    assert "run 2450 (mpc.N = 501, mpc.phi_max_deg = 6.0): mpc.N" in str(e.value)
+    assert len(reads) <= len(n_levels) + len(phi) - 1
+    assert sorted(spec.first_runs_of_each_level(st)) == sorted(
+        {
+            next(i for i in range(st.total) if st.factors(i)[k] == v)
+            for k in st.grid
+            for v in st.grid[k]
+        }
+    )
+
+
+def test_the_study_command_shows_validation_then_run_progress_on_a_terminal(tmp_path, no_runs):
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    runner.run(spec.read(_file(tmp_path), NAMES), tmp_path / "o", engine="serial", stream=tty)
+    text = tty.getvalue()
+    # the 2 runs of the file have no factors: one configuration, read once
+    assert "validating: 2/2 runs (1 distinct configuration read)" in text
+    assert text.index("validating: 2/2") < text.index("\r2/2 runs, 2 failed")

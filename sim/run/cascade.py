@@ -326,10 +326,10 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
     :func:`run` calls it too.
     """
     if vp is None:
-        from quadmpc.sim.run.model import load_model, vehicle_params
+        from quadmpc.sim.run.model import nominal_params
 
         lag = settings.rotor_lag_tau if settings.mode == "full" else None
-        vp = vehicle_params(load_model(rotor_lag_tau=lag, timestep=settings.physics_dt))
+        vp = nominal_params(rotor_lag_tau=lag, timestep=settings.physics_dt)
     cfg = mpc_config_for(scenario, settings, vp)
     dt = vp.timestep
     spm = whole_multiple("Ts / physics_dt", cfg.ts, dt)

@@ -34,6 +34,7 @@ it reruns the same run.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import tomllib
@@ -145,6 +146,14 @@ def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
     return from_dict(d, str(path), Path(path).stem)
 
 
+@functools.cache
+def _paper_scenario(name: str) -> Scenario:
+    """``scenarios.get(name)``, built once: a Scenario is frozen (tuples and frozen dataclasses
+    all the way down), so every table that names the same base starts from the same instance
+    (a study reads one table per run; building the pulse took about half of that, issue 9)."""
+    return scenarios.get(name)
+
+
 def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict[str, Any]]:
     """A scenario from a parsed TOML table (what :func:`load` reads from a file).
 
@@ -159,7 +168,7 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
             raise ConfigError(
                 f"base must be one of {', '.join(scenarios.SCENARIOS)}, got {base_name!r}"
             )
-        sc = scenarios.get(base_name)
+        sc = _paper_scenario(base_name)
     else:
         if "reference" not in d:
             raise ConfigError(f"{path}: give a [reference] table or a base scenario")

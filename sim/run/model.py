@@ -17,7 +17,7 @@ import functools
 import importlib.resources
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Final
 
@@ -159,6 +159,31 @@ ROTOR_LAG_MAX = 1.0
 """Longest rotor time constant [s] accepted: real motors and ESCs are 10-100 ms; at 1 s a
 multirotor cannot be flown at all (a lag of 0.3 s already makes the cascade diverge), so
 anything longer is a typo rather than an experiment."""
+
+
+def nominal_params(
+    rotor_lag_tau: float | None = None, timestep: float | None = None
+) -> VehicleParams:
+    """``vehicle_params(load_model(rotor_lag_tau, timestep=timestep))`` without compiling a model
+    per time constant: the MJCF's parameters at ``timestep`` (compiled once per step and kept),
+    with ``rotor_lag_tau`` checked as :func:`load_model` checks it and set in the result.
+
+    The rotor lag changes only the actuators' dynamics, not what :class:`VehicleParams` reads
+    (mass, inertia, geometry, limits); a study whose runs each draw their own lag validates
+    them all on one compiled model (issue 9). Raises ConfigError as :func:`load_model` does.
+    """
+    try:
+        vp = _nominal(timestep)
+    except TypeError:  # an unhashable timestep: load_model refuses it with its own message
+        vp = vehicle_params(load_model(timestep=timestep))
+    if rotor_lag_tau is None:
+        return vp
+    return replace(vp, rotor_lag_tau=_check_rotor_lag_tau(rotor_lag_tau, vp.timestep))
+
+
+@functools.lru_cache(maxsize=16)
+def _nominal(timestep: float | None) -> VehicleParams:
+    return vehicle_params(load_model(timestep=timestep))
 
 
 def _check_rotor_lag_tau(rotor_lag_tau: object, timestep: float) -> float:

@@ -168,7 +168,8 @@ def run(
         raise QuadmpcError(f"--out: {out} exists and is not a folder")
     folder = out / study.name
     _prepare(folder, study, resume)
-    runs = specs_mod.expand(study)  # every run validated: a StudyError (exit 2) stops it here
+    # every run validated: a StudyError (exit 2) stops it here; progress on a terminal
+    runs = specs_mod.expand(study, stream=stream if stream is not None else sys.stderr)
     validate_s = time.perf_counter() - t_start
     ray_started = False
     if engine == "ray":  # join or start the cluster before anything is written

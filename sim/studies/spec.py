@@ -42,11 +42,12 @@ import itertools
 import json
 import math
 import re
+import time
 import tomllib
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -257,8 +258,24 @@ class Study:
         return self._points
 
     @property
+    def npoints(self) -> int:
+        """The number of grid points (1 without a grid)."""
+        return math.prod(len(v) for v in self.grid.values())
+
+    def point(self, p: int) -> dict[str, Any]:
+        """Grid point ``p`` (the order of :attr:`points`: the last factor varies fastest),
+        computed from ``p`` alone: no list of every point is built."""
+        if not 0 <= p < self.npoints:
+            raise IndexError(f"grid point {p} of {self.npoints}")
+        out: dict[str, Any] = {}
+        for k in reversed(self.grid):
+            p, i = divmod(p, len(self.grid[k]))
+            out[k] = self.grid[k][i]
+        return {k: out[k] for k in self.grid}
+
+    @property
     def total(self) -> int:
-        return len(self.points) * self.runs
+        return self.npoints * self.runs
 
     def draw_values(self, draw: int) -> dict[str, Any]:
         """The random factors' values of draw ``draw`` (the same at every grid point)."""
@@ -276,7 +293,7 @@ class Study:
     def factors(self, index: int) -> dict[str, Any]:
         """Grid and random factor values of run ``index``."""
         point, draw = divmod(index, self.runs)
-        return {**self.points[point], **self.draw_values(draw)}
+        return {**self.point(point), **self.draw_values(draw)}
 
     def run_table(self, index: int) -> dict[str, Any]:
         """The TOML table of run ``index``: base, then ``[set]``, then the factors."""
@@ -442,25 +459,119 @@ class _Reader:
         return sc, settings
 
 
-def expand(study: Study, indices: list[int] | None = None) -> list[RunSpec]:
-    """Every run (or those of ``indices``) with its validated configuration.
+MEMO_SIZE = 65_536
+"""At most this many distinct configurations are remembered while expanding (their keys and
+validated objects); beyond that, a configuration seen before is simply checked again."""
 
-    Raises a StudyError naming the first bad run's factor values; nothing has run by then.
-    """
-    todo = range(study.total) if indices is None else indices
-    out = []
-    with _Reader() as reader:
-        for i in todo:
-            factors = study.factors(i)
+
+def _config_key(study: Study, factors: dict[str, Any], draw: int) -> str:
+    """What makes a run's configuration, apart from its name: its factor values (and its seed
+    when ``seed_path`` writes it into the table). Base and ``[set]`` are the same for every run."""
+    seed = study.run_seed(draw) if study.seed_path is not None else None
+    return json.dumps([factors, seed], sort_keys=True, default=repr)
+
+
+class _Progress:
+    """``validating: runs checked / total, distinct configurations, ETA`` on a terminal only."""
+
+    def __init__(self, total: int, stream: TextIO | None) -> None:
+        self.total, self.stream = total, stream
+        try:
+            self.live = stream is not None and bool(stream.isatty())
+        except (AttributeError, ValueError):
+            self.live = False
+        self.t0 = self.last = time.perf_counter()
+        self.shown = False
+
+    def update(self, done: int, checked: int) -> None:
+        if not self.live or self.stream is None:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.2 and done < self.total:
+            return
+        self.last = now
+        rate = done / (now - self.t0) if now > self.t0 else 0.0
+        eta = f"{(self.total - done) / rate:.0f} s" if rate > 0 else "-"
+        self.stream.write(
+            f"\rvalidating: {done}/{self.total} runs ({checked} distinct "
+            f"configuration{'' if checked == 1 else 's'} read), {rate:.0f} runs/s, ETA {eta}   "
+        )
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown and self.stream is not None:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def first_runs_of_each_level(study: Study) -> list[int]:
+    """Run 0, then for each grid factor and each of its other levels the first run at that level
+    (every other grid factor at its first level, draw 0): one run per distinct factor value."""
+    out, stride = [0], study.runs
+    for k in reversed(study.grid):
+        out += [level * stride for level in range(1, len(study.grid[k]))]
+        stride *= len(study.grid[k])
+    return sorted(out)
+
+
+class _Checker:
+    """Reads and checks each distinct configuration once (:func:`_config_key`), remembering at
+    most :data:`MEMO_SIZE` of them; a run that repeats one gets its objects, renamed."""
+
+    def __init__(self, study: Study, reader: _Reader) -> None:
+        self.study, self.reader = study, reader
+        self.memo: dict[str, tuple[Any, Any]] = {}
+        self.checked = 0
+
+    def run(self, i: int) -> RunSpec:
+        study = self.study
+        point, draw = divmod(i, study.runs)
+        factors = study.factors(i)
+        key = _config_key(study, factors, draw)
+        hit = self.memo.get(key)
+        if hit is not None:
+            sc, settings = replace(hit[0], name=f"{study.name}-{i:06d}"), hit[1]
+        else:
             try:
-                table = study.run_table(i)
-                sc, settings = reader(table)
+                sc, settings = self.reader(study.run_table(i))
             except StudyError as exc:
                 raise StudyError(f"study {study.name}: {exc}") from None
             except (QuadmpcError, TypeError, ValueError) as exc:
-                msg = str(exc)
                 what = f"run {i} ({_describe(factors)})" if factors else "the base scenario"
-                raise StudyError(f"study {study.name}: {what}: {msg}") from None
-            point, draw = divmod(i, study.runs)
-            out.append(RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings))
+                raise StudyError(f"study {study.name}: {what}: {exc}") from None
+            self.checked += 1
+            if len(self.memo) < MEMO_SIZE:
+                self.memo[key] = (sc, settings)
+        return RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings)
+
+
+def expand(
+    study: Study, indices: list[int] | None = None, stream: TextIO | None = None
+) -> list[RunSpec]:
+    """Every run (or those of ``indices``) with its validated configuration.
+
+    Each distinct configuration (the runs' factor values, and seed with ``seed_path``) is read
+    and checked once; runs that repeat one share its validated objects, renamed. The whole
+    study first checks one run per distinct grid value (:func:`first_runs_of_each_level`), so
+    that a bad level fails at once, not after the runs before it; then every configuration,
+    with the progress on ``stream`` when it is a terminal. Raises a StudyError naming a bad
+    run's factor values; nothing has run by then.
+    """
+    todo = range(study.total) if indices is None else indices
+    out = []
+    progress = _Progress(len(todo), stream)
+    try:
+        with _Reader() as reader:
+            check = _Checker(study, reader)
+            if indices is None:
+                for i in first_runs_of_each_level(study):
+                    check.run(i)
+            for n, i in enumerate(todo):
+                out.append(check.run(i))
+                if n % 64 == 0:
+                    progress.update(n + 1, check.checked)
+            progress.update(len(todo), check.checked)
+    finally:
+        progress.close()
     return out
