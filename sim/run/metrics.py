@@ -346,5 +346,26 @@ def compute(run: RunResult) -> dict[str, Any]:
         "real_time_factor": sc.duration / run.wall_s if run.wall_s > 0 else None,
         "steps": step_metrics(run),
     }
+    out |= worst_step(out["steps"])
     out |= condition_metrics(run)
+    return out
+
+
+def worst_step(steps: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The largest rise time, overshoot and settling time over a run's ``steps`` (one number
+    each, for a study to tabulate): ``step_rise_time_max_s``, ``step_overshoot_max_pct``,
+    ``step_settling_time_max_s``.
+
+    None for a continuous command (no steps), and when one step leaves the value undefined
+    (it never reaches 90 %, or has not settled when its window ends): then there is no finite
+    worst, and a number from the other steps would hide it.
+    """
+    out: dict[str, float | None] = {}
+    for key, name in (
+        ("rise_time_s", "step_rise_time_max_s"),
+        ("overshoot_pct", "step_overshoot_max_pct"),
+        ("settling_time_s", "step_settling_time_max_s"),
+    ):
+        vals = [s[key] for s in steps]
+        out[name] = None if not vals or any(v is None for v in vals) else float(max(vals))
     return out

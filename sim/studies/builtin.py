@@ -13,7 +13,11 @@ seed = 1
 "mpc.M" = [3, 5, 10]
 "run.mode" = ["ideal", "full"]
 [output]
-metrics = ["rms_error_settled_m", "max_error_settled_m", "max_tilt_act_deg", "qp_iter_max"]
+# the pulse's max error is its 1 m step in every run: its step responses tell the horizons apart
+metrics = [
+  "rms_error_settled_m", "step_rise_time_max_s", "step_overshoot_max_pct",
+  "step_settling_time_max_s", "max_tilt_act_deg", "qp_iter_max",
+]
 worst = { by = "rms_error_settled_m", count = 3 }
 """,
     "robustness": """
@@ -41,14 +45,25 @@ worst = { by = "max_error_settled_m", count = 3 }
 """,
     "facets": """
 name = "facets"
-# the cone ignores facets: its 4 rows are one run 4 times (a check of determinism)
 description = "Thrust sets on the abrupt run (12 deg, 13 N): pyramids, circumscribed, cone"
 base = "abrupt"
 seed = 1
+[set]
+"run.mode" = "full"
 [grid]
-"mpc.facets" = [4, 6, 8, 16]
-"mpc.constraint" = ["pyramid", "circumscribed", "cone"]
-"run.mode" = ["full"]
+# one factor, the thrust set: the cone has no facets, so it is one level (a product of
+# facets x constraint would run the cone once per facet count, the same run each time)
+"mpc" = [
+  { constraint = "pyramid", facets = 4 },
+  { constraint = "pyramid", facets = 6 },
+  { constraint = "pyramid", facets = 8 },
+  { constraint = "pyramid", facets = 16 },
+  { constraint = "circumscribed", facets = 4 },
+  { constraint = "circumscribed", facets = 6 },
+  { constraint = "circumscribed", facets = 8 },
+  { constraint = "circumscribed", facets = 16 },
+  { constraint = "cone" },
+]
 [output]
 metrics = ["rms_error_settled_m", "max_tilt_cmd_deg", "max_tilt_act_deg", "qp_median_us"]
 worst = { by = "max_tilt_act_deg", count = 3 }

@@ -102,7 +102,7 @@ class Distribution:
     def draw(self, rng: np.random.Generator) -> Any:
         """One value as plain Python (float, list of floats, or a choice's own value)."""
         if self.kind == "choice":
-            return copy.deepcopy(self.args[int(rng.integers(len(self.args)))])
+            return copy.deepcopy(self.args[self.choice_index(rng)])
         if self.kind == "uniform":
             lo, hi = self.args
             v = rng.uniform(lo, hi)
@@ -113,6 +113,10 @@ class Distribution:
             mean, std = self.args
             v = rng.normal(mean, std)
         return v.tolist() if isinstance(v, np.ndarray) else float(v)
+
+    def choice_index(self, rng: np.random.Generator) -> int:
+        """Which of a ``choice``'s values :meth:`draw` takes from ``rng`` (its position)."""
+        return int(rng.integers(len(self.args)))
 
 
 def _numbers(where: str, v: Any) -> np.ndarray:
@@ -208,6 +212,12 @@ def _value(v: Any) -> str:
     raise StudyError(f"cannot write a {type(v).__name__} into a scenario ({v!r})")
 
 
+def value_text(v: Any) -> str:
+    """A factor value as a study file writes it (``5``, ``"full"``, ``[0, 0, 1]``,
+    ``{ mean = [1, 0, 0] }``)."""
+    return _value(v)
+
+
 # --------------------------------------------------------------------------- the study
 @dataclass(frozen=True)
 class RunSpec:
@@ -277,13 +287,34 @@ class Study:
     def total(self) -> int:
         return self.npoints * self.runs
 
+    def _rng(self, path: str, draw: int) -> np.random.Generator:
+        ss = np.random.SeedSequence([self.seed, draw, zlib.crc32(path.encode())])
+        return np.random.default_rng(ss)
+
     def draw_values(self, draw: int) -> dict[str, Any]:
         """The random factors' values of draw ``draw`` (the same at every grid point)."""
-        out = {}
-        for path, dist in self.random.items():
-            ss = np.random.SeedSequence([self.seed, draw, zlib.crc32(path.encode())])
-            out[path] = dist.draw(np.random.default_rng(ss))
+        return {path: dist.draw(self._rng(path, draw)) for path, dist in self.random.items()}
+
+    def level_factors(self) -> dict[str, list[Any]]:
+        """The factors whose values are listed (grid factors, then ``choice`` factors): path ->
+        the values as the study file lists them."""
+        out = {k: list(v) for k, v in self.grid.items()}
+        out.update({k: list(d.args) for k, d in self.random.items() if d.kind == "choice"})
         return out
+
+    def level(self, path: str, index: int) -> int:
+        """The position, in the list of grid or ``choice`` factor ``path``, of run ``index``'s
+        value (from the run's index alone, whatever its value is: a number, a vector, a table)."""
+        point, draw = divmod(index, self.runs)
+        if path in self.grid:
+            for k in reversed(self.grid):
+                point, i = divmod(point, len(self.grid[k]))
+                if k == path:
+                    return i
+        dist = self.random.get(path)
+        if dist is None or dist.kind != "choice":
+            raise KeyError(f"{path!r} is not a grid or choice factor")
+        return dist.choice_index(self._rng(path, draw))
 
     def run_seed(self, draw: int) -> int:
         """The run's own seed (``seed`` column), from the study seed and the draw index."""
