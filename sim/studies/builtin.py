@@ -13,10 +13,12 @@ seed = 1
 "mpc.M" = [3, 5, 10]
 "run.mode" = ["ideal", "full"]
 [output]
-# the pulse's max error is its 1 m step in every run: its step responses tell the horizons apart
+# the step responses tell the horizons apart; not the max error (the 1 m step itself in every
+# run) nor the max tilt (7.107 deg in every run: the 4-facet pyramid's limit along x,
+# atan(tan 10 deg cos 45 deg), which violations.png checks against the true limit)
 metrics = [
   "rms_error_settled_m", "step_rise_time_max_s", "step_overshoot_max_pct",
-  "step_settling_time_max_s", "max_tilt_act_deg", "qp_iter_max",
+  "step_settling_time_max_s", "qp_iter_max",
 ]
 worst = { by = "rms_error_settled_m", count = 3 }
 """,

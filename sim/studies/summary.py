@@ -63,7 +63,9 @@ def factor_levels(study: Study) -> list[tuple[str, list[tuple[Any, list[int]]]]]
 
 
 def _level_text(v: Any) -> str:
-    return value_text(v) if isinstance(v, list | dict) else _fmt(v)
+    """A level as the study file writes it (``true``, ``[0, 0, 1]``, ``{ mean = ... }``), but
+    strings bare and numbers to 4 digits, as the tables print them."""
+    return value_text(v) if isinstance(v, bool | list | dict) else _fmt(v)
 
 
 def level_groups(
