@@ -1,7 +1,6 @@
 """Study summary and figures: a row for every factor level, figures laid out in a grid that say
 what is empty, and built-in studies that tabulate what varies (issue items 12 and 13)."""
 
-import json
 import re
 import subprocess
 import sys
@@ -34,6 +33,14 @@ settle_time = 0.5
 "mpc.M" = {{ choice = [5, 10, 5] }}
 "mpc.phi_max_deg" = {{ uniform = [8, 10] }}
 """
+
+
+# the distinct levels of LEVELS' choice factors, as the file lists them (5 is listed twice)
+CHOICES = {
+    "wind": [{"mean": [1, 0, 0]}, {"mean": [0, 1, 0]}],
+    "initial_position": [[0, 0, 10], [0.2, 0, 10]],
+    "mpc.M": [5, 10],
+}
 
 
 def _study(runs=30, grid=""):
@@ -100,16 +107,20 @@ def test_level_is_the_position_of_each_runs_value():
         st.level("mpc.phi_max_deg", 0)  # a continuous factor has no levels
 
 
+TWO_GRID = '[grid]\n"mpc.N" = [20, 40]\n"run.preview" = [false, true]\n'
+
+
 @pytest.mark.parametrize(
-    "grid", ["", '[grid]\n"mpc.N" = [20, 40]\n"run.preview" = [false, true]\n']
+    ("grid", "levels"),
+    [("", CHOICES), (TWO_GRID, {"mpc.N": [20, 40], "run.preview": [False, True], **CHOICES})],
 )
-def test_every_level_of_every_factor_has_its_runs_and_statistics(tmp_path, grid):
+def test_every_level_of_every_factor_has_its_runs_and_statistics(tmp_path, grid, levels):
     st = _study(grid=grid)
     rows, cols = _round_trip(_rows(st), tmp_path)
     md = summary.markdown(st, rows, cols)
     got = _level_rows(md)
-    for path, values in st.level_factors().items():
-        for v in {json.dumps(x, sort_keys=True): x for x in values}.values():
+    for path, values in levels.items():
+        for v in values:
             label = _label(path, v)
             assert label in got, (label, sorted(got))
             runs, median = got[label]
@@ -133,10 +144,9 @@ def test_study_command_summary_counts_match_the_table(tmp_path):
     rows = pq.read_table(folder / "runs.parquet").to_pylist()
     assert len(rows) == 12 and {r["status"] for r in rows} == {"ok"}
     got = _level_rows((folder / "summary.md").read_text())
-    st = spec.read(p, NAMES)
     labels = 0
-    for path, values in st.level_factors().items():
-        for v in {json.dumps(x, sort_keys=True): x for x in values}.values():
+    for path, values in {"mpc.N": [20, 40], **CHOICES}.items():
+        for v in values:
             runs, median = got[_label(path, v)]
             assert runs == _count_at(rows, path, v), (path, v)
             if runs:
