@@ -84,10 +84,15 @@ def _level_rows(md):
 
 
 def _label(path, v):
-    """How summary.md names a level: TOML for booleans, vectors and tables, else as printed."""
-    return (
-        f"{path} = {spec.value_text(v) if isinstance(v, bool | list | dict) else summary._fmt(v)}"
-    )
+    """How summary.md names a level, written out here: the study file's TOML for booleans,
+    vectors and tables, numbers as they are."""
+    text = {
+        "False": "false",
+        "True": "true",
+        "{'mean': [1, 0, 0]}": "{ mean = [1, 0, 0] }",
+        "{'mean': [0, 1, 0]}": "{ mean = [0, 1, 0] }",
+    }.get(str(v), str(v))
+    return f"{path} = {text}"
 
 
 def _count_at(table_rows, path, value):
