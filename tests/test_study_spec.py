@@ -391,14 +391,21 @@ def test_a_big_grid_is_not_listed_point_by_point():
     """A 500 x 2000 grid: a run's factors come from its index, not from a list of 10^6 points
     (the list alone took most of a minute and hundreds of MB before the first run was read)."""
     import itertools
+    import tracemalloc
 
     grid = {"mpc.N": list(range(1, 501)), "mpc.phi_max_deg": [6 + i / 500 for i in range(2000)]}
     text = f'name = "big"\nbase = "pulse"\n[set]\n"mpc.M" = 1\n[grid]\n"mpc.N" = {grid["mpc.N"]}\n'
     text += f'"mpc.phi_max_deg" = {grid["mpc.phi_max_deg"]}\n'
     st = spec.loads(text, "big", None, NAMES)
     assert st.total == 10**6
-    runs = spec.expand(st, [0, 1, 999, 1000, 123_456, 999_999])
-    assert not st._points  # nothing listed
+    spec.expand(st, [0])  # the compiled model and the base scenario, cached for the rest
+    tracemalloc.start()
+    try:
+        runs = spec.expand(st, [0, 1, 999, 1000, 123_456, 999_999])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 5e6  # [B]; a list of the 10^6 points alone is some 200 MB
     combos = list(itertools.product(*grid.values()))  # the independent order: itertools
     for r in runs:
         assert (r.factors["mpc.N"], r.factors["mpc.phi_max_deg"]) == combos[r.index]

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import itertools
 import json
 import math
 import re
@@ -256,16 +255,12 @@ class Study:
     digest: str
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
-    _points: list[dict[str, Any]] = field(default_factory=list, repr=False, compare=False)
 
     @property
     def points(self) -> list[dict[str, Any]]:
-        """The grid points in order, each a dict path -> value (one empty dict without a grid)."""
-        if not self._points:
-            keys = list(self.grid)
-            combos = itertools.product(*(self.grid[k] for k in keys))
-            self._points.extend(dict(zip(keys, c, strict=True)) for c in combos)
-        return self._points
+        """The grid points in order, each a dict path -> value (one empty dict without a grid);
+        a list of them all: the study itself takes one at a time (:meth:`point`)."""
+        return [self.point(p) for p in range(self.npoints)]
 
     @property
     def npoints(self) -> int:
