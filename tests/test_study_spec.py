@@ -398,7 +398,8 @@ def test_a_big_grid_is_not_listed_point_by_point():
     text += f'"mpc.phi_max_deg" = {grid["mpc.phi_max_deg"]}\n'
     st = spec.loads(text, "big", None, NAMES)
     assert st.total == 10**6
-    spec.expand(st, [0])  # the compiled model and the base scenario, cached for the rest
+    warm = spec.loads('name = "warm"\nbase = "pulse"\n', "warm", None, NAMES)
+    spec.expand(warm)  # the compiled model and the base scenario, cached for the rest
     tracemalloc.start()
     try:
         runs = spec.expand(st, [0, 1, 999, 1000, 123_456, 999_999])
