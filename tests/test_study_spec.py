@@ -397,7 +397,6 @@ def test_a_big_grid_is_not_listed_point_by_point():
     text = f'name = "big"\nbase = "pulse"\n[set]\n"mpc.M" = 1\n[grid]\n"mpc.N" = {grid["mpc.N"]}\n'
     text += f'"mpc.phi_max_deg" = {grid["mpc.phi_max_deg"]}\n'
     st = spec.loads(text, "big", None, NAMES)
-    assert st.total == 10**6
     warm = spec.loads('name = "warm"\nbase = "pulse"\n', "warm", None, NAMES)
     spec.expand(warm)  # the compiled model and the base scenario, cached for the rest
     tracemalloc.start()
@@ -407,6 +406,7 @@ def test_a_big_grid_is_not_listed_point_by_point():
     finally:
         tracemalloc.stop()
     assert peak < 5e6  # [B]; a list of the 10^6 points alone is some 200 MB
+    assert st.total == 10**6
     combos = list(itertools.product(*grid.values()))  # the independent order: itertools
     for r in runs:
         assert (r.factors["mpc.N"], r.factors["mpc.phi_max_deg"]) == combos[r.index]
