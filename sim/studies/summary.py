@@ -1,6 +1,7 @@
 """A study's ``summary.md`` and ``figures/`` from its table (rows as dicts; no pandas).
 
-Per grid point (or, without a grid, over all runs and per level of each ``choice`` factor): the
+Per grid point (all runs without a grid), then per level of each grid and ``choice`` factor
+(whatever the value: a number, a vector, a table; a run's level comes from its index): the
 count, mean, median, p95 and max of each chosen metric over the runs that finished, the share of
 runs with a real-limit violation (``violations_act.count > 0``: the rotors' real thrust outside
 the true tilt/thrust limits), the failures; then the worst runs with their factors.
