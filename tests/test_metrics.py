@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
-from quadmpc.sim.run.metrics import compute, step_edges, step_response, tilt_deg
+from quadmpc.sim.run.metrics import compute, step_edges, step_response, tilt_deg, worst_step
 from quadmpc.sim.run.scenarios import Helix, Pulse, Steps, Waypoints
 
 DT = 1e-3  # the physics rate of the runs
@@ -207,3 +207,30 @@ def test_metrics_are_strict_json_when_a_step_never_settles(base):
 def test_a_continuous_command_has_no_step_metrics():
     sc = dataclasses.replace(scenarios.spiral(), duration=1.0, settle_time=0.5)
     assert compute(run(sc, RunSettings(mode="ideal")))["steps"] == []
+
+
+def test_worst_step_metrics_are_the_analytic_response_or_none(base):
+    """The study's one-number step metrics: the known first-order response's values (tau ln 9,
+    0 %, tau ln 50); None when the step never rises or settles, and for a continuous command."""
+    tau = 0.1
+    t = base.t_phys
+    pos = base.pos.copy()
+    pos[:, 0] = np.where(t >= 1.0, 1.0 - np.exp(-(t - 1.0) / tau), 0.0)
+    m = compute(dataclasses.replace(base, pos=pos))
+    assert m["step_rise_time_max_s"] == pytest.approx(tau * math.log(9.0), abs=1e-5)
+    assert m["step_overshoot_max_pct"] == 0.0
+    assert m["step_settling_time_max_s"] == pytest.approx(tau * math.log(50.0), abs=1e-5)
+    pos[:, 0] = 0.0  # never moves
+    m = compute(dataclasses.replace(base, pos=pos))
+    assert m["step_rise_time_max_s"] is None and m["step_settling_time_max_s"] is None
+    assert m["step_overshoot_max_pct"] == 0.0
+    steps = [
+        {"rise_time_s": 0.2, "overshoot_pct": 5.0, "settling_time_s": 1.0},
+        {"rise_time_s": 0.3, "overshoot_pct": 2.0, "settling_time_s": None},
+    ]
+    assert worst_step(steps) == {
+        "step_rise_time_max_s": 0.3,
+        "step_overshoot_max_pct": 5.0,
+        "step_settling_time_max_s": None,
+    }
+    assert set(worst_step([]).values()) == {None}
