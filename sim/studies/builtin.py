@@ -13,7 +13,13 @@ seed = 1
 "mpc.M" = [3, 5, 10]
 "run.mode" = ["ideal", "full"]
 [output]
-metrics = ["rms_error_settled_m", "max_error_settled_m", "max_tilt_act_deg", "qp_iter_max"]
+# the step responses tell the horizons apart; not the max error (the 1 m step itself in every
+# run) nor the max tilt (7.107 deg in every run: the 4-facet pyramid's limit along x,
+# atan(tan 10 deg cos 45 deg), which violations.png checks against the true limit)
+metrics = [
+  "rms_error_settled_m", "step_rise_time_max_s", "step_overshoot_max_pct",
+  "step_settling_time_max_s", "qp_iter_max",
+]
 worst = { by = "rms_error_settled_m", count = 3 }
 """,
     "robustness": """
@@ -41,14 +47,25 @@ worst = { by = "max_error_settled_m", count = 3 }
 """,
     "facets": """
 name = "facets"
-# the cone ignores facets: its 4 rows are one run 4 times (a check of determinism)
 description = "Thrust sets on the abrupt run (12 deg, 13 N): pyramids, circumscribed, cone"
 base = "abrupt"
 seed = 1
+[set]
+"run.mode" = "full"
 [grid]
-"mpc.facets" = [4, 6, 8, 16]
-"mpc.constraint" = ["pyramid", "circumscribed", "cone"]
-"run.mode" = ["full"]
+# one factor, the thrust set: the cone has no facets, so it is one level (a product of
+# facets x constraint would run the cone once per facet count, the same run each time)
+"mpc" = [
+  { constraint = "pyramid", facets = 4 },
+  { constraint = "pyramid", facets = 6 },
+  { constraint = "pyramid", facets = 8 },
+  { constraint = "pyramid", facets = 16 },
+  { constraint = "circumscribed", facets = 4 },
+  { constraint = "circumscribed", facets = 6 },
+  { constraint = "circumscribed", facets = 8 },
+  { constraint = "circumscribed", facets = 16 },
+  { constraint = "cone" },
+]
 [output]
 metrics = ["rms_error_settled_m", "max_tilt_cmd_deg", "max_tilt_act_deg", "qp_median_us"]
 worst = { by = "max_tilt_act_deg", count = 3 }

@@ -356,7 +356,8 @@ def run(
     folder = out / study.name
     _check_unlocked(folder)
     table = _prepare(folder, study, resume)
-    runs = specs_mod.expand(study)  # every run validated: a StudyError (exit 2) stops it here
+    # every run validated: a StudyError (exit 2) stops it here; progress on a terminal
+    runs = specs_mod.expand(study, stream=stream if stream is not None else sys.stderr)
     validate_s = time.perf_counter() - t_start
     todo, _ = _todo(runs, table, folder / "runs" if keep_runs else None)
     jobs = _workers(jobs, engine, address, len(todo))
