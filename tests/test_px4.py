@@ -15,6 +15,9 @@ import pytest
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines.px4 import (
+    DT_MAX,
+    DT_MIN,
+    THR_MIN_FLOOR,
     PX4Config,
     PX4PositionControl,
     acceleration_control,
@@ -22,6 +25,7 @@ from quadmpc.sim.baselines.px4 import (
     horizontal_anti_windup,
     limit_tilt,
     position_control,
+    px4_dt,
     saturate_thrust,
     vertical_anti_windup,
 )
@@ -375,3 +379,128 @@ def test_controller_is_a_run_setting_in_toml_and_cli(tmp_path):
     assert (tmp_path / "p" / "b-full-px4").is_dir()
     toml.write_text("base = 'pulse'\n[run]\ncontroller = 'pid'\n")
     assert main(["run", "--config", str(toml), "--out", str(tmp_path / "o")]) == 2
+
+
+# ------------------------------------------- trajectory set-point: velocity and acceleration
+def test_velocity_feed_forward_is_added_to_the_p_term_which_keeps_priority():
+    """_positionControl: v_sp = v_ff + K_p e, horizontally constrainXY(K_p e, v_ff, max)."""
+    g = PX4Config()
+    v = position_control([0.5, -0.2, 0.1], [0.0, 0.0, 0.0], g, vel_ff=[0.3, 0.4, -0.2])
+    np.testing.assert_allclose(v, [0.5 * g.xy_p + 0.3, -0.2 * g.xy_p + 0.4, 0.1 * g.z_p - 0.2])
+    # a feed-forward beyond MPC_XY_VEL_MAX: the P term is kept whole, the feed-forward fills
+    # the rest of the circle: P = (3, 0) with max 12 leaves sqrt(144 - 9) along y
+    v = position_control([3.0 / g.xy_p, 0.0, 0.0], [0.0, 0.0, 0.0], g, vel_ff=[0.0, 50.0, 0.0])
+    np.testing.assert_allclose(v[:2], [3.0, math.sqrt(g.xy_vel_max**2 - 9.0)])
+    # the vertical sum is clamped to [-MPC_Z_VEL_MAX_DN, MPC_Z_VEL_MAX_UP]
+    assert position_control(np.zeros(3), np.zeros(3), g, [0, 0, 10.0])[2] == g.z_vel_max_up
+    assert position_control(np.zeros(3), np.zeros(3), g, [0, 0, -10.0])[2] == -g.z_vel_max_dn
+
+
+def test_acceleration_feed_forward_is_added_to_the_pid_output():
+    """At the set-point, at rest, first call (integrator and derivative 0): a_sp = a_ff, and
+    with the decoupled tilt f_z = m (g + a_z), f_xy = f_z a_xy / g."""
+    cfg = MPCConfig()
+    a = np.array([0.3, -0.2, -0.5])  # |f| = 9.32 N: inside f_max = 10 N
+    ctl = PX4PositionControl(cfg)
+    res = ctl.step(np.array([1.0, 0.0, 2.0, 0.0, 3.0, 0.0]), [1.0, 2.0, 3.0], acceleration=a)
+    f_z = cfg.mass * (cfg.g + a[2])
+    np.testing.assert_allclose(res.thrust, [f_z * a[0] / cfg.g, f_z * a[1] / cfg.g, f_z])
+    # the velocity feed-forward alone: a_sp = K_p,vel (v_ff - v)
+    ctl.reset()
+    res = ctl.step(np.zeros(6), np.zeros(3), velocity=[0.1, 0.0, 0.0])
+    assert res.thrust[0] == pytest.approx(cfg.mass * PX4Config().xy_vel_p * 0.1)
+
+
+def test_zero_feed_forward_is_no_feed_forward():
+    """PX4's NaN (not set) and a zero set-point derivative give the same commands."""
+    sc = scenarios.abrupt()
+    a, b = PX4PositionControl(sc.mpc), PX4PositionControl(sc.mpc)
+    x = np.array([0.3, -0.1, 0.2, 0.05, 2.5, 0.2])
+    for r in ([2.0, 0.0, 3.0], [2.0, 2.0, 3.0], [0.0, 0.0, 0.0]):
+        ra = a.step(x, r)
+        rb = b.step(x, r, velocity=np.zeros(3), acceleration=np.zeros(3))
+        np.testing.assert_array_equal(ra.thrust, rb.thrust)
+        np.testing.assert_array_equal(a.vel_int, b.vel_int)
+
+
+def _track(sc: Scenario, feedforward: bool, h: float) -> np.ndarray:
+    """PX4 on eq. (1) at period h, its set-point the reference (and its derivatives) at t_k:
+    the position errors [m] after the settle time."""
+    cfg = sc.mpc
+    ctl = PX4PositionControl(cfg, dt=h)
+    K = round(sc.duration / h)
+    t = h * np.arange(K)
+    sp = sc.reference.setpoint(t)
+    x = np.zeros(6)
+    x[0::2] = sc.r0
+    pos = np.empty((K, 3))
+    for k in range(K):
+        pos[k] = x[0::2]
+        ff = {"velocity": sp.velocity[k], "acceleration": sp.acceleration[k]}
+        res = ctl.step(x, sp.position[k], **(ff if feedforward else {}))
+        a = res.thrust / cfg.mass
+        a[2] -= cfg.g
+        x = propagate(x, a, h)
+    return np.linalg.norm(pos - sp.position, axis=1)[t >= sc.settle_time]
+
+
+def test_feed_forward_removes_the_lag_on_the_spiral():
+    """Without the set-point's velocity PX4's P loop lags the helix: K_p/(s + K_p) leaves
+    R w / sqrt(w^2 + K_p^2) across and c / K_p,z along z (first-order estimate); with it the
+    error is what the D term on the measured acceleration leaves (6 mm measured)."""
+    sc = scenarios.spiral()
+    g, hx = PX4Config(), sc.reference
+    lag = math.hypot(
+        hx.radius * hx.omega / math.hypot(hx.omega, g.xy_p), hx.climb / g.z_p
+    )  # 0.51 m
+    for h in (0.05, 0.02):
+        free = _track(sc, False, h)
+        ff = _track(sc, True, h)
+        assert np.sqrt(np.mean(free**2)) == pytest.approx(lag, rel=0.1)
+        assert ff.max() < 0.01 and np.sqrt(np.mean(ff**2)) < np.sqrt(np.mean(free**2)) / 40
+
+
+# ----------------------------------------------------------- PX4's dt clamp, thrust floor
+def test_sample_times_give_px4s_clamped_period():
+    """MulticopterPositionControl::Run: dt = constrain(t - t_last, 0.002, 0.04)."""
+    assert px4_dt(0.02) == 0.02 and px4_dt(0.05) == DT_MAX == 0.04
+    assert px4_dt(0.0005) == DT_MIN == 0.002
+    cfg = MPCConfig()
+    x = np.array([0.0, 0.1, 0.0, 0.0, 10.0, 0.0])  # at the set-point, moving at 0.1 m/s in x
+    r = np.array([0.0, 0.0, 10.0])
+    # inside [2, 40] ms the measured period is the fixed one: the same commands (to the
+    # round-off of 0.02 k - 0.02 (k - 1))
+    timed, fixed = PX4PositionControl(cfg, dt=0.02), PX4PositionControl(cfg, dt=0.02)
+    for k in range(20):
+        xk = x + 0.01 * k
+        u = timed.step(xk, r, t=0.02 * k).u
+        np.testing.assert_allclose(u, fixed.step(xk, r).u, rtol=1e-12, atol=1e-15)
+    # the first call has no previous sample: PX4's clamp of the nominal period (50 ms -> 40 ms)
+    ctl = PX4PositionControl(cfg)  # dt = Ts = 50 ms
+    ctl.step(x, r, t=1.0)
+    assert ctl.last_dt == 0.04
+    # first call: no P term (at the set-point), derivative 0, so int_x = K_i (0 - v_x) dt
+    assert ctl.vel_int[0] == pytest.approx(-0.1 * PX4Config().xy_vel_i * 0.04)
+    t = 1.0
+    for gap, used in ((0.1, 0.04), (0.0005, 0.002), (0.01, 0.01), (0.04, 0.04)):
+        t += gap
+        ctl.step(x, r, t=t)
+        assert ctl.last_dt == pytest.approx(used)
+    # without sample times the fixed dt is used, even outside PX4's clamp (the unit tests above)
+    free = PX4PositionControl(cfg)
+    free.step(x, r)
+    assert free.last_dt == cfg.ts == 0.05
+
+
+def test_minimum_thrust_has_px4s_floor():
+    """setThrustLimits: _lim_thr_min = max(MPC_THR_MIN, 1e-3), so f_min = 0 still leaves a
+    thrust vector (a direction for the attitude set-point) when PX4 asks for none."""
+    cfg = MPCConfig(f_min=0.0)
+    ctl = PX4PositionControl(cfg)
+    assert ctl.thr_min == THR_MIN_FLOOR == 1e-3
+    assert PX4PositionControl(MPCConfig()).thr_min == pytest.approx(0.2)  # 2 N / 10 N: above
+    # far above the set-point and climbing at 5 m/s, moving in x: a_z = 4 (-1.5 - 5) << -g
+    res = ctl.step(np.array([0.0, -0.5, 0.0, 0.0, 50.0, 5.0]), [0.0, 0.0, 0.0])
+    f = np.linalg.norm(res.thrust)
+    assert f == pytest.approx(1e-3 * cfg.f_max)
+    assert _tilt(res.thrust)[0] <= cfg.phi_max + 1e-12 and res.thrust[2] > 0.0

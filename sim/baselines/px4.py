@@ -10,9 +10,12 @@ Followed from PX4-Autopilot, ``src/modules/mc_pos_control/``:
   the +-g clamp of the vertical integrator) and ``_accelerationControl`` (acceleration -> tilted,
   tilt-limited thrust vector);
 - ``PositionControl/ControlMath.cpp``: ``limitTilt`` and ``constrainXY``;
-- ``MulticopterPositionControl.cpp``: ``set_vehicle_states`` (the velocity derivative is a
-  ``control::BlockDerivative``: a finite difference of the velocity through a first-order
-  ``BlockLowPass`` with cut-off ``MPC_VELD_LP``);
+- ``MulticopterPositionControl.cpp`` (read at commit 7f5a0c44): ``set_vehicle_states`` (the
+  velocity derivative is a ``control::BlockDerivative``: a finite difference of the velocity
+  through a first-order ``BlockLowPass`` with cut-off ``MPC_VELD_LP``) and ``Run``, which runs the
+  controller on every new ``vehicle_local_position`` with
+  ``dt = constrain(timestamp_sample - last, 0.002, 0.04)`` s (:func:`px4_dt`) and passes the
+  ``trajectory_setpoint`` (position, velocity, acceleration) to ``setInputSetpoint``;
 - defaults and ranges: ``multicopter_position_control_gain_params.yaml``,
   ``multicopter_position_control_limits_params.yaml``, ``multicopter_position_control_params.yaml``.
 
@@ -24,7 +27,7 @@ every vertical quantity is flipped (the horizontal equations are norms and equal
 y, so they do not care whether y points east or north). The vehicle maps to PX4's parameters as
 
     MPC_THR_HOVER = m g / f_max     (hover thrust; PX4's CONSTANTS_ONE_G is replaced by g)
-    MPC_THR_MIN   = f_min / f_max
+    MPC_THR_MIN   = max(f_min / f_max, 1e-3)   (PX4's floor, see below)
     MPC_THR_MAX   = 1               (normalised thrust 1 <-> f_max newtons)
     MPC_TILTMAX_AIR = phi_max
 
@@ -35,8 +38,19 @@ phi_max. The two sets differ on purpose: this is PX4's controller, not a re-tune
 
 Simplifications and one deviation (why)
 ---------------------------------------
-- Setpoints: position only. PX4's velocity and acceleration feed-forwards are NaN ("not set"),
-  so ``addIfNotNan`` reduces to taking the P and PID terms; yaw is not controlled here.
+- Set-points: PX4's ``trajectory_setpoint`` carries a position, a velocity and an acceleration;
+  ``_positionControl`` adds the velocity to the P term (``addIfNotNan``) and limits the sum with
+  ``constrainXY(P term, feed-forward, MPC_XY_VEL_MAX)`` (the P term first), and
+  ``_velocityControl`` adds the acceleration to the PID output. :meth:`PX4PositionControl.step`
+  takes both as ``velocity`` and ``acceleration``; left out (None) they are PX4's NaN ("not set")
+  and only the P and PID terms act, as before. Yaw is not controlled here.
+- Rate: PX4 runs at its estimator's rate (``vehicle_local_position``, EKF2_PREDICT_US = 10 ms by
+  default, i.e. 100 Hz; older versions polled it with a 20 ms timeout, at least 50 Hz) and clamps
+  the measured period to [2, 40] ms. Given sample times (``t``), :meth:`PX4PositionControl.step`
+  measures and clamps the period as PX4 does; without them it uses its fixed ``dt``.
+- Thrust floor: ``PositionControl::setThrustLimits`` keeps MPC_THR_MIN at least 1e-3
+  (``math::max(min, 10e-4f)``) so that the thrust vector always has a direction; so does
+  :class:`PX4PositionControl` (it matters only for f_min < 1e-3 f_max, e.g. f_min = 0).
 - MPC_ACC_DECOUPLE = 1 (PX4's default): the tilt is computed from g alone, not g + a_z.
 - No takeoff ramp, land detector, hover-thrust estimator or EKF-reset handling: the vehicle
   starts in flight and its hover thrust is known exactly.
@@ -64,6 +78,30 @@ from quadmpc.mpc.validate import finite_number
 
 FLT_EPSILON = 1.1920929e-07
 """C's FLT_EPSILON, the threshold PX4 uses for "parallel" in limitTilt."""
+
+DT_MIN = 0.002
+DT_MAX = 0.04
+"""PX4's clamp of the controller period [s]: MulticopterPositionControl::Run takes
+``dt = math::constrain((timestamp_sample - _time_stamp_last_loop) * 1e-6f, 0.002f, 0.04f)``."""
+
+THR_MIN_FLOOR = 1e-3
+"""PositionControl::setThrustLimits: ``_lim_thr_min = math::max(min, 10e-4f)`` (normalised), "so
+there's always enough thrust vector length to infer the attitude"."""
+
+RATE_HZ = 50.0
+"""Default rate of the port in the cascade [Hz]: the low end of what PX4's position loop sees
+(its estimator publishes at 100 Hz by default, EKF2_PREDICT_US = 10 ms; mc_pos_control polled
+it with a 20 ms timeout, i.e. ran at 50 Hz or more), inside the [2, 40] ms clamp, a whole
+number of 1 ms physics steps, and 2.5 times the MPC's 20 Hz."""
+
+RATE_RANGE = (20.0, 500.0)
+"""Rates the cascade accepts [Hz]: from the MPC's own 20 Hz (Ts = 50 ms; PX4's clamp then
+integrates 40 ms per 50 ms period, as PX4 itself would) to 500 Hz (PX4's 2 ms floor on dt)."""
+
+
+def px4_dt(elapsed: float) -> float:
+    """The period PX4 integrates with [s]: ``elapsed`` clamped to [DT_MIN, DT_MAX] (Run())."""
+    return min(max(float(elapsed), DT_MIN), DT_MAX)
 
 
 @dataclass(frozen=True)
@@ -197,17 +235,25 @@ def constrain_xy(v0: np.ndarray, v1: np.ndarray, max_norm: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------ PositionControl, as functions
-def position_control(pos_sp: np.ndarray, pos: np.ndarray, gains: PX4Config) -> np.ndarray:
+def position_control(
+    pos_sp: np.ndarray,
+    pos: np.ndarray,
+    gains: PX4Config,
+    vel_ff: np.ndarray | None = None,
+) -> np.ndarray:
     """PositionControl::_positionControl: velocity set-point [m/s], (3,), z up.
 
-    v_sp = K_p (r_sp - r), the horizontal part limited to MPC_XY_VEL_MAX by ``constrain_xy``
-    (no feed-forward, so v1 = 0), the vertical part to [-MPC_Z_VEL_MAX_DN, MPC_Z_VEL_MAX_UP]
-    (PX4's NED [-up, down] with the sign of z flipped).
+    v_sp = v_ff + K_p (r_sp - r): the horizontal part is ``constrain_xy(K_p e_xy, v_ff,xy,
+    MPC_XY_VEL_MAX)`` (the P term has priority over the feed-forward), the vertical part is
+    limited to [-MPC_Z_VEL_MAX_DN, MPC_Z_VEL_MAX_UP] (PX4's NED [-up, down] with the sign of z
+    flipped). ``vel_ff`` (3,) [m/s] is the trajectory set-point's velocity; None (PX4's NaN) is
+    no feed-forward.
     """
     e = np.asarray(pos_sp, dtype=float) - np.asarray(pos, dtype=float)
+    ff = np.zeros(3) if vel_ff is None else np.asarray(vel_ff, dtype=float)
     v = np.empty(3)
-    v[:2] = constrain_xy(gains.xy_p * e[:2], np.zeros(2), gains.xy_vel_max)
-    v[2] = min(max(gains.z_p * e[2], -gains.z_vel_max_dn), gains.z_vel_max_up)
+    v[:2] = constrain_xy(gains.xy_p * e[:2], ff[:2], gains.xy_vel_max)
+    v[2] = min(max(gains.z_p * e[2] + ff[2], -gains.z_vel_max_dn), gains.z_vel_max_up)
     return v
 
 
@@ -299,18 +345,22 @@ class PX4PositionControl:
         PX4's gains and limits; default PX4's defaults.
     dt : float, optional
         Controller period [s], > 0: the time between two calls of :meth:`step` (the integrator
-        and the velocity derivative use it). Default the MPC's Ts (``config.ts``); PX4 itself
-        runs at the estimator's rate, about 50-100 Hz (its dt is clamped to [2, 40] ms). A
-        caller that runs it faster than Ts must call ``step`` every ``dt``.
+        and the velocity derivative use it) when ``step`` is not given sample times. Default the
+        MPC's Ts (``config.ts``). Given sample times, ``step`` measures the period and clamps it
+        to [DT_MIN, DT_MAX] = [2, 40] ms as PX4 does (:func:`px4_dt`); the first call, which has
+        no previous sample, takes px4_dt(dt).
 
     Attributes
     ----------
     config, gains, dt : as given.
     hover, thr_min, margin : float
-        MPC_THR_HOVER = m g / f_max, MPC_THR_MIN = f_min / f_max, and the horizontal margin used,
-        min(MPC_THR_XY_MARG, sin phi_max) (module docstring), all normalised.
+        MPC_THR_HOVER = m g / f_max, MPC_THR_MIN = max(f_min / f_max, 1e-3) (PX4's floor,
+        :data:`THR_MIN_FLOOR`), and the horizontal margin used, min(MPC_THR_XY_MARG, sin phi_max)
+        (module docstring), all normalised.
     vel_int : (3,) array
         The velocity integrator [m/s^2], world frame, z up.
+    last_dt : float
+        The period [s] the last :meth:`step` integrated with.
     """
 
     def __init__(
@@ -331,9 +381,8 @@ class PX4PositionControl:
             raise ConfigError(f"dt must be > 0 s, got {dt}")
         self.dt = dt
         self.hover = cfg.mass * cfg.g / cfg.f_max
-        self.thr_min = cfg.f_min / cfg.f_max
+        self.thr_min = max(cfg.f_min / cfg.f_max, THR_MIN_FLOOR)
         self.margin = min(self.gains.thr_xy_marg, math.sin(cfg.phi_max))
-        self._alpha = lowpass_alpha(self.gains.veld_lp, dt)
         gn = self.gains
         self._vel_p = np.array([gn.xy_vel_p, gn.xy_vel_p, gn.z_vel_p])
         self._vel_i = np.array([gn.xy_vel_i, gn.xy_vel_i, gn.z_vel_i])
@@ -341,10 +390,13 @@ class PX4PositionControl:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the past: zero integrator, velocity derivative uninitialised, hover thrust."""
+        """Forget the past: zero integrator, velocity derivative uninitialised, hover thrust,
+        no previous sample time."""
         self.vel_int = np.zeros(3)
         self._vel_prev: np.ndarray | None = None
         self._vel_dot = np.zeros(3)
+        self._t_prev: float | None = None
+        self.last_dt = self.dt
         self.u_prev = np.zeros(3)
 
     def thrust(self, u: np.ndarray) -> np.ndarray:
@@ -353,17 +405,38 @@ class PX4PositionControl:
         f[2] += self.config.mass * self.config.g
         return f
 
-    def _velocity_derivative(self, vel: np.ndarray) -> np.ndarray:
-        """control::BlockDerivative: low-passed finite difference; 0 on the first call."""
+    def _velocity_derivative(self, vel: np.ndarray, dt: float) -> np.ndarray:
+        """control::BlockDerivative: low-passed finite difference; 0 on the first call.
+
+        BlockLowPass's coefficient uses the block's current dt (PX4's ``setDt(dt)`` each run).
+        """
         if self._vel_prev is None:
             self._vel_dot = np.zeros(3)
         else:
-            raw = (vel - self._vel_prev) / self.dt
-            self._vel_dot = self._alpha * raw + (1.0 - self._alpha) * self._vel_dot
+            raw = (vel - self._vel_prev) / dt
+            a = lowpass_alpha(self.gains.veld_lp, dt)
+            self._vel_dot = a * raw + (1.0 - a) * self._vel_dot
         self._vel_prev = vel.copy()
         return self._vel_dot
 
-    def step(self, x: np.ndarray, r_d: np.ndarray) -> MPCResult:
+    def _period(self, t: float | None) -> float:
+        """The dt of this step: the fixed ``dt``, or PX4's clamped time since the last sample."""
+        if t is None:
+            return self.dt
+        t = finite_number("t", t, "s")
+        dt = px4_dt(self.dt if self._t_prev is None else t - self._t_prev)
+        self._t_prev = t
+        return dt
+
+    def step(
+        self,
+        x: np.ndarray,
+        r_d: np.ndarray,
+        *,
+        velocity: np.ndarray | None = None,
+        acceleration: np.ndarray | None = None,
+        t: float | None = None,
+    ) -> MPCResult:
         """One controller period: position P, velocity PID, thrust and PX4's limits.
 
         Parameters
@@ -371,17 +444,24 @@ class PX4PositionControl:
         x : (6,) array
             State [r_x, v_x, r_y, v_y, r_z, v_z] [m, m/s], world frame, z up (as MPC.step).
         r_d : (3,) or (N, 3) array
-            The position command [m]; a preview window (N, 3) is accepted and its first row
-            used (PX4 has no preview; velocity feed-forward from the window is not used).
+            The position set-point [m]; a preview window (N, 3) is accepted and its first row
+            used (PX4 has no preview).
+        velocity, acceleration : (3,) arrays, optional
+            The trajectory set-point's velocity [m/s] and acceleration [m/s^2] (PX4's
+            ``trajectory_setpoint.velocity`` / ``.acceleration``), world frame, z up: the
+            feed-forwards of ``_positionControl`` and ``_velocityControl``. None: not set.
+        t : float, optional
+            The state's sample time [s] (PX4's ``timestamp_sample``): dt is then the time since
+            the previous sample clamped to [2, 40] ms (:func:`px4_dt`). None: the fixed ``dt``.
 
         Returns
         -------
         MPCResult
             ``thrust`` [N] and ``u`` [m/s^2] as in MPC; ``ok`` True and ``status`` "solved"
-            (``ok`` False, "non_finite_input" and the previous u for a non-finite x or r_d);
-            ``iterations`` 0; ``solve_time`` the wall time of the step [s]; ``y_pred`` (N, 3)
-            the command repeated N times (PX4 predicts nothing; the shape is kept so that the
-            cascade's and recorder's arrays fit).
+            (``ok`` False, "non_finite_input" and the previous u for a non-finite x, r_d or
+            feed-forward); ``iterations`` 0; ``solve_time`` the wall time of the step [s];
+            ``y_pred`` (N, 3) the set-point repeated N times (PX4 predicts nothing; the shape
+            is kept so that the cascade's and recorder's arrays fit).
         """
         t0 = time.perf_counter()
         x = np.asarray(x, dtype=float)
@@ -393,8 +473,19 @@ class PX4PositionControl:
             r = r[0]
         elif r.shape != (3,):
             raise ValueError(f"r_d must have shape (3,) or (N, 3) = ({N}, 3), got {r.shape}")
+        ff = []
+        for name, v in (("velocity", velocity), ("acceleration", acceleration)):
+            if v is not None:
+                v = np.asarray(v, dtype=float)
+                if v.shape != (3,):
+                    raise ValueError(f"{name} must have shape (3,), got {v.shape}")
+            ff.append(v)
+        vel_ff, acc_ff = ff
+        dt = self._period(t)
         y_pred = np.tile(r, (N, 1))
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
+        finite = np.all(np.isfinite(x)) and np.all(np.isfinite(r))
+        finite = finite and all(v is None or np.all(np.isfinite(v)) for v in ff)
+        if not finite:
             u = self.u_prev.copy()
             return MPCResult(
                 u=u,
@@ -405,16 +496,19 @@ class PX4PositionControl:
                 solve_time=time.perf_counter() - t0,
                 y_pred=y_pred,
             )
+        self.last_dt = dt
         cfg, gn = self.config, self.gains
         pos, vel = x[0::2], x[1::2]
-        vel_dot = self._velocity_derivative(vel)
+        vel_dot = self._velocity_derivative(vel, dt)
 
-        # _positionControl
-        vel_sp = position_control(r, pos, gn)
+        # _positionControl (with the trajectory set-point's velocity as feed-forward)
+        vel_sp = position_control(r, pos, gn, vel_ff)
 
-        # _velocityControl: PID -> acceleration set-point -> thrust (_accelerationControl)
+        # _velocityControl: PID (+ acceleration feed-forward) -> thrust (_accelerationControl)
         vel_error = vel_sp - vel
         acc_sp = self._vel_p * vel_error + self.vel_int - self._vel_d * vel_dot
+        if acc_ff is not None:
+            acc_sp = acc_sp + acc_ff
         thr = acceleration_control(acc_sp, self.hover, self.thr_min, cfg.phi_max, cfg.g)
         err_int = vel_error.copy()
         if gn.anti_windup:
@@ -425,7 +519,7 @@ class PX4PositionControl:
             err_int[:2] = horizontal_anti_windup(
                 vel_error[:2], acc_sp[:2], acc_xy_produced, gn.xy_vel_p
             )
-        self.vel_int = self.vel_int + err_int * self._vel_i * self.dt
+        self.vel_int = self.vel_int + err_int * self._vel_i * dt
         self.vel_int[2] = min(max(self.vel_int[2], -cfg.g), cfg.g)  # limit thrust integral
 
         f = thr * cfg.f_max
