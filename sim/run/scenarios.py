@@ -12,7 +12,7 @@ import numbers
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Union
+from typing import Any, NamedTuple, Union
 
 import numpy as np
 
@@ -33,7 +33,29 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,99}")
 
 Reference = Union["Pulse", "Helix", "Steps", "Waypoints"]
 """A command r_d(t): called with times [s], shape (n,), it returns commands [m], shape (n, 3),
-world frame; ``kind`` and ``params()`` describe it for a configuration file."""
+world frame; ``setpoint(t)`` gives the position with its velocity and acceleration
+(:class:`TrajectorySetpoint`); ``kind`` and ``params()`` describe it for a configuration file."""
+
+
+class TrajectorySetpoint(NamedTuple):
+    """A reference and its derivatives at n times, each (n, 3), world frame, z up.
+
+    What PX4's ``trajectory_setpoint`` message carries (it also has jerk and yaw, which a later
+    field can add): ``position`` [m], ``velocity`` [m/s], ``acceleration`` [m/s^2].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+def _held(position: np.ndarray) -> TrajectorySetpoint:
+    """A piecewise-constant command: zero velocity and acceleration between its jumps.
+
+    The derivative of a jump is an impulse, which no set-point can carry; a PX4 position
+    set-point that jumps carries no velocity or acceleration either.
+    """
+    return TrajectorySetpoint(position, np.zeros_like(position), np.zeros_like(position))
 
 
 @dataclass(frozen=True)
@@ -238,6 +260,10 @@ class Pulse:
         out[on, "xyz".index(self.axis)] += self.amplitude
         return out
 
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s]: zero derivatives (a jump)."""
+        return _held(self(t))
+
     def params(self) -> dict[str, Any]:
         return {
             "amplitude": self.amplitude,
@@ -274,6 +300,21 @@ class Helix:
         wt = self.omega * t
         y = -self.radius * (np.cos(wt) if self.printed else np.sin(wt))
         return np.column_stack([self.radius * np.cos(wt), y, self.climb * t + self.z0])
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s], analytic:
+        v = [-R w sin wt, -R w cos wt, c], a = [-R w^2 cos wt, R w^2 sin wt, 0]
+        (printed: v_y = R w sin wt, a_y = R w^2 cos wt)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        R, w = self.radius, self.omega
+        c, s = np.cos(w * t), np.sin(w * t)
+        vy, ay = (R * w * s, R * w * w * c) if self.printed else (-R * w * c, R * w * w * s)
+        zero = np.zeros(t.size)
+        return TrajectorySetpoint(
+            self(t),
+            np.column_stack([-R * w * s, vy, np.full(t.size, self.climb)]),
+            np.column_stack([-R * w * w * c, ay, zero]),
+        )
 
     def params(self) -> dict[str, Any]:
         return {
@@ -329,6 +370,10 @@ class Steps:
         idx = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1)
         return ps[idx]
 
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s]: zero between the steps."""
+        return _held(self(t))
+
     def params(self) -> dict[str, Any]:
         return {"steps": [{"t": t, "position": list(p)} for t, p in self.steps]}
 
@@ -348,6 +393,22 @@ class Waypoints:
         ts = np.array([s[0] for s in self.points])
         ps = np.array([s[1] for s in self.points])
         return np.column_stack([np.interp(t, ts, ps[:, i]) for i in range(3)])
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s], exact for the lines: the
+        velocity is the slope of the segment t lies on (of the one that starts at t, at a
+        waypoint), zero before the first and from the last waypoint on; the acceleration is zero
+        (the corners' impulses are left out, as for :class:`Steps`)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ts = np.array([s[0] for s in self.points])
+        ps = np.array([s[1] for s in self.points])
+        vel = np.zeros((t.size, 3))
+        if ts.size > 1:
+            slope = np.diff(ps, axis=0) / np.diff(ts)[:, None]
+            seg = np.searchsorted(ts, t, side="right") - 1
+            on = (seg >= 0) & (seg < ts.size - 1)
+            vel[on] = slope[seg[on]]
+        return TrajectorySetpoint(self(t), vel, np.zeros((t.size, 3)))
 
     def params(self) -> dict[str, Any]:
         return {"waypoints": [{"t": t, "position": list(p)} for t, p in self.points]}
