@@ -125,6 +125,20 @@ def _parser() -> argparse.ArgumentParser:
         "(default: mpc)",
     )
     run.add_argument(
+        "--px4-rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="rate of PX4's controller, 20-500 Hz, a whole number of 1 ms steps (default: 50)",
+    )
+    run.add_argument(
+        "--px4-feedforward",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="give PX4 the reference's velocity and acceleration with its position "
+        "(default: with --preview)",
+    )
+    run.add_argument(
         "--rotor-lag",
         type=float,
         default=None,
@@ -248,6 +262,10 @@ def _settings(base: Any, args: argparse.Namespace) -> Any:
         over["controller"] = args.controller
     if args.rotor_lag is not None:
         over["rotor_lag_tau"] = args.rotor_lag
+    if args.px4_rate is not None:
+        over["px4_rate_hz"] = args.px4_rate
+    if args.px4_feedforward is not None:
+        over["px4_feedforward"] = args.px4_feedforward
     return make_settings(over)
 
 
@@ -481,7 +499,7 @@ def _sweep_figure(sweep: str, runs: dict[str, Any], out: Path) -> Path | None:
 def _run_name(sc: Scenario, settings: Any) -> str:
     from quadmpc.sim.run.cascade import run_name
 
-    return run_name(sc.name, settings.mode, settings.preview, settings.controller)
+    return run_name(sc.name, settings.mode, settings.preview, settings.controller_label)
 
 
 def _retag(sc: Scenario, paper: bool) -> Scenario:

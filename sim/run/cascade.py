@@ -9,7 +9,11 @@ Two plant modes:
   thrusts, and MuJoCo integrates the rigid body under them (RK4, 1 ms).
 
 Rates: MPC Ts (50 ms) / inner loop (1 ms) / physics (the model's 1 ms); each must be a whole
-multiple of the next. A run returns a :class:`RunResult` (time series at the MPC rate and at the
+multiple of the next. PX4's position controller (``controller = "px4"``) runs at its own rate
+(``px4_rate_hz``, 50 Hz by default), whose period must be a whole multiple of the inner-loop
+period; it steps on the physics steps n with n % (period / physics step) == 0, its set-point
+(position, and with feed-forward the reference's velocity and acceleration) taken at that
+step's time. A run returns a :class:`RunResult` (time series at the MPC rate and at the
 physics rate, plus metrics); recorders and writers consume it.
 
 The 1 kHz loop does its arithmetic in plain floats; per step it only reads and writes cached views
@@ -41,6 +45,7 @@ from quadmpc.attitude.setpoint import thrust_setpoint
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.controller import MPC
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.estimator import KalmanFilter
 from quadmpc.sim.conditions.sensors import SensorModel
@@ -94,6 +99,14 @@ class RunSettings:
         mode has no rotors in the loop, so giving it there is an error); >= the physics step.
     gains : AttitudeGains
         Inner-loop gains.
+    px4_rate_hz : float or None
+        Rate of PX4's controller [Hz] in [20, 500] (:data:`quadmpc.sim.baselines.px4.RATE_RANGE`);
+        its period must be a whole multiple of inner_dt. None: 50 Hz (``px4.RATE_HZ``).
+        Controller px4 only.
+    px4_feedforward : bool or None
+        Give PX4 the reference's velocity and acceleration with its position (PX4's
+        ``trajectory_setpoint``). None: when ``preview`` is on (the MPC then sees the future
+        too), else not. Controller px4 only.
     """
 
     mode: str = "full"
@@ -104,6 +117,8 @@ class RunSettings:
     physics_dt: float | None = None
     rotor_lag_tau: float | None = None
     gains: AttitudeGains = field(default_factory=AttitudeGains)
+    px4_rate_hz: float | None = None
+    px4_feedforward: bool | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -136,6 +151,51 @@ class RunSettings:
             raise ConfigError(
                 "rotor_lag_tau applies to mode full only (ideal mode has no rotors in the loop)"
             )
+        self._check_px4()
+
+    def _check_px4(self) -> None:
+        rate, ff = self.px4_rate_hz, self.px4_feedforward
+        if rate is not None:
+            lo, hi = px4_port.RATE_RANGE
+            bad = isinstance(rate, bool) or not isinstance(rate, int | float)
+            if bad or not lo <= rate <= hi:  # NaN fails the comparison too
+                raise ConfigError(
+                    f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}"
+                )
+            object.__setattr__(self, "px4_rate_hz", float(rate))
+        if ff is not None and not isinstance(ff, bool):
+            raise ConfigError(f"px4_feedforward must be true or false, got {ff!r}")
+        if self.controller != "px4" and (rate is not None or ff is not None):
+            given = (
+                "px4_rate_hz (--px4-rate)"
+                if rate is not None
+                else "px4_feedforward (--px4-feedforward)"
+            )
+            raise ConfigError(f"{given} applies to controller px4 only (--controller px4)")
+
+    @property
+    def px4_rate(self) -> float:
+        """PX4's rate [Hz]: ``px4_rate_hz``, or PX4's default 50 Hz."""
+        return px4_port.RATE_HZ if self.px4_rate_hz is None else self.px4_rate_hz
+
+    @property
+    def px4_ff(self) -> bool:
+        """Whether PX4 gets the reference's derivatives: ``px4_feedforward``, else ``preview``."""
+        return self.preview if self.px4_feedforward is None else self.px4_feedforward
+
+    @property
+    def controller_label(self) -> str:
+        """The controller as run names show it: ``mpc``, or ``px4`` with its rate when not
+        50 Hz (``px4-20hz``) and ``-ff`` / ``-noff`` when the feed-forward is not the one the
+        preview flag gives."""
+        if self.controller != "px4":
+            return self.controller
+        label = "px4"
+        if self.px4_rate != px4_port.RATE_HZ:
+            label += f"-{self.px4_rate:g}hz"
+        if self.px4_ff != self.preview:
+            label += "-ff" if self.px4_ff else "-noff"
+        return label
 
 
 @dataclass(frozen=True)
@@ -158,6 +218,10 @@ class RunResult:
     ideal mode the applied force); ``saturated`` (n,) mixer saturation flags. ``rotor`` is what
     the rotors produce: a rotor made weak by ``[vehicle] rotor_thrust_scale`` gives that share of
     its command.
+
+    ``f_cmd_ctrl`` (n_c, 3) [N]: every command of an outer loop on its own schedule (PX4: one
+    row per PX4 step, at t_j = j / px4_rate_hz), of which ``f_cmd`` holds the one in force at
+    each t_k; None for the MPC, whose every command is a row of ``f_cmd``.
 
     ``status`` is ``"ok"`` or ``"diverged"``; a diverged run's arrays end where it diverged
     (``divergence`` says when and why), so they can be shorter than the scenario.
@@ -190,6 +254,7 @@ class RunResult:
     f_drag: np.ndarray | None = None
     yaw_ref: np.ndarray | None = None
     divergence: Divergence | None = None
+    f_cmd_ctrl: np.ndarray | None = None
 
     @property
     def status(self) -> str:
@@ -200,11 +265,12 @@ class RunResult:
     def name(self) -> str:
         """Run name: scenario name, mode, preview flag and controller (a folder name)."""
         s = self.settings
-        return run_name(self.scenario.name, s.mode, s.preview, s.controller)
+        return run_name(self.scenario.name, s.mode, s.preview, s.controller_label)
 
 
 def run_name(scenario: str, mode: str, preview: bool, controller: str = "mpc") -> str:
-    """The name of a run (and of its folder): ``<scenario>-<mode>[-preview][-px4]``."""
+    """The name of a run (and of its folder): ``<scenario>-<mode>[-preview][-px4...]``
+    (``controller``: :attr:`RunSettings.controller_label`)."""
     return (
         f"{scenario}-{mode}"
         + ("-preview" if preview else "")
@@ -215,9 +281,7 @@ def run_name(scenario: str, mode: str, preview: bool, controller: str = "mpc") -
 def make_controller(cfg: MPCConfig, settings: RunSettings) -> Any:
     """The outer-loop controller of a run: anything with ``step(x, r_d) -> MPCResult``."""
     if settings.controller == "px4":
-        from quadmpc.sim.baselines.px4 import PX4PositionControl
-
-        return PX4PositionControl(cfg)
+        return px4_port.PX4PositionControl(cfg, dt=1.0 / settings.px4_rate)
     return MPC(cfg, solver=settings.solver)
 
 
@@ -314,13 +378,15 @@ class Plan(NamedTuple):
     spm: int  # physics steps per MPC period
     ipp: int  # physics steps per inner-loop period
     K: int  # MPC periods
+    cpp: int  # physics steps per outer-controller step (spm for the MPC; PX4: its period)
 
 
 def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None = None) -> Plan:
     """Everything a run checks before its loop, without running it (ConfigError naming the
     first problem): the combinations of :func:`check_run`, the MPC's own model, the rates
-    (Ts, inner loop, physics step and duration whole multiples of each other), the sensors'
-    latency and rate against the physics step, and the solver for the thrust set.
+    (Ts, inner loop, physics step and duration whole multiples of each other; PX4's period a
+    whole multiple of the inner loop's), the sensors' latency and rate against the physics
+    step, and the solver for the thrust set.
 
     ``quadmpc run`` and studies call it for every configuration before the first run starts;
     :func:`run` calls it too.
@@ -341,7 +407,19 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
     sensors.hold_steps(dt)
     if cfg.constraint == "cone" and settings.solver == "daqp" and settings.controller == "mpc":
         raise ConfigError("solver daqp takes no cones: constraint = 'cone' runs on Clarabel")
-    return Plan(cfg, dt, spm, ipp, K)
+    cpp = spm
+    if settings.controller == "px4":
+        rate, period = settings.px4_rate, 1.0 / settings.px4_rate
+        try:
+            cpp = whole_multiple("px4", period, dt)
+            whole_multiple("px4", period, settings.inner_dt)
+        except ConfigError:
+            raise ConfigError(
+                f"px4_rate_hz (--px4-rate) = {rate:g} Hz: its period {period:.6g} s must be a "
+                f"whole multiple of the inner-loop period {settings.inner_dt:g} s and the physics "
+                f"step {dt:g} s"
+            ) from None
+    return Plan(cfg, dt, spm, ipp, K, cpp)
 
 
 def run(
@@ -358,12 +436,14 @@ def run(
         timestep=settings.physics_dt,
         vehicle=scenario.conditions.vehicle,
     )
-    cfg, _, spm, ipp, K = validate(scenario, settings, plant.params)
+    cfg, _, spm, ipp, K, cpp = validate(scenario, settings, plant.params)
     mpc = make_controller(cfg, settings)
     plant.reset(scenario.r0)
 
     t0 = time.perf_counter()
     loop = _Loop(plant, scenario, mpc, cfg, K, spm)
+    if settings.controller == "px4":
+        loop.px4_schedule(cpp, settings.px4_ff)
     loop.observer = observer
     # The loops allocate only small lists and tuples that never form cycles; the cyclic
     # garbage collector's passes over the growing logs cost ~1 us per step, so it is paused.
@@ -452,6 +532,23 @@ class _Loop:
         self.k_keep = K  # MPC samples kept
         # what the MPC sees at the next MPC step (set by _sense when the state is not true)
         self.seen: Any = None
+        # the outer controller's schedule: every MPC period, or PX4's own (px4_schedule)
+        self.cpp = spm  # physics steps per controller step
+        self.ticks = False  # True: the controller steps on its own schedule (PX4)
+        self.px4_sp: tuple[Any, Any, Any] = (None, None, None)
+        self.held: Any = None  # the controller's result in force
+        self.ctrl_f: list[np.ndarray] = []  # every command of a controller on its own schedule
+
+    def px4_schedule(self, cpp: int, feedforward: bool) -> None:
+        """Step the outer controller (PX4) every ``cpp`` physics steps, at physics step n with
+        the reference's set-point at t = n dt: its position, and its velocity and acceleration
+        when ``feedforward`` (:meth:`quadmpc.sim.run.scenarios.Helix.setpoint` and the like)."""
+        self.cpp, self.ticks = cpp, True
+        n_ticks = -(-self.K * self.spm // cpp)
+        self.u_hist = [(0.0, 0.0, 0.0)] * n_ticks
+        sp = self.sc.reference.setpoint(self.dt * cpp * np.arange(n_ticks))
+        vel, acc = (sp.velocity, sp.acceleration) if feedforward else (None, None)
+        self.px4_sp = (sp.position, vel, acc)
 
     def _diverged(self, n: int, cause: str | None = None) -> bool:
         """After ``n`` physics steps: record and return True when the run has diverged.
@@ -480,27 +577,57 @@ class _Loop:
         if kf is None:
             self.seen = m
         elif env.sm.fresh(n):
-            # the sample is from step n - L; the acceleration applied before it is the MPC's
-            # u of the period that contains step n - L - 1 (u = 0 before the first)
-            j = (n - env.latency - 1) // self.spm
+            # the sample is from step n - L; the acceleration applied before it is the
+            # controller's u in force at step n - L - 1 (u = 0 before the first)
+            j = (n - env.latency - 1) // self.cpp
             self.seen = kf.step(m[0], m[1], m[2], *(self.u_hist[j] if j >= 0 else (0.0,) * 3))
+
+    def _observed(self, x: np.ndarray) -> np.ndarray:
+        """What the controller sees of the true state ``x``: a measurement or an estimate."""
+        if self.seen is not None:  # a measurement or an estimate, not the true state
+            p = self.seen
+            x = np.array((p[0], p[3], p[1], p[4], p[2], p[5]))
+        return x
+
+    def _px4(self, n: int, x: np.ndarray) -> Any:
+        """PX4's result at physics step ``n``: a new step on its schedule, else the one in force."""
+        if n % self.cpp:
+            return self.held
+        j = n // self.cpp
+        pos, vel, acc = self.px4_sp
+        res = self.mpc.step(
+            x,
+            pos[j],
+            velocity=None if vel is None else vel[j],
+            acceleration=None if acc is None else acc[j],
+            t=n * self.dt,
+        )
+        self.u_hist[j] = tuple(res.u.tolist())
+        self.ctrl_f.append(res.thrust)
+        self.held = res
+        return res
+
+    def _tick(self, n: int) -> Any:
+        """PX4's step at physics step ``n`` between two MPC-rate rows."""
+        return self._px4(n, self._observed(self.plant.state()))
 
     def _mpc_step(self, k: int, n: int) -> Any:
         x = self.plant.state()
         self.xs[k] = x
-        if self.seen is not None:  # a measurement or an estimate, not the true state
-            p = self.seen
-            x = np.array((p[0], p[3], p[1], p[4], p[2], p[5]))
+        x = self._observed(x)
         self.x_est[k] = x
         env = self.env
         if env.wind_on:
             self.wind[k] = env.W[n]
-        if self.cfg.preview:
-            r = self.sc.window(self.t[k])
+        if self.ticks:
+            res = self._px4(n, x)
         else:
-            r = self.r_now[k]
-        res = self.mpc.step(x, r)
-        self.u_hist[k] = tuple(res.u.tolist())
+            if self.cfg.preview:
+                r = self.sc.window(self.t[k])
+            else:
+                r = self.r_now[k]
+            res = self.mpc.step(x, r)
+            self.u_hist[k] = tuple(res.u.tolist())
         self.f_cmd[k] = res.thrust
         self.status.append(res.status)
         self.ok[k] = res.ok
@@ -536,6 +663,7 @@ class _Loop:
         forces = self.forces
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on = env.wind_on
+        ticks, cpp = self.ticks, self.cpp
         dx = dy = dz = 0.0
         ax = ay = az = 0.0  # drag force [N], world frame
         wx = wy = wz = 0.0
@@ -566,9 +694,14 @@ class _Loop:
                         )
                         if i == 0:
                             self.f_drag[k] = (ax, ay, az)
+                new = i == 0 or n in forces
+                if ticks and i and n % cpp == 0:  # PX4 steps between the MPC-rate rows
+                    fx, fy, fz = self._tick(n).thrust.tolist()
+                    thrust = (fx, fy, fz)
+                    new = True
                 if air:  # the drag changes every step
                     plant.set_world_force((fx + dx + ax, fy + dy + ay, fz + dz + az))
-                elif i == 0 or n in forces:
+                elif new:
                     plant.set_world_force((fx + dx, fy + dy, fz + dz))
                 qlog(read_q())
                 flog(thrust)
@@ -594,6 +727,7 @@ class _Loop:
         yaw_ref = self.yaw_ref.tolist()
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
+        ticks, cpp = self.ticks, self.cpp
         ex = ey = ez = 0.0  # scenario force [N], world frame
         wx = wy = wz = 0.0
         n = 0
@@ -629,6 +763,10 @@ class _Loop:
                         xfrc[2] = ez + az
                         if i == 0:
                             self.f_drag[k] = (ax, ay, az)
+                if ticks and i and n % cpp == 0:  # PX4 steps between the MPC-rate rows
+                    ux, uy, uz = self._tick(n).u.tolist()
+                    sp = thrust_setpoint(ux, uy, uz, mass, g, yaw_ref[k])
+                    inner.set_reference(sp.f, sp.m_ref)
                 if ipp == 1 or i % ipp == 0:
                     wx_b, wy_b, wz_b = read_w()
                     qw, qx, qy, qz = qp[3], qp[4], qp[5], qp[6]
@@ -713,4 +851,7 @@ class _Loop:
             dt=self.dt,
             wall_s=wall,
             divergence=self.divergence,
+            f_cmd_ctrl=np.array(self.ctrl_f[: -(-nk // self.cpp)]).reshape(-1, 3)
+            if self.ticks
+            else None,
         )

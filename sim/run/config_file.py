@@ -22,7 +22,8 @@ The file (every key optional unless said; an unknown key or a bad value is an er
     phi_max_deg = 12
 
     [run]                           # mode, preview, solver, controller (mpc | px4), inner_dt,
-                                    # physics_dt, rotor_lag_tau
+                                    # physics_dt, rotor_lag_tau; for px4: px4_rate_hz (50),
+                                    # px4_feedforward (default: as preview)
     mode = "full"
 
     [attitude]                      # wn [rad/s], zeta, gyro_compensation
@@ -80,6 +81,7 @@ _SHAPES = {"pulse": Pulse, "helix": Helix, "steps": Steps, "waypoints": Waypoint
 # the tilt limit is given in degrees
 _MPC_KEYS = ({f.name for f in fields(MPCConfig)} - {"phi_max", "preview"}) | {"phi_max_deg"}
 _RUN_KEYS = {"mode", "preview", "solver", "controller", "inner_dt", "physics_dt", "rotor_lag_tau"}
+_RUN_KEYS |= {"px4_rate_hz", "px4_feedforward"}  # controller px4 only
 _ATT_KEYS = {"wn", "zeta", "gyro_compensation"}
 
 

@@ -1,7 +1,8 @@
 """Metrics of a run, computed from the physics-rate signals (not only the MPC-rate rows).
 
 Constraint checks use the true limits of Problem 1 (tilt <= phi_max, f_min <= |f| <= f_max):
-the commanded thrust is checked at every MPC sample, the real thrust (what the rotors produce,
+the commanded thrust is checked at every controller step (every MPC sample; PX4 on its own
+schedule: every PX4 step, ``RunResult.f_cmd_ctrl``), the real thrust (what the rotors produce,
 along the real body z) at every physics step.
 
 Runs whose command steps (a :class:`~quadmpc.sim.run.scenarios.Pulse` or
@@ -306,16 +307,20 @@ def compute(run: RunResult) -> dict[str, Any]:
     err = np.linalg.norm(run.pos - ref, axis=1)
     settled = run.t_phys >= sc.settle_time
     phi_deg = math.degrees(cfg.phi_max)
-    f_cmd = np.linalg.norm(run.f_cmd, axis=1)
-    tilt_cmd = tilt_deg(run.f_cmd)
+    commands = run.f_cmd if run.f_cmd_ctrl is None else run.f_cmd_ctrl
+    f_cmd = np.linalg.norm(commands, axis=1)
+    tilt_cmd = tilt_deg(commands)
     f_act = np.linalg.norm(run.f_act, axis=1)
     tilt_act = tilt_deg(run.f_act)
     div = run.divergence
+    px4 = run.settings.controller == "px4"
     out: dict[str, Any] = {
         "scenario": sc.name,
         "mode": run.settings.mode,
         "preview": run.settings.preview,
         "controller": run.settings.controller,
+        "px4_rate_hz": run.settings.px4_rate if px4 else None,
+        "px4_feedforward": run.settings.px4_ff if px4 else None,
         "status": run.status,
         "diverged_at_s": None if div is None else div.t,
         "diverged_cause": None if div is None else div.cause,
