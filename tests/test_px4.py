@@ -7,7 +7,10 @@ thrust limiting of PositionControl::_velocityControl, its anti-windup), never re
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -504,3 +507,154 @@ def test_minimum_thrust_has_px4s_floor():
     f = np.linalg.norm(res.thrust)
     assert f == pytest.approx(1e-3 * cfg.f_max)
     assert _tilt(res.thrust)[0] <= cfg.phi_max + 1e-12 and res.thrust[2] > 0.0
+
+
+# ------------------------------------------------- PX4 at its own rate in the MuJoCo cascade
+def _cascade(sc: Scenario, **settings):
+    from quadmpc.sim.run.cascade import RunSettings, run
+
+    return run(sc, RunSettings(controller="px4", **settings))
+
+
+def test_px4_steps_at_its_own_rate_and_every_command_is_kept():
+    """50 Hz (default) on the 1 ms physics steps: a new command every 20 physics steps, held in
+    between; the 20 Hz MPC-rate rows hold the command in force at t_k (PX4 steps at 0, 20, 40
+    ms, the row at 50 ms holds the one of 40 ms)."""
+    sc = replace(scenarios.pulse(), duration=3.0)
+    res = _cascade(sc, mode="ideal")
+    n = np.arange(res.t_phys.size)
+    assert res.f_cmd_ctrl.shape == (3.0 * 50, 3)
+    # ideal mode applies the command as the world force at each physics step
+    np.testing.assert_array_equal(res.f_act, res.f_cmd_ctrl[n // 20])
+    np.testing.assert_array_equal(res.f_cmd, res.f_cmd_ctrl[(50 * np.arange(res.t.size)) // 20])
+    assert len({tuple(f) for f in res.f_cmd_ctrl[50:60]}) == 10  # it moves at every step
+    # full mode: the mixer's collective (rotor sum, where it is not saturated) is |f| of the
+    # PX4 command in force
+    res = _cascade(sc, mode="full")
+    n = np.arange(res.t_phys.size)
+    ok = ~res.saturated
+    np.testing.assert_allclose(
+        res.rotor.sum(axis=1)[ok], np.linalg.norm(res.f_cmd_ctrl[n // 20], axis=1)[ok], rtol=1e-9
+    )
+    # at 20 Hz, the MPC's rate, every PX4 step is a row
+    res = _cascade(sc, mode="ideal", px4_rate_hz=20.0)
+    np.testing.assert_array_equal(res.f_cmd_ctrl, res.f_cmd)
+
+
+def test_px4_at_its_own_rate_feeds_the_estimator_the_command_in_force():
+    """The Kalman filter's input is the acceleration applied before each sample: with PX4 at
+    50 Hz that is PX4's latest command, not the MPC-rate row's (1 cm noise at 100 Hz)."""
+    from quadmpc.sim.conditions.estimator import KalmanConfig
+    from quadmpc.sim.conditions.sensors import SensorConfig
+    from quadmpc.sim.run.metrics import compute
+
+    ab = scenarios.abrupt()
+    sensed = replace(
+        ab.conditions,
+        sensors=SensorConfig(position_noise_m=0.01, rate_hz=100.0),
+        estimator=KalmanConfig(enabled=True),
+    )
+    sc = replace(ab, duration=20.0, conditions=sensed)
+    slow = compute(_cascade(sc, px4_rate_hz=20.0))["estimation_error_rms_m"]
+    fast = compute(_cascade(sc))["estimation_error_rms_m"]
+    assert fast < 0.01 and fast < 1.5 * slow  # 5.9 mm and 5.8 mm measured
+
+
+def _quadmpc(*argv: str) -> subprocess.CompletedProcess:
+    """The console script, as the README runs it, in a fresh process."""
+    exe = Path(sys.executable).parent / "quadmpc"
+    return subprocess.run([str(exe), *argv], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.slow
+def test_feed_forward_tracks_the_spiral_from_the_command_line(tmp_path):
+    """``quadmpc run spiral --controller px4 [--px4-feedforward]``: the P loop's lag
+    (first-order estimate 0.51 m, 49 cm measured) against 0.6 cm with the set-point's
+    velocity and acceleration, PX4 at 50 Hz, full mode."""
+    import json
+
+    g, hx = PX4Config(), scenarios.spiral().reference
+    lag = math.hypot(hx.radius * hx.omega / math.hypot(hx.omega, g.xy_p), hx.climb / g.z_p)
+    rms = {}
+    for flags, name in (([], "spiral-full-px4"), (["--px4-feedforward"], "spiral-full-px4-ff")):
+        p = _quadmpc("run", "spiral", "--controller", "px4", *flags, "--out", str(tmp_path))
+        assert p.returncode == 0, p.stderr
+        m = json.loads((tmp_path / name / "metrics.json").read_text())
+        assert m["px4_rate_hz"] == 50.0 and m["px4_feedforward"] == bool(flags)
+        assert m["violations_cmd"]["count"] == 0 and m["max_tilt_cmd_deg"] <= 12.0 + 1e-6
+        rms[name] = m["rms_error_settled_m"]
+    assert rms["spiral-full-px4"] == pytest.approx(lag, rel=0.1)
+    assert rms["spiral-full-px4-ff"] < 0.02
+    assert rms["spiral-full-px4-ff"] < rms["spiral-full-px4"] / 20
+    cfg = (tmp_path / "spiral-full-px4-ff" / "config.toml").read_text()
+    assert "px4_feedforward = true" in cfg
+
+
+def test_px4_rate_and_feed_forward_in_toml_and_cli(tmp_path, capsys):
+    import json
+
+    from quadmpc.sim.cli import main
+
+    toml = tmp_path / "h.toml"
+    toml.write_text(
+        "base = 'spiral'\nduration = 1.0\nsettle_time = 0.0\n"
+        "[run]\ncontroller = 'px4'\npx4_rate_hz = 100\npx4_feedforward = true\n"
+    )
+    out = tmp_path / "o"
+    assert main(["run", "--config", str(toml), "--out", str(out)]) == 0
+    folder = out / "h-full-px4-100hz-ff"
+    m = json.loads((folder / "metrics.json").read_text())
+    assert (m["px4_rate_hz"], m["px4_feedforward"]) == (100.0, True)
+    text = (folder / "config.toml").read_text()
+    assert "px4_rate_hz = 100.0" in text and "px4_feedforward = true" in text
+    # the command line wins over the file; --no-px4-feedforward with --preview
+    argv = ["run", "--config", str(toml), "--px4-rate", "25", "--no-px4-feedforward"]
+    assert main([*argv, "--preview", "--out", str(out)]) == 0
+    assert (out / "h-full-preview-px4-25hz-noff" / "metrics.json").exists()
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--px4-rate", "600"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got 600.0"),
+        (["--px4-rate", "nan"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got nan"),
+        (["--px4-rate", "30"], "px4_rate_hz (--px4-rate) = 30 Hz: its period 0.0333333 s must"),
+        (["--px4-rate", "fast"], "argument --px4-rate: invalid float value: 'fast'"),
+    ],
+)
+def test_bad_px4_rate_is_one_line_exit_2_and_keeps_earlier_results(tmp_path, argv, message):
+    """From the console script: one line naming the option and its range, exit 2, no traceback,
+    and an earlier run's folder of the same name untouched."""
+    out = tmp_path / "o"
+    toml = tmp_path / "s.toml"
+    toml.write_text("base = 'pulse'\nduration = 0.5\n[run]\ncontroller = 'px4'\n")
+    assert _quadmpc("run", "--config", str(toml), "--out", str(out)).returncode == 0
+    before = {p: p.read_bytes() for p in (out / "s-full-px4").iterdir()}
+    p = _quadmpc("run", "--config", str(toml), *argv, "--out", str(out))
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1 and message in p.stderr and "Traceback" not in p.stderr
+    assert {q: q.read_bytes() for q in (out / "s-full-px4").iterdir()} == before
+    assert sorted(q.name for q in out.iterdir()) == ["s-full-px4"]
+
+
+@pytest.mark.parametrize(
+    ("run_table", "message"),
+    [
+        ("controller = 'px4'\npx4_rate_hz = 1000", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
+        ("controller = 'px4'\npx4_rate_hz = '50'", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
+        ("controller = 'px4'\npx4_feedforward = 1", "px4_feedforward must be true or false"),
+        ("px4_rate_hz = 100", "px4_rate_hz (--px4-rate) applies to controller px4 only"),
+        ("px4_feedforward = true", "(--px4-feedforward) applies to controller px4 only"),
+        ("controller = 'px4'\ninner_dt = 0.025\npx4_rate_hz = 50", "whole multiple of the inner"),
+    ],
+)
+def test_bad_px4_settings_in_toml_name_the_key(tmp_path, capsys, run_table, message):
+    from quadmpc.sim.cli import main
+
+    toml = tmp_path / "b.toml"
+    toml.write_text(f"base = 'pulse'\nduration = 0.6\n[run]\n{run_table}\n")
+    assert main(["run", "--config", str(toml), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
