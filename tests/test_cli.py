@@ -379,10 +379,13 @@ def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, c
     assert len(full_plan) == 20
     # the comparison: every set's row, the pulse's circumscribed square not admissible
     assert "## Constraint sets" in report and "(figures/constraint_sets.png)" in report
-    for label in ("pyramid 4", "pyramid 8", "pyramid 16", "cone", "PX4"):
+    labels = ("pyramid 4", "pyramid 8", "pyramid 16", "cone", "PX4 20 Hz", "PX4 50 Hz")
+    for label in (*labels, "PX4 50 Hz + ff"):
         assert f"| pulse | full | {label} |" in report
     assert "| pulse | full | circumscribed 4 | not admissible: mass*g" in report
     for name in ("pulse-f8-full", "pulse-f16-full", "pulse-cone-full", "pulse-full-px4"):
+        assert (out / name / "metrics.json").exists()
+    for name in ("pulse-full-px4-20hz", "pulse-full-px4-ff"):  # PX4 at 20 Hz, with feed-forward
         assert (out / name / "metrics.json").exists()
 
 

@@ -46,6 +46,24 @@ def test_the_plan_covers_every_case_and_names_the_inadmissible_one():
     names = [cmp.run_name_of(c) for c in plan if c.run is not None]
     assert len(names) == len(set(names))  # every run has its own folder
     assert "pulse-full" in names and "spiral-full-preview" in names  # shared with the paper's
+    # PX4 three ways per case: at the MPC's 20 Hz without feed-forward, at 50 Hz without and
+    # with the reference's derivatives; the default (no flags) is 50 Hz, feed-forward iff preview
+    px4 = {
+        (c.label, c.mode, c.thrust_set.label): c for c in plan if c.thrust_set.controller == "px4"
+    }
+    assert len(px4) == 3 * 2 * len(cmp.CASES)
+    for (_, _, set_label), c in px4.items():
+        st = c.run[1]
+        assert st.px4_rate == (20.0 if "20 Hz" in set_label else 50.0)
+        assert st.px4_ff == set_label.endswith("+ ff")
+    assert cmp.run_name_of(px4[("spiral", "full", "PX4 50 Hz")]) == "spiral-full-px4"
+    assert cmp.run_name_of(px4[("spiral", "full", "PX4 50 Hz + ff")]) == "spiral-full-px4-ff"
+    assert cmp.run_name_of(px4[("spiral (preview)", "full", "PX4 50 Hz + ff")]) == (
+        "spiral-full-preview-px4"
+    )
+    assert cmp.run_name_of(px4[("spiral (preview)", "ideal", "PX4 20 Hz")]) == (
+        "spiral-ideal-preview-px4-20hz-noff"
+    )
 
 
 def test_table_and_figure_from_short_runs(tmp_path):
@@ -64,6 +82,10 @@ def test_table_and_figure_from_short_runs(tmp_path):
     assert all(line.count("|") == len(cmp.COLUMNS) + 1 for line in lines)
     cone = next(line for line in lines if "| cone |" in line)
     assert "n/a" not in cone.split("|")[7]  # rms settled is a number
+    for label in ("PX4 20 Hz", "PX4 50 Hz", "PX4 50 Hz + ff"):
+        row = next(line for line in lines if f"| {label} |" in line).split("|")
+        assert row[13].strip() == "0"  # failures
+        assert row[11].strip().startswith("0,")  # no real violation
     path = cmp.comparison_figure(plan, runs, tmp_path / "cs.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -14,7 +14,12 @@ The sets (all with the scenario's phi_max, f_min and f_max):
   f_max cos(corner tilt), which on the pulse (10 deg, 10 N) is below hover: that case is not
   admissible and is listed as such;
 - ``cone`` the exact set of Problem 1 as an SOCP (Clarabel);
-- ``PX4`` PX4's position controller (:mod:`quadmpc.sim.baselines.px4`) with the same limits.
+- ``PX4`` PX4's position controller (:mod:`quadmpc.sim.baselines.px4`) with the same limits,
+  three ways: ``PX4 20 Hz`` at the MPC's rate without feed-forward (the operating point of the
+  first port; PX4's clamp makes it integrate 40 ms per 50 ms step), ``PX4 50 Hz`` at PX4's own
+  rate with the position set-point only, and ``PX4 50 Hz + ff`` with the reference's velocity
+  and acceleration as PX4's ``trajectory_setpoint`` carries them (what the MPC's preview knows;
+  zero for a step command, so the step cases fly as ``PX4 50 Hz``).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from matplotlib.figure import Figure
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import tilt_towards
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.baselines.px4 import RATE_HZ
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunResult, RunSettings
 from quadmpc.sim.run.scenarios import Scenario
@@ -46,12 +52,14 @@ __all__ = [
 
 
 class ThrustSet(NamedTuple):
-    """One entry of the comparison: a label, the MPC changes and the controller."""
+    """One entry of the comparison: a label, the MPC changes, the controller and its settings
+    (:class:`~quadmpc.sim.run.cascade.RunSettings` fields; they name the run themselves)."""
 
     label: str
     tag: str  # run-name suffix
     mpc: dict[str, Any]
     controller: str = "mpc"
+    run: tuple[tuple[str, Any], ...] = ()
 
 
 SETS: tuple[ThrustSet, ...] = (
@@ -60,7 +68,9 @@ SETS: tuple[ThrustSet, ...] = (
     ThrustSet("pyramid 16", "f16", {"facets": 16}),
     ThrustSet("circumscribed 4", "circ4", {"constraint": "circumscribed"}),
     ThrustSet("cone", "cone", {"constraint": "cone"}),
-    ThrustSet("PX4", "", {}, "px4"),
+    ThrustSet("PX4 20 Hz", "", {}, "px4", (("px4_rate_hz", 20.0), ("px4_feedforward", False))),
+    ThrustSet(f"PX4 {RATE_HZ:g} Hz", "", {}, "px4", (("px4_feedforward", False),)),
+    ThrustSet(f"PX4 {RATE_HZ:g} Hz + ff", "", {}, "px4", (("px4_feedforward", True),)),
 )
 """The compared sets, in table order."""
 
@@ -96,7 +106,9 @@ def comparison_plan() -> list[Case]:
         for name, preview in CASES:
             base = scenarios.get(name)
             for ts in SETS:
-                settings = RunSettings(mode=mode, preview=preview, controller=ts.controller)
+                settings = RunSettings(
+                    mode=mode, preview=preview, controller=ts.controller, **dict(ts.run)
+                )
                 try:
                     sc = base
                     if ts.mpc:
@@ -200,7 +212,7 @@ def run_name_of(case: Case) -> str:
     from quadmpc.sim.run.cascade import run_name
 
     sc, st = case.run  # type: ignore[misc]
-    return run_name(sc.name, st.mode, st.preview, st.controller)
+    return run_name(sc.name, st.mode, st.preview, st.controller_label)
 
 
 COLOURS = {
@@ -209,7 +221,9 @@ COLOURS = {
     "pyramid 16": "#17becf",
     "circumscribed 4": "#ff7f0e",
     "cone": "#d62728",
-    "PX4": "#7f7f7f",
+    "PX4 20 Hz": "#c7c7c7",
+    f"PX4 {RATE_HZ:g} Hz": "#7f7f7f",
+    f"PX4 {RATE_HZ:g} Hz + ff": "#8c564b",
 }
 
 

@@ -306,7 +306,9 @@ COMPARISON_INTRO = (
     "The paper's square pyramid (pyramid 4) against inscribed polygons with 8 and 16 faces, the "
     "circumscribed square (whose corners exceed phi_max), the exact cone of Problem 1 (an SOCP "
     "solved by Clarabel) and PX4's cascaded position controller with the same limits, on the "
-    "paper's scenarios. Rise, overshoot and settling are those of the first step (x); the "
+    "paper's scenarios: at the MPC's 20 Hz (as first ported), at PX4's own 50 Hz, and at 50 Hz "
+    "with the reference's velocity and acceleration as feed-forward (PX4's trajectory set-point; "
+    "zero for steps). Rise, overshoot and settling are those of the first step (x); the "
     "violations are of the real thrust against the true limits of Problem 1 (count of 1 kHz "
     "samples, worst tilt excess); solve times are per MPC step (PX4: the controller's step)."
 )
