@@ -36,6 +36,11 @@ PX4's limits give the round cone |tilt| <= phi_max cut by the sphere |f| <= f_ma
 |f| >= f_min; the paper's linear set (eq. 18-29) is the inscribed pyramid with f_z <= f_max cos
 phi_max. The two sets differ on purpose: this is PX4's controller, not a re-tuned MPC.
 
+The paper's vehicle is not one PX4 would accept as it is: its hover thrust is 0.981 of f_max on
+the pulse (10 N) and 0.755 with 13 N, while PX4 allows MPC_THR_HOVER in [0.1, 0.8]
+(``multicopter_position_control_params.yaml``). The port keeps the exact value, so that both
+controllers fly under the paper's limits.
+
 Simplifications and one deviation (why)
 ---------------------------------------
 - Set-points: PX4's ``trajectory_setpoint`` carries a position, a velocity and an acceleration;
