@@ -541,6 +541,21 @@ def test_px4_steps_at_its_own_rate_and_every_command_is_kept():
     np.testing.assert_array_equal(res.f_cmd_ctrl, res.f_cmd)
 
 
+def test_metrics_check_every_px4_command_not_only_the_rows():
+    from quadmpc.sim.run.metrics import compute
+
+    res = _cascade(replace(scenarios.pulse(), duration=1.0), mode="ideal")
+    m = compute(res)
+    assert m["violations_cmd"]["count"] == 0
+    assert m["max_tilt_cmd_deg"] == pytest.approx(np.degrees(_tilt(res.f_cmd_ctrl).max()))
+    # a command between two rows (PX4's step at 20 ms) tilted to 30 deg and at 12 N
+    bad = res.f_cmd_ctrl.copy()
+    bad[1] = 12.0 * np.array([math.sin(math.radians(30.0)), 0.0, math.cos(math.radians(30.0))])
+    m = compute(replace(res, f_cmd_ctrl=bad))
+    assert m["violations_cmd"]["count"] == 1 and m["max_f_cmd_N"] == pytest.approx(12.0)
+    assert m["violations_cmd"]["worst_tilt_deg"] == pytest.approx(20.0)
+
+
 def test_px4_at_its_own_rate_feeds_the_estimator_the_command_in_force():
     """The Kalman filter's input is the acceleration applied before each sample: with PX4 at
     50 Hz that is PX4's latest command, not the MPC-rate row's (1 cm noise at 100 Hz)."""
