@@ -7,7 +7,10 @@ thrust limiting of PositionControl::_velocityControl, its anti-windup), never re
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +18,9 @@ import pytest
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines.px4 import (
+    DT_MAX,
+    DT_MIN,
+    THR_MIN_FLOOR,
     PX4Config,
     PX4PositionControl,
     acceleration_control,
@@ -22,6 +28,7 @@ from quadmpc.sim.baselines.px4 import (
     horizontal_anti_windup,
     limit_tilt,
     position_control,
+    px4_dt,
     saturate_thrust,
     vertical_anti_windup,
 )
@@ -375,3 +382,294 @@ def test_controller_is_a_run_setting_in_toml_and_cli(tmp_path):
     assert (tmp_path / "p" / "b-full-px4").is_dir()
     toml.write_text("base = 'pulse'\n[run]\ncontroller = 'pid'\n")
     assert main(["run", "--config", str(toml), "--out", str(tmp_path / "o")]) == 2
+
+
+# ------------------------------------------- trajectory set-point: velocity and acceleration
+def test_velocity_feed_forward_is_added_to_the_p_term_which_keeps_priority():
+    """_positionControl: v_sp = v_ff + K_p e, horizontally constrainXY(K_p e, v_ff, max)."""
+    g = PX4Config()
+    v = position_control([0.5, -0.2, 0.1], [0.0, 0.0, 0.0], g, vel_ff=[0.3, 0.4, -0.2])
+    np.testing.assert_allclose(v, [0.5 * g.xy_p + 0.3, -0.2 * g.xy_p + 0.4, 0.1 * g.z_p - 0.2])
+    # a feed-forward beyond MPC_XY_VEL_MAX: the P term is kept whole, the feed-forward fills
+    # the rest of the circle: P = (3, 0) with max 12 leaves sqrt(144 - 9) along y
+    v = position_control([3.0 / g.xy_p, 0.0, 0.0], [0.0, 0.0, 0.0], g, vel_ff=[0.0, 50.0, 0.0])
+    np.testing.assert_allclose(v[:2], [3.0, math.sqrt(g.xy_vel_max**2 - 9.0)])
+    # the vertical sum is clamped to [-MPC_Z_VEL_MAX_DN, MPC_Z_VEL_MAX_UP]
+    assert position_control(np.zeros(3), np.zeros(3), g, [0, 0, 10.0])[2] == g.z_vel_max_up
+    assert position_control(np.zeros(3), np.zeros(3), g, [0, 0, -10.0])[2] == -g.z_vel_max_dn
+
+
+def test_acceleration_feed_forward_is_added_to_the_pid_output():
+    """At the set-point, at rest, first call (integrator and derivative 0): a_sp = a_ff, and
+    with the decoupled tilt f_z = m (g + a_z), f_xy = f_z a_xy / g."""
+    cfg = MPCConfig()
+    a = np.array([0.3, -0.2, -0.5])  # |f| = 9.32 N: inside f_max = 10 N
+    ctl = PX4PositionControl(cfg)
+    res = ctl.step(np.array([1.0, 0.0, 2.0, 0.0, 3.0, 0.0]), [1.0, 2.0, 3.0], acceleration=a)
+    f_z = cfg.mass * (cfg.g + a[2])
+    np.testing.assert_allclose(res.thrust, [f_z * a[0] / cfg.g, f_z * a[1] / cfg.g, f_z])
+    # the velocity feed-forward alone: a_sp = K_p,vel (v_ff - v)
+    ctl.reset()
+    res = ctl.step(np.zeros(6), np.zeros(3), velocity=[0.1, 0.0, 0.0])
+    assert res.thrust[0] == pytest.approx(cfg.mass * PX4Config().xy_vel_p * 0.1)
+
+
+def test_zero_feed_forward_is_no_feed_forward():
+    """PX4's NaN (not set) and a zero set-point derivative give the same commands."""
+    sc = scenarios.abrupt()
+    a, b = PX4PositionControl(sc.mpc), PX4PositionControl(sc.mpc)
+    x = np.array([0.3, -0.1, 0.2, 0.05, 2.5, 0.2])
+    for r in ([2.0, 0.0, 3.0], [2.0, 2.0, 3.0], [0.0, 0.0, 0.0]):
+        ra = a.step(x, r)
+        rb = b.step(x, r, velocity=np.zeros(3), acceleration=np.zeros(3))
+        np.testing.assert_array_equal(ra.thrust, rb.thrust)
+        np.testing.assert_array_equal(a.vel_int, b.vel_int)
+
+
+def _track(sc: Scenario, feedforward: bool, h: float) -> np.ndarray:
+    """PX4 on eq. (1) at period h, its set-point the reference (and its derivatives) at t_k:
+    the position errors [m] after the settle time."""
+    cfg = sc.mpc
+    ctl = PX4PositionControl(cfg, dt=h)
+    K = round(sc.duration / h)
+    t = h * np.arange(K)
+    sp = sc.reference.setpoint(t)
+    x = np.zeros(6)
+    x[0::2] = sc.r0
+    pos = np.empty((K, 3))
+    for k in range(K):
+        pos[k] = x[0::2]
+        ff = {"velocity": sp.velocity[k], "acceleration": sp.acceleration[k]}
+        res = ctl.step(x, sp.position[k], **(ff if feedforward else {}))
+        a = res.thrust / cfg.mass
+        a[2] -= cfg.g
+        x = propagate(x, a, h)
+    return np.linalg.norm(pos - sp.position, axis=1)[t >= sc.settle_time]
+
+
+def test_feed_forward_removes_the_lag_on_the_spiral():
+    """Without the set-point's velocity PX4's P loop lags the helix: K_p/(s + K_p) leaves
+    R w / sqrt(w^2 + K_p^2) across and c / K_p,z along z (first-order estimate); with it the
+    error is what the D term on the measured acceleration leaves (6 mm measured)."""
+    sc = scenarios.spiral()
+    g, hx = PX4Config(), sc.reference
+    lag = math.hypot(
+        hx.radius * hx.omega / math.hypot(hx.omega, g.xy_p), hx.climb / g.z_p
+    )  # 0.51 m
+    for h in (0.05, 0.02):
+        free = _track(sc, False, h)
+        ff = _track(sc, True, h)
+        assert np.sqrt(np.mean(free**2)) == pytest.approx(lag, rel=0.1)
+        assert ff.max() < 0.01 and np.sqrt(np.mean(ff**2)) < np.sqrt(np.mean(free**2)) / 40
+
+
+# ----------------------------------------------------------- PX4's dt clamp, thrust floor
+def test_sample_times_give_px4s_clamped_period():
+    """MulticopterPositionControl::Run: dt = constrain(t - t_last, 0.002, 0.04)."""
+    assert px4_dt(0.02) == 0.02 and px4_dt(0.05) == DT_MAX == 0.04
+    assert px4_dt(0.0005) == DT_MIN == 0.002
+    cfg = MPCConfig()
+    x = np.array([0.0, 0.1, 0.0, 0.0, 10.0, 0.0])  # at the set-point, moving at 0.1 m/s in x
+    r = np.array([0.0, 0.0, 10.0])
+    # inside [2, 40] ms the measured period is the fixed one: the same commands (to the
+    # round-off of 0.02 k - 0.02 (k - 1))
+    timed, fixed = PX4PositionControl(cfg, dt=0.02), PX4PositionControl(cfg, dt=0.02)
+    for k in range(20):
+        xk = x + 0.01 * k
+        u = timed.step(xk, r, t=0.02 * k).u
+        np.testing.assert_allclose(u, fixed.step(xk, r).u, rtol=1e-12, atol=1e-15)
+    # the first call has no previous sample: PX4's clamp of the nominal period (50 ms -> 40 ms)
+    ctl = PX4PositionControl(cfg)  # dt = Ts = 50 ms
+    ctl.step(x, r, t=1.0)
+    assert ctl.last_dt == 0.04
+    # first call: no P term (at the set-point), derivative 0, so int_x = K_i (0 - v_x) dt
+    assert ctl.vel_int[0] == pytest.approx(-0.1 * PX4Config().xy_vel_i * 0.04)
+    t = 1.0
+    for gap, used in ((0.1, 0.04), (0.0005, 0.002), (0.01, 0.01), (0.04, 0.04)):
+        t += gap
+        ctl.step(x, r, t=t)
+        assert ctl.last_dt == pytest.approx(used)
+    # without sample times the fixed dt is used, even outside PX4's clamp (the unit tests above)
+    free = PX4PositionControl(cfg)
+    free.step(x, r)
+    assert free.last_dt == cfg.ts == 0.05
+
+
+def test_minimum_thrust_has_px4s_floor():
+    """setThrustLimits: _lim_thr_min = max(MPC_THR_MIN, 1e-3), so f_min = 0 still leaves a
+    thrust vector (a direction for the attitude set-point) when PX4 asks for none."""
+    cfg = MPCConfig(f_min=0.0)
+    ctl = PX4PositionControl(cfg)
+    assert ctl.thr_min == THR_MIN_FLOOR == 1e-3
+    assert PX4PositionControl(MPCConfig()).thr_min == pytest.approx(0.2)  # 2 N / 10 N: above
+    # far above the set-point and climbing at 5 m/s, moving in x: a_z = 4 (-1.5 - 5) << -g
+    res = ctl.step(np.array([0.0, -0.5, 0.0, 0.0, 50.0, 5.0]), [0.0, 0.0, 0.0])
+    f = np.linalg.norm(res.thrust)
+    assert f == pytest.approx(1e-3 * cfg.f_max)
+    assert _tilt(res.thrust)[0] <= cfg.phi_max + 1e-12 and res.thrust[2] > 0.0
+
+
+# ------------------------------------------------- PX4 at its own rate in the MuJoCo cascade
+def _cascade(sc: Scenario, **settings):
+    from quadmpc.sim.run.cascade import RunSettings, run
+
+    return run(sc, RunSettings(controller="px4", **settings))
+
+
+def test_px4_steps_at_its_own_rate_and_every_command_is_kept():
+    """50 Hz (default) on the 1 ms physics steps: a new command every 20 physics steps, held in
+    between; the 20 Hz MPC-rate rows hold the command in force at t_k (PX4 steps at 0, 20, 40
+    ms, the row at 50 ms holds the one of 40 ms)."""
+    sc = replace(scenarios.pulse(), duration=3.0)
+    res = _cascade(sc, mode="ideal")
+    n = np.arange(res.t_phys.size)
+    assert res.f_cmd_ctrl.shape == (3.0 * 50, 3)
+    # ideal mode applies the command as the world force at each physics step
+    np.testing.assert_array_equal(res.f_act, res.f_cmd_ctrl[n // 20])
+    np.testing.assert_array_equal(res.f_cmd, res.f_cmd_ctrl[(50 * np.arange(res.t.size)) // 20])
+    assert len({tuple(f) for f in res.f_cmd_ctrl[50:60]}) == 10  # it moves at every step
+    # full mode: the mixer's collective (rotor sum, where it is not saturated) is |f| of the
+    # PX4 command in force
+    res = _cascade(sc, mode="full")
+    n = np.arange(res.t_phys.size)
+    ok = ~res.saturated
+    np.testing.assert_allclose(
+        res.rotor.sum(axis=1)[ok], np.linalg.norm(res.f_cmd_ctrl[n // 20], axis=1)[ok], rtol=1e-9
+    )
+    # at 20 Hz, the MPC's rate, every PX4 step is a row
+    res = _cascade(sc, mode="ideal", px4_rate_hz=20.0)
+    np.testing.assert_array_equal(res.f_cmd_ctrl, res.f_cmd)
+
+
+def test_metrics_check_every_px4_command_not_only_the_rows():
+    from quadmpc.sim.run.metrics import compute
+
+    res = _cascade(replace(scenarios.pulse(), duration=1.0), mode="ideal")
+    m = compute(res)
+    assert m["violations_cmd"]["count"] == 0
+    assert m["max_tilt_cmd_deg"] == pytest.approx(np.degrees(_tilt(res.f_cmd_ctrl).max()))
+    # a command between two rows (PX4's step at 20 ms) tilted to 30 deg and at 12 N
+    bad = res.f_cmd_ctrl.copy()
+    bad[1] = 12.0 * np.array([math.sin(math.radians(30.0)), 0.0, math.cos(math.radians(30.0))])
+    m = compute(replace(res, f_cmd_ctrl=bad))
+    assert m["violations_cmd"]["count"] == 1 and m["max_f_cmd_N"] == pytest.approx(12.0)
+    assert m["violations_cmd"]["worst_tilt_deg"] == pytest.approx(20.0)
+
+
+def test_px4_at_its_own_rate_feeds_the_estimator_the_command_in_force():
+    """The Kalman filter's input is the acceleration applied before each sample: with PX4 at
+    50 Hz that is PX4's latest command, not the MPC-rate row's (1 cm noise at 100 Hz)."""
+    from quadmpc.sim.conditions.estimator import KalmanConfig
+    from quadmpc.sim.conditions.sensors import SensorConfig
+    from quadmpc.sim.run.metrics import compute
+
+    ab = scenarios.abrupt()
+    sensed = replace(
+        ab.conditions,
+        sensors=SensorConfig(position_noise_m=0.01, rate_hz=100.0),
+        estimator=KalmanConfig(enabled=True),
+    )
+    sc = replace(ab, duration=20.0, conditions=sensed)
+    slow = compute(_cascade(sc, px4_rate_hz=20.0))["estimation_error_rms_m"]
+    fast = compute(_cascade(sc))["estimation_error_rms_m"]
+    assert fast < 0.01 and fast < 1.5 * slow  # 5.9 mm and 5.8 mm measured
+
+
+def _quadmpc(*argv: str) -> subprocess.CompletedProcess:
+    """The console script, as the README runs it, in a fresh process."""
+    exe = Path(sys.executable).parent / "quadmpc"
+    return subprocess.run([str(exe), *argv], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.slow
+def test_feed_forward_tracks_the_spiral_from_the_command_line(tmp_path):
+    """``quadmpc run spiral --controller px4 [--px4-feedforward]``: the P loop's lag
+    (first-order estimate 0.51 m, 49 cm measured) against 0.6 cm with the set-point's
+    velocity and acceleration, PX4 at 50 Hz, full mode."""
+    import json
+
+    g, hx = PX4Config(), scenarios.spiral().reference
+    lag = math.hypot(hx.radius * hx.omega / math.hypot(hx.omega, g.xy_p), hx.climb / g.z_p)
+    rms = {}
+    for flags, name in (([], "spiral-full-px4"), (["--px4-feedforward"], "spiral-full-px4-ff")):
+        p = _quadmpc("run", "spiral", "--controller", "px4", *flags, "--out", str(tmp_path))
+        assert p.returncode == 0, p.stderr
+        m = json.loads((tmp_path / name / "metrics.json").read_text())
+        assert m["px4_rate_hz"] == 50.0 and m["px4_feedforward"] == bool(flags)
+        assert m["violations_cmd"]["count"] == 0 and m["max_tilt_cmd_deg"] <= 12.0 + 1e-6
+        rms[name] = m["rms_error_settled_m"]
+    assert rms["spiral-full-px4"] == pytest.approx(lag, rel=0.1)
+    assert rms["spiral-full-px4-ff"] < 0.02
+    assert rms["spiral-full-px4-ff"] < rms["spiral-full-px4"] / 20
+    cfg = (tmp_path / "spiral-full-px4-ff" / "config.toml").read_text()
+    assert "px4_feedforward = true" in cfg
+
+
+def test_px4_rate_and_feed_forward_in_toml_and_cli(tmp_path, capsys):
+    import json
+
+    from quadmpc.sim.cli import main
+
+    toml = tmp_path / "h.toml"
+    toml.write_text(
+        "base = 'spiral'\nduration = 1.0\nsettle_time = 0.0\n"
+        "[run]\ncontroller = 'px4'\npx4_rate_hz = 100\npx4_feedforward = true\n"
+    )
+    out = tmp_path / "o"
+    assert main(["run", "--config", str(toml), "--out", str(out)]) == 0
+    folder = out / "h-full-px4-100hz-ff"
+    m = json.loads((folder / "metrics.json").read_text())
+    assert (m["px4_rate_hz"], m["px4_feedforward"]) == (100.0, True)
+    text = (folder / "config.toml").read_text()
+    assert "px4_rate_hz = 100.0" in text and "px4_feedforward = true" in text
+    # the command line wins over the file; --no-px4-feedforward with --preview
+    argv = ["run", "--config", str(toml), "--px4-rate", "25", "--no-px4-feedforward"]
+    assert main([*argv, "--preview", "--out", str(out)]) == 0
+    assert (out / "h-full-preview-px4-25hz-noff" / "metrics.json").exists()
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--px4-rate", "600"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got 600.0"),
+        (["--px4-rate", "nan"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got nan"),
+        (["--px4-rate", "30"], "px4_rate_hz (--px4-rate) = 30 Hz: its period 0.0333333 s must"),
+        (["--px4-rate", "fast"], "argument --px4-rate: invalid float value: 'fast'"),
+    ],
+)
+def test_bad_px4_rate_is_one_line_exit_2_and_keeps_earlier_results(tmp_path, argv, message):
+    """From the console script: one line naming the option and its range, exit 2, no traceback,
+    and an earlier run's folder of the same name untouched."""
+    out = tmp_path / "o"
+    toml = tmp_path / "s.toml"
+    toml.write_text("base = 'pulse'\nduration = 0.5\n[run]\ncontroller = 'px4'\n")
+    assert _quadmpc("run", "--config", str(toml), "--out", str(out)).returncode == 0
+    before = {p: p.read_bytes() for p in (out / "s-full-px4").iterdir()}
+    p = _quadmpc("run", "--config", str(toml), *argv, "--out", str(out))
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1 and message in p.stderr and "Traceback" not in p.stderr
+    assert {q: q.read_bytes() for q in (out / "s-full-px4").iterdir()} == before
+    assert sorted(q.name for q in out.iterdir()) == ["s-full-px4"]
+
+
+@pytest.mark.parametrize(
+    ("run_table", "message"),
+    [
+        ("controller = 'px4'\npx4_rate_hz = 1000", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
+        ("controller = 'px4'\npx4_rate_hz = '50'", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
+        ("controller = 'px4'\npx4_feedforward = 1", "px4_feedforward must be true or false"),
+        ("px4_rate_hz = 100", "px4_rate_hz (--px4-rate) applies to controller px4 only"),
+        ("px4_feedforward = true", "(--px4-feedforward) applies to controller px4 only"),
+        ("controller = 'px4'\ninner_dt = 0.025\npx4_rate_hz = 50", "whole multiple of the inner"),
+    ],
+)
+def test_bad_px4_settings_in_toml_name_the_key(tmp_path, capsys, run_table, message):
+    from quadmpc.sim.cli import main
+
+    toml = tmp_path / "b.toml"
+    toml.write_text(f"base = 'pulse'\nduration = 0.6\n[run]\n{run_table}\n")
+    assert main(["run", "--config", str(toml), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())

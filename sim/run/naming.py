@@ -117,5 +117,7 @@ def run_name(scenario: Any, settings: Any) -> str:
     if settings.preview:
         parts.append("preview")
     if settings.controller != "mpc":
-        parts.append(settings.controller)
+        # px4, with its rate when not PX4's 50 Hz and -ff / -noff when its feed-forward is not
+        # the one the preview flag gives (RunSettings.controller_label)
+        parts.append(getattr(settings, "controller_label", settings.controller))
     return "-".join(parts)
