@@ -30,7 +30,7 @@ from typing import NamedTuple
 from quadmpc.attitude.mrp import Vec3, mrp_compose
 from quadmpc.mpc.errors import ConfigError
 
-__all__ = ["XY_EPS", "ThrustSetpoint", "thrust_setpoint"]
+__all__ = ["XY_EPS", "ThrustSetpoint", "force_setpoint", "thrust_setpoint"]
 
 XY_EPS = 1e-12
 """Relative threshold on ``|f_xy| / f`` below which eq. (47) is treated as undefined (decision 11).
@@ -117,10 +117,30 @@ def thrust_setpoint(
     fx = mass * ux
     fy = mass * uy
     fz = mass * (uz + g)  # eq. (45)
+    if not math.isfinite(math.hypot(math.hypot(fx, fy), fz)):
+        raise ValueError(f"the thrust m (u + g e_z) overflows for u = ({ux!r}, {uy!r}, {uz!r})")
+    return force_setpoint(fx, fy, fz, yaw)
+
+
+def force_setpoint(fx: float, fy: float, fz: float, yaw: float = 0.0) -> ThrustSetpoint:
+    """Thrust magnitude and MRP attitude set-point from the thrust vector itself (eq. 46-48).
+
+    What :func:`thrust_setpoint` does after eq. (45), for a controller that commands the
+    world-frame thrust vector f [N] directly (the controller interface's ``ThrustCommand``).
+
+    Raises
+    ------
+    ConfigError
+        If ``yaw`` is not finite.
+    ValueError
+        If the thrust is not finite.
+    """
+    if not math.isfinite(yaw):
+        raise ConfigError(f"yaw must be a finite angle in rad, got {yaw!r}")
     fxy = math.hypot(fx, fy)
     f = math.hypot(fxy, fz)  # eq. (46)
     if not math.isfinite(f):
-        raise ValueError(f"the thrust m (u + g e_z) overflows for u = ({ux!r}, {uy!r}, {uz!r})")
+        raise ValueError(f"the thrust must be finite [N], got ({fx!r}, {fy!r}, {fz!r})")
     phi = math.atan2(fxy, fz)  # eq. (2), see Notes
     if fxy > XY_EPS * f:
         e = (-fy / fxy, fx / fxy, 0.0)  # eq. (47): Z_R' x [f_x, f_y, 0], normalised

@@ -2,8 +2,11 @@
 
 Exit codes: 0 done; 1 results could not be written; 2 bad input (an unknown scenario, a horizon
 out of range, a bad TOML file: one line naming the problem, nothing is written and earlier
-results stay intact); 3 a run diverged (its files are written up to that moment, and one line
-says when and why); 130 interrupted.
+results stay intact, and a controller that does not load is bad input too); 3 a run diverged
+(its files are written up to that moment, and one line says when and why); 4 a controller
+failed during a run (it raised, or returned something that is not a finite command: the run
+ends there with status "error", its files are written up to then, and one line names the
+exception, file and line); 130 interrupted, 143 terminated.
 """
 
 from __future__ import annotations
@@ -134,11 +137,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--controller",
-        choices=("mpc", "px4"),
         default=None,
-        help="outer loop: the paper's MPC, or PX4's position controller as a baseline, "
-        "which takes none of --N, --M, --constraint, --facets, --tilt-margin, --solver "
-        "(default: mpc)",
+        metavar="SPEC",
+        help="outer loop: mpc (the paper's), px4 (PX4's position controller), se3 (the "
+        "geometric SE(3) controller), or your own as package.module:factory or "
+        "path/to/file.py:factory; the baselines take none of --N, --M, --constraint, "
+        "--facets, --tilt-margin, --solver (default: mpc)",
     )
     run.add_argument(
         "--px4-rate",
@@ -329,7 +333,12 @@ def _run_one(
             run_figures(res, folder / "figures")
 
     folder, metrics = write_run(res, out, extras=extras)
-    if res.divergence is not None:
+    if res.error is not None:
+        line = (
+            f"{label} {res.name}: the controller failed at t = {res.t_phys.size * res.dt:.3f} s "
+            f"({res.error}); files up to then -> {folder}"
+        )
+    elif res.divergence is not None:
         line = (
             f"{label} {res.name}: diverged at t = {res.divergence.t:.3f} s "
             f"({res.divergence.cause}); files up to then -> {folder}"
@@ -394,6 +403,9 @@ def _f(v: float | None, spec: str, scale: float = 1.0) -> str:
 
 DIVERGED = 3
 """Exit code of a command in which a run diverged (its files are written)."""
+
+CONTROLLER_FAILED = 4
+"""Exit code of a command in which a controller failed during a run (its files are written)."""
 
 
 def cmd_list() -> int:
@@ -551,7 +563,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from quadmpc.sim.output.folders import remove_stale_temps
 
         remove_stale_temps(args.record.parent)
-    diverged = 0
+    diverged = failed = 0
     done = {}
     for i, s in enumerate(todo):
         record_to = args.record
@@ -569,10 +581,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             live=live,
         )
         diverged += metrics["status"] == "diverged"
+        failed += metrics["status"] == "error"
         done[res.name] = res
     if args.plot and args.scenario in SWEEPS:
         _sweep_figure(args.scenario, done, args.out)
-    return DIVERGED if diverged else 0
+    return CONTROLLER_FAILED if failed else DIVERGED if diverged else 0
 
 
 SWEEP_FIGURES = {"sweep-N": "fig6a", "sweep-M": "fig6b"}

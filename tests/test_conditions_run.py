@@ -441,8 +441,8 @@ def test_timeseries_gets_the_condition_columns(tmp_path):
 
     def table(path):
         rows = [r.split(",") for r in path.read_text().splitlines()]
-        drop = rows[0].index("qp_us")
-        return [r[:drop] + r[drop + 1 :] for r in rows]
+        timing = {rows[0].index("qp_us"), rows[0].index("ctrl_us")}  # wall times differ
+        return [[v for i, v in enumerate(r) if i not in timing] for r in rows]
 
     assert table(tmp_path / "p" / "w-full" / "timeseries.csv") == table(folder / "timeseries.csv")
 

@@ -52,6 +52,7 @@ CSV_COLUMNS = (
     "qp_status",
     "qp_iter",
     "qp_us",
+    "ctrl_us",
     # conditions beyond the paper (issue 7): what the MPC used, the air, the heading
     "x_est",
     "y_est",
@@ -102,6 +103,11 @@ def mpc_rate_table(run: RunResult) -> dict[str, np.ndarray]:
         "qp_status": run.qp_status,
         "qp_iter": run.qp_iter,
         "qp_us": run.qp_time * 1e6,
+        "ctrl_us": (
+            run.ctrl_time_row * 1e6
+            if run.ctrl_time_row is not None
+            else np.full(run.t.size, np.nan)
+        ),
         "x_est": run.x_est[:, 0],
         "y_est": run.x_est[:, 2],
         "z_est": run.x_est[:, 4],

@@ -30,6 +30,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+import traceback
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -41,22 +42,34 @@ import numpy as np
 from quadmpc.attitude.control import AttitudeController, AttitudeGains
 from quadmpc.attitude.inner_loop import InnerLoop
 from quadmpc.attitude.mixer import Mixer, MixerGeometry
-from quadmpc.attitude.setpoint import thrust_setpoint
+from quadmpc.attitude.mrp import mrp_from_quat
+from quadmpc.attitude.setpoint import force_setpoint
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.mpc.controller import MPC
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.estimator import KalmanFilter
 from quadmpc.sim.conditions.sensors import SensorModel
 from quadmpc.sim.conditions.wind import wind_series
+from quadmpc.sim.control import loader
+from quadmpc.sim.control.interface import (
+    AttitudeCommand,
+    Limits,
+    Observation,
+    Reference,
+    RunInfo,
+    State,
+    ThrustCommand,
+)
+from quadmpc.sim.control.loader import BUILTIN, controller_label, resolve_spec
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.scenarios import Scenario
 
 MODES = ("ideal", "full")
-CONTROLLERS = ("mpc", "px4")
-"""Outer-loop controllers: the paper's MPC, or PX4's cascaded position controller (baseline)."""
+CONTROLLERS = tuple(BUILTIN)
+"""The built-in outer-loop controllers: the paper's MPC, PX4's cascaded position controller and
+the SE(3) geometric controller (baselines); any other is loaded by its spec."""
 
 
 class Divergence(NamedTuple):
@@ -86,10 +99,15 @@ class RunSettings:
         Give the MPC the future reference r_d(k+1..k+N) (decision 4) instead of [r_d(k)]_N.
     solver : {"piqp", "daqp"}
         QP backend of the MPC (a ``cone`` constraint set uses Clarabel whatever is given).
-    controller : {"mpc", "px4"}
-        Outer loop: the paper's MPC, or PX4's multicopter position controller
-        (:class:`quadmpc.sim.baselines.px4.PX4PositionControl`, same limits, same set-point,
-        PD loop and mixer) as the baseline.
+    controller : str
+        Outer loop, any :class:`quadmpc.sim.control.interface.Controller`, by name
+        (:mod:`quadmpc.sim.control.loader`): ``"mpc"`` (the paper's), ``"px4"`` (PX4's
+        multicopter position controller), ``"se3"`` (the geometric SE(3) controller), or a
+        user's ``"package.module:factory"`` / ``"/path/to/file.py:factory"`` (a relative file
+        path is taken against the working folder; the scenario reader resolves it against the
+        scenario file).
+    controller_options : tuple of (key, value)
+        The ``[controller]`` table: keyword arguments of the controller's factory.
     inner_dt : float
         Inner attitude-loop period [s], > 0; Ts must be a whole multiple of it.
     physics_dt : float or None
@@ -113,6 +131,7 @@ class RunSettings:
     preview: bool = False
     solver: str = "piqp"
     controller: str = "mpc"
+    controller_options: tuple[tuple[str, Any], ...] = ()
     inner_dt: float = 0.001
     physics_dt: float | None = None
     rotor_lag_tau: float | None = None
@@ -125,10 +144,15 @@ class RunSettings:
             raise ConfigError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.solver not in ("piqp", "daqp"):
             raise ConfigError(f"solver must be one of piqp, daqp, got {self.solver!r}")
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(
-                f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}"
-            )
+        object.__setattr__(self, "controller", resolve_spec(self.controller))
+        opts = self.controller_options
+        if isinstance(opts, dict):
+            opts = tuple(sorted(opts.items()))
+        if not isinstance(opts, tuple) or not all(
+            isinstance(kv, tuple) and len(kv) == 2 and isinstance(kv[0], str) for kv in opts
+        ):
+            raise ConfigError("controller_options must be a table of keyword arguments")
+        object.__setattr__(self, "controller_options", opts)
         if not isinstance(self.preview, bool):
             raise ConfigError(f"preview must be true or false, got {self.preview!r}")
         for name in ("inner_dt", "physics_dt"):
@@ -189,7 +213,7 @@ class RunSettings:
         50 Hz (``px4-20hz``) and ``-ff`` / ``-noff`` when the feed-forward is not the one the
         preview flag gives."""
         if self.controller != "px4":
-            return self.controller
+            return controller_label(self.controller)
         label = "px4"
         if self.px4_rate != px4_port.RATE_HZ:
             label += f"-{self.px4_rate:g}hz"
@@ -223,12 +247,16 @@ class RunResult:
     the rotors produce: a rotor made weak by ``[vehicle] rotor_thrust_scale`` gives that share of
     its command.
 
-    ``f_cmd_ctrl`` (n_c, 3) [N]: every command of an outer loop on its own schedule (PX4: one
-    row per PX4 step, at t_j = j / px4_rate_hz), of which ``f_cmd`` holds the one in force at
-    each t_k; None for the MPC, whose every command is a row of ``f_cmd``.
+    ``f_cmd_ctrl`` (n_c, 3) [N]: every command of the controller, one row per ``update`` (at
+    t_j = j times its period: PX4's 50 Hz, or Ts), of which ``f_cmd`` holds the one in force at
+    each t_k (for a controller at the MPC rate the two are the same). ``ctrl_time`` (n_c,)
+    [s]: the wall time of every ``update`` call; ``ctrl_time_row`` (K,) that of the update in
+    force at each t_k.
 
-    ``status`` is ``"ok"`` or ``"diverged"``; a diverged run's arrays end where it diverged
-    (``divergence`` says when and why), so they can be shorter than the scenario.
+    ``status`` is ``"ok"``, ``"diverged"`` or ``"error"``; a diverged run's arrays end where it
+    diverged (``divergence`` says when and why), a failed controller's where it failed
+    (``error``: the exception's type, message, file and line, or what was wrong with the
+    command), so they can be shorter than the scenario.
     """
 
     scenario: Scenario
@@ -260,10 +288,16 @@ class RunResult:
     divergence: Divergence | None = None
     x_cov: np.ndarray | None = None
     f_cmd_ctrl: np.ndarray | None = None
+    ctrl_time: np.ndarray | None = None
+    ctrl_time_row: np.ndarray | None = None
+    error: str | None = None
 
     @property
     def status(self) -> str:
-        """``"ok"``, or ``"diverged"`` when the run ended early (see ``divergence``)."""
+        """``"ok"``; ``"error"`` when the controller failed (``error`` says how; the run ended
+        there); ``"diverged"`` when the vehicle did (see ``divergence``)."""
+        if self.error is not None:
+            return "error"
         return "ok" if self.divergence is None else "diverged"
 
     @property
@@ -280,11 +314,48 @@ def run_name(scenario: Scenario, settings: RunSettings) -> str:
     return naming.run_name(scenario, settings)
 
 
-def make_controller(cfg: MPCConfig, settings: RunSettings) -> Any:
-    """The outer-loop controller of a run: anything with ``step(x, r_d) -> MPCResult``."""
+def controller_factory_options(settings: RunSettings) -> dict[str, Any]:
+    """The keyword arguments of the run's controller factory: the ``[controller]`` table, and
+    for the built-ins the command-line settings that belong to them (``--solver`` for the
+    MPC, ``--px4-rate`` / ``--px4-feedforward`` for PX4)."""
+    opts = dict(settings.controller_options)
+    if settings.controller == "mpc" and settings.solver != "piqp":
+        opts.setdefault("solver", settings.solver)
     if settings.controller == "px4":
-        return px4_port.PX4PositionControl(cfg, dt=1.0 / settings.px4_rate)
-    return MPC(cfg, solver=settings.solver)
+        if settings.px4_rate_hz is not None:
+            opts.setdefault("rate_hz", settings.px4_rate_hz)
+        if settings.px4_feedforward is not None:
+            opts.setdefault("feedforward", settings.px4_feedforward)
+    return opts
+
+
+def make_controller(settings: RunSettings) -> Any:
+    """A new controller of the run (its factory called with its options; not yet reset)."""
+    return loader.make(settings.controller, controller_factory_options(settings))
+
+
+def controller_period(ctrl: Any, ts: float) -> float:
+    """The controller's ``period`` [s], or the scenario's Ts when it has none."""
+    period = getattr(ctrl, "period", None)
+    if period is None:
+        return ts
+    if isinstance(period, bool) or not isinstance(period, int | float) or not period > 0:
+        raise ConfigError(f"controller period must be a time > 0 s, got {period!r}")
+    return float(period)
+
+
+def run_info(cfg: MPCConfig, settings: RunSettings, seed: int = 0) -> RunInfo:
+    """What the controller is told before the run (:meth:`Controller.reset`)."""
+    return RunInfo(
+        limits=Limits(
+            mass=cfg.mass, g=cfg.g, f_min=cfg.f_min, f_max=cfg.f_max, phi_max=cfg.phi_max
+        ),
+        ts=cfg.ts,
+        horizon=cfg.N,
+        preview=settings.preview,
+        mpc=cfg,
+        seed=seed,
+    )
 
 
 def inner_loop_for(vp: VehicleParams, gains: AttitudeGains) -> InnerLoop:
@@ -409,23 +480,29 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
     sensors.hold_steps(dt)
     if cfg.constraint == "cone" and settings.solver == "daqp" and settings.controller == "mpc":
         raise ConfigError("solver daqp takes no cones: constraint = 'cone' runs on Clarabel")
-    cpp = spm
-    if settings.controller == "px4":
-        rate, period = settings.px4_rate, 1.0 / settings.px4_rate
-        try:
-            cpp = whole_multiple("px4", period, dt)
-            whole_multiple("px4", period, settings.inner_dt)
-        except ConfigError:
-            raise ConfigError(
-                f"px4_rate_hz (--px4-rate) = {rate:g} Hz: its period {period:.6g} s must be a "
-                f"whole multiple of the inner-loop period {settings.inner_dt:g} s and the physics "
-                f"step {dt:g} s"
-            ) from None
+    ctrl = make_controller(settings)  # a spec that does not load fails here, before any run
+    period = controller_period(ctrl, cfg.ts)
+    try:
+        cpp = whole_multiple("controller period", period, dt)
+        whole_multiple("controller period", period, settings.inner_dt)
+    except ConfigError:
+        what = (
+            f"px4_rate_hz (--px4-rate) = {1.0 / period:g} Hz: its period"
+            if settings.controller == "px4"
+            else f"controller {settings.controller_label}: its period"
+        )
+        raise ConfigError(
+            f"{what} {period:.6g} s must be a whole multiple of the inner-loop period "
+            f"{settings.inner_dt:g} s and the physics step {dt:g} s"
+        ) from None
     return Plan(cfg, dt, spm, ipp, K, cpp)
 
 
 def run(
-    scenario: Scenario, settings: RunSettings | None = None, observer: Observer | None = None
+    scenario: Scenario,
+    settings: RunSettings | None = None,
+    observer: Observer | None = None,
+    seed: int = 0,
 ) -> RunResult:
     """Run a scenario in MuJoCo and return its time series (no files are written).
 
@@ -439,13 +516,23 @@ def run(
         vehicle=scenario.conditions.vehicle,
     )
     cfg, _, spm, ipp, K, cpp = validate(scenario, settings, plant.params)
-    mpc = make_controller(cfg, settings)
+    ctrl = make_controller(settings)
+    try:
+        reset = getattr(ctrl, "reset", None)
+        if callable(reset):
+            reset(run_info(cfg, settings, seed))
+    except ConfigError:
+        raise
+    except Exception as exc:
+        raise ConfigError(
+            f"controller {settings.controller_label}: reset raised {type(exc).__name__}: {exc}"
+            f"{_where(exc)}"
+        ) from None
     plant.reset(scenario.r0)
 
     t0 = time.perf_counter()
-    loop = _Loop(plant, scenario, mpc, cfg, K, spm, settings)
-    if settings.controller == "px4":
-        loop.px4_schedule(cpp, settings.px4_ff)
+    loop = _Loop(plant, scenario, ctrl, cfg, K, spm, settings)
+    loop.schedule(cpp)
     loop.observer = observer
     # The loops allocate only small lists and tuples that never form cycles; the cyclic
     # garbage collector's passes over the growing logs cost ~1 us per step, so it is paused.
@@ -461,6 +548,46 @@ def run(
             gc.enable()
     wall = time.perf_counter() - t0
     return loop.result(scenario, settings, cfg, wall)
+
+
+def _where(exc: BaseException) -> str:
+    """`` (file line N)`` of the innermost frame of an exception's traceback."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    if not tb:
+        return ""
+    f = tb[-1]
+    return f" ({f.filename} line {f.lineno})"
+
+
+class _Held:
+    """A controller's command as the loop holds it until the next controller step."""
+
+    __slots__ = (
+        "f",
+        "f_vec",
+        "iterations",
+        "m_ref",
+        "ok",
+        "solve_time",
+        "status",
+        "wall",
+        "y_pred",
+    )
+
+    def __init__(
+        self,
+        f_vec: tuple[float, float, float],
+        f: float,
+        m_ref: tuple[float, float, float],
+        y_pred: np.ndarray | None,
+        status: str,
+        ok: bool,
+        iterations: int,
+        solve_time: float | None,
+    ) -> None:
+        self.f_vec, self.f, self.m_ref, self.y_pred = f_vec, f, m_ref, y_pred
+        self.status, self.ok, self.iterations, self.solve_time = status, ok, iterations, solve_time
+        self.wall = 0.0
 
 
 class _Env:
@@ -525,13 +652,13 @@ class _Loop:
         self,
         plant: Plant,
         sc: Scenario,
-        mpc: MPC,
+        ctrl: Any,
         cfg: MPCConfig,
         K: int,
         spm: int,
         settings: RunSettings | None = None,
     ) -> None:
-        self.plant, self.sc, self.mpc, self.cfg, self.K, self.spm = plant, sc, mpc, cfg, K, spm
+        self.plant, self.sc, self.ctrl, self.cfg, self.K, self.spm = plant, sc, ctrl, cfg, K, spm
         self.observer: Observer | None = None
         self.dt = plant.timestep
         self.t = cfg.ts * np.arange(K)
@@ -548,6 +675,7 @@ class _Loop:
         self.ok = np.empty(K, dtype=bool)
         self.iters = np.empty(K, dtype=int)
         self.qp_time = np.empty(K)
+        self.row_ctrl_time = np.full(K, np.nan)
         self.y_pred = np.empty((K, cfg.N, 3))
         # physics-rate logs: flat arrays of doubles, extended in the loop (cheaper than a list of
         # rows turned into an array at the end, and viewed as arrays without a copy)
@@ -566,23 +694,79 @@ class _Loop:
         self.k_keep = K  # MPC samples kept
         # what the MPC sees at the next MPC step (set by _sense when the state is not true)
         self.seen: Any = None
-        # the outer controller's schedule: every MPC period, or PX4's own (px4_schedule)
+        # the outer controller's schedule: every MPC period, or its own (schedule)
         self.cpp = spm  # physics steps per controller step
-        self.ticks = False  # True: the controller steps on its own schedule (PX4)
-        self.px4_sp: tuple[Any, Any, Any] = (None, None, None)
-        self.held: Any = None  # the controller's result in force
-        self.ctrl_f: list[np.ndarray] = []  # every command of a controller on its own schedule
+        self.ticks = False  # True: the controller steps on its own schedule (not the rows')
+        self.held: _Held | None = None  # the controller's command in force
+        self.ctrl_f: list[tuple[float, float, float]] = []  # every command's thrust vector
+        self.ctrl_time: list[float] = []  # the wall time of every update [s]
+        self.error: str | None = None  # why the controller failed, when it did
+        self.limits = Limits(
+            mass=cfg.mass, g=cfg.g, f_min=cfg.f_min, f_max=cfg.f_max, phi_max=cfg.phi_max
+        )
+        self.schedule(spm)
 
-    def px4_schedule(self, cpp: int, feedforward: bool) -> None:
-        """Step the outer controller (PX4) every ``cpp`` physics steps, at physics step n with
-        the reference's set-point at t = n dt: its position, and its velocity and acceleration
-        when ``feedforward`` (:meth:`quadmpc.sim.run.scenarios.Helix.setpoint` and the like)."""
-        self.cpp, self.ticks = cpp, True
-        n_ticks = -(-self.K * self.spm // cpp)
+    def schedule(self, cpp: int) -> None:
+        """Step the controller every ``cpp`` physics steps, at t_j = j cpp dt (the MPC-rate rows'
+        own times t_k when cpp is the MPC period): the reference, its derivatives and the
+        heading are sampled at those times once, before the loop."""
+        self.cpp, self.ticks = cpp, cpp != self.spm
+        if self.ticks:
+            n_ticks = -(-self.K * self.spm // cpp)
+            self.tick_t = self.dt * cpp * np.arange(n_ticks)
+            self.r_tick = self.sc.reference(self.tick_t)
+            h = self.sc.heading
+            self.yaw_tick = h(self.tick_t) if h is not None else np.zeros(n_ticks)
+        else:
+            n_ticks = self.K
+            self.tick_t, self.r_tick, self.yaw_tick = self.t, self.r_now, self.yaw_ref
+        self.n_ticks = n_ticks
         self.u_hist = [(0.0, 0.0, 0.0)] * n_ticks
-        sp = self.sc.reference.setpoint(self.dt * cpp * np.arange(n_ticks))
-        vel, acc = (sp.velocity, sp.acceleration) if feedforward else (None, None)
-        self.px4_sp = (sp.position, vel, acc)
+        self._sp_tick: Any = None  # the reference's derivatives at the ticks, on first use
+        self._steps = np.arange(1, self.cfg.N + 1)
+
+    def _derivatives_now(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        if self._sp_tick is None:
+            self._sp_tick = self.sc.reference.setpoint(self.tick_t)
+        return self._sp_tick.velocity[j], self._sp_tick.acceleration[j]
+
+    def _reference(self, j: int) -> Reference:
+        """The Reference of controller step ``j``: now (row 0) and the window (rows 1..N)."""
+        cfg, sc = self.cfg, self.sc
+        N, ts, tj = cfg.N, cfg.ts, float(self.tick_t[j])
+        ahead = tj + ts * self._steps  # the window's times, as Scenario.window computes them
+        t = np.concatenate(([tj], ahead))
+        now = self.r_tick[j]
+        if cfg.preview:
+            pos = np.vstack([now, sc.reference(ahead)])
+            yaw = (
+                np.concatenate([[self.yaw_tick[j]], sc.heading(ahead)])
+                if sc.heading is not None
+                else np.zeros(N + 1)
+            )
+
+            def fill() -> tuple[np.ndarray, np.ndarray]:
+                v0, a0 = self._derivatives_now(j)
+                sp = sc.reference.setpoint(ahead)
+                return np.vstack([v0, sp.velocity]), np.vstack([a0, sp.acceleration])
+
+        else:
+            pos = np.broadcast_to(now, (N + 1, 3))
+            yaw = np.full(N + 1, self.yaw_tick[j])
+
+            def fill() -> tuple[np.ndarray, np.ndarray]:
+                v0, a0 = self._derivatives_now(j)
+                v, a = np.zeros((N + 1, 3)), np.zeros((N + 1, 3))
+                v[0], a[0] = v0, a0
+                return v, a
+
+        return Reference(t=t, position=pos, yaw=yaw, fill=fill)
+
+    def _fail(self, n: int, why: str) -> None:
+        """The controller failed at physics step ``n``: the run ends there (status error)."""
+        self.error = why
+        self.n_keep = n
+        self.k_keep = min(self.K, -(-n // self.spm))
 
     def _diverged(self, n: int, cause: str | None = None) -> bool:
         """After ``n`` physics steps: record and return True when the run has diverged.
@@ -651,51 +835,130 @@ class _Loop:
             x = np.array((p[0], p[3], p[1], p[4], p[2], p[5]))
         return x
 
-    def _px4(self, n: int, x: np.ndarray) -> Any:
-        """PX4's result at physics step ``n``: a new step on its schedule, else the one in force."""
-        if n % self.cpp:
-            return self.held
+    def _control(self, n: int, x: np.ndarray | None = None) -> _Held | None:
+        """Controller step at physics step ``n`` (n % cpp == 0): the observation, ``update``,
+        the command checked and turned into what the loop applies. None when the controller
+        failed (raised, or returned something that is not a command): the run ends at ``n``.
+        ``x``: the state the controller sees, when the MPC-rate row has it already."""
         j = n // self.cpp
-        pos, vel, acc = self.px4_sp
-        res = self.mpc.step(
-            x,
-            pos[j],
-            velocity=None if vel is None else vel[j],
-            acceleration=None if acc is None else acc[j],
-            t=n * self.dt,
+        plant, env = self.plant, self.env
+        if x is None:
+            x = self._observed(plant.state(), n)
+        q = plant.quaternion()
+        w = plant.body_rates()
+        if env.onboard:
+            q = np.array(env.sm.attitude(n, *q.tolist()))
+            w = np.array(env.sm.gyro(n, *w.tolist()))
+        obs = Observation(
+            t=float(self.tick_t[j]),
+            state=State(position=x[0::2], velocity=x[1::2], quaternion=q, body_rates=w),
+            reference=self._reference(j),
+            limits=self.limits,
+            period=self.cpp * self.dt,
         )
-        self.u_hist[j] = tuple(res.u.tolist())
-        self.ctrl_f.append(res.thrust)
-        self.held = res
-        return res
+        t0 = time.perf_counter()
+        try:
+            cmd = self.ctrl.update(obs)
+        except Exception as exc:  # the user's code: any error ends the run, as a status
+            self._fail(n, f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
+            return None
+        wall = time.perf_counter() - t0
+        held = self._command(cmd, float(self.yaw_tick[j]))
+        if isinstance(held, str):
+            self._fail(n, f"controller returned {held}")
+            return None
+        held.wall = wall
+        fx, fy, fz = held.f_vec
+        m = self.cfg.mass
+        self.u_hist[j] = (fx / m, fy / m, fz / m - self.cfg.g)
+        self.ctrl_f.append(held.f_vec)
+        self.ctrl_time.append(wall)
+        self.held = held
+        return held
 
-    def _tick(self, n: int) -> Any:
-        """PX4's step at physics step ``n`` between two MPC-rate rows."""
-        return self._px4(n, self._observed(self.plant.state(), n))
+    def _command(self, cmd: Any, yaw_now: float) -> _Held | str:
+        """What the loop holds for a command, or why it cannot (a one-line reason)."""
+        if isinstance(cmd, ThrustCommand):
+            try:
+                f = np.asarray(cmd.thrust, dtype=np.float64)
+            except (TypeError, ValueError):
+                return f"a ThrustCommand whose thrust is not numbers: {cmd.thrust!r}"
+            if f.shape != (3,):
+                return f"a ThrustCommand whose thrust has shape {f.shape}, expected (3,)"
+            if not np.all(np.isfinite(f)):
+                return f"a non-finite thrust {f.tolist()}"
+            yaw = yaw_now if cmd.yaw is None else cmd.yaw
+            if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not math.isfinite(yaw):
+                return f"a ThrustCommand whose yaw is not a finite angle: {cmd.yaw!r}"
+            fx, fy, fz = f.tolist()
+            sp = force_setpoint(fx, fy, fz, float(yaw))
+            f_vec, f_mag, m_ref = (fx, fy, fz), sp.f, sp.m_ref
+        elif isinstance(cmd, AttitudeCommand):
+            try:
+                qa = np.asarray(cmd.quaternion, dtype=np.float64)
+                f_mag = float(cmd.thrust)
+            except (TypeError, ValueError):
+                return "an AttitudeCommand whose thrust or quaternion is not numbers"
+            if qa.shape != (4,):
+                return f"an AttitudeCommand whose quaternion has shape {qa.shape}, expected (4,)"
+            nq = float(np.linalg.norm(qa))
+            if not (np.all(np.isfinite(qa)) and math.isfinite(f_mag)) or nq < 1e-9:
+                return f"a non-finite or zero attitude command ({f_mag!r}, {qa.tolist()})"
+            qw, qx, qy, qz = (qa / nq).tolist()
+            m_ref = mrp_from_quat(qw, qx, qy, qz)
+            f_vec = (
+                f_mag * 2 * (qx * qz + qw * qy),
+                f_mag * 2 * (qy * qz - qw * qx),
+                f_mag * (1 - 2 * (qx * qx + qy * qy)),
+            )
+        else:
+            return f"a {type(cmd).__name__}, expected a ThrustCommand or an AttitudeCommand"
+        path = cmd.predicted_path
+        if path is None:
+            y = None  # no prediction: the row shows the command (as PX4 always did)
+        else:
+            try:
+                y = np.asarray(path, dtype=np.float64)
+            except (TypeError, ValueError):
+                return "a predicted_path that is not numbers"
+            if y.ndim != 2 or y.shape[1] != 3:
+                return f"a predicted_path of shape {y.shape}, expected (H, 3)"
+        return _Held(
+            f_vec=f_vec,
+            f=f_mag,
+            m_ref=m_ref,
+            y_pred=y,
+            status=str(cmd.status) if cmd.status else "ok",
+            ok=bool(cmd.ok),
+            iterations=int(cmd.iterations),
+            solve_time=cmd.solve_time,
+        )
 
-    def _mpc_step(self, k: int, n: int) -> Any:
-        x = self.plant.state()
-        self.xs[k] = x
-        x = self._observed(x, n, k)
+    def _row(self, k: int, n: int, x_true: np.ndarray, x: np.ndarray) -> None:
+        """Log MPC-rate row ``k`` (at physics step n = k spm) with the command in force."""
+        held = self.held
+        assert held is not None
+        self.xs[k] = x_true
         self.x_est[k] = x
         env = self.env
         if env.wind_on:
             self.wind[k] = env.W[n]
-        if self.ticks:
-            res = self._px4(n, x)
+        self.f_cmd[k] = held.f_vec
+        self.mrp_ref[k] = held.m_ref
+        self.status.append(held.status)
+        self.ok[k] = held.ok
+        self.iters[k] = held.iterations
+        self.qp_time[k] = held.wall if held.solve_time is None else held.solve_time
+        self.row_ctrl_time[k] = held.wall
+        y = held.y_pred
+        N = self.cfg.N
+        if y is None:
+            self.y_pred[k] = self.r_now[k]
+        elif y.shape[0] >= N:
+            self.y_pred[k] = y[:N]
         else:
-            if self.cfg.preview:
-                r = self.sc.window(self.t[k])
-            else:
-                r = self.r_now[k]
-            res = self.mpc.step(x, r)
-            self.u_hist[k] = tuple(res.u.tolist())
-        self.f_cmd[k] = res.thrust
-        self.status.append(res.status)
-        self.ok[k] = res.ok
-        self.iters[k] = res.iterations
-        self.qp_time[k] = res.solve_time
-        self.y_pred[k] = res.y_pred
+            self.y_pred[k, : y.shape[0]] = y
+            self.y_pred[k, y.shape[0] :] = y[-1] if y.shape[0] else self.r_now[k]
         if self.observer is not None:
             self.observer(
                 MPCSample(
@@ -703,15 +966,24 @@ class _Loop:
                     t=float(self.t[k]),
                     x=self.xs[k],
                     r_d=self.r_now[k],
-                    f_cmd=res.thrust,
-                    y_pred=res.y_pred,
+                    f_cmd=self.f_cmd[k],
+                    y_pred=self.y_pred[k],
                     quat=self.plant.quaternion(),
-                    qp_status=res.status,
-                    qp_iter=res.iterations,
-                    qp_time=res.solve_time,
+                    qp_status=held.status,
+                    qp_iter=held.iterations,
+                    qp_time=float(self.qp_time[k]),
                 )
             )
-        return res
+
+    def _mpc_step(self, k: int, n: int) -> _Held | None:
+        """MPC-rate row ``k``: the controller's step when it falls here, then the row."""
+        x_true = self.plant.state()
+        x = self._observed(x_true, n, k)
+        if n % self.cpp == 0:
+            if self._control(n, x) is None:
+                return None
+        self._row(k, n, x_true, x)
+        return self.held
 
     def run_ideal(self) -> None:
         """Thrust vector + disturbance as one world-frame force, held for Ts (the paper's plant)."""
@@ -737,8 +1009,10 @@ class _Loop:
                 qp, v = read_q(), read_v()
                 if sensed:
                     self._sense(n, qp, v)
-            res = self._mpc_step(k, n)
-            fx, fy, fz = res.thrust.tolist()
+            held = self._mpc_step(k, n)
+            if held is None:  # the controller failed: the run ends here
+                return
+            fx, fy, fz = held.f_vec
             thrust = (fx, fy, fz)
             for i in range(spm):
                 if n in forces:
@@ -757,8 +1031,11 @@ class _Loop:
                         if i == 0:
                             self.f_drag[k] = (ax, ay, az)
                 new = i == 0 or n in forces
-                if ticks and i and n % cpp == 0:  # PX4 steps between the MPC-rate rows
-                    fx, fy, fz = self._tick(n).thrust.tolist()
+                if ticks and i and n % cpp == 0:  # the controller's own steps between the rows
+                    held = self._control(n)
+                    if held is None:
+                        return
+                    fx, fy, fz = held.f_vec
                     thrust = (fx, fy, fz)
                     new = True
                 if air:  # the drag changes every step
@@ -773,7 +1050,7 @@ class _Loop:
 
     def run_full(self, settings: RunSettings, ipp: int) -> None:
         """The cascade of Figure 1 at the inner-loop rate (plain floats in the hot loop)."""
-        plant, spm, cfg, env = self.plant, self.spm, self.cfg, self.env
+        plant, spm, env = self.plant, self.spm, self.env
         vp = plant.params
         inner = inner_loop_for(vp, settings.gains)
         m, d = plant.model, plant.data
@@ -785,8 +1062,6 @@ class _Loop:
         thrust_of = inner.rotor_thrusts
         qappend, fappend, lappend = self.qlog.extend, self.flog.extend, self.laglog.extend
         forces = self.forces
-        mass, g = cfg.mass, cfg.g
-        yaw_ref = self.yaw_ref.tolist()
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
@@ -799,11 +1074,10 @@ class _Loop:
                 return
             if sensed:
                 self._sense(n, read_q(), read_v())
-            res = self._mpc_step(k, n)
-            ux, uy, uz = res.u.tolist()
-            sp = thrust_setpoint(ux, uy, uz, mass, g, yaw_ref[k])
-            self.mrp_ref[k] = sp.m_ref
-            inner.set_reference(sp.f, sp.m_ref)
+            held = self._mpc_step(k, n)
+            if held is None:  # the controller failed: the run ends here
+                return
+            inner.set_reference(held.f, held.m_ref)
             for i in range(spm):
                 if n in forces:
                     ex, ey, ez = forces[n]
@@ -825,10 +1099,11 @@ class _Loop:
                         xfrc[2] = ez + az
                         if i == 0:
                             self.f_drag[k] = (ax, ay, az)
-                if ticks and i and n % cpp == 0:  # PX4 steps between the MPC-rate rows
-                    ux, uy, uz = self._tick(n).u.tolist()
-                    sp = thrust_setpoint(ux, uy, uz, mass, g, yaw_ref[k])
-                    inner.set_reference(sp.f, sp.m_ref)
+                if ticks and i and n % cpp == 0:  # the controller's own steps between the rows
+                    held = self._control(n)
+                    if held is None:
+                        return
+                    inner.set_reference(held.f, held.m_ref)
                 if ipp == 1 or i % ipp == 0:
                     wx_b, wy_b, wz_b = read_w()
                     qw, qx, qy, qz = qp[3], qp[4], qp[5], qp[6]
@@ -914,7 +1189,8 @@ class _Loop:
             dt=self.dt,
             wall_s=wall,
             divergence=self.divergence,
-            f_cmd_ctrl=np.array(self.ctrl_f[: -(-nk // self.cpp)]).reshape(-1, 3)
-            if self.ticks
-            else None,
+            error=self.error,
+            ctrl_time_row=self.row_ctrl_time[:kk],
+            ctrl_time=np.asarray(self.ctrl_time[: -(-nk // self.cpp)] if nk else [], dtype=float),
+            f_cmd_ctrl=np.array(self.ctrl_f[: -(-nk // self.cpp)], dtype=float).reshape(-1, 3),
         )

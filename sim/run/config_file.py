@@ -23,10 +23,15 @@ The file (every key optional unless said; an unknown key or a bad value is an er
     N = 70
     phi_max_deg = 12
 
-    [run]                           # mode, preview, solver, controller (mpc | px4), inner_dt,
+    [run]                           # mode, preview, solver, controller, inner_dt,
                                     # physics_dt, rotor_lag_tau; for px4: px4_rate_hz (50),
                                     # px4_feedforward (default: as preview)
     mode = "full"
+
+    [controller]                    # keyword arguments of the controller's factory
+    kp = [6.5, 6.5, 15]             # (run.controller = "mpc" | "px4" | "se3" |
+                                    #  "pkg.module:factory" | "file.py:factory", a file path
+                                    #  relative to this file)
 
     [attitude]                      # wn [rad/s], zeta, gyro_compensation
     wn = [25, 25, 10]
@@ -57,6 +62,7 @@ from quadmpc.sim.conditions.estimator import KalmanConfig
 from quadmpc.sim.conditions.sensors import SensorConfig
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.conditions.wind import WindConfig
+from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.scenarios import (
@@ -70,7 +76,7 @@ from quadmpc.sim.run.scenarios import (
 )
 
 _TOP = {"name", "base", "duration", "initial_position", "settle_time", "description"}
-_SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude"} | {
+_SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller"} | {
     "vehicle",
     "wind",
     "aero",
@@ -267,6 +273,14 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
             raise ConfigError("[run] must be a table")
         _unknown("[run]", d["run"], _RUN_KEYS)
         overrides.update(d["run"])
+        if "controller" in overrides:
+            # a file path in the spec is relative to the scenario file
+            overrides["controller"] = resolve_spec(overrides["controller"], _base_dir(source))
+    if "controller" in d:
+        c = d["controller"]
+        if not isinstance(c, dict):
+            raise ConfigError("[controller] must be a table (the controller factory's arguments)")
+        overrides["controller_options"] = tuple(sorted((k, _frozen(v)) for k, v in c.items()))
     if "attitude" in d:
         a = d["attitude"]
         if not isinstance(a, dict):
@@ -276,6 +290,20 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
         overrides["gains"] = AttitudeGains(**ga)
     make_settings(overrides)  # validate [run] and [attitude] now, with the file's name on it
     return sc, overrides
+
+
+def _base_dir(source: str) -> Path:
+    """The folder relative paths in a scenario are taken against: the file's, else the working
+    folder (a table that did not come from a file)."""
+    p = Path(source)
+    return p.parent if p.is_file() else Path.cwd()
+
+
+def _frozen(v: Any) -> Any:
+    """A TOML value made hashable (lists -> tuples, tables -> sorted item tuples stay dicts)."""
+    if isinstance(v, list):
+        return tuple(_frozen(x) for x in v)
+    return v
 
 
 def _mpc_key(message: str) -> str:
@@ -468,6 +496,8 @@ def as_table(
     table |= _condition_tables(sc.conditions)
     table["mpc"] = mpc
     table["run"] = run
+    if settings.controller_options:
+        table["controller"] = {k: _plain(v) for k, v in settings.controller_options}
     table["attitude"] = {
         "wn": list(g.wn),
         "zeta": list(g.zeta),

@@ -317,6 +317,12 @@ def step_metrics(run: RunResult) -> list[dict[str, Any]]:
     return out
 
 
+def _ctrl_time(run: Any) -> np.ndarray:
+    """The wall time of every controller update [s] (none for a run made without them)."""
+    t = getattr(run, "ctrl_time", None)
+    return np.zeros(0) if t is None else np.asarray(t, dtype=float)
+
+
 def compute(run: RunResult) -> dict[str, Any]:
     """All metrics of a run as a JSON-ready dict (SI units, angles in degrees).
 
@@ -348,6 +354,7 @@ def compute(run: RunResult) -> dict[str, Any]:
         "status": run.status,
         "diverged_at_s": None if div is None else div.t,
         "diverged_cause": None if div is None else div.cause,
+        "error": run.error,
         "duration_s": sc.duration,
         "settle_time_s": sc.settle_time,
         "rms_error_m": _stat(_rms, err),
@@ -368,6 +375,8 @@ def compute(run: RunResult) -> dict[str, Any]:
         "violations_act": _violations(tilt_act, f_act, phi_deg, cfg.f_min, cfg.f_max),
         "solver_failures": int((~run.qp_ok).sum()),
         "qp_median_us": _stat(lambda a: np.median(a) * 1e6, run.qp_time),
+        "controller_median_us": _stat(lambda a: np.median(a) * 1e6, _ctrl_time(run)),
+        "controller_p99_us": _stat(lambda a: np.percentile(a, 99) * 1e6, _ctrl_time(run)),
         "qp_p99_us": _stat(lambda a: np.percentile(a, 99) * 1e6, run.qp_time),
         "qp_iter_max": int(run.qp_iter.max(initial=0)),
         "mixer_saturated_s": float(run.saturated.sum() * run.dt),

@@ -1,0 +1,158 @@
+"""Loading a controller by name: ``mpc``, ``px4``, ``se3``, ``package.module:factory`` or
+``path/to/file.py:factory`` (as console-script entry points and uvicorn's ``module:app`` name a
+callable), with the ``[controller]`` table as the factory's keyword arguments.
+
+The built-in names are entries of :data:`BUILTIN`, each itself a ``module:factory`` string
+loaded through the same door as a user's. Every failure is a :class:`ConfigError` whose message
+names the spec and what went wrong (the CLI prints it as one line and exits 2), raised before
+anything runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import re
+import sys
+import traceback
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from quadmpc.mpc.errors import ConfigError
+
+__all__ = ["BUILTIN", "controller_label", "load_factory", "make", "resolve_spec"]
+
+BUILTIN: dict[str, str] = {
+    "mpc": "quadmpc.sim.control.builtin:mpc",
+    "px4": "quadmpc.sim.control.builtin:px4",
+    "se3": "quadmpc.sim.control.builtin:se3",
+}
+"""The built-in controllers: the paper's MPC, PX4's position controller, the SE(3) baseline."""
+
+_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+_ATTR = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_FILES: dict[tuple[str, float], Any] = {}
+
+
+def _where(exc: BaseException) -> str:
+    """``file line N`` of the innermost frame of an exception's traceback."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    if not tb:
+        return ""
+    f = tb[-1]
+    return f" ({Path(f.filename).name} line {f.lineno})"
+
+
+def _shape_error(spec: str) -> ConfigError:
+    return ConfigError(
+        f"controller must be one of {', '.join(BUILTIN)}, 'package.module:factory' or "
+        f"'path/to/file.py:factory', got {spec!r}"
+    )
+
+
+def resolve_spec(spec: object, base: Path | str | None = None) -> str:
+    """The spec with a relative file path made absolute against ``base`` (the scenario file's
+    folder; the working folder when None). Built-in names and module specs are returned as
+    they are. Only the form is checked here; :func:`load_factory` imports."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise _shape_error(spec)  # type: ignore[arg-type]
+    spec = spec.strip()
+    if spec in BUILTIN:
+        return spec
+    target, sep, attr = spec.rpartition(":")
+    if not sep or not target or not _ATTR.fullmatch(attr):
+        raise _shape_error(spec)
+    if target.endswith(".py") or "/" in target or "\\" in target:
+        path = Path(target).expanduser()
+        if not path.is_absolute():
+            path = (Path(base) if base is not None else Path.cwd()) / path
+        return f"{path.resolve()}:{attr}"
+    if not _MODULE.fullmatch(target):
+        raise _shape_error(spec)
+    return spec
+
+
+def _import_file(spec: str, path: Path) -> Any:
+    if not path.is_file():
+        raise ConfigError(f"controller {spec!r}: no such file {path}")
+    key = (str(path), path.stat().st_mtime)
+    if key in _FILES:
+        return _FILES[key]
+    name = "quadmpc_user_controller_" + re.sub(r"\W", "_", path.stem)
+    mod_spec = importlib.util.spec_from_file_location(name, path)
+    if mod_spec is None or mod_spec.loader is None:
+        raise ConfigError(f"controller {spec!r}: {path} is not a Python file")
+    module = importlib.util.module_from_spec(mod_spec)
+    sys.modules[name] = module  # dataclasses and pickling look the module up
+    try:
+        mod_spec.loader.exec_module(module)
+    except Exception as exc:  # a user's file: any error is bad input
+        sys.modules.pop(name, None)
+        raise ConfigError(
+            f"controller {spec!r}: importing {path.name} raised "
+            f"{type(exc).__name__}: {exc}{_where(exc)}"
+        ) from None
+    _FILES[key] = module
+    return module
+
+
+def load_factory(spec: str) -> Callable[..., Any]:
+    """The factory a (resolved) spec names, imported; ConfigError naming what fails."""
+    full = BUILTIN.get(spec, spec)
+    target, _, attr = full.rpartition(":")
+    if target.endswith(".py") or "/" in target or "\\" in target:
+        module = _import_file(spec, Path(target))
+    else:
+        try:
+            module = importlib.import_module(target)
+        except ModuleNotFoundError as exc:
+            raise ConfigError(f"controller {spec!r}: cannot import module {exc.name!r}") from None
+        except Exception as exc:
+            raise ConfigError(
+                f"controller {spec!r}: importing {target} raised "
+                f"{type(exc).__name__}: {exc}{_where(exc)}"
+            ) from None
+    factory = getattr(module, attr, None)
+    if factory is None:
+        raise ConfigError(f"controller {spec!r}: {target} has no {attr!r}")
+    if not callable(factory):
+        raise ConfigError(f"controller {spec!r}: {attr} is not callable")
+    return factory
+
+
+def make(spec: str, options: Mapping[str, Any] | None = None) -> Any:
+    """A new controller from a (resolved) spec and the ``[controller]`` table: the factory
+    called with the table as keyword arguments. ConfigError when the factory rejects them,
+    raises, or returns something without ``update``."""
+    factory = load_factory(spec)
+    kwargs = dict(options or {})
+    try:
+        ctrl = factory(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"controller {spec!r}: {exc}") from None
+    except TypeError as exc:
+        raise ConfigError(
+            f"controller {spec!r}: the factory rejected the [controller] table "
+            f"{sorted(kwargs) if kwargs else '(empty)'}: {exc}"
+        ) from None
+    except Exception as exc:
+        raise ConfigError(
+            f"controller {spec!r}: the factory raised {type(exc).__name__}: {exc}{_where(exc)}"
+        ) from None
+    if not callable(getattr(ctrl, "update", None)):
+        raise ConfigError(
+            f"controller {spec!r}: the factory returned a {type(ctrl).__name__}, which has no "
+            "update(observation) method"
+        )
+    return ctrl
+
+
+def controller_label(spec: str) -> str:
+    """A short name for run names and tables: the built-in's name, else ``<file or module
+    stem>-<factory>`` (``pd_controller-make``)."""
+    if spec in BUILTIN:
+        return spec
+    target, _, attr = spec.rpartition(":")
+    stem = Path(target).stem if target.endswith(".py") else target.rsplit(".", 1)[-1]
+    return re.sub(r"[^A-Za-z0-9_.]", "_", f"{stem}-{attr}")
