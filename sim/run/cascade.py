@@ -32,7 +32,7 @@ import math
 import time
 import traceback
 from array import array
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
@@ -506,48 +506,141 @@ def run(
 ) -> RunResult:
     """Run a scenario in MuJoCo and return its time series (no files are written).
 
+    The run's controller (``settings.controller``) is made by its factory, reset with the
+    run's :class:`RunInfo` and called at its period; a controller that raises ends the run
+    with status ``"error"`` (``RunResult.error`` names the exception, file and line).
     ``observer``, if given, is called after every MPC step with an :class:`MPCSample` (a live
     recorder streams these); it runs inside the timed loop, so it should be quick.
     """
     settings = settings if settings is not None else RunSettings()
-    plant = Plant(
-        rotor_lag_tau=settings.rotor_lag_tau if settings.mode == "full" else None,
-        timestep=settings.physics_dt,
-        vehicle=scenario.conditions.vehicle,
-    )
-    cfg, _, spm, ipp, K, cpp = validate(scenario, settings, plant.params)
+    sim = Simulation(scenario, settings, observer=observer)
     ctrl = make_controller(settings)
-    try:
-        reset = getattr(ctrl, "reset", None)
-        if callable(reset):
-            reset(run_info(cfg, settings, seed))
-    except ConfigError:
-        raise
-    except Exception as exc:
-        raise ConfigError(
-            f"controller {settings.controller_label}: reset raised {type(exc).__name__}: {exc}"
-            f"{_where(exc)}"
-        ) from None
-    plant.reset(scenario.r0)
+    reset = getattr(ctrl, "reset", None)
+    if callable(reset):
+        try:
+            reset(run_info(sim.cfg, settings, seed))
+        except ConfigError:
+            raise
+        except Exception as exc:
+            raise ConfigError(
+                f"controller {settings.controller_label}: reset raised "
+                f"{type(exc).__name__}: {exc}{_where(exc)}"
+            ) from None
+    update = ctrl.update
+    clock = time.perf_counter
+    obs = sim.start()
+    while obs is not None:
+        t0 = clock()
+        try:
+            cmd = update(obs)
+        except Exception as exc:  # the user's code: any error ends the run, as a status
+            sim.fail(f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
+            break
+        obs = sim.send(cmd, clock() - t0)
+    return sim.result()
 
-    t0 = time.perf_counter()
-    loop = _Loop(plant, scenario, ctrl, cfg, K, spm, settings)
-    loop.schedule(cpp)
-    loop.observer = observer
-    # The loops allocate only small lists and tuples that never form cycles; the cyclic
-    # garbage collector's passes over the growing logs cost ~1 us per step, so it is paused.
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        if settings.mode == "ideal":
-            loop.run_ideal()
-        else:
-            loop.run_full(settings, ipp)
-    finally:
-        if gc_was_enabled:
+
+class Simulation:
+    """A run stepped from outside, one controller period at a time: what :func:`run` drives
+    with the run's controller, and what the Gymnasium environment drives with an agent.
+
+    ``start()`` returns the first :class:`Observation`; ``send(command)`` applies a command
+    (a :class:`ThrustCommand` or :class:`AttitudeCommand`) until the controller's next step
+    and returns its observation, or None when the run has ended (its duration, a divergence,
+    or a command the loop refused); ``result()`` is the :class:`RunResult`. The controller's
+    period is ``settings.controller``'s (its factory is called once to read it).
+    """
+
+    def __init__(
+        self, scenario: Scenario, settings: RunSettings, observer: Observer | None = None
+    ) -> None:
+        self.scenario, self.settings = scenario, settings
+        self.plant = Plant(
+            rotor_lag_tau=settings.rotor_lag_tau if settings.mode == "full" else None,
+            timestep=settings.physics_dt,
+            vehicle=scenario.conditions.vehicle,
+        )
+        self.cfg, _, spm, self.ipp, K, cpp = validate(scenario, settings, self.plant.params)
+        self.plant.reset(scenario.r0)
+        loop = _Loop(self.plant, scenario, self.cfg, K, spm, settings)
+        loop.schedule(cpp)
+        loop.observer = observer
+        self.loop = loop
+        self._gen: Generator[Observation, Any, None] | None = None
+        self._t0 = 0.0
+        self._gc = False
+        self.done = False
+
+    def _pause_gc(self) -> None:
+        # The loops allocate only small lists and tuples that never form cycles; the cyclic
+        # garbage collector's passes over the growing logs cost ~1 us per step, so it is
+        # paused while the loop runs (between start and the end of the run).
+        self._gc = gc.isenabled()
+        gc.disable()
+
+    def _resume_gc(self) -> None:
+        if self._gc:
             gc.enable()
-    wall = time.perf_counter() - t0
-    return loop.result(scenario, settings, cfg, wall)
+            self._gc = False
+
+    def start(self) -> Observation | None:
+        """Begin the run: the first observation (None if the run ends before one)."""
+        if self._gen is not None:
+            raise RuntimeError("Simulation.start: already started")
+        loop = self.loop
+        self._gen = (
+            loop.run_ideal()
+            if self.settings.mode == "ideal"
+            else loop.run_full(self.settings, self.ipp)
+        )
+        self._t0 = time.perf_counter()
+        self._pause_gc()
+        return self._advance(None)
+
+    def _advance(self, cmd: Any) -> Observation | None:
+        assert self._gen is not None
+        try:
+            obs = next(self._gen) if cmd is None else self._gen.send(cmd)
+        except StopIteration:
+            self._end()
+            return None
+        except BaseException:
+            self._end()
+            raise
+        return obs
+
+    def _end(self) -> None:
+        if not self.done:
+            self.done = True
+            self.wall = time.perf_counter() - self._t0
+            self._resume_gc()
+
+    def send(self, command: Any, wall: float = 0.0) -> Observation | None:
+        """Apply ``command`` (``wall``: the controller's compute time [s], logged); the next
+        observation, or None when the run has ended."""
+        if self._gen is None or self.done:
+            raise RuntimeError("Simulation.send: the run has not started or has ended")
+        self.loop.last_wall = wall
+        if command is None:
+            command = _NoCommand()
+        return self._advance(command)
+
+    def fail(self, why: str) -> None:
+        """End the run at the pending observation with status ``"error"`` and ``why``."""
+        self.loop._fail(self.loop.pending_n, why)
+        if self._gen is not None:
+            self._gen.close()
+        self._end()
+
+    def result(self) -> RunResult:
+        """The run's :class:`RunResult` (the whole run, or up to where it ended)."""
+        if not self.done:
+            self.fail("the run was stopped before its end")
+        return self.loop.result(self.scenario, self.settings, self.cfg, self.wall)
+
+
+class _NoCommand:
+    """What ``send(None)`` passes on: refused by the loop like any non-command."""
 
 
 def _where(exc: BaseException) -> str:
@@ -652,13 +745,12 @@ class _Loop:
         self,
         plant: Plant,
         sc: Scenario,
-        ctrl: Any,
         cfg: MPCConfig,
         K: int,
         spm: int,
         settings: RunSettings | None = None,
     ) -> None:
-        self.plant, self.sc, self.ctrl, self.cfg, self.K, self.spm = plant, sc, ctrl, cfg, K, spm
+        self.plant, self.sc, self.cfg, self.K, self.spm = plant, sc, cfg, K, spm
         self.observer: Observer | None = None
         self.dt = plant.timestep
         self.t = cfg.ts * np.arange(K)
@@ -701,6 +793,8 @@ class _Loop:
         self.ctrl_f: list[tuple[float, float, float]] = []  # every command's thrust vector
         self.ctrl_time: list[float] = []  # the wall time of every update [s]
         self.error: str | None = None  # why the controller failed, when it did
+        self.pending_n = 0  # the physics step of the observation the controller has now
+        self.last_wall = 0.0  # the wall time of the controller's last update [s]
         self.limits = Limits(
             mass=cfg.mass, g=cfg.g, f_min=cfg.f_min, f_max=cfg.f_max, phi_max=cfg.phi_max
         )
@@ -835,11 +929,9 @@ class _Loop:
             x = np.array((p[0], p[3], p[1], p[4], p[2], p[5]))
         return x
 
-    def _control(self, n: int, x: np.ndarray | None = None) -> _Held | None:
-        """Controller step at physics step ``n`` (n % cpp == 0): the observation, ``update``,
-        the command checked and turned into what the loop applies. None when the controller
-        failed (raised, or returned something that is not a command): the run ends at ``n``.
-        ``x``: the state the controller sees, when the MPC-rate row has it already."""
+    def _observe(self, n: int, x: np.ndarray | None = None) -> Observation:
+        """The controller's observation at physics step ``n`` (n % cpp == 0). ``x``: the state
+        the controller sees, when the MPC-rate row has it already."""
         j = n // self.cpp
         plant, env = self.plant, self.env
         if x is None:
@@ -849,30 +941,31 @@ class _Loop:
         if env.onboard:
             q = np.array(env.sm.attitude(n, *q.tolist()))
             w = np.array(env.sm.gyro(n, *w.tolist()))
-        obs = Observation(
+        return Observation(
             t=float(self.tick_t[j]),
             state=State(position=x[0::2], velocity=x[1::2], quaternion=q, body_rates=w),
             reference=self._reference(j),
             limits=self.limits,
             period=self.cpp * self.dt,
         )
-        t0 = time.perf_counter()
-        try:
-            cmd = self.ctrl.update(obs)
-        except Exception as exc:  # the user's code: any error ends the run, as a status
-            self._fail(n, f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
-            return None
-        wall = time.perf_counter() - t0
+
+    def _control(self, n: int, x: np.ndarray | None = None) -> Generator[Any, Any, _Held | None]:
+        """Controller step at physics step ``n`` (n % cpp == 0): yield the observation, receive
+        the command (:class:`Simulation` drives this), check it and hold it. None when it is
+        not a command: the run ends at ``n``."""
+        self.pending_n = n
+        cmd = yield self._observe(n, x)
+        j = n // self.cpp
         held = self._command(cmd, float(self.yaw_tick[j]))
         if isinstance(held, str):
             self._fail(n, f"controller returned {held}")
             return None
-        held.wall = wall
+        held.wall = self.last_wall
         fx, fy, fz = held.f_vec
         m = self.cfg.mass
         self.u_hist[j] = (fx / m, fy / m, fz / m - self.cfg.g)
         self.ctrl_f.append(held.f_vec)
-        self.ctrl_time.append(wall)
+        self.ctrl_time.append(self.last_wall)
         self.held = held
         return held
 
@@ -975,17 +1068,18 @@ class _Loop:
                 )
             )
 
-    def _mpc_step(self, k: int, n: int) -> _Held | None:
+    def _mpc_step(self, k: int, n: int) -> Generator[Any, Any, _Held | None]:
         """MPC-rate row ``k``: the controller's step when it falls here, then the row."""
         x_true = self.plant.state()
         x = self._observed(x_true, n, k)
         if n % self.cpp == 0:
-            if self._control(n, x) is None:
+            held = yield from self._control(n, x)
+            if held is None:
                 return None
         self._row(k, n, x_true, x)
         return self.held
 
-    def run_ideal(self) -> None:
+    def run_ideal(self) -> Generator[Observation, Any, None]:
         """Thrust vector + disturbance as one world-frame force, held for Ts (the paper's plant)."""
         plant, spm, env = self.plant, self.spm, self.env
         m, d = plant.model, plant.data
@@ -1009,7 +1103,7 @@ class _Loop:
                 qp, v = read_q(), read_v()
                 if sensed:
                     self._sense(n, qp, v)
-            held = self._mpc_step(k, n)
+            held = yield from self._mpc_step(k, n)
             if held is None:  # the controller failed: the run ends here
                 return
             fx, fy, fz = held.f_vec
@@ -1032,7 +1126,7 @@ class _Loop:
                             self.f_drag[k] = (ax, ay, az)
                 new = i == 0 or n in forces
                 if ticks and i and n % cpp == 0:  # the controller's own steps between the rows
-                    held = self._control(n)
+                    held = yield from self._control(n)
                     if held is None:
                         return
                     fx, fy, fz = held.f_vec
@@ -1048,7 +1142,7 @@ class _Loop:
                 n += 1
         self._diverged(n)
 
-    def run_full(self, settings: RunSettings, ipp: int) -> None:
+    def run_full(self, settings: RunSettings, ipp: int) -> Generator[Observation, Any, None]:
         """The cascade of Figure 1 at the inner-loop rate (plain floats in the hot loop)."""
         plant, spm, env = self.plant, self.spm, self.env
         vp = plant.params
@@ -1074,7 +1168,7 @@ class _Loop:
                 return
             if sensed:
                 self._sense(n, read_q(), read_v())
-            held = self._mpc_step(k, n)
+            held = yield from self._mpc_step(k, n)
             if held is None:  # the controller failed: the run ends here
                 return
             inner.set_reference(held.f, held.m_ref)
@@ -1100,7 +1194,7 @@ class _Loop:
                         if i == 0:
                             self.f_drag[k] = (ax, ay, az)
                 if ticks and i and n % cpp == 0:  # the controller's own steps between the rows
-                    held = self._control(n)
+                    held = yield from self._control(n)
                     if held is None:
                         return
                     inner.set_reference(held.f, held.m_ref)
