@@ -208,6 +208,14 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="worker processes (default: the number of cores)",
     )
+    rep.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="add a controller (package.module:factory or path/to/file.py:factory) to the "
+        "comparison table, on every scenario (repeatable)",
+    )
     _study_parser(sub)
     return ap
 
@@ -632,11 +640,12 @@ def reproduce_plan() -> list[tuple[Scenario, Any]]:
     return plan
 
 
-def comparison_plan() -> list[Any]:
-    """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`)."""
+def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Any]:
+    """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`),
+    with the users' ``--controller`` specs."""
     from quadmpc.sim.output.comparison import comparison_plan as plan
 
-    return plan()
+    return plan(controllers)
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
@@ -765,8 +774,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from quadmpc.sim.output.report import write_report
 
     _check_out(args.out)
+    from quadmpc.sim.control import loader
+
+    specs = []
+    for spec in args.controller:  # a controller that does not load is bad input, before any run
+        resolved = loader.resolve_spec(spec)
+        loader.make(resolved)
+        specs.append(resolved)
     plan = reproduce_plan()
-    cases = comparison_plan()
+    cases = comparison_plan(tuple(specs))
     names = {_run_name(sc, st) for sc, st in plan}
     extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
     t0 = time.perf_counter()

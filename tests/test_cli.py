@@ -365,7 +365,7 @@ def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, c
         for c in cli.comparison_plan()
         if c.scenario == "pulse" and c.mode == "full"
     ]
-    monkeypatch.setattr(cli, "comparison_plan", lambda: cases)
+    monkeypatch.setattr(cli, "comparison_plan", lambda controllers=(): cases)
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--record"]) == 0
     printed = capsys.readouterr().out

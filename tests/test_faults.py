@@ -244,7 +244,7 @@ def test_reproduce_record_keeps_run_folders_when_a_recording_does_not_fit(
 
     sc = dataclasses.replace(scenarios.pulse(), duration=1.0)
     monkeypatch.setattr(cli_mod, "reproduce_plan", lambda: [(sc, RunSettings(mode="ideal"))])
-    monkeypatch.setattr(cli_mod, "comparison_plan", lambda: [])
+    monkeypatch.setattr(cli_mod, "comparison_plan", lambda controllers=(): [])
 
     def full(result, path, **kw):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))

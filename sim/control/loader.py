@@ -155,4 +155,4 @@ def controller_label(spec: str) -> str:
         return spec
     target, _, attr = spec.rpartition(":")
     stem = Path(target).stem if target.endswith(".py") else target.rsplit(".", 1)[-1]
-    return re.sub(r"[^A-Za-z0-9_.]", "_", f"{stem}-{attr}")
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", f"{stem}-{attr}")

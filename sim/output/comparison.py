@@ -70,6 +70,7 @@ SETS: tuple[ThrustSet, ...] = (
     ThrustSet("PX4 20 Hz", {}, "px4", (("px4_rate_hz", 20.0), ("px4_feedforward", False))),
     ThrustSet(f"PX4 {RATE_HZ:g} Hz", {}, "px4", (("px4_feedforward", False),)),
     ThrustSet(f"PX4 {RATE_HZ:g} Hz + ff", {}, "px4", (("px4_feedforward", True),)),
+    ThrustSet("SE(3)", {}, "se3"),
 )
 """The compared sets, in table order."""
 
@@ -97,14 +98,18 @@ class Case(NamedTuple):
         return self.scenario + (" (preview)" if self.preview else "")
 
 
-def comparison_plan() -> list[Case]:
+def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Case]:
     """Every (case, mode, set) of the comparison; the paper's own runs (pyramid 4, MPC) are in
-    it too and share their names with the paper part of ``reproduce`` (so they run once)."""
+    it too and share their names with the paper part of ``reproduce`` (so they run once).
+    ``controllers``: users' controller specs (``reproduce --controller``), one row each."""
+    from quadmpc.sim.control.loader import controller_label
+
+    sets = SETS + tuple(ThrustSet(controller_label(c), {}, c) for c in controllers)
     out: list[Case] = []
     for mode in ("ideal", "full"):
         for name, preview in CASES:
             base = scenarios.get(name)
-            for ts in SETS:
+            for ts in sets:
                 settings = RunSettings(
                     mode=mode, preview=preview, controller=ts.controller, **dict(ts.run)
                 )
@@ -219,7 +224,10 @@ COLOURS = {
     "PX4 20 Hz": "#c7c7c7",
     f"PX4 {RATE_HZ:g} Hz": "#7f7f7f",
     f"PX4 {RATE_HZ:g} Hz + ff": "#8c564b",
+    "SE(3)": "#e377c2",
 }
+USER_COLOUR = "#9467bd"
+"""The colour of a user's controller (``reproduce --controller``)."""
 
 
 def comparison_figure(
@@ -250,7 +258,11 @@ def comparison_figure(
         extra = {"f_max": 13.0} if ts.mpc.get("constraint") == "circumscribed" else {}
         cfg = replace(base, **ts.mpc, **extra)
         ax_a.plot(
-            az, np.degrees(set_tilt(cfg, az)), color=COLOURS[ts.label], lw=1.4, label=ts.label
+            az,
+            np.degrees(set_tilt(cfg, az)),
+            color=COLOURS.get(ts.label, USER_COLOUR),
+            lw=1.4,
+            label=ts.label,
         )
     ax_a.set_rmax(phi * 1.45)
     ax_a.set_title(f"(a) largest tilt [deg] by azimuth, phi_max = {phi:g} deg", fontsize=10)
@@ -267,7 +279,11 @@ def comparison_figure(
         any_run = res
         t = res.t_phys
         ax_b.plot(
-            t, res.pos[:, 0], color=COLOURS[c.thrust_set.label], lw=1.3, label=c.thrust_set.label
+            t,
+            res.pos[:, 0],
+            color=COLOURS.get(c.thrust_set.label, USER_COLOUR),
+            lw=1.3,
+            label=c.thrust_set.label,
         )
     if any_run is not None:
         t = any_run.t_phys
