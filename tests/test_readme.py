@@ -186,3 +186,10 @@ def test_readme_robustness_line_names_what_the_study_draws():
     for word in words.values():
         assert word in comment, word
     assert study["set"]["estimator.kind"] == "kalman" and "Kalman filter on" in comment
+
+
+def test_readme_controller_example_is_the_example_file():
+    """The README shows examples/pd_controller.py whole; the file is what the tests fly."""
+    root = Path(__file__).resolve().parent.parent
+    code = _python_block("class PD:")
+    assert code == (root / "examples" / "pd_controller.py").read_text()
