@@ -99,12 +99,14 @@ class State:
     velocity: np.ndarray
     quaternion: np.ndarray
     body_rates: np.ndarray
+    x: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    """The paper's state [r_x, v_x, r_y, v_y, r_z, v_z] (eq. 5), shape (6,); built from
+    position and velocity when not given."""
 
-    @property
-    def x(self) -> np.ndarray:
-        """The paper's state [r_x, v_x, r_y, v_y, r_z, v_z] (eq. 5), shape (6,)."""
-        p, v = self.position, self.velocity
-        return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
+    def __post_init__(self) -> None:
+        if self.x is None:
+            p, v = self.position, self.velocity
+            object.__setattr__(self, "x", np.array([p[0], v[0], p[1], v[1], p[2], v[2]]))
 
 
 class Reference:

@@ -829,10 +829,14 @@ class _Loop:
         cfg, sc = self.cfg, self.sc
         N, ts, tj = cfg.N, cfg.ts, float(self.tick_t[j])
         ahead = tj + ts * self._steps  # the window's times, as Scenario.window computes them
-        t = np.concatenate(([tj], ahead))
+        t = np.empty(N + 1)
+        t[0] = tj
+        t[1:] = ahead
         now = self.r_tick[j]
         if cfg.preview:
-            pos = np.vstack([now, sc.reference(ahead)])
+            pos = np.empty((N + 1, 3))
+            pos[0] = now
+            pos[1:] = sc.reference(ahead)
             yaw = (
                 np.concatenate([[self.yaw_tick[j]], sc.heading(ahead)])
                 if sc.heading is not None
@@ -943,7 +947,7 @@ class _Loop:
             w = np.array(env.sm.gyro(n, *w.tolist()))
         return Observation(
             t=float(self.tick_t[j]),
-            state=State(position=x[0::2], velocity=x[1::2], quaternion=q, body_rates=w),
+            state=State(position=x[0::2], velocity=x[1::2], quaternion=q, body_rates=w, x=x),
             reference=self._reference(j),
             limits=self.limits,
             period=self.cpp * self.dt,
