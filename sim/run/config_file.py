@@ -9,8 +9,9 @@ The file (every key optional unless said; an unknown key or a bad value is an er
     settle_time = 5.0               # [s], for the "settled" error metrics
 
     [reference]                     # required unless `base` is given
-    shape = "helix"                 # pulse | helix | steps | waypoints
+    shape = "helix"                 # pulse | helix | steps | waypoints | minsnap | lissajous | file
     radius = 2.0                    # shape parameters (see sim.scenarios)
+                                    # (file: path = "flight.csv", from this file's folder)
     yaw_deg = 30                    # heading: one number, or one per step / waypoint
                                     # (without `shape`, the table extends the base's reference)
 
@@ -60,9 +61,12 @@ from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.scenarios import (
+    FileTrajectory,
     ForceStep,
     Heading,
     Helix,
+    Lissajous,
+    MinSnap,
     Pulse,
     Scenario,
     Steps,
@@ -79,7 +83,18 @@ _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude"} | {
 }
 _ESTIMATORS = ("none", "kalman")
 _GUST_KEYS = ("t_start", "duration", "amplitude")  # every key of a [[wind.gust]] is required
-_SHAPES = {"pulse": Pulse, "helix": Helix, "steps": Steps, "waypoints": Waypoints}
+_SHAPES = {
+    "pulse": Pulse,
+    "helix": Helix,
+    "steps": Steps,
+    "waypoints": Waypoints,
+    "minsnap": MinSnap,
+    "lissajous": Lissajous,
+    "file": FileTrajectory,
+}
+_POINTS_KEY = {"steps": "steps", "waypoints": "waypoints", "minsnap": "waypoints"}
+"""The key of the timed-point list of the shapes that have one."""
+_FILE_KEYS = {"path", "smoothing_m"}
 # mass and g come from the MJCF, preview from [run]; the tilt limit is given in degrees
 # mass and g are the MPC's own model (default: the MJCF's nominal values), preview from [run];
 # the tilt limit is given in degrees
@@ -97,7 +112,8 @@ def _unknown(where: str, got: dict[str, Any], allowed: set[str]) -> None:
         )
 
 
-def _reference(d: dict[str, Any]) -> Any:
+def _reference(d: dict[str, Any], folder: Path | None = None) -> Any:
+    """The reference of a ``[reference]`` table; ``folder`` resolves a relative ``path``."""
     shape = d.get("shape")
     if "shape" not in d:
         raise ConfigError(
@@ -109,20 +125,31 @@ def _reference(d: dict[str, Any]) -> Any:
             f"reference.shape must be one of {', '.join(sorted(_SHAPES))}, got {shape!r}"
         )
     args = {k: v for k, v in d.items() if k not in ("shape", "yaw_deg")}
-    if shape in ("steps", "waypoints"):
-        _unknown(f"[reference] ({shape})", args, {shape})
-        pts = args.get(shape)
+    if shape in _POINTS_KEY:
+        key = _POINTS_KEY[shape]
+        _unknown(f"[reference] ({shape})", args, {key})
+        pts = args.get(key)
         if not isinstance(pts, list):
-            raise ConfigError(f"reference.{shape} must be a list of {{t, position}} tables")
+            raise ConfigError(f"reference.{key} must be a list of {{t, position}} tables")
         items = []
         for i, p in enumerate(pts):
             if not isinstance(p, dict):
-                raise ConfigError(f"reference.{shape}[{i}] must be a table {{t, position}}")
-            _unknown(f"reference.{shape}[{i}]", p, {"t", "position"})
+                raise ConfigError(f"reference.{key}[{i}] must be a table {{t, position}}")
+            _unknown(f"reference.{key}[{i}]", p, {"t", "position"})
             if "t" not in p or "position" not in p:
-                raise ConfigError(f"reference.{shape}[{i}] needs both t and position")
+                raise ConfigError(f"reference.{key}[{i}] needs both t and position")
             items.append((p["t"], p["position"]))
-        return Steps(tuple(items)) if shape == "steps" else Waypoints(tuple(items))
+        return {"steps": Steps, "waypoints": Waypoints, "minsnap": MinSnap}[shape](tuple(items))
+    if shape == "file":
+        _unknown("[reference] (file)", args, _FILE_KEYS)
+        if "path" not in args:
+            raise ConfigError(
+                'reference.path is needed with shape = "file" (a CSV or Parquet file)'
+            )
+        p = args["path"]
+        if not isinstance(p, str) or not p:
+            raise ConfigError(f"reference.path must be a file path (a string), got {p!r}")
+        return FileTrajectory(str(_resolve(p, folder)), args.get("smoothing_m", 0.0))
     cls = _SHAPES[shape]
     allowed = {f.name for f in fields(cls)} - {"kind"}
     _unknown(f"[reference] ({shape})", args, allowed)
@@ -130,6 +157,26 @@ def _reference(d: dict[str, Any]) -> Any:
         return cls(**args)
     except TypeError as exc:
         raise ConfigError(f"[reference] ({shape}): {exc}") from None
+
+
+def _resolve(path: str, folder: Path | None) -> Path:
+    """``path`` (``~`` expanded) taken from ``folder`` when relative (the working folder without
+    one), as a study takes its ``scenario = "..."`` from the study file's folder."""
+    p = Path(path).expanduser()
+    return p if p.is_absolute() or folder is None else Path(folder) / p
+
+
+def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """A scenario table with its file paths (``[reference] path``) made absolute from
+    ``folder`` when relative; other tables are returned as they are (not copied).
+
+    For readers that hold a scenario table apart from its file (a study's ``scenario = FILE``):
+    the file's relative paths are relative to the file, as :func:`load` takes them.
+    """
+    ref = d.get("reference")
+    if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
+        return d
+    return {**d, "reference": {**ref, "path": str(_resolve(ref["path"], folder).resolve())}}
 
 
 def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
@@ -151,7 +198,7 @@ def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return from_dict(d, str(path), Path(path).stem)
+    return from_dict(d, str(path), Path(path).stem, Path(path).parent)
 
 
 @functools.cache
@@ -162,11 +209,15 @@ def _paper_scenario(name: str) -> Scenario:
     return scenarios.get(name)
 
 
-def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict[str, Any]]:
+def from_dict(
+    d: dict[str, Any], source: str, stem: str, folder: Path | None = None
+) -> tuple[Scenario, dict[str, Any]]:
     """A scenario from a parsed TOML table (what :func:`load` reads from a file).
 
     ``source`` names the table in error messages (a file path); ``stem`` is the default run
-    name. Studies call this with the base table plus the factor values of one run.
+    name; ``folder`` is where a relative ``[reference] path`` is taken from (the scenario
+    file's folder; None: the working folder). Studies call this with the base table plus the
+    factor values of one run.
     """
     path = source
     _unknown(str(path), d, _TOP | _SECTIONS)
@@ -191,7 +242,7 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
         extends = "shape" not in ref_table and base_name is not None
         if extends:
             ref_table = {"shape": sc.reference.kind, **sc.reference.params(), **ref_table}
-        changes["reference"] = _reference(ref_table)
+        changes["reference"] = _reference(ref_table, folder)
     if "duration" in d:
         changes["duration"] = finite_number("duration", d["duration"])
     if "initial_position" in d:
@@ -227,7 +278,9 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
     if ref_table is not None and "yaw_deg" in ref_table:
         changes["heading"] = _heading(ref_table["yaw_deg"], changes["reference"])
     elif ref_table is not None and not extends:
-        changes["heading"] = None  # a new reference drops the base's heading
+        # a new reference drops the base's heading; a file's yaw_deg column is its heading
+        ref = changes["reference"]
+        changes["heading"] = ref.heading() if isinstance(ref, FileTrajectory) else None
     changes["conditions"] = _conditions(d, sc.conditions)
     if "mpc" in d:
         m = d["mpc"]
@@ -360,17 +413,22 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
 
 def _heading(value: Any, reference: Any) -> Heading:
     """``[reference] yaw_deg``: one heading, or one per step (held) / waypoint (interpolated)."""
+    if isinstance(reference, FileTrajectory) and reference.has_yaw:
+        raise ConfigError(
+            f"reference.yaw_deg: the file {reference.path} has a yaw_deg column (the heading); "
+            "give one or the other"
+        )
     if isinstance(value, list):
-        if isinstance(reference, Steps | Waypoints):
+        if isinstance(reference, Steps | Waypoints | MinSnap):
             points = reference.steps if isinstance(reference, Steps) else reference.points
             return Heading(
                 tuple(value),
                 tuple(t for t, _ in points),
-                interpolate=isinstance(reference, Waypoints),
+                interpolate=not isinstance(reference, Steps),
             )
         raise ConfigError(
-            "reference.yaw_deg: a list needs a steps or waypoints reference (one value per "
-            f"point); the {reference.kind} reference takes one number"
+            "reference.yaw_deg: a list needs a steps, waypoints or minsnap reference (one value "
+            f"per point); the {reference.kind} reference takes one number"
         )
     return Heading((value,))
 
@@ -456,7 +514,9 @@ def as_table(
         "settle_time": sc.settle_time,
         "reference": {"shape": sc.reference.kind, **sc.reference.params()},
     }
-    if sc.heading is not None:
+    ref = sc.reference
+    from_file = isinstance(ref, FileTrajectory) and ref.has_yaw and sc.heading == ref.heading()
+    if sc.heading is not None and not from_file:  # a file's heading is re-read from the file
         ys = list(sc.heading.yaw_deg)
         table["reference"]["yaw_deg"] = ys[0] if len(ys) == 1 else ys
     if sc.disturbances:

@@ -6,6 +6,7 @@ duration and the MPC settings it runs with. This module is pure numpy; the plant
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import numbers
@@ -31,7 +32,7 @@ separately ended as diverged when the vehicle leaves the 1 km box of the plant."
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,99}")
 
-Reference = Union["Pulse", "Helix", "Steps", "Waypoints"]
+Reference = Union["Pulse", "Helix", "Steps", "Waypoints", "MinSnap", "Lissajous", "FileTrajectory"]
 """A command r_d(t): called with times [s], shape (n,), it returns commands [m], shape (n, 3),
 world frame; ``setpoint(t)`` gives the position with its velocity and acceleration
 (:class:`TrajectorySetpoint`); ``kind`` and ``params()`` describe it for a configuration file."""
@@ -414,6 +415,336 @@ class Waypoints:
         return {"waypoints": [{"t": t, "position": list(p)} for t, p in self.points]}
 
 
+MAX_MINSNAP_WAYPOINTS = 10_000
+"""Most waypoints a :class:`MinSnap` takes (its sparse KKT solve takes about 4 s at 10^4)."""
+
+
+@dataclass(frozen=True)
+class MinSnap:
+    """The minimum-snap trajectory through timed waypoints (Mellinger and Kumar, ICRA 2011).
+
+    Per axis a polynomial of order 7 between consecutive waypoints, through every waypoint at its
+    time, with continuous velocity, acceleration, jerk and snap at the interior waypoints and at
+    rest (zero velocity, acceleration and jerk) at the first and the last; among those, the one of
+    least integral of the squared snap (the QP of D. Mellinger and V. Kumar, "Minimum snap
+    trajectory generation and control for quadrotors", ICRA 2011, Sec. IV, solved through its
+    KKT system: :func:`quadmpc.sim.run.minsnap.coefficients`). The first waypoint is held before
+    its time and the last after its time (zero derivatives).
+
+    Parameters
+    ----------
+    points : tuple of (t, (x, y, z))
+        At least 2 waypoints, times [s] strictly increasing from >= 0, positions [m] world frame;
+        the longest segment at most :data:`~quadmpc.sim.run.minsnap.MAX_DURATION_RATIO` times
+        the shortest.
+    """
+
+    points: tuple[tuple[float, tuple[float, float, float]], ...]
+    kind: str = field(default="minsnap", init=False)
+    coef: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        from quadmpc.sim.run import minsnap
+
+        pts = _timed_points("reference.waypoints", self.points)
+        if not 2 <= len(pts) <= MAX_MINSNAP_WAYPOINTS:
+            raise ConfigError(
+                f"reference.waypoints: a minsnap reference needs 2 to {MAX_MINSNAP_WAYPOINTS} "
+                f"waypoints, got {len(pts)}"
+            )
+        ts = np.array([t for t, _ in pts])
+        if ts[-1] > MAX_DURATION:
+            raise ConfigError(
+                f"reference.waypoints times must be <= {MAX_DURATION:g} s (the longest run), "
+                f"got {ts[-1]:g}"
+            )
+        dur = np.diff(ts)
+        if dur.max() > minsnap.MAX_DURATION_RATIO * dur.min():
+            i, j = int(np.argmin(dur)), int(np.argmax(dur))
+            raise ConfigError(
+                f"reference.waypoints: the segment from waypoint {j} to {j + 1} ({dur[j]:g} s) "
+                f"is more than {minsnap.MAX_DURATION_RATIO:g} times longer than the one from "
+                f"{i} to {i + 1} ({dur[i]:g} s); the minimum-snap solve is unreliable beyond "
+                "that ratio: add waypoints to the long segment"
+            )
+        coef = minsnap.coefficients(ts, np.array([p for _, p in pts]))
+        coef.setflags(write=False)
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "coef", coef)
+        object.__setattr__(self, "_ts", ts)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        return self.derivative(t, 0)
+
+    def derivative(self, t: np.ndarray, order: int) -> np.ndarray:
+        """The ``order``-th time derivative at times ``t`` [s], shape (n, 3), world frame:
+        0 position [m], 1 velocity [m/s], 2 acceleration [m/s^2], 3 jerk, 4 snap, ...
+        (analytic, from the polynomials)."""
+        from quadmpc.sim.run import minsnap
+
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return minsnap.evaluate(self._ts, self.coef, t, order)  # type: ignore[attr-defined]
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s], analytic (the polynomials'
+        derivatives); held (zero derivatives) before the first and after the last waypoint."""
+        return TrajectorySetpoint(*(self.derivative(t, r) for r in range(3)))
+
+    def params(self) -> dict[str, Any]:
+        return {"waypoints": [{"t": t, "position": list(p)} for t, p in self.points]}
+
+
+MAX_LISSAJOUS_HZ = 5.0
+"""Highest Lissajous frequency [Hz]: the Nyquist frequency of the paper's MPC period (0.1 s)."""
+
+
+def _vec3_range(name: str, v: object, lo: float, hi: float, unit: str) -> tuple[float, ...]:
+    if isinstance(v, str | bytes) or not isinstance(v, Sequence) or len(v) != 3:
+        raise ConfigError(f"{name} must be 3 numbers in [{lo:g}, {hi:g}] {unit}, got {v!r}")
+    out = tuple(finite_number(f"{name}[{i}]", c, unit) for i, c in enumerate(v))
+    for i, c in enumerate(out):
+        if not lo <= c <= hi:
+            raise ConfigError(f"{name}[{i}] must be in [{lo:g}, {hi:g}] {unit}, got {c:g}")
+    return out
+
+
+@dataclass(frozen=True)
+class Lissajous:
+    """r_d = center + A sin(2 pi f t + phase), per axis (a figure-eight by default).
+
+    The defaults, A = [1, 1, 0] m and f = [0.1, 0.2, 0] Hz about [0, 0, 1] m, trace a figure
+    eight in the horizontal plane 1 m up: y at twice the frequency of x, one loop every 10 s,
+    passing through the center at t = 0 with velocity 2 pi [0.1, 0.2, 0] m/s.
+
+    Parameters
+    ----------
+    amplitude : 3 floats
+        A [m], each in [0, MAX_POSITION].
+    frequency : 3 floats
+        f [Hz], each in [0, MAX_LISSAJOUS_HZ].
+    phase : 3 floats
+        [rad], each in [-2 pi, 2 pi] (radians, not degrees).
+    center : 3 floats
+        [m], world frame.
+    """
+
+    amplitude: tuple[float, float, float] = (1.0, 1.0, 0.0)
+    frequency: tuple[float, float, float] = (0.1, 0.2, 0.0)
+    phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    center: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    kind: str = field(default="lissajous", init=False)
+
+    def __post_init__(self) -> None:
+        two_pi = 2.0 * math.pi
+        checks = (
+            ("amplitude", 0.0, MAX_POSITION, "m"),
+            ("frequency", 0.0, MAX_LISSAJOUS_HZ, "Hz"),
+            ("phase", -two_pi, two_pi, "rad"),
+        )
+        for name, lo, hi, unit in checks:
+            v = _vec3_range(f"reference.{name}", getattr(self, name), lo, hi, unit)
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "center", _vec3("reference.center", self.center))
+
+    def _angle(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = 2.0 * math.pi * np.asarray(self.frequency)
+        return w, t[:, None] * w + np.asarray(self.phase)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        _, ang = self._angle(t)
+        return np.asarray(self.center) + np.asarray(self.amplitude) * np.sin(ang)
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s], analytic, w = 2 pi f:
+        v = A w cos(w t + phase), a = -A w^2 sin(w t + phase)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w, ang = self._angle(t)
+        a = np.asarray(self.amplitude)
+        return TrajectorySetpoint(
+            np.asarray(self.center) + a * np.sin(ang),
+            a * w * np.cos(ang),
+            -a * w * w * np.sin(ang),
+        )
+
+    def params(self) -> dict[str, Any]:
+        return {
+            "amplitude": list(self.amplitude),
+            "frequency": list(self.frequency),
+            "phase": list(self.phase),
+            "center": list(self.center),
+        }
+
+
+MAX_SMOOTHING_M = 10.0
+"""Largest ``smoothing_m`` [m] of a :class:`FileTrajectory`."""
+
+
+@dataclass(frozen=True)
+class FileTrajectory:
+    """A flight read from a CSV or Parquet file (:mod:`quadmpc.sim.run.flight_file` says what
+    the file holds and what is refused).
+
+    Between the samples the position is a quintic spline through them (scipy's
+    ``make_interp_spline``, k = 5; fewer than 6 rows: of degree rows - 1), or, with
+    ``smoothing_m`` = sigma > 0, FITPACK's smoothing spline (``UnivariateSpline``, k = 5,
+    s = n sigma^2: it may pass sigma from each sample, on average, for a noisy recording). The
+    velocity and acceleration are the file's columns when it has them (linear between samples),
+    otherwise the spline's derivatives. Before the first sample and after the last the
+    first / last position of the spline is held with zero velocity and acceleration. The
+    ``yaw_deg`` column, if any, is :meth:`heading` (linear between samples).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file; a relative path is taken from the working folder (``[reference] path`` in a
+        scenario file is taken from the file's folder by the reader). Kept resolved (absolute).
+    smoothing_m : float
+        sigma [m] in [0, MAX_SMOOTHING_M]; 0 (the default): the spline interpolates.
+    """
+
+    path: str
+    smoothing_m: float = 0.0
+    kind: str = field(default="file", init=False)
+    digest: str = field(default="", init=False, repr=False)
+    samples: Any = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        import os
+        from pathlib import Path
+
+        if not isinstance(self.path, str | os.PathLike):
+            raise ConfigError(f"reference.path must be a file path (a string), got {self.path!r}")
+        sigma = finite_number("reference.smoothing_m", self.smoothing_m, "m")
+        if not 0.0 <= sigma <= MAX_SMOOTHING_M:
+            raise ConfigError(
+                f"reference.smoothing_m must be in [0, {MAX_SMOOTHING_M:g}] m, got {sigma}"
+            )
+        path = Path(self.path).expanduser().resolve()
+        loaded = _load_flight(str(path), sigma, *_stamp(path))
+        object.__setattr__(self, "path", str(path))
+        object.__setattr__(self, "smoothing_m", sigma)
+        object.__setattr__(self, "digest", loaded.samples.digest)
+        object.__setattr__(self, "samples", loaded.samples)
+        object.__setattr__(self, "_fit", loaded)
+
+    @property
+    def has_yaw(self) -> bool:
+        """Whether the file has a ``yaw_deg`` column."""
+        return self.samples.yaw_deg is not None
+
+    def heading(self) -> Heading | None:
+        """The file's ``yaw_deg`` column as a heading (linear between the samples, held before
+        the first and after the last), or None without the column."""
+        s = self.samples
+        if s.yaw_deg is None:
+            return None
+        return Heading(s.yaw_deg, s.t, interpolate=True)
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        return self._fit.position(np.atleast_1d(np.asarray(t, dtype=float)))  # type: ignore[attr-defined]
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        """Position, velocity and acceleration at times ``t`` [s] (see the class docstring)."""
+        return self._fit.setpoint(np.atleast_1d(np.asarray(t, dtype=float)))  # type: ignore[attr-defined]
+
+    def params(self) -> dict[str, Any]:
+        return {"path": self.path, "smoothing_m": self.smoothing_m}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled as its samples, not its splines (a study sends every run's scenario to its
+        workers): a worker fits them again, once per file (:func:`_fit`)."""
+        return (_unpickle_file_trajectory, (self.path, self.smoothing_m, self.samples))
+
+
+def _unpickle_file_trajectory(path: str, sigma: float, samples: Any) -> FileTrajectory:
+    out = object.__new__(FileTrajectory)
+    for name, value in (("path", path), ("smoothing_m", sigma), ("kind", "file")):
+        object.__setattr__(out, name, value)
+    object.__setattr__(out, "digest", samples.digest)
+    object.__setattr__(out, "samples", samples)
+    object.__setattr__(out, "_fit", _fit(samples, sigma))
+    return out
+
+
+def _stamp(path: Any) -> tuple[int, int]:
+    """(mtime_ns, size) of the file, or (-1, -1) when it cannot be seen (the reader says why)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return -1, -1
+    return st.st_mtime_ns, st.st_size
+
+
+class _FlightFit:
+    """The splines of a flight file and their evaluation (vectorised: numpy, scipy)."""
+
+    def __init__(self, samples: Any, sigma: float) -> None:
+        from scipy.interpolate import BSpline, UnivariateSpline, make_interp_spline
+
+        self.samples = s = samples
+        t, p = s.t, s.position
+        k = min(5, t.size - 1)
+        if sigma > 0.0 and t.size > k:
+            self.splines = tuple(
+                BSpline(*UnivariateSpline(t, p[:, i], k=k, s=t.size * sigma**2)._eval_args)
+                for i in range(3)
+            )
+        else:
+            self.splines = (make_interp_spline(t, p, k=k),)
+        self.deriv = [tuple(b.derivative(r) for b in self.splines) for r in (1, 2)]
+        self.t0, self.t1 = float(t[0]), float(t[-1])
+
+    @staticmethod
+    def _eval(splines: tuple[Any, ...], t: np.ndarray) -> np.ndarray:
+        if len(splines) == 1:
+            return splines[0](t)
+        return np.column_stack([b(t) for b in splines])
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        return self._eval(self.splines, np.clip(t, self.t0, self.t1))
+
+    def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
+        inside = ((t >= self.t0) & (t <= self.t1))[:, None]
+        tc = np.clip(t, self.t0, self.t1)
+        s = self.samples
+        out = []
+        for r, given in ((1, s.velocity), (2, s.acceleration)):
+            if given is not None:
+                d = np.column_stack([np.interp(tc, s.t, given[:, i]) for i in range(3)])
+            else:
+                d = self._eval(self.deriv[r - 1], tc)
+            out.append(np.where(inside, d, 0.0))
+        return TrajectorySetpoint(self.position(t), out[0], out[1])
+
+
+_FITS: dict[tuple[str, float], _FlightFit] = {}
+"""The splines of the last few files fitted, by (SHA-256 of the file, smoothing_m)."""
+
+
+def _fit(samples: Any, sigma: float) -> _FlightFit:
+    """The splines of ``samples``, fitted once per file content and smoothing."""
+    key = (samples.digest, sigma)
+    fit = _FITS.get(key)
+    if fit is None:
+        fit = _FlightFit(samples, sigma)
+        if len(_FITS) >= 4:
+            _FITS.pop(next(iter(_FITS)))
+        _FITS[key] = fit
+    return fit
+
+
+@functools.lru_cache(maxsize=4)
+def _load_flight(path: str, sigma: float, mtime_ns: int, size: int) -> _FlightFit:
+    """A flight file read and fitted once per (path, smoothing, modification time, size): a
+    study reads the same file for each of its configurations."""
+    from pathlib import Path
+
+    from quadmpc.sim.run import flight_file
+
+    return _fit(flight_file.read(Path(path), MAX_DURATION, MAX_POSITION), sigma)
+
+
 @dataclass(frozen=True)
 class Heading:
     """A heading command psi_d(t): one value, or one per step / waypoint of the reference.
@@ -442,32 +773,55 @@ class Heading:
 
     def __post_init__(self) -> None:
         ys = self.yaw_deg
-        if isinstance(ys, int | float) and not isinstance(ys, bool):
+        if isinstance(ys, np.ndarray):  # a file's column (FileTrajectory.heading): vectorised
+            ys = _finite_array("reference.yaw_deg", ys, "deg")
+        elif isinstance(ys, int | float) and not isinstance(ys, bool):
             ys = (ys,)
-        if isinstance(ys, str | bytes) or not isinstance(ys, Sequence) or not ys:
+        if isinstance(ys, str | bytes) or not isinstance(ys, Sequence | np.ndarray) or not len(ys):
             raise ConfigError(f"reference.yaw_deg must be a number or a list, got {ys!r}")
-        ys = tuple(finite_number(f"reference.yaw_deg[{i}]", v, "deg") for i, v in enumerate(ys))
-        if any(abs(v) > 3600.0 for v in ys):
-            raise ConfigError(f"reference.yaw_deg must be within +-3600 deg, got {list(ys)!r}")
-        ts = tuple(float(t) for t in self.times)
-        if (len(ys) > 1 or ts) and len(ts) != len(ys):
+        if not isinstance(ys, np.ndarray):
+            ys = np.array(
+                [finite_number(f"reference.yaw_deg[{i}]", v, "deg") for i, v in enumerate(ys)]
+            )
+        if np.any(np.abs(ys) > 3600.0):
+            raise ConfigError(f"reference.yaw_deg must be within +-3600 deg, got {ys.tolist()!r}")
+        times = self.times
+        ts = _finite_array("heading times", np.asarray(times, dtype=float).ravel(), "s")
+        if (ys.size > 1 or ts.size) and ts.size != ys.size:
             raise ConfigError(
                 f"reference.yaw_deg: a list needs one value per step or waypoint, "
-                f"{len(ts)} here, got {len(ys)} (one number holds one heading throughout)"
+                f"{ts.size} here, got {ys.size} (one number holds one heading throughout)"
             )
-        object.__setattr__(self, "yaw_deg", ys)
-        object.__setattr__(self, "times", ts if len(ys) > 1 else ())
+        object.__setattr__(self, "yaw_deg", tuple(ys.tolist()))
+        object.__setattr__(self, "times", tuple(ts.tolist()) if ys.size > 1 else ())
+        # the arrays __call__ uses (not fields: equality and the TOML are the tuples)
+        object.__setattr__(self, "_rad", np.radians(ys))
+        object.__setattr__(self, "_ts", ts if ys.size > 1 else ts[:0])
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """psi_d at times ``t`` [s] (n,), in radians (n,)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        ys = np.radians(np.asarray(self.yaw_deg))
+        ys: np.ndarray = self._rad  # type: ignore[attr-defined]
         if ys.size == 1:
             return np.full(t.size, ys[0])
-        ts = np.asarray(self.times)
+        ts: np.ndarray = self._ts  # type: ignore[attr-defined]
         if self.interpolate:
             return np.interp(t, ts, ys)
         return ys[np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ys.size - 1)]
+
+
+def _finite_array(name: str, values: np.ndarray, unit: str) -> np.ndarray:
+    """``values`` as a float array if every entry is finite, else a ConfigError naming the first
+    bad index (the vectorised counterpart of ``finite_number``)."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be finite numbers [{unit}]") from None
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise ConfigError(f"{name}[{i}] must be a finite number [{unit}], got {arr[i]}")
+    return arr
 
 
 def pulse_reference(t: np.ndarray) -> np.ndarray:

@@ -256,6 +256,9 @@ class Study:
     digest: str
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    folder: Path | None = field(default=None, repr=False, compare=False)
+    """The study file's folder: relative file paths the study sets (``"reference.path"``) are
+    taken from it; those of a ``scenario = FILE`` from that file's folder."""
 
     @property
     def points(self) -> list[dict[str, Any]]:
@@ -333,6 +336,10 @@ class Study:
             set_path(d, path, v)
         if self.seed_path is not None:
             set_path(d, self.seed_path, self.run_seed(index % self.runs))
+        if self.folder is not None:
+            from quadmpc.sim.run.config_file import resolve_paths
+
+            d = resolve_paths(d, self.folder)
         return d
 
 
@@ -378,6 +385,9 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
             raise StudyError(f"{where}: scenario: cannot read {path}: {exc.strerror}") from None
         except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise StudyError(f"{where}: scenario {path}: not valid TOML: {exc}") from None
+        from quadmpc.sim.run.config_file import resolve_paths
+
+        base = resolve_paths(base, path.parent)  # its relative paths are from its own folder
     seed = _int(f"{where}: seed", d.get("seed", 0), 0, 2**63 - 1)
     fixed = _table("set", d.get("set", {}))
     grid = _table("grid", d.get("grid", {}))
@@ -437,6 +447,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
         digest=hashlib.sha256(canon.encode()).hexdigest(),
         source=source,
         raw=d,
+        folder=folder,
     )
 
 
