@@ -4,14 +4,16 @@ base scenario's reference, a heading list has one value per point, messages name
 
 import csv
 import re
+import tomllib
 
+import numpy as np
 import pytest
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.cli import main
-from quadmpc.sim.run import scenarios
+from quadmpc.sim.run import config_file, scenarios
 from quadmpc.sim.run.config_file import from_dict
-from quadmpc.sim.run.scenarios import Heading, Pulse, Steps, Waypoints
+from quadmpc.sim.run.scenarios import Heading, Lissajous, MinSnap, Pulse, Steps, Waypoints
 
 
 def _load(d):
@@ -127,3 +129,116 @@ def test_gust_message_on_the_command_line_is_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "__init__" not in err
     assert re.search(r"wind.gust\[0\] needs .* missing: amplitude", err), err
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------- the shapes of part 3: minsnap, lissajous, file
+MS_POINTS = [
+    {"t": 0, "position": [0, 0, 1]},
+    {"t": 2, "position": [1, 0, 1]},
+    {"t": 5, "position": [1, 1, 2]},
+]
+
+
+def _roundtrip(sc, folder=None):
+    """The scenario as config.toml writes it, read back."""
+    text = config_file.dump(sc, config_file.make_settings({}), sc.name)
+    return config_file.from_dict(tomllib.loads(text), "config.toml", "config", folder)[0]
+
+
+def test_minsnap_reads_its_waypoints_and_a_heading_per_waypoint():
+    sc = _load(
+        {
+            "duration": 6.0,
+            "reference": {"shape": "minsnap", "waypoints": MS_POINTS, "yaw_deg": [0, 90, 30]},
+        }
+    )
+    assert sc.reference == MinSnap(((0.0, (0, 0, 1)), (2.0, (1, 0, 1)), (5.0, (1, 1, 2))))
+    assert sc.heading == Heading((0.0, 90.0, 30.0), (0.0, 2.0, 5.0), interpolate=True)
+    np.testing.assert_allclose(np.degrees(sc.heading(np.array([1.0, 3.5]))), [45.0, 60.0])
+    again = _roundtrip(sc)
+    assert again.reference == sc.reference and again.heading == sc.heading
+
+
+def test_lissajous_reads_its_vectors_and_defaults_to_the_figure_eight():
+    sc = _load({"duration": 4.0, "reference": {"shape": "lissajous"}})
+    assert sc.reference == Lissajous()
+    assert sc.reference.params() == {
+        "amplitude": [1.0, 1.0, 0.0],
+        "frequency": [0.1, 0.2, 0.0],
+        "phase": [0.0, 0.0, 0.0],
+        "center": [0.0, 0.0, 1.0],
+    }
+    table = {"shape": "lissajous", "amplitude": [2, 1, 0.5], "frequency": [0.2, 0.1, 0.3]}
+    sc = _load({"duration": 4.0, "reference": table | {"phase": [0, 1.5, 0], "yaw_deg": 20}})
+    assert sc.reference == Lissajous((2.0, 1.0, 0.5), (0.2, 0.1, 0.3), (0.0, 1.5, 0.0))
+    assert _roundtrip(sc).reference == sc.reference and _roundtrip(sc).heading == sc.heading
+
+
+@pytest.mark.parametrize(
+    ("ref", "match"),
+    [
+        (
+            {"shape": "lissajous", "frequency": [0.1, 9, 0]},
+            r"^reference.frequency\[1\] must be in \[0, 5\] Hz, got 9$",
+        ),
+        ({"shape": "lissajous", "radius": 2}, r"\[reference\] \(lissajous\): unknown key 'radius'"),
+        ({"shape": "minsnap", "points": MS_POINTS}, r"\[reference\] \(minsnap\): unknown key"),
+        ({"shape": "minsnap", "waypoints": MS_POINTS, "yaw_deg": [0, 1]}, "one value per"),
+        ({"shape": "file"}, r'reference.path is needed with shape = "file"'),
+        ({"shape": "file", "path": 3}, "reference.path must be a file path"),
+        ({"shape": "file", "path": "f.csv", "rate": 3}, r"\(file\): unknown key 'rate'"),
+        ({"shape": "lissajous", "yaw_deg": [0, 1]}, "a list needs a steps, waypoints or minsnap"),
+    ],
+)
+def test_new_shapes_name_the_key_in_errors(ref, match):
+    with pytest.raises(ConfigError, match=match):
+        _load({"duration": 4.0, "reference": ref})
+
+
+def test_a_bad_lissajous_frequency_on_the_command_line(tmp_path, capsys):
+    p = tmp_path / "l.toml"
+    p.write_text('duration = 2.0\n[reference]\nshape = "lissajous"\nfrequency = [0.1, 0.2, 50]\n')
+    assert main(["run", "--config", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err == "quadmpc: error: reference.frequency[2] must be in [0, 5] Hz, got 50\n"
+    assert not (tmp_path / "o").exists()
+
+
+def _flight(folder, yaw=True):
+    t = np.arange(0.0, 3.01, 0.1)
+    lines = ["t,x,y,z" + (",yaw_deg" if yaw else "")]
+    lines += [f"{v!r},{v / 3!r},0.0,1.0" + (f",{10 * v!r}" if yaw else "") for v in t.tolist()]
+    (folder / "flight.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_a_file_path_is_relative_to_the_scenario_file_not_the_working_folder(tmp_path, monkeypatch):
+    (tmp_path / "scn").mkdir()
+    _flight(tmp_path / "scn")
+    scn = tmp_path / "scn" / "f.toml"
+    scn.write_text('duration = 2.0\n[reference]\nshape = "file"\npath = "flight.csv"\n')
+    monkeypatch.chdir(tmp_path)  # where a path taken from the working folder would not be found
+    sc, _ = config_file.load(scn)
+    assert sc.reference.path == str((tmp_path / "scn" / "flight.csv").resolve())
+    np.testing.assert_allclose(sc.reference(np.array([1.5]))[0], [0.5, 0.0, 1.0])
+    # the yaw column is the heading; config.toml does not copy it (it names the file)
+    np.testing.assert_allclose(np.degrees(sc.heading(np.array([0.05, 2.5]))), [0.5, 25.0])
+    text = config_file.dump(sc, config_file.make_settings({}), sc.name)
+    table = tomllib.loads(text)
+    assert table["reference"] == {
+        "shape": "file",
+        "path": str((tmp_path / "scn" / "flight.csv").resolve()),
+        "smoothing_m": 0.0,
+    }
+    again = _roundtrip(sc)
+    assert again.reference == sc.reference and again.heading == sc.heading
+
+
+def test_a_constant_heading_on_a_file_without_yaw_is_kept(tmp_path):
+    _flight(tmp_path, yaw=False)
+    d = {"duration": 2.0, "reference": {"shape": "file", "path": "flight.csv", "yaw_deg": 15}}
+    sc = config_file.from_dict(d, "f.toml", "f", tmp_path)[0]
+    assert sc.heading == Heading((15.0,))
+    assert _roundtrip(sc).heading == Heading((15.0,))
+    d["reference"]["smoothing_m"] = 20.0
+    with pytest.raises(ConfigError, match=r"reference.smoothing_m must be in \[0, 10\] m"):
+        config_file.from_dict(d, "f.toml", "f", tmp_path)

@@ -138,7 +138,8 @@ def _read_table(path: Path, kind: str) -> object:
         if bad is not None:
             line, got, want = bad
             raise ConfigError(
-                f"reference.path: {path}, line {line}: {got} fields, the header has {want}"
+                f"reference.path: {path}, row {line - 1} (line {line}): {got} fields, the "
+                f"header has {want} columns"
             ) from None
         first = text.splitlines()[0] if text else type(exc).__name__
         raise ConfigError(f"reference.path: {path} cannot be read as {kind}: {first}") from None
