@@ -588,7 +588,7 @@ class FileTrajectory:
     Between the samples the position is a quintic spline through them (scipy's
     ``make_interp_spline``, k = 5; fewer than 6 rows: of degree rows - 1), or, with
     ``smoothing_m`` = sigma > 0, FITPACK's smoothing spline (``UnivariateSpline``, k = 5,
-    s = n sigma^2: it may pass sigma from each sample, on average, for a noisy recording). The
+    s = n sigma^2: at most sigma rms from the samples, for a noisy recording). The
     velocity and acceleration are the file's columns when it has them (linear between samples),
     otherwise the spline's derivatives. Before the first sample and after the last the
     first / last position of the spline is held with zero velocity and acceleration. The
@@ -758,7 +758,8 @@ class Heading:
     ----------
     yaw_deg : tuple of floats
         Heading(s) [deg]; one value: held for the whole run. Several: one per point of
-        ``times`` (the reference's steps or waypoints).
+        ``times`` (the reference's steps or waypoints, or a file's samples). An ndarray (a
+        file's column, :meth:`FileTrajectory.heading`) is checked vectorised; kept as a tuple.
     times : tuple of floats
         The times [s] of the values; empty for a constant heading.
     interpolate : bool
