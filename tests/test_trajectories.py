@@ -461,6 +461,16 @@ def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path):
     assert (earlier / "metrics.json").read_text() == '{"earlier": true}'
 
 
+@pytest.mark.parametrize("smoothing_m", [0.0, 0.01])
+def test_two_rows_are_a_line_at_constant_velocity(tmp_path, smoothing_m):
+    """Fewer rows than a quintic needs: the spline's degree drops (2 rows: a line)."""
+    (tmp_path / "two.csv").write_text("t,x,y,z\n1,0,0,1\n3,1,-2,1\n")
+    sp = FileTrajectory(str(tmp_path / "two.csv"), smoothing_m).setpoint(np.array([0.0, 2.0, 4.0]))
+    np.testing.assert_allclose(sp.position, [[0, 0, 1], [0.5, -1, 1], [1, -2, 1]], atol=1e-12)
+    np.testing.assert_allclose(sp.velocity, [[0, 0, 0], [0.5, -1, 0], [0, 0, 0]], atol=1e-12)
+    assert not sp.acceleration.any()
+
+
 def test_good_file_with_trailing_blank_lines_is_read(tmp_path):
     (tmp_path / "f.csv").write_text(_OK + "\n\n")
     ref = FileTrajectory(str(tmp_path / "f.csv"))

@@ -587,7 +587,7 @@ class FileTrajectory:
 
     Between the samples the position is a quintic spline through them (scipy's
     ``make_interp_spline``, k = 5; fewer than 6 rows: of degree rows - 1), or, with
-    ``smoothing_m`` = sigma > 0, FITPACK's smoothing spline (``UnivariateSpline``, k = 5,
+    ``smoothing_m`` = sigma > 0, FITPACK's smoothing spline (``splrep``, k = 5,
     s = n sigma^2: at most sigma rms from the samples, for a noisy recording). The
     velocity and acceleration are the file's columns when it has them (linear between samples),
     otherwise the spline's derivatives. Before the first sample and after the last the
@@ -680,19 +680,20 @@ class _FlightFit:
     """The splines of a flight file and their evaluation (vectorised: numpy, scipy)."""
 
     def __init__(self, samples: Any, sigma: float) -> None:
-        from scipy.interpolate import BSpline, UnivariateSpline, make_interp_spline
+        from scipy.interpolate import BSpline, make_interp_spline, splrep
 
         self.samples = s = samples
         t, p = s.t, s.position
-        k = min(5, t.size - 1)
-        if sigma > 0.0 and t.size > k:
+        k = min(5, t.size - 1)  # 2 rows: a line (its acceleration zero)
+        if sigma > 0.0:
             self.splines = tuple(
-                BSpline(*UnivariateSpline(t, p[:, i], k=k, s=t.size * sigma**2)._eval_args)
-                for i in range(3)
+                BSpline(*splrep(t, p[:, i], k=k, s=t.size * sigma**2)) for i in range(3)
             )
         else:
             self.splines = (make_interp_spline(t, p, k=k),)
-        self.deriv = [tuple(b.derivative(r) for b in self.splines) for r in (1, 2)]
+        self.deriv = [
+            tuple(b.derivative(r) for b in self.splines) if r <= k else None for r in (1, 2)
+        ]
         self.t0, self.t1 = float(t[0]), float(t[-1])
 
     @staticmethod
@@ -710,10 +711,13 @@ class _FlightFit:
         s = self.samples
         out = []
         for r, given in ((1, s.velocity), (2, s.acceleration)):
+            spline = self.deriv[r - 1]
             if given is not None:
                 d = np.column_stack([np.interp(tc, s.t, given[:, i]) for i in range(3)])
+            elif spline is None:  # a derivative of higher order than the spline
+                d = np.zeros((t.size, 3))
             else:
-                d = self._eval(self.deriv[r - 1], tc)
+                d = self._eval(spline, tc)
             out.append(np.where(inside, d, 0.0))
         return TrajectorySetpoint(self.position(t), out[0], out[1])
 
