@@ -1,0 +1,504 @@
+"""``quadmpc/Cascade-v0``: the closed loop of Figure 1 with the outer loop left to an agent.
+
+One :meth:`CascadeEnv.step` is one period of the outer controller (the scenario's Ts = 50 ms for
+the paper's MPC): the action is held as the command of that period while the inner MRP loop,
+the mixer and MuJoCo run underneath at their own rates, exactly as
+:func:`quadmpc.sim.run.cascade.run` flies its controller (both drive a
+:class:`~quadmpc.sim.run.cascade.Simulation`). Every condition of the scenario applies (vehicle
+mismatch, wind, drag, sensors, the filter); the observation is what a controller would be told
+(:class:`~quadmpc.sim.control.interface.Observation`), flattened.
+
+Action (``level``), world frame, SI units, bounds from the run's limits
+(:class:`~quadmpc.sim.control.interface.Limits`, the scenario's ``[mpc]`` set):
+
+- ``"thrust"``: the thrust vector f [N], Box(3), ``[-f_max, f_max]`` in x and y and
+  ``[0, f_max]`` in z; flown through the paper's set-point (Sec. 3.4, eq. 45-48) as a
+  :class:`~quadmpc.sim.control.interface.ThrustCommand` (heading: the scenario's).
+- ``"attitude"``: collective thrust [N] in ``[0, f_max]`` and the attitude set-point
+  quaternion (w, x, y, z), each in ``[-1, 1]``, Box(5); the loop normalises the quaternion
+  (an :class:`~quadmpc.sim.control.interface.AttitudeCommand`).
+
+An action outside the Box is clipped to it (``info["action_clipped"]``); a non-finite one (or
+a zero quaternion) is a command the loop refuses: the episode terminates with status
+``"error"``.
+
+Observation: float64, shape ``(24 + 3 window,)``, laid out as :data:`OBS_LAYOUT` says::
+
+    [0:3]    position [m]            the state the controller sees: the true state, or the
+    [3:6]    velocity [m/s]          measurement / the Kalman estimate with [sensors] /
+    [6:10]   quaternion w x y z      [estimator]; quaternion body -> world, body rates in the
+    [10:13]  body rates [rad/s]      body frame (the onboard, noisy ones with sensor noise)
+    [13:16]  reference position r_d(t) [m]
+    [16:19]  reference velocity [m/s]       (0 between the jumps of a step reference)
+    [19:22]  reference acceleration [m/s^2]
+    [22]     reference heading psi_d(t) [rad] (0 without [reference] yaw_deg)
+    [23]     t [s]
+    [24:]    the preview window's positions r_d(t + i Ts), i = 1..window, row after row
+             (without ``preview`` the window repeats r_d(t), the paper's [r_d]_N)
+
+The quaternion is bounded by [-1, 1], t by [0, duration], the rest is unbounded. The last
+observation of an episode (after the final step, when no command follows) is the true state
+at the end (a diverged vehicle's last finite observation if the state is no longer finite).
+
+Reward: ``-||p(t') - r_d(t')||`` [m] for the step from t to t' = t + period: the true position
+of the body origin at the end of the step against the command then (the tracking error that
+:mod:`quadmpc.sim.run.metrics` takes its rms of). ``reward_fn(obs, action, info) -> float``
+replaces it (``obs`` the new observation, ``action`` the one applied after clipping, ``info``
+the step's info, which holds the tracking error as ``tracking_error_m``).
+
+``terminated``: the vehicle diverged (flipped, left the 1 km box, MuJoCo's instability) or the
+loop refused the command; ``truncated``: the scenario's duration is reached. ``info``:
+
+- ``t`` [s] the new observation's time; ``status`` ``"running"``, then at the end ``"ok"``,
+  ``"diverged"`` or ``"error"`` (:attr:`RunResult.status`), with ``error``,
+  ``diverged_at_s`` and ``diverged_cause`` on that last step;
+- ``tracking_error_m``, ``action_clipped``;
+- ``real_thrust``: over the physics steps of the period, the largest tilt [deg] of the real
+  thrust (what the rotors produce along the real body z; in ideal mode the applied force) and
+  its smallest and largest magnitude [N] (None over a period with no physics step);
+- ``violations``: how many physics steps of the period broke the limits of Problem 1 with the
+  real thrust (tilt > phi_max, |f| < f_min or |f| > f_max, with metrics' round-off allowance)
+  and by how much at worst: the ``violations_act`` entry of ``metrics.json`` for one period
+  (the counts of an episode add up to it).
+
+These are read from the loop's physics-rate logs (``Simulation.loop``: ``qlog``, ``flog``,
+``laglog``), the ones :meth:`RunResult` is built from. ``reset(seed=s)`` draws the seeds of the
+scenario's random streams, ``[wind] seed`` and ``[sensors] seed``, from
+``numpy.random.SeedSequence(s)`` (its two spawned children); a reset without a seed takes the
+next ones from the environment's generator (seeded by the last seed given), and
+``reset(options={"scenario_seeds": True})`` keeps the scenario's own (what ``quadmpc run``
+flies). The same seed gives the same episode, bit for bit.
+
+:meth:`CascadeEnv.result` returns the episode's :class:`~quadmpc.sim.run.cascade.RunResult`
+(for :func:`quadmpc.sim.run.metrics.compute`, the Rerun recorder, the figure writers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import time
+from collections.abc import Callable, Mapping
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.control.interface import (
+    AttitudeCommand,
+    Limits,
+    Observation,
+    ThrustCommand,
+)
+from quadmpc.sim.run import config_file, scenarios
+from quadmpc.sim.run.cascade import RunResult, RunSettings, Simulation, validate
+from quadmpc.sim.run.metrics import THRUST_TOL_N, TILT_TOL_DEG
+from quadmpc.sim.run.plant import BOX_M
+from quadmpc.sim.run.scenarios import Scenario
+
+__all__ = ["LEVELS", "OBS_LAYOUT", "CascadeEnv", "RewardFn"]
+
+LEVELS = ("thrust", "attitude")
+"""Action levels: a world-frame thrust vector, or collective thrust + attitude quaternion."""
+
+OBS_LAYOUT: dict[str, slice] = {
+    "position": slice(0, 3),
+    "velocity": slice(3, 6),
+    "quaternion": slice(6, 10),
+    "body_rates": slice(10, 13),
+    "reference_position": slice(13, 16),
+    "reference_velocity": slice(16, 19),
+    "reference_acceleration": slice(19, 22),
+    "reference_yaw": slice(22, 23),
+    "t": slice(23, 24),
+    "window": slice(24, None),
+}
+"""Where each piece of the observation sits (module docstring); ``window`` holds
+``window`` rows of 3 positions."""
+
+_BASE = 24  # entries before the window
+
+RewardFn = Callable[[np.ndarray, np.ndarray, dict[str, Any]], float]
+"""``reward_fn(obs, action, info) -> float``."""
+
+_RUN_OPTIONS = frozenset(f.name for f in dataclasses.fields(RunSettings))
+
+
+def load_scenario(scenario: object) -> tuple[Scenario, dict[str, Any]]:
+    """A scenario and the ``[run]`` / ``[attitude]`` keys its file gives (none for a built-in
+    name or a :class:`Scenario`): ``scenario`` a paper scenario's name (``"spiral"``), a
+    scenario file (``.toml``, as ``quadmpc run --config``) or a Scenario."""
+    if isinstance(scenario, Scenario):
+        return scenario, {}
+    if isinstance(scenario, str) and scenario in scenarios.SCENARIOS:
+        return scenarios.get(scenario), {}
+    if isinstance(scenario, str | PathLike):
+        path = Path(scenario)
+        if path.suffix == ".toml" or path.exists():
+            if not path.is_file():
+                raise ConfigError(f"scenario: no scenario file {path}")
+            return config_file.load(path)
+    names = ", ".join(scenarios.SCENARIOS)
+    raise ConfigError(
+        f"scenario must be one of {names}, a scenario file (.toml) or a Scenario, got {scenario!r}"
+    )
+
+
+def _settings(
+    base: RunSettings | None, file_keys: Mapping[str, Any], options: Mapping[str, Any]
+) -> RunSettings:
+    """The run's settings: ``base`` when given (else the scenario file's ``[run]`` keys), with
+    ``options`` (RunSettings fields given as keywords) on top."""
+    unknown = sorted(set(options) - _RUN_OPTIONS)
+    if unknown:
+        raise ConfigError(
+            f"CascadeEnv: unknown option {unknown[0]!r}; the run options are "
+            f"{', '.join(sorted(_RUN_OPTIONS))} (RunSettings fields)"
+        )
+    if base is None:
+        return config_file.make_settings({**file_keys, **options})
+    if not isinstance(base, RunSettings):
+        raise ConfigError(f"settings must be a RunSettings or None, got {type(base).__name__}")
+    return dataclasses.replace(base, **options) if options else base
+
+
+def _seeded(sc: Scenario, wind_seed: int, sensors_seed: int) -> Scenario:
+    """``sc`` with its random streams' seeds replaced (``[wind] seed``, ``[sensors] seed``)."""
+    c = sc.conditions
+    if c.wind.seed == wind_seed and c.sensors.seed == sensors_seed:
+        return sc
+    conditions = dataclasses.replace(
+        c,
+        wind=dataclasses.replace(c.wind, seed=wind_seed),
+        sensors=dataclasses.replace(c.sensors, seed=sensors_seed),
+    )
+    return dataclasses.replace(sc, conditions=conditions)
+
+
+class CascadeEnv(gymnasium.Env):
+    """The MuJoCo cascade stepped one outer-loop period at a time (module docstring).
+
+    Parameters
+    ----------
+    scenario : str, path or Scenario
+        A paper scenario's name (``"spiral"``, ``"pulse"``, ...), a scenario file (its
+        ``[run]`` and ``[attitude]`` tables give the settings, its conditions apply), or a
+        :class:`~quadmpc.sim.run.scenarios.Scenario`.
+    level : {"thrust", "attitude"}
+        What an action is (module docstring).
+    settings : RunSettings or None
+        How the scenario is run (mode, preview, inner loop, rotor lag, ...); None: the
+        scenario file's ``[run]`` keys, else RunSettings' defaults (full mode, no preview).
+        The step period is the period of ``settings.controller`` (Ts for the default
+        ``"mpc"``): the agent takes that controller's place.
+    window : int
+        Preview rows (positions r_d(t + i Ts), i = 1..window) in the observation, 0..N (the
+        scenario's horizon).
+    reward_fn : callable or None
+        ``reward_fn(obs, action, info) -> float`` instead of the negative tracking error.
+    render_mode : None
+        No render modes: record an episode with
+        ``quadmpc.sim.output.recorder.record(env.unwrapped.result(), path)``.
+    **run_options
+        RunSettings fields as keywords (``mode="ideal"``, ``preview=True``, ...), applied on
+        top of ``settings`` or the file's keys.
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium's class attribute)
+
+    def __init__(
+        self,
+        scenario: str | PathLike[str] | Scenario = "spiral",
+        level: str = "thrust",
+        settings: RunSettings | None = None,
+        window: int = 0,
+        reward_fn: RewardFn | None = None,
+        render_mode: str | None = None,
+        **run_options: Any,
+    ) -> None:
+        if level not in LEVELS:
+            raise ConfigError(f"level must be one of {', '.join(LEVELS)}, got {level!r}")
+        if render_mode is not None:
+            raise ConfigError(
+                f"render_mode: CascadeEnv has no render modes, got {render_mode!r} (record an "
+                "episode with quadmpc.sim.output.recorder.record(env.unwrapped.result(), path))"
+            )
+        if reward_fn is not None and not callable(reward_fn):
+            raise ConfigError(
+                f"reward_fn must be a callable (obs, action, info) -> float, got {reward_fn!r}"
+            )
+        sc, file_keys = load_scenario(scenario)
+        self.settings = _settings(settings, file_keys, run_options)
+        plan = validate(sc, self.settings)  # a configuration the run refuses fails here
+        cfg = plan.cfg
+        if isinstance(window, bool) or not isinstance(window, int) or not 0 <= window <= cfg.N:
+            raise ConfigError(f"window must be an integer in [0, N = {cfg.N}], got {window!r}")
+        self.scenario, self.level, self.window, self.reward_fn = sc, level, window, reward_fn
+        self.render_mode = None
+        self.limits = Limits(
+            mass=cfg.mass, g=cfg.g, f_min=cfg.f_min, f_max=cfg.f_max, phi_max=cfg.phi_max
+        )
+        self.dt, self.cpp = plan.dt, plan.cpp
+        self.period = plan.cpp * plan.dt
+        """The step's period [s] (the outer controller's)."""
+        self.ts = cfg.ts
+        f_max = cfg.f_max
+        if level == "thrust":
+            low, high = [-f_max, -f_max, 0.0], [f_max, f_max, f_max]
+        else:
+            low, high = [0.0, -1.0, -1.0, -1.0, -1.0], [f_max, 1.0, 1.0, 1.0, 1.0]
+        self.action_space = spaces.Box(np.array(low), np.array(high), dtype=np.float64)
+        n = _BASE + 3 * window
+        lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+        lo[OBS_LAYOUT["quaternion"]], hi[OBS_LAYOUT["quaternion"]] = -1.0, 1.0
+        lo[OBS_LAYOUT["t"]], hi[OBS_LAYOUT["t"]] = 0.0, sc.duration
+        self.observation_space = spaces.Box(lo, hi, dtype=np.float64)
+        self._low, self._high = self.action_space.low.copy(), self.action_space.high.copy()
+        self._cos_tilt_tol = math.cos(math.radians(math.degrees(cfg.phi_max) + TILT_TOL_DEG))
+        # the reference's derivatives at every controller step (the times the loop samples)
+        n_ticks = -(-plan.K * plan.spm // plan.cpp)
+        self._tick_sp = sc.reference.setpoint(self.period * np.arange(n_ticks))
+        self.sim: Simulation | None = None
+        """The episode's Simulation (None before the first reset)."""
+        self.observation: Observation | None = None
+        """The controller interface's observation behind the last vector (None at the end)."""
+        self._vec: np.ndarray | None = None
+        self._episode: Scenario = sc
+        self._running = False
+        self._t_obs = 0.0
+        self._scale: np.ndarray | None = None  # [vehicle] rotor_thrust_scale, when not all 1
+
+    # ------------------------------------------------------------------ episode
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """A new episode (a run in progress is ended first); see the module docstring for
+        the seeds. ``options``: ``{"scenario_seeds": True}`` keeps the scenario's own."""
+        super().reset(seed=seed)
+        self._stop("the environment was reset during the run")
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - {"scenario_seeds"})
+        if unknown:
+            raise ConfigError(f"reset options: unknown key {unknown[0]!r}; known: scenario_seeds")
+        sc = self.scenario
+        if opts.get("scenario_seeds"):
+            wind_seed, sensors_seed = sc.conditions.wind.seed, sc.conditions.sensors.seed
+        else:
+            root = np.random.SeedSequence(
+                seed if seed is not None else int(self.np_random.integers(2**63))
+            )
+            wind_ss, sensors_ss = root.spawn(2)
+            wind_seed = int(wind_ss.generate_state(1)[0])
+            sensors_seed = int(sensors_ss.generate_state(1)[0])
+        self._episode = _seeded(sc, wind_seed, sensors_seed)
+        sim = Simulation(self._episode, self.settings)
+        scale = sim.plant.real["rotor_thrust_scale"]
+        self._scale = np.asarray(scale) if any(s != 1.0 for s in scale) else None
+        collecting = gc.isenabled()
+        obs = sim.start()  # the Simulation pauses the garbage collector for the run ...
+        if collecting:
+            gc.enable()  # ... which the env narrows to the loop inside each step
+        self.sim, self._running = sim, obs is not None
+        if obs is None:  # cannot happen for a valid scenario (duration >= Ts)
+            raise RuntimeError(f"the run ended before its first observation: {sim.result().status}")
+        self.observation = obs
+        self._vec = self._flatten(obs)
+        self._t_obs = time.perf_counter()
+        info = {
+            "t": obs.t,
+            "status": "running",
+            "seeds": {"wind": wind_seed, "sensors": sensors_seed},
+        }
+        return self._vec.copy(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold ``action`` for one period; the new observation, the reward, terminated,
+        truncated and info (module docstring)."""
+        sim = self.sim
+        if sim is None or not self._running:
+            raise RuntimeError("CascadeEnv.step: call reset() first (no episode in progress)")
+        wall = time.perf_counter() - self._t_obs  # the agent's time since the observation
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action must have shape {self.action_space.shape} (level {self.level}), "
+                f"got {a.shape}"
+            )
+        applied = np.clip(a, self._low, self._high)
+        clipped = not np.array_equal(applied, a, equal_nan=True)
+        if self.level == "thrust":
+            cmd: ThrustCommand | AttitudeCommand = ThrustCommand(thrust=applied)
+        else:
+            cmd = AttitudeCommand(thrust=float(applied[0]), quaternion=applied[1:])
+        loop = sim.loop
+        n0 = loop.pending_n
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            obs = sim.send(cmd, wall)
+        finally:
+            if collecting:
+                gc.enable()
+        info: dict[str, Any] = {}
+        if obs is not None:
+            t, n1 = obs.t, loop.pending_n
+            info["t"], info["status"] = t, "running"
+            vec = self._flatten(obs)
+            terminated = truncated = False
+        else:
+            self._running = False
+            n1 = min(len(loop.qlog) // 7, loop.n_keep)
+            div = loop.divergence
+            if loop.error is not None:
+                status, t = "error", n0 * self.dt
+            elif div is not None:
+                status, t = "diverged", div.t
+            else:
+                status, t = "ok", self._episode.duration
+            info["t"], info["status"] = t, status
+            info["error"] = loop.error
+            info["diverged_at_s"] = None if div is None else div.t
+            info["diverged_cause"] = None if div is None else div.cause
+            assert self._vec is not None
+            vec = self._vec if status == "error" else self._final(t)
+            terminated, truncated = status != "ok", status == "ok"
+        self.observation = obs
+        p = sim.plant.position()
+        r = vec[OBS_LAYOUT["reference_position"]] if obs is not None else self._reference_at(t)
+        err = float(np.linalg.norm(p - r))
+        if not math.isfinite(err):
+            err = BOX_M
+        info["tracking_error_m"] = err
+        info["action_clipped"] = clipped
+        info.update(self._real_thrust(n0, n1))
+        self._vec = vec
+        out = vec.copy()
+        if self.reward_fn is None:
+            reward = -err
+        else:
+            reward = float(self.reward_fn(out.copy(), applied.copy(), info))
+        self._t_obs = time.perf_counter()
+        return out, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        """End a run in progress (its result says status ``"error"``, "closed"); idempotent."""
+        self._stop("the environment was closed during the run")
+
+    def result(self) -> RunResult:
+        """The episode's RunResult (up to now, when it is still running: that ends it)."""
+        if self.sim is None:
+            raise RuntimeError("CascadeEnv.result: no episode yet (call reset())")
+        self._stop("the episode was stopped before its end (CascadeEnv.result)")
+        return self.sim.result()
+
+    def _stop(self, why: str) -> None:
+        if self.sim is not None and not self.sim.done:
+            self.sim.fail(why)
+        self._running = False
+
+    # ------------------------------------------------------------ observation
+    def _flatten(self, obs: Observation) -> np.ndarray:
+        """The observation vector (module docstring) of an interface Observation."""
+        s, ref = obs.state, obs.reference
+        j = round(obs.t / self.period)
+        v = np.empty(_BASE + 3 * self.window)
+        v[0:3] = s.position
+        v[3:6] = s.velocity
+        v[6:10] = np.clip(s.quaternion, -1.0, 1.0)  # round-off of a unit quaternion
+        v[10:13] = s.body_rates
+        v[13:16] = ref.position[0]
+        v[16:19] = self._tick_sp.velocity[j]
+        v[19:22] = self._tick_sp.acceleration[j]
+        v[22] = ref.yaw[0]
+        v[23] = obs.t
+        if self.window:
+            v[_BASE:] = ref.position[1 : self.window + 1].ravel()
+        return v
+
+    def _reference_at(self, t: float) -> np.ndarray:
+        return self._episode.reference(np.array([t]))[0]
+
+    def _final(self, t: float) -> np.ndarray:
+        """The last observation: the true state at ``t`` (the end) and the reference then."""
+        assert self.sim is not None and self._vec is not None
+        plant, sc = self.sim.plant, self._episode
+        v = np.empty_like(self._vec)
+        x = plant.state()
+        v[0:3], v[3:6] = x[0::2], x[1::2]
+        v[6:10] = np.clip(plant.quaternion(), -1.0, 1.0)
+        v[10:13] = plant.body_rates()
+        sp = sc.reference.setpoint(np.array([t]))
+        v[13:16], v[16:19], v[19:22] = sp.position[0], sp.velocity[0], sp.acceleration[0]
+        v[22] = sc.heading(np.array([t]))[0] if sc.heading is not None else 0.0
+        v[23] = t
+        if self.window:
+            if self.settings.preview:
+                ahead = sc.reference(t + self.ts * np.arange(1, self.window + 1))
+            else:
+                ahead = np.broadcast_to(sp.position[0], (self.window, 3))
+            v[_BASE:] = ahead.ravel()
+        if not np.all(np.isfinite(v)):
+            return self._vec
+        return v
+
+    # -------------------------------------------------------------- real limits
+    def _real_thrust(self, n0: int, n1: int) -> dict[str, Any]:
+        """The real thrust over physics steps ``n0 .. n1-1`` against Problem 1's limits, from
+        the loop's logs, as ``RunResult.f_act`` is built from them: f = R e_z (sum of the
+        rotors' thrusts) in full mode, the applied force in ideal mode.
+
+        In full mode the tilt of f is that of the body z axis, cos(tilt) = 1 - 2 (q_x^2 +
+        q_y^2) (eq. 2 with R from the quaternion), and |f| is the rotors' sum: the same numbers
+        as :func:`quadmpc.sim.run.metrics.tilt_deg` and the norm of f_act, without building f.
+        """
+        assert self.sim is not None
+        loop, lim = self.sim.loop, self.limits
+        k = max(0, n1 - n0)
+        if k == 0:
+            return {
+                "real_thrust": {"max_tilt_deg": None, "min_N": None, "max_N": None},
+                "violations": {"count": 0, "worst_tilt_deg": 0.0, "worst_thrust_N": 0.0},
+            }
+        # slices of the array('d') logs are copies: no buffer stays exported to the loop,
+        # which goes on extending them
+        if self.settings.mode == "ideal":
+            f = np.frombuffer(loop.flog[3 * n0 : 3 * n1], dtype=np.float64).reshape(k, 3)
+            mag = np.sqrt(np.einsum("ij,ij->i", f, f))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                c = f[:, 2] / mag
+        else:
+            q = np.frombuffer(loop.qlog[7 * n0 : 7 * n1], dtype=np.float64).reshape(k, 7)
+            if len(loop.laglog):  # the lagged rotors' real thrusts
+                rotor = np.frombuffer(loop.laglog[4 * n0 : 4 * n1], dtype=np.float64)
+                rotor = rotor.reshape(k, 4)
+            else:
+                cmd = np.frombuffer(loop.flog[5 * n0 : 5 * n1], dtype=np.float64).reshape(k, 5)
+                rotor = cmd[:, :4]
+            if self._scale is not None:  # [vehicle] rotor_thrust_scale: a weak rotor
+                rotor = rotor * self._scale
+            mag = np.abs(rotor.sum(axis=1))
+            qx, qy = q[:, 4], q[:, 5]
+            c = 1.0 - 2.0 * (qx * qx + qy * qy)
+        if not mag.all():
+            c = np.where(mag > 0, c, 1.0)  # no thrust: no tilt (as metrics.tilt_deg)
+        phi_deg = math.degrees(lim.phi_max)
+        c_min = min(1.0, max(-1.0, float(c.min())))
+        max_tilt = math.degrees(math.acos(c_min))
+        f_lo, f_hi = float(mag.min()), float(mag.max())
+        # tilt > phi_max + allowance, as a cosine (the arccos is decreasing)
+        bad = c < self._cos_tilt_tol
+        bad |= mag < lim.f_min - THRUST_TOL_N
+        bad |= mag > lim.f_max + THRUST_TOL_N
+        return {
+            "real_thrust": {"max_tilt_deg": max_tilt, "min_N": f_lo, "max_N": f_hi},
+            "violations": {
+                "count": int(np.count_nonzero(bad)),
+                "worst_tilt_deg": max(0.0, max_tilt - phi_deg),
+                "worst_thrust_N": max(0.0, lim.f_min - f_lo, f_hi - lim.f_max),
+            },
+        }

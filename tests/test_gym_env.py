@@ -1,0 +1,457 @@
+"""quadmpc/Cascade-v0: gymnasium's checker, the MPC through the env against cascade.run, seeds,
+the end of an episode, the real-limit info against metrics, vector envs, bad input."""
+
+import dataclasses
+import gc
+import math
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import quadmpc.sim.envs  # noqa: F401  (registers the id)
+from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.control import builtin
+from quadmpc.sim.control.interface import Observation, Reference, State
+from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv
+from quadmpc.sim.run import cascade, config_file, scenarios
+from quadmpc.sim.run.cascade import RunSettings
+from quadmpc.sim.run.metrics import compute
+
+ROOT = Path(__file__).resolve().parent.parent
+ID = "quadmpc/Cascade-v0"
+
+
+def short_spiral(duration: float = 4.0) -> scenarios.Scenario:
+    return dataclasses.replace(scenarios.spiral(), duration=duration, settle_time=0.0)
+
+
+def interface_observation(vec: np.ndarray, env: CascadeEnv) -> Observation:
+    """The controller interface's Observation rebuilt from the documented vector layout only."""
+    L = OBS_LAYOUT
+    N = env.sim.cfg.N
+    t = float(vec[L["t"]][0])
+    now = vec[L["reference_position"]]
+    if env.settings.preview:
+        pos = np.vstack([now, vec[L["window"]].reshape(-1, 3)])
+    else:
+        pos = np.broadcast_to(now, (N + 1, 3))
+    ref = Reference(
+        t=t + env.ts * np.arange(N + 1), position=pos, yaw=np.full(N + 1, vec[L["reference_yaw"]])
+    )
+    state = State(
+        position=vec[L["position"]],
+        velocity=vec[L["velocity"]],
+        quaternion=vec[L["quaternion"]],
+        body_rates=vec[L["body_rates"]],
+    )
+    return Observation(t=t, state=state, reference=ref, limits=env.limits, period=env.period)
+
+
+def fly_mpc(env: CascadeEnv, **reset_kw):
+    """The built-in MPC as the agent: its ThrustCommand's thrust is the action of every step."""
+    ctrl = builtin.mpc()
+    vec, info = env.reset(**reset_kw)
+    ctrl.reset(cascade.run_info(env.sim.cfg, env.settings))
+    vecs, rewards, infos = [vec], [], [info]
+    while True:
+        action = ctrl.update(interface_observation(vec, env)).thrust
+        vec, reward, terminated, truncated, info = env.step(action)
+        vecs.append(vec)
+        rewards.append(reward)
+        infos.append(info)
+        if terminated or truncated:
+            return np.array(vecs), np.array(rewards), infos, terminated, truncated
+
+
+# ------------------------------------------------------------------ the user's path
+def test_readme_example_runs_in_a_fresh_interpreter(tmp_path):
+    readme = (ROOT / "README.md").read_text()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if ID in b]
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    t, *rest = res.stdout.split()
+    assert float(t) == pytest.approx(1.0)
+    # hovering at the origin for 1 s: the error is |r_d(1 s)| of the helix
+    # [2 cos 0.2t, -2 sin 0.2t, 0.3t + 1] (Fig. 7)
+    r1 = np.array([2 * math.cos(0.2), -2 * math.sin(0.2), 1.3])
+    assert float(rest[-2]) == pytest.approx(-np.linalg.norm(r1), abs=2e-3)
+    assert rest[-1] == "running"
+
+
+# ------------------------------------------------------------------ gymnasium's checks
+EXPECTED_WARNINGS = (
+    "A Box observation space minimum value is -infinity",
+    "A Box observation space maximum value is infinity",
+    "For Box action spaces, we recommend using a symmetric and normalized space",
+)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"level": "thrust"},
+        {"level": "attitude"},
+        {"level": "thrust", "mode": "ideal", "preview": True, "window": 5},
+    ],
+    ids=["thrust", "attitude", "ideal-window"],
+)
+def test_check_env_passes_with_no_unexpected_warning(kw):
+    env = gymnasium.make(ID, scenario=short_spiral(1.0), **kw)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    others = [
+        str(w.message) for w in caught if not any(e in str(w.message) for e in EXPECTED_WARNINGS)
+    ]
+    assert others == []  # e.g. an observation outside its space is only a warning
+    env.close()
+
+
+def test_spaces_follow_the_limits_and_the_layout():
+    # the spiral flies the paper's FAST set: f_max 13 N (decision 10)
+    env = gymnasium.make(ID, scenario="spiral", level="thrust", window=4)
+    a = env.action_space
+    assert a.shape == (3,) and a.dtype == np.float64
+    assert a.low.tolist() == [-13.0, -13.0, 0.0] and a.high.tolist() == [13.0, 13.0, 13.0]
+    o = env.observation_space
+    assert o.shape == (24 + 3 * 4,)
+    assert o.low[OBS_LAYOUT["quaternion"]].tolist() == [-1.0] * 4
+    assert o.high[OBS_LAYOUT["t"]].tolist() == [60.0]
+    att = gymnasium.make(ID, scenario="spiral", level="attitude")
+    assert att.action_space.low.tolist() == [0.0, -1.0, -1.0, -1.0, -1.0]
+    assert att.action_space.high.tolist() == [13.0, 1.0, 1.0, 1.0, 1.0]
+    # the vector at reset against the interface's Observation it flattens
+    vec, _ = env.reset(seed=0)
+    ob = env.unwrapped.observation
+    assert np.array_equal(vec[OBS_LAYOUT["position"]], ob.state.position)
+    assert np.array_equal(vec[OBS_LAYOUT["reference_velocity"]], ob.reference.velocity[0])
+    assert np.array_equal(vec[OBS_LAYOUT["reference_acceleration"]], ob.reference.acceleration[0])
+    # the helix at t = 0: [2, 0, 1], v = [0, -0.4, 0.3], a = [-0.08, 0, 0]
+    assert np.allclose(vec[OBS_LAYOUT["reference_position"]], [2.0, 0.0, 1.0])
+    assert np.allclose(vec[OBS_LAYOUT["reference_velocity"]], [0.0, -0.4, 0.3])
+    assert np.allclose(vec[OBS_LAYOUT["reference_acceleration"]], [-0.08, 0.0, 0.0])
+    # without --preview the window repeats the command now (decision 4)
+    assert np.array_equal(vec[OBS_LAYOUT["window"]], np.tile(vec[13:16], 4))
+    env.close()
+    att.close()
+
+
+# ------------------------------------------------------------ the MPC through the env
+@pytest.mark.parametrize(
+    "mode, preview", [("full", False), ("full", True), ("ideal", False)], ids=str
+)
+def test_mpc_through_the_env_flies_the_run_trajectory(mode, preview):
+    sc = short_spiral(4.0)
+    settings = RunSettings(mode=mode, preview=preview)
+    N = sc.mpc.N
+    env = gymnasium.make(ID, scenario=sc, settings=settings, window=N if preview else 0)
+    vecs, rewards, infos, terminated, truncated = fly_mpc(env.unwrapped, seed=3)
+    ref = cascade.run(sc, settings)
+    got = env.unwrapped.result()
+    K = ref.t.size
+    assert ref.status == got.status == "ok" and truncated and not terminated
+    assert len(rewards) == K == round(sc.duration / sc.mpc.ts)
+    assert got.pos.shape == ref.pos.shape
+    assert np.abs(got.pos - ref.pos).max() <= 1e-9  # the whole 1 kHz trajectory
+    assert np.abs(vecs[:K, 0:3] - ref.x[:, 0::2]).max() <= 1e-9  # what the agent was shown
+    assert np.abs(got.f_cmd - ref.f_cmd).max() <= 1e-9
+    # the reward: minus the distance to the command at the end of each step, here from the
+    # run's own 1 kHz positions (rows are the state at the start of each physics step)
+    spm = round(sc.mpc.ts / ref.dt)
+    n_end = spm * np.arange(1, K)
+    err = np.linalg.norm(ref.pos[n_end] - sc.reference(ref.t_phys[n_end]), axis=1)
+    assert np.abs(rewards[:-1] + err).max() <= 1e-9
+    assert infos[-1]["status"] == "ok" and infos[-1]["t"] == pytest.approx(sc.duration)
+    assert vecs[-1][OBS_LAYOUT["t"]][0] == pytest.approx(sc.duration)  # the end, observed
+    env.close()
+
+
+CONDITIONS = """
+base = "spiral"
+duration = 3.0
+settle_time = 0.0
+
+[wind]
+mean = [1.0, 0.5, 0.0]
+turbulence = "light"
+seed = 3
+
+[sensors]
+position_noise_m = 0.01
+velocity_noise_mps = 0.02
+attitude_noise_deg = 0.5
+gyro_noise_radps = 0.01
+seed = 5
+
+[run]
+inner_dt = 0.002
+"""
+
+
+def test_conditions_apply_and_the_reset_seed_drives_them(tmp_path):
+    path = tmp_path / "gusty.toml"
+    path.write_text(CONDITIONS)
+    sc, keys = config_file.load(path)
+    settings = config_file.make_settings(keys)
+    env = gymnasium.make(ID, scenario=str(path)).unwrapped
+    assert env.settings == settings and env.settings.inner_dt == 0.002  # the file's [run]
+
+    # the file's own seeds: quadmpc run's flight, noise and wind included
+    vecs, *_ = fly_mpc(env, options={"scenario_seeds": True})
+    ref = cascade.run(sc, settings)
+    assert np.abs(env.result().pos - ref.pos).max() <= 1e-9
+    assert np.abs(vecs[:-1, 0:3] - ref.x_est[:, 0::2]).max() <= 1e-9  # the measured state
+    assert np.abs(ref.x_est - ref.x).max() > 1e-3  # ... which is noisy
+
+    # reset(seed=7): [wind] and [sensors] seeds from SeedSequence(7)'s two children
+    wind_ss, sensors_ss = np.random.SeedSequence(7).spawn(2)
+    seeds = {
+        "wind": int(wind_ss.generate_state(1)[0]),
+        "sensors": int(sensors_ss.generate_state(1)[0]),
+    }
+    vecs7, _, infos7, *_ = fly_mpc(env, seed=7)
+    assert infos7[0]["seeds"] == seeds
+    c = sc.conditions
+    sc7 = dataclasses.replace(
+        sc,
+        conditions=dataclasses.replace(
+            c,
+            wind=dataclasses.replace(c.wind, seed=seeds["wind"]),
+            sensors=dataclasses.replace(c.sensors, seed=seeds["sensors"]),
+        ),
+    )
+    ref7 = cascade.run(sc7, settings)
+    assert np.abs(env.result().pos - ref7.pos).max() <= 1e-9
+    assert np.abs(ref7.pos - ref.pos).max() > 1e-4  # other seeds, another flight
+
+    # the same seed, the same episode; another seed, another
+    again, *_ = fly_mpc(env, seed=7)
+    assert np.array_equal(again, vecs7)
+    other, *_ = fly_mpc(env, seed=8)
+    assert not np.array_equal(other[:, 0:3], vecs7[:, 0:3])
+    env.close()
+
+
+def test_unseeded_resets_continue_the_seeded_stream():
+    sc = dataclasses.replace(
+        short_spiral(1.0),
+        conditions=dataclasses.replace(
+            short_spiral().conditions,
+            sensors=dataclasses.replace(
+                short_spiral().conditions.sensors, position_noise_m=0.05, seed=0
+            ),
+        ),
+    )
+
+    def first_observations(env: CascadeEnv, seed: int) -> list[np.ndarray]:
+        out = [env.reset(seed=seed)[0]]
+        out += [env.reset()[0] for _ in range(2)]
+        return out
+
+    a = first_observations(CascadeEnv(sc), 11)
+    b = first_observations(CascadeEnv(sc), 11)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0], a[1]) and not np.array_equal(a[1], a[2])
+
+
+# ------------------------------------------------------------------ the end of an episode
+def test_truncated_at_the_duration_with_the_true_final_state():
+    sc = short_spiral(1.0)
+    env = CascadeEnv(sc)
+    env.reset(seed=0)
+    hover = np.array([0.0, 0.0, env.limits.hover_thrust])
+    flags = []
+    while True:
+        vec, _, terminated, truncated, info = env.step(hover)
+        flags.append((terminated, truncated))
+        if terminated or truncated:
+            break
+    assert flags == [(False, False)] * 19 + [(False, True)]  # 1 s = 20 periods of 50 ms
+    assert info["status"] == "ok" and info["t"] == 1.0
+    assert np.array_equal(vec[0:3], env.sim.plant.position())
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(hover)
+
+
+def test_terminated_when_the_vehicle_flips():
+    env = CascadeEnv(short_spiral(3.0), level="attitude")
+    env.reset(seed=0)
+    upside_down = np.array([13.0, 0.0, 1.0, 0.0, 0.0])  # 180 deg about x
+    for _ in range(60):
+        vec, reward, terminated, truncated, info = env.step(upside_down)
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert info["status"] == "diverged" and "flipped" in info["diverged_cause"]
+    assert env.result().status == "diverged"
+    assert env.result().divergence.t == info["diverged_at_s"]
+    assert math.isfinite(reward) and vec in env.observation_space
+
+
+def test_terminated_on_a_refused_command():
+    env = CascadeEnv(short_spiral(1.0))
+    env.reset(seed=0)
+    before, *_ = env.step(np.array([0.0, 0.0, 9.81]))
+    vec, _, terminated, truncated, info = env.step(np.array([0.0, np.nan, 9.81]))
+    assert terminated and not truncated
+    assert np.array_equal(vec, before) and info["t"] == 0.05  # the run ended where it was
+    assert info["status"] == "error" and "non-finite" in info["error"]
+    assert env.result().status == "error"
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
+        env.step(np.zeros(5))
+
+
+def test_reset_and_close_end_a_run_in_progress():
+    env = CascadeEnv(short_spiral(2.0))
+    env.reset(seed=0)
+    hover = np.array([0.0, 0.0, 9.81])
+    for _ in range(5):
+        env.step(hover)
+        assert gc.isenabled()  # the run pauses the collector only inside each step
+    first = env.sim
+    vec, info = env.reset()
+    assert info["status"] == "running" and first.done and first.result().status == "error"
+    assert "reset" in first.result().error and first.result().t.size == 5
+    assert vec[OBS_LAYOUT["t"]][0] == 0.0 and env.sim is not first
+    env.step(hover)
+    env.close()
+    assert env.sim.done and "closed" in env.sim.result().error
+    env.close()  # twice is fine
+    assert gc.isenabled()
+
+
+# ------------------------------------------------------------ info: the real limits
+@pytest.mark.parametrize(
+    "kw",
+    [{"level": "attitude"}, {"level": "attitude", "rotor_lag_tau": 0.03}, {"mode": "ideal"}],
+    ids=["full", "full-lag", "ideal"],
+)
+def test_step_violations_add_up_to_the_run_metrics(kw):
+    env = CascadeEnv(short_spiral(2.0), **kw)
+    env.reset(seed=0)
+    if env.level == "attitude":  # 20 deg about x, beyond phi_max = 12 deg, then level again
+        h = math.radians(20.0) / 2
+        tilted = np.array([10.5, math.cos(h), math.sin(h), 0.0, 0.0])
+        level = np.array([9.81, 1.0, 0.0, 0.0, 0.0])
+        weak = np.array([1.5, 1.0, 0.0, 0.0, 0.0])  # |f| < f_min = 2 N
+        actions = [tilted] * 10 + [level] * 10 + [weak] * 4 + [level] * 16
+    else:  # |f| = 13.6 N > f_max = 13 N (and tilted 17 deg) from the Box's corner
+        actions = [np.array([4.0, 0.0, 13.0])] * 10 + [np.array([0.0, 0.0, 9.81])] * 30
+    infos = [env.step(a)[-1] for a in actions]
+    m = compute(env.result())["violations_act"]
+    count = sum(i["violations"]["count"] for i in infos)
+    assert count == m["count"] > 20
+    worst_tilt = max(i["violations"]["worst_tilt_deg"] for i in infos)
+    worst_f = max(i["violations"]["worst_thrust_N"] for i in infos)
+    assert worst_tilt == pytest.approx(m["worst_tilt_deg"], abs=1e-9)
+    assert worst_f == pytest.approx(m["worst_thrust_N"], abs=1e-9)
+    assert worst_tilt > 4.0 and worst_f > 0.3  # both kinds of violation happened
+    metrics = compute(env.result())
+    assert max(i["real_thrust"]["max_tilt_deg"] for i in infos) == pytest.approx(
+        metrics["max_tilt_act_deg"], abs=1e-9
+    )
+    assert min(i["real_thrust"]["min_N"] for i in infos) == pytest.approx(
+        metrics["min_f_act_N"], abs=1e-9
+    )
+
+
+def test_reward_fn_replaces_the_reward_and_sees_the_clipped_action():
+    seen = []
+
+    def reward_fn(obs, action, info):
+        seen.append((obs, action, info))
+        return info["t"] + action[2]
+
+    env = CascadeEnv(short_spiral(1.0), reward_fn=reward_fn)
+    env.reset(seed=0)
+    vec, reward, *_, info = env.step(np.array([0.0, 0.0, 100.0]))
+    assert info["action_clipped"] and seen[0][1].tolist() == [0.0, 0.0, 13.0]
+    assert reward == pytest.approx(0.05 + 13.0)
+    assert np.array_equal(seen[0][0], vec)
+    _, reward, *_, info = env.step(np.array([0.0, 0.0, 9.81]))
+    assert not info["action_clipped"] and reward == pytest.approx(0.1 + 9.81)
+
+
+# ------------------------------------------------------------------ vector environments
+def test_sync_and_async_vector_envs_step_alike():
+    kw = {"scenario": "spiral", "level": "thrust"}
+    hover = np.tile([0.0, 0.2, 9.9], (2, 1))
+    sync = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(ID, **kw)] * 2)
+    obs_s, _ = sync.reset(seed=[1, 2])
+    steps_s = [sync.step(hover)[0] for _ in range(3)]
+    sync.close()
+    spec = f"quadmpc.sim.envs:{ID}"  # importable in a fresh (spawned) interpreter
+    aenv = gymnasium.vector.AsyncVectorEnv(
+        [lambda: gymnasium.make(spec, **kw)] * 2, context="spawn"
+    )
+    try:
+        aenv.reset_async(seed=[1, 2])
+        obs_a, _ = aenv.reset_wait(timeout=120)
+        steps_a = []
+        for _ in range(3):
+            aenv.step_async(hover)
+            steps_a.append(aenv.step_wait(timeout=60)[0])
+    finally:
+        aenv.close(terminate=True)
+    assert obs_s.shape == (2, 24) and np.array_equal(obs_a, obs_s)
+    assert all(np.array_equal(a, s) for a, s in zip(steps_a, steps_s, strict=True))
+    assert steps_s[-1][0, 23] == pytest.approx(0.15)
+    assert steps_s[-1][0, 4] > 0.0  # pushed along +y by the action
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"level": "rates"}, r"level must be one of thrust, attitude, got 'rates'"),
+        ({"scenario": "spiral2"}, r"scenario must be one of pulse, spiral, .*got 'spiral2'"),
+        ({"scenario": "missing.toml"}, r"scenario: no scenario file missing.toml"),
+        ({"window": 71}, r"window must be an integer in \[0, N = 70\], got 71"),
+        ({"window": -1}, r"window must be an integer in \[0, N = 70\], got -1"),
+        ({"modes": "full"}, r"unknown option 'modes'; the run options are .*mode"),
+        ({"mode": "fast"}, r"mode must be one of ideal, full, got 'fast'"),
+        ({"reward_fn": 3}, r"reward_fn must be a callable"),
+        ({"settings": {"mode": "full"}}, r"settings must be a RunSettings or None"),
+    ],
+    ids=[
+        "level",
+        "scenario-name",
+        "scenario-file",
+        "window-high",
+        "window-low",
+        "option",
+        "mode",
+        "reward_fn",
+        "settings",
+    ],
+)
+def test_bad_input_names_the_parameter(kw, match, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError, match=match):
+        gymnasium.make(ID, **kw)
+
+
+def test_a_bad_scenario_file_names_its_key(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('base = "spiral"\n[wind]\nseed = -1\n')
+    with pytest.raises(ConfigError, match=r"wind.seed must be an integer >= 0, got -1"):
+        CascadeEnv(p)
+    with pytest.raises(ConfigError, match=r"render_mode: CascadeEnv has no render modes"):
+        CascadeEnv("pulse", render_mode="human")
+    env = CascadeEnv("pulse")
+    with pytest.raises(ConfigError, match=r"reset options: unknown key 'seeds'"):
+        env.reset(options={"seeds": 1})
