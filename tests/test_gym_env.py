@@ -17,6 +17,7 @@ from gymnasium.utils.env_checker import check_env
 
 import quadmpc.sim.envs  # noqa: F401  (registers the id)
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.control import builtin
 from quadmpc.sim.control.interface import Observation, Reference, State
 from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv
@@ -145,6 +146,16 @@ def test_spaces_follow_the_limits_and_the_layout():
     assert np.allclose(vec[OBS_LAYOUT["reference_acceleration"]], [-0.08, 0.0, 0.0])
     # without --preview the window repeats the command now (decision 4)
     assert np.array_equal(vec[OBS_LAYOUT["window"]], np.tile(vec[13:16], 4))
+    for _ in range(10):
+        vec, *_ = env.step(np.array([0.0, 0.0, 9.81]))
+    t = vec[OBS_LAYOUT["t"]][0]
+    assert t == pytest.approx(0.5)
+    wt = 0.2 * t  # the helix's derivatives (R = 2 m, w = 0.2 rad/s, climb 0.3 m/s)
+    v = [-0.4 * math.sin(wt), -0.4 * math.cos(wt), 0.3]
+    acc = [-0.08 * math.cos(wt), 0.08 * math.sin(wt), 0.0]
+    assert np.allclose(vec[OBS_LAYOUT["reference_velocity"]], v, atol=1e-12)
+    assert np.allclose(vec[OBS_LAYOUT["reference_acceleration"]], acc, atol=1e-12)
+    assert np.allclose(vec[13:16], [2 * math.cos(wt), -2 * math.sin(wt), 0.3 * t + 1.0])
     env.close()
     att.close()
 
@@ -335,13 +346,24 @@ def test_reset_and_close_end_a_run_in_progress():
 
 
 # ------------------------------------------------------------ info: the real limits
+WEAK = VehicleConfig(rotor_thrust_scale=(0.8, 1.0, 1.0, 1.0))  # [vehicle]: one worn rotor
+
+
 @pytest.mark.parametrize(
-    "kw",
-    [{"level": "attitude"}, {"level": "attitude", "rotor_lag_tau": 0.03}, {"mode": "ideal"}],
-    ids=["full", "full-lag", "ideal"],
+    "kw, vehicle",
+    [
+        ({"level": "attitude"}, None),
+        ({"level": "attitude", "rotor_lag_tau": 0.03}, None),
+        ({"level": "attitude"}, WEAK),
+        ({"mode": "ideal"}, None),
+    ],
+    ids=["full", "full-lag", "full-weak-rotor", "ideal"],
 )
-def test_step_violations_add_up_to_the_run_metrics(kw):
-    env = CascadeEnv(short_spiral(2.0), **kw)
+def test_step_violations_add_up_to_the_run_metrics(kw, vehicle):
+    sc = short_spiral(2.0)
+    if vehicle is not None:
+        sc = dataclasses.replace(sc, conditions=dataclasses.replace(sc.conditions, vehicle=vehicle))
+    env = CascadeEnv(sc, **kw)
     env.reset(seed=0)
     if env.level == "attitude":  # 20 deg about x, beyond phi_max = 12 deg, then level again
         h = math.radians(20.0) / 2
