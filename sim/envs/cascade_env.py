@@ -258,11 +258,12 @@ class CascadeEnv(gymnasium.Env):
         lo[OBS_LAYOUT["quaternion"]], hi[OBS_LAYOUT["quaternion"]] = -1.0, 1.0
         lo[OBS_LAYOUT["t"]], hi[OBS_LAYOUT["t"]] = 0.0, sc.duration
         self.observation_space = spaces.Box(lo, hi, dtype=np.float64)
-        self._low, self._high = self.action_space.low.copy(), self.action_space.high.copy()
+        self._box = list(zip(low, high, strict=True))
         self._cos_tilt_tol = math.cos(math.radians(math.degrees(cfg.phi_max) + TILT_TOL_DEG))
         # the reference's derivatives at every controller step (the times the loop samples)
         n_ticks = -(-plan.K * plan.spm // plan.cpp)
-        self._tick_sp = sc.reference.setpoint(self.period * np.arange(n_ticks))
+        sp = sc.reference.setpoint(self.period * np.arange(n_ticks))
+        self._tick_v, self._tick_a = sp.velocity.tolist(), sp.acceleration.tolist()
         self.sim: Simulation | None = None
         """The episode's Simulation (None before the first reset)."""
         self.observation: Observation | None = None
@@ -271,7 +272,7 @@ class CascadeEnv(gymnasium.Env):
         self._episode: Scenario = sc
         self._running = False
         self._t_obs = 0.0
-        self._scale: np.ndarray | None = None  # [vehicle] rotor_thrust_scale, when not all 1
+        self._scale = (1.0, 1.0, 1.0, 1.0)  # [vehicle] rotor_thrust_scale
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -298,7 +299,8 @@ class CascadeEnv(gymnasium.Env):
         self._episode = _seeded(sc, wind_seed, sensors_seed)
         sim = Simulation(self._episode, self.settings)
         scale = sim.plant.real["rotor_thrust_scale"]
-        self._scale = np.asarray(scale) if any(s != 1.0 for s in scale) else None
+        assert len(scale) == 4
+        self._scale = tuple(float(s) for s in scale)
         collecting = gc.isenabled()
         obs = sim.start()  # the Simulation pauses the garbage collector for the run ...
         if collecting:
@@ -329,8 +331,11 @@ class CascadeEnv(gymnasium.Env):
                 f"action must have shape {self.action_space.shape} (level {self.level}), "
                 f"got {a.shape}"
             )
-        applied = np.clip(a, self._low, self._high)
-        clipped = not np.array_equal(applied, a, equal_nan=True)
+        vals = a.tolist()
+        # clipped to the Box in plain floats (min/max keep a NaN, which the loop then refuses)
+        box = self._box
+        clipped = any(v < lo or v > hi for v, (lo, hi) in zip(vals, box, strict=True))
+        applied = np.array([min(max(v, lo), hi) for v, (lo, hi) in zip(vals, box, strict=True)])
         if self.level == "thrust":
             cmd: ThrustCommand | AttitudeCommand = ThrustCommand(thrust=applied)
         else:
@@ -368,9 +373,9 @@ class CascadeEnv(gymnasium.Env):
             vec = self._vec if status == "error" else self._final(t)
             terminated, truncated = status != "ok", status == "ok"
         self.observation = obs
-        p = sim.plant.position()
-        r = vec[OBS_LAYOUT["reference_position"]] if obs is not None else self._reference_at(t)
-        err = float(np.linalg.norm(p - r))
+        p = sim.plant.position().tolist()
+        r = vec[13:16] if obs is not None else self._reference_at(t)
+        err = math.dist(p, r.tolist())
         if not math.isfinite(err):
             err = BOX_M
         info["tracking_error_m"] = err
@@ -404,21 +409,20 @@ class CascadeEnv(gymnasium.Env):
     # ------------------------------------------------------------ observation
     def _flatten(self, obs: Observation) -> np.ndarray:
         """The observation vector (module docstring) of an interface Observation."""
-        s, ref = obs.state, obs.reference
+        st, ref = obs.state, obs.reference
         j = round(obs.t / self.period)
-        v = np.empty(_BASE + 3 * self.window)
-        v[0:3] = s.position
-        v[3:6] = s.velocity
-        v[6:10] = np.clip(s.quaternion, -1.0, 1.0)  # round-off of a unit quaternion
-        v[10:13] = s.body_rates
-        v[13:16] = ref.position[0]
-        v[16:19] = self._tick_sp.velocity[j]
-        v[19:22] = self._tick_sp.acceleration[j]
-        v[22] = ref.yaw[0]
-        v[23] = obs.t
+        row = st.position.tolist()
+        row += st.velocity.tolist()
+        row += [min(1.0, max(-1.0, c)) for c in st.quaternion.tolist()]  # round-off of |q| = 1
+        row += st.body_rates.tolist()
+        row += ref.position[0].tolist()
+        row += self._tick_v[j]
+        row += self._tick_a[j]
+        row.append(float(ref.yaw[0]))
+        row.append(obs.t)
         if self.window:
-            v[_BASE:] = ref.position[1 : self.window + 1].ravel()
-        return v
+            row += ref.position[1 : self.window + 1].ravel().tolist()
+        return np.array(row)
 
     def _reference_at(self, t: float) -> np.ndarray:
         return self._episode.reference(np.array([t]))[0]
@@ -455,49 +459,63 @@ class CascadeEnv(gymnasium.Env):
         In full mode the tilt of f is that of the body z axis, cos(tilt) = 1 - 2 (q_x^2 +
         q_y^2) (eq. 2 with R from the quaternion), and |f| is the rotors' sum: the same numbers
         as :func:`quadmpc.sim.run.metrics.tilt_deg` and the norm of f_act, without building f.
+        Plain floats: for the 50 rows of a period they cost less than numpy's calls.
         """
         assert self.sim is not None
         loop, lim = self.sim.loop, self.limits
-        k = max(0, n1 - n0)
-        if k == 0:
+        if n1 <= n0:
             return {
                 "real_thrust": {"max_tilt_deg": None, "min_N": None, "max_N": None},
                 "violations": {"count": 0, "worst_tilt_deg": 0.0, "worst_thrust_N": 0.0},
             }
-        # slices of the array('d') logs are copies: no buffer stays exported to the loop,
-        # which goes on extending them
-        if self.settings.mode == "ideal":
-            f = np.frombuffer(loop.flog[3 * n0 : 3 * n1], dtype=np.float64).reshape(k, 3)
-            mag = np.sqrt(np.einsum("ij,ij->i", f, f))
-            with np.errstate(invalid="ignore", divide="ignore"):
-                c = f[:, 2] / mag
-        else:
-            q = np.frombuffer(loop.qlog[7 * n0 : 7 * n1], dtype=np.float64).reshape(k, 7)
-            if len(loop.laglog):  # the lagged rotors' real thrusts
-                rotor = np.frombuffer(loop.laglog[4 * n0 : 4 * n1], dtype=np.float64)
-                rotor = rotor.reshape(k, 4)
-            else:
-                cmd = np.frombuffer(loop.flog[5 * n0 : 5 * n1], dtype=np.float64).reshape(k, 5)
-                rotor = cmd[:, :4]
-            if self._scale is not None:  # [vehicle] rotor_thrust_scale: a weak rotor
-                rotor = rotor * self._scale
-            mag = np.abs(rotor.sum(axis=1))
-            qx, qy = q[:, 4], q[:, 5]
-            c = 1.0 - 2.0 * (qx * qx + qy * qy)
-        if not mag.all():
-            c = np.where(mag > 0, c, 1.0)  # no thrust: no tilt (as metrics.tilt_deg)
-        phi_deg = math.degrees(lim.phi_max)
-        c_min = min(1.0, max(-1.0, float(c.min())))
-        max_tilt = math.degrees(math.acos(c_min))
-        f_lo, f_hi = float(mag.min()), float(mag.max())
         # tilt > phi_max + allowance, as a cosine (the arccos is decreasing)
-        bad = c < self._cos_tilt_tol
-        bad |= mag < lim.f_min - THRUST_TOL_N
-        bad |= mag > lim.f_max + THRUST_TOL_N
+        c_tol, f_lo_tol, f_hi_tol = (
+            self._cos_tilt_tol,
+            lim.f_min - THRUST_TOL_N,
+            lim.f_max + THRUST_TOL_N,
+        )
+        count, c_min, f_lo, f_hi = 0, 1.0, math.inf, -math.inf
+        # slices of the array('d') logs are copies (the loop goes on extending them)
+        if self.settings.mode == "ideal":
+            f = loop.flog[3 * n0 : 3 * n1]
+            rows: Any = zip(f[0::3], f[1::3], f[2::3], strict=True)
+            for x, y, z in rows:
+                m = math.sqrt(x * x + y * y + z * z)
+                c = z / m if m > 0.0 else 1.0
+                if c < c_min:
+                    c_min = c
+                if m < f_lo:
+                    f_lo = m
+                if m > f_hi:
+                    f_hi = m
+                if c < c_tol or m < f_lo_tol or m > f_hi_tol:
+                    count += 1
+        else:
+            q = loop.qlog[7 * n0 : 7 * n1]
+            if len(loop.laglog):  # the lagged rotors' real thrusts
+                r, w = loop.laglog[4 * n0 : 4 * n1], 4
+            else:  # the rotor commands (clamped by the mixer) and its saturation flag
+                r, w = loop.flog[5 * n0 : 5 * n1], 5
+            # [vehicle] rotor_thrust_scale: a weak rotor gives its share of its command
+            s0, s1, s2, s3 = self._scale
+            rows = zip(q[4::7], q[5::7], r[0::w], r[1::w], r[2::w], r[3::w], strict=True)
+            for x, y, a, b, c, d in rows:
+                m = abs(s0 * a + s1 * b + s2 * c + s3 * d)
+                c = 1.0 - 2.0 * (x * x + y * y) if m > 0.0 else 1.0  # no thrust: no tilt
+                if c < c_min:
+                    c_min = c
+                if m < f_lo:
+                    f_lo = m
+                if m > f_hi:
+                    f_hi = m
+                if c < c_tol or m < f_lo_tol or m > f_hi_tol:
+                    count += 1
+        phi_deg = math.degrees(lim.phi_max)
+        max_tilt = math.degrees(math.acos(max(-1.0, c_min)))
         return {
             "real_thrust": {"max_tilt_deg": max_tilt, "min_N": f_lo, "max_N": f_hi},
             "violations": {
-                "count": int(np.count_nonzero(bad)),
+                "count": count,
                 "worst_tilt_deg": max(0.0, max_tilt - phi_deg),
                 "worst_thrust_N": max(0.0, lim.f_min - f_lo, f_hi - lim.f_max),
             },
