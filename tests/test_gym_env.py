@@ -435,6 +435,23 @@ def test_sync_and_async_vector_envs_step_alike():
     assert steps_s[-1][0, 4] > 0.0  # pushed along +y by the action
 
 
+def test_vector_env_resets_episodes_that_end():
+    sc = short_spiral(0.2)  # 4 steps
+    envs = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(ID, scenario=sc)] * 2)
+    envs.reset(seed=[1, 2])
+    actions = np.array([[0.0, 0.0, 9.81], [0.0, np.nan, 9.81]])  # the second is refused
+    t, ends = [], []
+    for _ in range(6):
+        obs, _, terminated, truncated, info = envs.step(actions)
+        t.append(obs[:, 23].tolist())
+        ends.append((terminated.tolist(), truncated.tolist(), info["status"].tolist()))
+    envs.close()
+    assert [row[0] for row in t] == pytest.approx([0.05, 0.1, 0.15, 0.2, 0.0, 0.05])
+    assert ends[3] == ([False, False], [True, False], ["ok", "running"])  # env 0: the duration
+    assert ends[0][0] == [False, True] and ends[0][2][1] == "error"  # env 1: refused at once
+    assert ends[1][2][1] == "running"  # ... and reset on the next step (next-step autoreset)
+
+
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize(
     "kw, match",

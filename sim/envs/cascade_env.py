@@ -278,8 +278,9 @@ class CascadeEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """A new episode (a run in progress is ended first); see the module docstring for
-        the seeds. ``options``: ``{"scenario_seeds": True}`` keeps the scenario's own."""
+        """A new episode (a run in progress is ended first): the first observation, and info
+        with ``t``, ``status`` and the episode's ``seeds`` (``wind``, ``sensors``; module
+        docstring). ``options``: ``{"scenario_seeds": True}`` keeps the scenario's own."""
         super().reset(seed=seed)
         self._stop("the environment was reset during the run")
         opts = dict(options or {})
@@ -324,7 +325,9 @@ class CascadeEnv(gymnasium.Env):
         sim = self.sim
         if sim is None or not self._running:
             raise RuntimeError("CascadeEnv.step: call reset() first (no episode in progress)")
-        wall = time.perf_counter() - self._t_obs  # the agent's time since the observation
+        # logged as the controller's compute time (ctrl_us): the agent's time since the
+        # observation was returned
+        wall = time.perf_counter() - self._t_obs
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(
@@ -374,7 +377,7 @@ class CascadeEnv(gymnasium.Env):
             terminated, truncated = status != "ok", status == "ok"
         self.observation = obs
         p = sim.plant.position().tolist()
-        r = vec[13:16] if obs is not None else self._reference_at(t)
+        r = vec[OBS_LAYOUT["reference_position"]] if obs is not None else self._reference_at(t)
         err = math.dist(p, r.tolist())
         if not math.isfinite(err):
             err = BOX_M
