@@ -24,7 +24,15 @@ import pyarrow.parquet as pq
 
 from quadmpc.mpc.errors import QuadmpcError
 
-TIMING_COLUMNS = ("wall_s", "real_time_factor", "qp_median_us", "qp_p99_us", "run_wall_s")
+TIMING_COLUMNS = (
+    "wall_s",
+    "real_time_factor",
+    "qp_median_us",
+    "qp_p99_us",
+    "controller_median_us",
+    "controller_p99_us",
+    "run_wall_s",
+)
 """Columns that measure time: they differ between two runs of the same study."""
 
 ID_COLUMNS = ("index", "point", "draw", "seed")
