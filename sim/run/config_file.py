@@ -168,11 +168,16 @@ def _paper_scenario(name: str) -> Scenario:
     return scenarios.get(name)
 
 
-def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict[str, Any]]:
+def from_dict(
+    d: dict[str, Any], source: str, stem: str, folder: Path | str | None = None
+) -> tuple[Scenario, dict[str, Any]]:
     """A scenario from a parsed TOML table (what :func:`load` reads from a file).
 
     ``source`` names the table in error messages (a file path); ``stem`` is the default run
-    name. Studies call this with the base table plus the factor values of one run.
+    name. ``folder`` is what a relative file path in the table (``run.controller =
+    "my.py:make"``) is taken against; None: the folder of the file ``source`` names, else the
+    working folder. Studies call this with the base table plus the factor values of one run,
+    and their study file's folder.
     """
     path = source
     _unknown(str(path), d, _TOP | _SECTIONS)
@@ -275,7 +280,8 @@ def from_dict(d: dict[str, Any], source: str, stem: str) -> tuple[Scenario, dict
         overrides.update(d["run"])
         if "controller" in overrides:
             # a file path in the spec is relative to the scenario file
-            overrides["controller"] = resolve_spec(overrides["controller"], _base_dir(source))
+            where = _base_dir(source) if folder is None else Path(folder)
+            overrides["controller"] = resolve_spec(overrides["controller"], where)
     if "controller" in d:
         c = d["controller"]
         if not isinstance(c, dict):

@@ -26,6 +26,12 @@ File format (see README "Studies")::
     metrics = ["rms_error_settled_m", "max_tilt_act_deg"]
     worst = { by = "max_error_settled_m", count = 3 }
 
+Controllers are factors like any other: ``"run.controller" = ["mpc", "px4", "se3",
+"my_pd.py:make"]`` (a relative file path is taken against the study file's folder; the base
+scenario file's own ``[run] controller`` against that file's), and the ``[controller]`` table's
+keys are paths too (``"controller.kp" = [[1, 1, 1], [2, 2, 2]]``). The digest covers the source
+file of every user controller the study names (:func:`controller_sources`).
+
 Runs are numbered grid point by grid point: ``index = point * runs + draw``. The random values
 of draw ``j`` come from ``SeedSequence([seed, j, crc32(path)])`` for each factor, so draw ``j``
 is the same at every grid point (common random numbers: grid points are compared on the same
@@ -256,6 +262,9 @@ class Study:
     digest: str
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    folder: str = ""
+    """The study file's folder (absolute): a relative controller file path in the study
+    (``"run.controller" = "my.py:make"``) is taken against it; "": the working folder."""
 
     @property
     def points(self) -> list[dict[str, Any]]:
@@ -362,6 +371,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
     if ("base" in d) == ("scenario" in d):
         raise StudyError(f'{where}: give exactly one of base = "pulse" or scenario = "FILE"')
     source = ""
+    scenario_folder: Path | None = None  # a scenario file's folder
     if "base" in d:
         if not isinstance(d["base"], str):
             raise StudyError(f"{where}: base must be a scenario name, got {d['base']!r}")
@@ -378,6 +388,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
             raise StudyError(f"{where}: scenario: cannot read {path}: {exc.strerror}") from None
         except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise StudyError(f"{where}: scenario {path}: not valid TOML: {exc}") from None
+        scenario_folder = path.parent
     seed = _int(f"{where}: seed", d.get("seed", 0), 0, 2**63 - 1)
     fixed = _table("set", d.get("set", {}))
     grid = _table("grid", d.get("grid", {}))
@@ -420,7 +431,14 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
     description = d.get("description", "")
     if not isinstance(description, str):
         raise StudyError(f"{where}: description must be a string")
-    canon = json.dumps([d, source], sort_keys=True, default=str)
+    home = Path.cwd() if folder is None else Path(folder).expanduser().resolve()
+    canon_items: list[Any] = [d, source]
+    code = controller_sources(base, fixed, grid, rnd, home, scenario_folder or home)
+    if code:  # (without user controllers the digest is what it was before they existed)
+        canon_items.append(code)
+    canon = json.dumps(canon_items, sort_keys=True, default=str)
+    if scenario_folder is not None:
+        _resolve_base_controller(base, scenario_folder)
     return Study(
         name=name,
         description=description,
@@ -437,7 +455,119 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
         digest=hashlib.sha256(canon.encode()).hexdigest(),
         source=source,
         raw=d,
+        folder="" if folder is None else str(home),
     )
+
+
+# --------------------------------------------------------------------------- controllers
+CONTROLLER_PATH = "run.controller"
+"""Where a scenario table names its controller (``[run] controller``)."""
+
+
+def _resolve_base_controller(base: dict[str, Any], scenario_folder: Path) -> None:
+    """A scenario file's own ``[run] controller`` file path is relative to that file (as
+    ``quadmpc run --config`` reads it), not to the study: made absolute here. A spec of the
+    wrong form is left as it is, for validation to name."""
+    from quadmpc.sim.control.loader import resolve_spec
+
+    run = base.get("run")
+    if isinstance(run, dict) and isinstance(run.get("controller"), str):
+        try:
+            run["controller"] = resolve_spec(run["controller"], scenario_folder)
+        except ConfigError:
+            pass
+
+
+def controller_specs(
+    fixed: dict[str, Any], grid: dict[str, list[Any]], random: dict[str, Distribution]
+) -> list[str]:
+    """Every controller spec a study file gives its runs, as written: the values of
+    ``run.controller`` (or of a whole ``run`` table) in ``[set]``, ``[grid]`` and ``[random]``
+    choices. Distinct, in that order."""
+    out: list[str] = []
+
+    def add(path: str, value: Any) -> None:
+        if path == CONTROLLER_PATH and isinstance(value, str):
+            out.append(value)
+        elif path == "run" and isinstance(value, dict):
+            add(CONTROLLER_PATH, value.get("controller"))
+
+    for path, v in fixed.items():
+        add(path, v)
+    for path, values in grid.items():
+        for v in values:
+            add(path, v)
+    for path, dist in random.items():
+        if dist.kind == "choice":
+            for v in dist.args:
+                add(path, v)
+    return list(dict.fromkeys(out))
+
+
+def _module_file(target: str) -> Path | None:
+    """The source file of module ``target`` without running it (only its parent packages are
+    imported, as :func:`importlib.util.find_spec` does); None when it cannot be found."""
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(target)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    origin = getattr(found, "origin", None)
+    return Path(origin) if origin and Path(origin).is_file() else None
+
+
+def controller_sources(
+    base: dict[str, Any],
+    fixed: dict[str, Any],
+    grid: dict[str, list[Any]],
+    random: dict[str, Distribution],
+    folder: Path,
+    base_folder: Path,
+) -> dict[str, str | None]:
+    """Spec -> SHA-256 of its source file, for every user controller of a study (not the
+    built-ins): those of :func:`controller_specs`, a relative file taken against ``folder``
+    (the study file's), and the base scenario's ``[run] controller`` (``"base:<spec>"``),
+    against ``base_folder`` (its file's). The file is a ``file.py:factory``'s, or the module
+    file of a ``package.module:factory``. A changed controller file changes the study's
+    digest, so that ``--resume`` does not mix rows of two versions of the code. None: no such
+    file (validation says so). Only that one file is read: what it imports is not followed."""
+    run = base.get("run")
+    named: list[tuple[str, str, Path]] = []
+    if isinstance(run, dict) and isinstance(run.get("controller"), str):
+        named.append((f"base:{run['controller']}", run["controller"], base_folder))
+    named += [(text, text, folder) for text in controller_specs(fixed, grid, random)]
+    out: dict[str, str | None] = {}
+    for key, text, where in named:
+        spec = _user_spec(text, where)
+        if spec is None:
+            continue  # a built-in, or not a spec at all (validation names it)
+        path = _source_file(spec)
+        try:
+            out[key] = None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError:
+            out[key] = None
+    return out
+
+
+def _user_spec(text: str, folder: Path) -> str | None:
+    """A user controller's spec resolved against ``folder``; None for a built-in name or a
+    text that is no spec."""
+    from quadmpc.sim.control.loader import BUILTIN, resolve_spec
+
+    try:
+        spec = resolve_spec(text, folder)
+    except ConfigError:
+        return None
+    return None if spec in BUILTIN else spec
+
+
+def _source_file(spec: str) -> Path | None:
+    """The file of a resolved ``file.py:factory`` or ``package.module:factory`` spec."""
+    target = spec.rpartition(":")[0]
+    if target.endswith(".py") or "/" in target or "\\" in target:
+        return Path(target)
+    return _module_file(target)
 
 
 def read(path: Path, metric_names: set[str]) -> Study:
@@ -460,6 +590,11 @@ def loads(text: str, where: str, folder: Path, metric_names: set[str]) -> Study:
 
 
 # --------------------------------------------------------------------------- validation
+def _one_line(exc: BaseException) -> str:
+    """An error's message on one line (a user controller's may span several)."""
+    return " ".join(str(exc).split())
+
+
 def _describe(factors: dict[str, Any]) -> str:
     return ", ".join(f"{k} = {_value(v)}" for k, v in factors.items())
 
@@ -469,6 +604,9 @@ class _Reader:
     (``config_file.from_dict``) and checks each run as ``quadmpc run`` does before it starts
     (:func:`quadmpc.sim.run.cascade.validate`): the study layer never parses a scenario itself.
     """
+
+    def __init__(self, folder: Path | str | None = None) -> None:
+        self.folder = None if folder in (None, "") else Path(folder)
 
     def __enter__(self) -> _Reader:
         return self
@@ -480,7 +618,7 @@ class _Reader:
         from quadmpc.sim.run import cascade
         from quadmpc.sim.run.config_file import from_dict, make_settings
 
-        sc, over = from_dict(table, "scenario", str(table.get("name", "run")))
+        sc, over = from_dict(table, "scenario", str(table.get("name", "run")), self.folder)
         settings = make_settings(over)
         cascade.validate(sc, settings)
         return sc, settings
@@ -572,12 +710,12 @@ class _Checker:
             try:
                 sc, settings = self.reader(study.run_table(i))
             except StudyError as exc:
-                raise StudyError(f"study {study.name}: {exc}") from None
+                raise StudyError(f"study {study.name}: {_one_line(exc)}") from None
             except (QuadmpcError, TypeError, ValueError) as exc:
                 what = f"run {i} ({_describe(factors)})" if factors else "the base scenario"
                 if study.seed_path is not None and _fine_without_seed(study, i, self.reader):
                     what = f"seed_path = {study.seed_path!r}"  # the seed's path, not the base
-                raise StudyError(f"study {study.name}: {what}: {exc}") from None
+                raise StudyError(f"study {study.name}: {what}: {_one_line(exc)}") from None
             self.checked += 1
             if len(self.memo) < MEMO_SIZE:
                 self.memo[key] = (sc, settings)
@@ -600,7 +738,7 @@ def expand(
     out = []
     progress = _Progress(len(todo), stream)
     try:
-        with _Reader() as reader:
+        with _Reader(study.folder) as reader:
             check = _Checker(study, reader)
             if indices is None:
                 for i in first_runs_of_each_level(study):
