@@ -241,6 +241,14 @@ def _study_parser(sub: Any) -> None:
     st.add_argument(
         "--record", action="store_true", help="rerun the worst runs in full into worst/"
     )
+    from quadmpc.sim.studies.cli import run_timeout_arg
+
+    st.add_argument(
+        "--run-timeout",
+        type=run_timeout_arg,
+        metavar="SECONDS",
+        help="a run that takes longer (wall time) is a 'timeout' row, (0, 86400] s (default: none)",
+    )
 
 
 def _check_out(out: Path) -> None:

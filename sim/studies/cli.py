@@ -3,9 +3,28 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from quadmpc.sim.studies.builtin import BUILTIN
+
+
+def run_timeout_arg(text: str) -> float:
+    """``--run-timeout SECONDS`` for argparse: a number in (0, 86400], else one line naming
+    the option and the range (exit 2)."""
+    from quadmpc.mpc.errors import QuadmpcError
+    from quadmpc.sim.studies.engine import RUN_TIMEOUT_MAX_S, check_run_timeout
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    try:
+        return float(check_run_timeout(value) or math.nan)
+    except QuadmpcError:
+        raise argparse.ArgumentTypeError(
+            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {text!r}"
+        ) from None
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -28,6 +47,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         keep_runs=args.keep_runs,
         record=args.record,
         stream=sys.stderr,
+        run_timeout=getattr(args, "run_timeout", None),
     )
     rate = res.ran / res.wall_s if res.wall_s > 0 else 0.0
     skipped = f", {res.skipped} already done" if res.skipped else ""

@@ -7,8 +7,26 @@ on its RunSpec, so the results are the same on every engine and any number of wo
 What a worker sends back is one small row per run: status, error and the run's metrics (no time
 series; the full 1 kHz signals are written to disk only with ``keep_dir``).
 
-Failures never stop a study: an exception in a run, a diverged run, and a worker process that
-dies (killed, ``os._exit``, a segfault in a solver) each give a row with a status and a message.
+Failures never stop a study: an exception in a run, a controller that raises or returns a bad
+command (``RunResult.status == "error"``), a diverged run, a worker process that dies (killed,
+``os._exit``, a segfault in a solver) and, with a run timeout, a run past it each give a row
+with a status and a message.
+
+Run timeout (``quadmpc study --run-timeout S``, :func:`check_run_timeout`): a run that takes
+longer than S seconds of wall time is a ``timeout`` row (no metrics, ``error`` "timed out after
+S s") and the study goes on.
+
+- ``local``: the driver kills the worker process (SIGKILL) and starts a new one; the rest of its
+  chunk goes back into the queue. The time counts from the moment the worker was handed the run
+  (the chunk, or the previous run's row).
+- ``ray``: one run per task and at most one task per CPU in flight; ``ray.wait`` with a timeout,
+  then ``ray.cancel(force=True)``, which ends the task's worker process (Ray starts another).
+  The time counts from the task's submission: the run plus Ray's scheduling (and a new
+  worker's start-up).
+- ``serial``: a SIGALRM timer in this process (:func:`_execute_within`, main thread only). A
+  Python signal handler runs between bytecodes, so it interrupts Python code (a
+  ``time.sleep``, a loop) but not a C call that never returns (a solver stuck in C): such a
+  run holds the study until it returns. Use ``local`` to be sure.
 """
 
 from __future__ import annotations
@@ -81,15 +99,18 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
                 row["write_error"] = f"{run_folder_name(spec.index)}: {_one_line(exc)}"
         if m is None:
             m = compute(res)
-        if m.get("status") == "diverged":  # the run ended early: a failure row with the cause
+        if m.get("status") == "error":  # the controller raised or returned a bad command:
+            row["status"] = "error"  # the run ended there (RunResult.error says how)
+            row["error"] = _one_line_text(m.get("error") or "controller failed")
+        elif m.get("status") == "diverged":  # the run ended early: a failure row with the cause
             row["status"] = "diverged"
             row["error"] = f"at t = {m['diverged_at_s']:.3f} s: {m['diverged_cause']}"
         elif m.get("solver_failures", 0):
             row["status"] = "solver_failures"
             row["error"] = f"{m['solver_failures']} QP solves failed"
-        # the run's own status is the row's status column (a metric of the same name would
-        # overwrite it in the table)
-        m = {k: v for k, v in m.items() if k not in ("status", "diverged_cause")}
+        # the run's own status and error are the row's columns of those names (a metric of the
+        # same name would overwrite them in the table)
+        m = {k: v for k, v in m.items() if k not in ("status", "error", "diverged_cause")}
         row.update({f"metric.{k}": v for k, v in flatten(m).items()})
     except SimulationError as exc:
         row.update(status="diverged", error=_one_line(exc))
@@ -106,8 +127,42 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+def _one_line_text(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 def killed_row(spec: RunSpec, why: str) -> Row:
     return {"index": spec.index, "status": "killed", "error": why, "run_wall_s": math.nan}
+
+
+RUN_TIMEOUT_MAX_S = 86_400.0
+"""The longest ``--run-timeout`` [s] (a day); the range is (0, RUN_TIMEOUT_MAX_S]."""
+
+
+def check_run_timeout(value: Any) -> float | None:
+    """``--run-timeout`` as seconds (None: no timeout), or a QuadmpcError naming the option
+    and its range (0, :data:`RUN_TIMEOUT_MAX_S`] s."""
+    from quadmpc.mpc.errors import QuadmpcError
+
+    if value is None:
+        return None
+    ok = not isinstance(value, bool) and isinstance(value, int | float)
+    if not ok or not 0.0 < value <= RUN_TIMEOUT_MAX_S:  # NaN fails the comparison too
+        raise QuadmpcError(
+            f"--run-timeout must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], "
+            f"got {value!r}"
+        )
+    return float(value)
+
+
+def timeout_row(spec: RunSpec, seconds: float, wall_s: float) -> Row:
+    """The row of a run stopped at the run timeout: no metrics, the timeout in ``error``."""
+    return {
+        "index": spec.index,
+        "status": "timeout",
+        "error": f"timed out after {seconds:g} s",
+        "run_wall_s": wall_s,
+    }
 
 
 def chunks(specs: list[RunSpec], workers: int, max_size: int = 8) -> list[list[RunSpec]]:
@@ -123,10 +178,60 @@ def chunks(specs: list[RunSpec], workers: int, max_size: int = 8) -> list[list[R
 
 
 # --------------------------------------------------------------------------- serial
-def run_serial(specs: list[RunSpec], keep_dir: str | None = None, **_: Any) -> Iterator[list[Row]]:
-    """One run after the other in this process (one batch per chunk)."""
+class _RunTimeout(BaseException):
+    """Raised by the SIGALRM handler in a serial run past its timeout. A BaseException, as
+    KeyboardInterrupt: the loop's ``except Exception`` around a controller must not turn it
+    into an ``error`` row."""
+
+
+def _execute_within(spec: RunSpec, keep_dir: str | None, seconds: float) -> Row:
+    """:func:`execute` under a SIGALRM timer of ``seconds`` (``setitimer(ITIMER_REAL)``); a
+    :func:`timeout_row` when it fires. Interrupts Python code only (module docstring)."""
+    import signal
+
+    armed = [True]
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        if armed[0]:
+            raise _RunTimeout
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    t0 = time.perf_counter()
+    try:
+        try:
+            signal.setitimer(signal.ITIMER_REAL, seconds)
+            return execute(spec, keep_dir)
+        finally:
+            armed[0] = False
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+    except _RunTimeout:
+        return timeout_row(spec, seconds, time.perf_counter() - t0)
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+
+
+def run_serial(
+    specs: list[RunSpec],
+    keep_dir: str | None = None,
+    run_timeout: float | None = None,
+    **_: Any,
+) -> Iterator[list[Row]]:
+    """One run after the other in this process (one batch per chunk); with ``run_timeout``
+    each under a SIGALRM timer (:func:`_execute_within`), which needs the main thread."""
+    import threading
+
+    if run_timeout is not None and threading.current_thread() is not threading.main_thread():
+        from quadmpc.mpc.errors import QuadmpcError
+
+        raise QuadmpcError(
+            "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
+            "use --engine local"
+        )
     for chunk in chunks(specs, 1):
-        yield [execute(s, keep_dir) for s in chunk]
+        if run_timeout is None:
+            yield [execute(s, keep_dir) for s in chunk]
+        else:
+            yield [_execute_within(s, keep_dir, run_timeout) for s in chunk]
 
 
 # --------------------------------------------------------------------------- local pool
@@ -176,12 +281,15 @@ def run_local(
     keep_dir: str | None = None,
     jobs: int | None = None,
     task: Callable[..., Row] | None = None,
+    run_timeout: float | None = None,
     **_: Any,
 ) -> Iterator[list[Row]]:
     """Runs in ``jobs`` worker processes (fork where the platform has it), at most one per run.
 
     A worker that dies is replaced: its current run gets a ``killed`` row, the rest of its chunk
-    goes back into the queue. ``task(spec, keep_dir) -> row`` is what a worker does with each
+    goes back into the queue. With ``run_timeout`` [s] a worker whose current run has taken
+    longer (since it was handed that run) is killed and replaced the same way, and the run gets
+    a ``timeout`` row. ``task(spec, keep_dir) -> row`` is what a worker does with each
     run (default :func:`execute`; ``quadmpc reproduce`` passes one that also writes the run's
     folder and sends the whole result back for the paper's figures).
     """
@@ -191,7 +299,9 @@ def run_local(
     jobs = max(1, min(jobs or default_jobs(), len(specs)))  # no idle worker processes
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     queue = deque(chunks(specs, jobs))
-    workers: dict[Any, dict[str, Any]] = {}  # conn -> {proc, chunk, got}
+    # conn -> {proc, chunk, got, since}: ``since`` is when the worker was handed its current
+    # run (the chunk sent, or the previous run's row received), time.monotonic()
+    workers: dict[Any, dict[str, Any]] = {}
 
     def start() -> None:
         parent, child = ctx.Pipe()
@@ -200,12 +310,13 @@ def run_local(
         )
         proc.start()
         child.close()
-        workers[parent] = {"proc": proc, "chunk": None, "got": []}
+        workers[parent] = {"proc": proc, "chunk": None, "got": [], "since": time.monotonic()}
 
     def feed(conn: Any) -> bool:
         w = workers[conn]
         if queue:
             w["chunk"], w["got"] = queue.popleft(), []
+            w["since"] = time.monotonic()
             conn.send(w["chunk"])
             return True
         conn.send(None)
@@ -214,6 +325,44 @@ def run_local(
         del workers[conn]
         return False
 
+    def lost(conn: Any, victim_row: Callable[[RunSpec], Row]) -> list[Row]:
+        """The worker of ``conn`` is gone (died, or killed here): its rows so far, a row for
+        its current run, the rest of its chunk back in the queue, a new worker if needed."""
+        w = workers.pop(conn)
+        w["proc"].join()
+        conn.close()
+        chunk, got = w["chunk"] or [], w["got"]
+        if len(got) < len(chunk):
+            victim = chunk[len(got)]
+            rest = chunk[len(got) + 1 :]
+            if rest:
+                queue.appendleft(rest)
+            got = [*got, victim_row(victim)]
+        if queue:
+            start()
+            feed(next(reversed(workers)))
+        return got
+
+    def overdue() -> list[Any]:
+        """The workers whose current run is past ``run_timeout`` (and sent nothing since)."""
+        if run_timeout is None:
+            return []
+        now = time.monotonic()
+        return [
+            c
+            for c, w in workers.items()
+            if w["chunk"] is not None and now - w["since"] >= run_timeout and not c.poll()
+        ]
+
+    def next_deadline() -> float | None:
+        """Seconds until the first busy worker's run reaches ``run_timeout`` (None: none)."""
+        if run_timeout is None:
+            return None
+        busy = [w["since"] for w in workers.values() if w["chunk"] is not None]
+        if not busy:
+            return None
+        return max(0.0, min(busy) + run_timeout - time.monotonic())
+
     try:
         for _ in range(min(jobs, len(queue))):
             start()
@@ -221,7 +370,7 @@ def run_local(
             feed(conn)
         while workers:
             sentinels = {w["proc"].sentinel: c for c, w in workers.items()}
-            ready = wait(list(workers) + list(sentinels))
+            ready = wait(list(workers) + list(sentinels), timeout=next_deadline())
             for r in ready:
                 conn = sentinels.get(r, r)
                 if conn not in workers:
@@ -237,26 +386,21 @@ def run_local(
                             yield batch
                             break
                         w["got"].append(msg)
+                        w["since"] = time.monotonic()  # the next run of the chunk starts now
                     else:
                         if r is conn or w["proc"].is_alive():
                             continue
                         raise EOFError
                 except (EOFError, OSError):
                     # the worker died: its current run is a failure, the rest are run again
-                    w["proc"].join()
-                    chunk, got = w["chunk"] or [], w["got"]
-                    conn.close()
-                    del workers[conn]
-                    if len(got) < len(chunk):
-                        victim = chunk[len(got)]
-                        rest = chunk[len(got) + 1 :]
-                        if rest:
-                            queue.appendleft(rest)
-                        got = [*got, killed_row(victim, _death(w["proc"].exitcode))]
-                    if queue:
-                        start()
-                        feed(next(reversed(workers)))
-                    yield got
+                    code = w["proc"]
+                    yield lost(conn, lambda v, p=code: killed_row(v, _death(p.exitcode)))
+            for conn in overdue():
+                w = workers[conn]
+                wall = time.monotonic() - w["since"]
+                w["proc"].kill()  # a run that never returns: its worker goes, a new one comes
+                limit = float(run_timeout or 0.0)
+                yield lost(conn, lambda v, t=limit, s=wall: timeout_row(v, t, s))
     finally:
         for conn, w in list(workers.items()):
             w["proc"].kill()
@@ -289,6 +433,7 @@ def run_ray(
     keep_dir: str | None = None,
     jobs: int | None = None,
     address: str | None = None,
+    run_timeout: float | None = None,
     **_: Any,
 ) -> Iterator[list[Row]]:
     """Runs as Ray tasks of a few runs each (``address``: join a cluster; None: start one here).
@@ -296,6 +441,10 @@ def run_ray(
     A task whose worker dies is split into one task per run, so that only the run that killed
     it becomes a ``killed`` row. Tasks are not retried by Ray (``max_retries=0``): a run that
     kills its worker would kill the next one too.
+
+    With ``run_timeout`` [s] each task is one run, at most one per CPU (or ``jobs``) is in
+    flight, and a task not done ``run_timeout`` after its submission is cancelled with
+    ``ray.cancel(force=True)`` (its worker process ends; Ray starts another): a ``timeout`` row.
     """
     import ray
 
@@ -306,16 +455,36 @@ def run_ray(
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_chunk)
-        queue = deque(chunks(specs, jobs or cpus))
+        slots = max(1, jobs or cpus)
+        if run_timeout is None:
+            queue = deque(chunks(specs, jobs or cpus))
+            limit = 2 * slots
+        else:  # a deadline per run: one run per task, each started when submitted
+            queue = deque([s] for s in specs)
+            limit = slots
         pending: dict[Any, list[RunSpec]] = {}
-        limit = 2 * max(1, jobs or cpus)
+        submitted: dict[Any, float] = {}  # ref -> time.monotonic() of its submission
         while queue or pending:
             while queue and len(pending) < limit:
                 chunk = queue.popleft()
-                pending[remote.remote(chunk, keep_dir)] = chunk
-            done, _ = ray.wait(list(pending), num_returns=1)
+                ref = remote.remote(chunk, keep_dir)
+                pending[ref], submitted[ref] = chunk, time.monotonic()
+            wait_s = None
+            if run_timeout is not None:
+                first = min(submitted[r] for r in pending)
+                wait_s = max(0.0, first + run_timeout - time.monotonic())
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=wait_s)
+            if run_timeout is not None and not done:
+                now = time.monotonic()
+                for ref in [r for r in pending if now - submitted[r] >= run_timeout]:
+                    ray.cancel(ref, force=True)  # ends the worker process running it
+                    chunk = pending.pop(ref)
+                    wall = now - submitted.pop(ref)
+                    yield [timeout_row(chunk[0], run_timeout, wall)]
+                continue
             for ref in done:
                 chunk = pending.pop(ref)
+                submitted.pop(ref, None)
                 try:
                     rows = ray.get(ref)
                 except (ray.exceptions.RayError, OSError) as exc:

@@ -335,19 +335,34 @@ def run(
     keep_runs: bool = False,
     record: bool = False,
     stream: TextIO | None = None,
+    run_timeout: float | None = None,
 ) -> Outcome:
     """Carry out ``study`` into ``out/<name>/``; bad input raises before anything runs.
 
     The study folder is locked while the study writes into it (:func:`_locked`): a second study
     into the same folder is refused. With ``keep_runs`` a run folder that cannot be written
     leaves its row (with metrics) in the table and is listed in :attr:`Outcome.unwritten`;
-    resuming with ``keep_runs`` writes the missing folders again.
+    resuming with ``keep_runs`` writes the missing folders again. ``run_timeout`` [s] (in
+    (0, 86400]): a run that takes longer is a ``timeout`` row (:mod:`.engine`).
+
+    ``resume`` runs the runs that have no row; every row already in the table is kept,
+    failures (``error``, ``diverged``, ``killed``, ``timeout``) included: they are results of
+    this study, and a study run again into another ``--out`` reruns them.
     """
     t_start = time.perf_counter()
     if engine not in engines.ENGINES:
         raise QuadmpcError(f"--engine must be one of {', '.join(engines.ENGINES)}, got {engine!r}")
     if address is not None and engine != "ray":
         raise QuadmpcError("--address is for --engine ray")
+    run_timeout = engines.check_run_timeout(run_timeout)
+    if run_timeout is not None and engine == "serial":
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            raise QuadmpcError(
+                "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
+                "use --engine local"
+            )
     if engine == "ray" and not engines.ray_available():
         raise QuadmpcError("--engine ray needs Ray: pip install 'quadmpc[ray]'")
     out = Path(out)
@@ -385,6 +400,7 @@ def run(
                 stream,
                 t_start,
                 validate_s,
+                run_timeout,
             )
     finally:
         if ray_started:
@@ -406,6 +422,7 @@ def _run(
     stream: TextIO | None,
     t_start: float,
     validate_s: float,
+    run_timeout: float | None = None,
 ) -> Outcome:
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
 
@@ -437,7 +454,11 @@ def _run(
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
     batches = engines.engine(engine)(
-        todo, keep_dir=None if keep_dir is None else str(keep_dir), jobs=jobs, address=address
+        todo,
+        keep_dir=None if keep_dir is None else str(keep_dir),
+        jobs=jobs,
+        address=address,
+        run_timeout=run_timeout,
     )
     try:
         if not todo and not table.path.exists():
