@@ -4,6 +4,7 @@
 
 import contextlib
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -403,3 +404,26 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(ray_tmp, ignore_errors=True)
+
+
+def test_the_readme_controller_study_runs_as_written(tmp_path, capsys):
+    """The README's study over controllers (shortened to 2 s runs), with a PD in my_pd.py."""
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    (text,) = [b for b in re.findall(r"```text\n(.*?)```", readme, re.S) if "controllers" in b]
+    short = text.replace("duration = 4.0", "duration = 2.0").replace(
+        "settle_time = 2.0", "settle_time = 1.0"
+    )
+    assert short != text
+    d = tmp_path / "mine"
+    d.mkdir()
+    (d / "my_pd.py").write_text(PD)
+    (d / "controllers.toml").write_text(short)
+    out = tmp_path / "out"
+    args = ["study", str(d / "controllers.toml"), "--out", str(out), "--jobs", "2"]
+    assert main(args) == 0
+    rows = _rows(out, "controllers")
+    assert [row["status"] for row in rows] == ["ok"] * 8
+    assert [row["run.controller"] for row in rows[::2]] == ["mpc", "px4", "se3", "my_pd.py:make"]
+    assert len({row["seed"] for row in rows[::2]}) == len({row["seed"] for row in rows[1::2]}) == 1
+    summary = (out / "controllers" / "summary.md").read_text()
+    assert "| run.controller = my_pd.py:make | 2 | 0 |" in summary
