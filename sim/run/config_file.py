@@ -216,14 +216,15 @@ def _paper_scenario(name: str) -> Scenario:
 
 
 def from_dict(
-    d: dict[str, Any], source: str, stem: str, folder: Path | None = None
+    d: dict[str, Any], source: str, stem: str, folder: Path | str | None = None
 ) -> tuple[Scenario, dict[str, Any]]:
     """A scenario from a parsed TOML table (what :func:`load` reads from a file).
 
     ``source`` names the table in error messages (a file path); ``stem`` is the default run
-    name; ``folder`` is where a relative ``[reference] path`` is taken from (the scenario
-    file's folder; None: the working folder). Studies call this with the base table plus the
-    factor values of one run.
+    name. ``folder`` is what relative file paths in the table are taken against (a controller,
+    ``run.controller = "my.py:make"``; a flight file, ``[reference] path``); None: the folder of
+    the file ``source`` names, else the working folder. Studies call this with the base table
+    plus the factor values of one run, and their study file's folder.
     """
     path = source
     _unknown(str(path), d, _TOP | _SECTIONS)
@@ -248,7 +249,9 @@ def from_dict(
         extends = "shape" not in ref_table and base_name is not None
         if extends:
             ref_table = {"shape": sc.reference.kind, **sc.reference.params(), **ref_table}
-        changes["reference"] = _reference(ref_table, folder)
+        changes["reference"] = _reference(
+            ref_table, Path(folder) if folder is not None else _base_dir(source)
+        )
     if "duration" in d:
         changes["duration"] = finite_number("duration", d["duration"])
     if "initial_position" in d:
@@ -328,7 +331,8 @@ def from_dict(
         overrides.update(d["run"])
         if "controller" in overrides:
             # a file path in the spec is relative to the scenario file
-            overrides["controller"] = resolve_spec(overrides["controller"], _base_dir(source))
+            where = _base_dir(source) if folder is None else Path(folder)
+            overrides["controller"] = resolve_spec(overrides["controller"], where)
     if "controller" in d:
         c = d["controller"]
         if not isinstance(c, dict):
