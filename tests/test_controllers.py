@@ -290,3 +290,26 @@ def test_reproduce_adds_a_users_controller_and_se3_to_the_comparison(tmp_path, m
     p = quadmpc("reproduce", "--out", str(tmp_path / "r2"), "--controller", "nope.py:make")
     assert p.returncode == 2 and "no such file" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "r2").exists()
+
+
+def test_a_study_grids_over_the_builtins_and_the_example_file_on_the_same_draws(tmp_path):
+    """Done-when of the issue: a study over mpc, px4, se3 and examples/pd_controller.py."""
+    import pyarrow.parquet as pq
+
+    study = tmp_path / "four.toml"
+    study.write_text(
+        f'name = "four"\nbase = "spiral"\nseed = 3\nruns = 2\n'
+        f'[set]\nduration = 3.0\nsettle_time = 1.0\n"run.preview" = true\n'
+        f'[grid]\n"run.controller" = ["mpc", "px4", "se3", "{EXAMPLE}:make"]\n'
+        f'[random]\n"initial_position" = {{ normal = {{ mean = [2, 0, 1], std = [0.1, 0.1, 0.1] }} }}\n'  # noqa: E501
+    )
+    p = quadmpc("study", str(study), "--out", str(tmp_path / "out"), "--jobs", "2", timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = pq.read_table(tmp_path / "out" / "four" / "runs.parquet").to_pylist()
+    assert [r["status"] for r in rows] == ["ok"] * 8
+    for draw in (0, 1):
+        same = [r for r in rows if r["draw"] == draw]
+        assert len({r["seed"] for r in same}) == 1
+        assert len({r["initial_position[0]"] for r in same}) == 1
+    example = [r for r in rows if r["run.controller"].endswith("pd_controller.py:make")]
+    assert len(example) == 2 and all(r["rms_error_settled_m"] < 0.05 for r in example)

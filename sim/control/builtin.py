@@ -11,13 +11,25 @@ from dataclasses import replace
 from typing import Any
 
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.mpc.controller import MPC
+from quadmpc.mpc.controller import MPC, MPCResult
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.baselines.se3 import SE3Control
 from quadmpc.sim.control.interface import Observation, RunInfo, ThrustCommand
 
 __all__ = ["MPCController", "PX4Controller", "mpc", "px4", "se3"]
+
+
+def _thrust_command(res: MPCResult) -> ThrustCommand:
+    """An MPC or PX4 step's result as the interface's command."""
+    return ThrustCommand(
+        thrust=res.thrust,
+        predicted_path=res.y_pred,
+        status=res.status,
+        ok=res.ok,
+        solve_time=res.solve_time,
+        iterations=res.iterations,
+    )
 
 
 def _limited(cfg: MPCConfig, info: RunInfo) -> MPCConfig:
@@ -51,14 +63,7 @@ class MPCController:
             raise RuntimeError("MPCController.update before reset")
         ref = obs.reference.position
         res = self.mpc.step(obs.state.x, ref[1:] if self.preview else ref[0])
-        return ThrustCommand(
-            thrust=res.thrust,
-            predicted_path=res.y_pred,
-            status=res.status,
-            ok=res.ok,
-            solve_time=res.solve_time,
-            iterations=res.iterations,
-        )
+        return _thrust_command(res)
 
 
 class PX4Controller:
@@ -100,14 +105,7 @@ class PX4Controller:
             acceleration=ref.acceleration[0] if self._ff else None,
             t=obs.t,
         )
-        return ThrustCommand(
-            thrust=res.thrust,
-            predicted_path=res.y_pred,
-            status=res.status,
-            ok=res.ok,
-            solve_time=res.solve_time,
-            iterations=res.iterations,
-        )
+        return _thrust_command(res)
 
 
 def mpc(solver: str | None = None) -> MPCController:

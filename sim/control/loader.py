@@ -35,8 +35,8 @@ _ATTR = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _FILES: dict[tuple[str, float], Any] = {}
 
 
-def _where(exc: BaseException) -> str:
-    """``file line N`` of the innermost frame of an exception's traceback."""
+def where(exc: BaseException) -> str:
+    """`` (file line N)`` of the innermost frame of an exception's traceback (a user's code)."""
     tb = traceback.extract_tb(exc.__traceback__)
     if not tb:
         return ""
@@ -91,7 +91,7 @@ def _import_file(spec: str, path: Path) -> Any:
         sys.modules.pop(name, None)
         raise ConfigError(
             f"controller {spec!r}: importing {path.name} raised "
-            f"{type(exc).__name__}: {exc}{_where(exc)}"
+            f"{type(exc).__name__}: {exc}{where(exc)}"
         ) from None
     _FILES[key] = module
     return module
@@ -111,7 +111,7 @@ def load_factory(spec: str) -> Callable[..., Any]:
         except Exception as exc:
             raise ConfigError(
                 f"controller {spec!r}: importing {target} raised "
-                f"{type(exc).__name__}: {exc}{_where(exc)}"
+                f"{type(exc).__name__}: {exc}{where(exc)}"
             ) from None
     factory = getattr(module, attr, None)
     if factory is None:
@@ -138,7 +138,7 @@ def make(spec: str, options: Mapping[str, Any] | None = None) -> Any:
         ) from None
     except Exception as exc:
         raise ConfigError(
-            f"controller {spec!r}: the factory raised {type(exc).__name__}: {exc}{_where(exc)}"
+            f"controller {spec!r}: the factory raised {type(exc).__name__}: {exc}{where(exc)}"
         ) from None
     if not callable(getattr(ctrl, "update", None)):
         raise ConfigError(

@@ -30,7 +30,6 @@ from __future__ import annotations
 import gc
 import math
 import time
-import traceback
 from array import array
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
@@ -62,6 +61,7 @@ from quadmpc.sim.control.interface import (
     ThrustCommand,
 )
 from quadmpc.sim.control.loader import BUILTIN, controller_label, resolve_spec
+from quadmpc.sim.control.loader import where as _where
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.scenarios import Scenario
@@ -641,15 +641,6 @@ class Simulation:
 
 class _NoCommand:
     """What ``send(None)`` passes on: refused by the loop like any non-command."""
-
-
-def _where(exc: BaseException) -> str:
-    """`` (file line N)`` of the innermost frame of an exception's traceback."""
-    tb = traceback.extract_tb(exc.__traceback__)
-    if not tb:
-        return ""
-    f = tb[-1]
-    return f" ({f.filename} line {f.lineno})"
 
 
 class _Held:
