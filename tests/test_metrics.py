@@ -52,7 +52,10 @@ def test_known_violations(base):
     f_act[500] = _thrust(9.81, phi + 0.3)
     saturated = np.zeros_like(base.saturated)
     saturated[:250] = True
-    m = compute(dataclasses.replace(base, f_cmd=f_cmd, f_act=f_act, saturated=saturated))
+    # every command the controller gave (f_cmd_ctrl; at the MPC rate, the rows of f_cmd)
+    m = compute(
+        dataclasses.replace(base, f_cmd=f_cmd, f_cmd_ctrl=f_cmd, f_act=f_act, saturated=saturated)
+    )
     assert m["violations_cmd"] == {
         "count": 2,
         "worst_tilt_deg": pytest.approx(2.0),
