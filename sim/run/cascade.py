@@ -808,7 +808,7 @@ class _Loop:
         self.n_ticks = n_ticks
         self.u_hist = [(0.0, 0.0, 0.0)] * n_ticks
         self._sp_tick: Any = None  # the reference's derivatives at the ticks, on first use
-        self._steps = np.arange(1, self.cfg.N + 1)
+        self._steps = np.arange(self.cfg.N + 1)
 
     def _derivatives_now(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         if self._sp_tick is None:
@@ -819,10 +819,9 @@ class _Loop:
         """The Reference of controller step ``j``: now (row 0) and the window (rows 1..N)."""
         cfg, sc = self.cfg, self.sc
         N, ts, tj = cfg.N, cfg.ts, float(self.tick_t[j])
-        ahead = tj + ts * self._steps  # the window's times, as Scenario.window computes them
-        t = np.empty(N + 1)
-        t[0] = tj
-        t[1:] = ahead
+        # the window's times, t[1:] exactly as Scenario.window computes them (tj + ts i)
+        t = tj + ts * self._steps
+        ahead = t[1:]
         now = self.r_tick[j]
         if cfg.preview:
             pos = np.empty((N + 1, 3))
@@ -967,18 +966,20 @@ class _Loop:
     def _command(self, cmd: Any, yaw_now: float) -> _Held | str:
         """What the loop holds for a command, or why it cannot (a one-line reason)."""
         if isinstance(cmd, ThrustCommand):
-            try:
-                f = np.asarray(cmd.thrust, dtype=np.float64)
-            except (TypeError, ValueError):
-                return f"a ThrustCommand whose thrust is not numbers: {cmd.thrust!r}"
-            if f.shape != (3,):
-                return f"a ThrustCommand whose thrust has shape {f.shape}, expected (3,)"
-            if not np.all(np.isfinite(f)):
-                return f"a non-finite thrust {f.tolist()}"
+            f = cmd.thrust
+            if not (type(f) is np.ndarray and f.shape == (3,) and f.dtype == np.float64):
+                try:
+                    f = np.asarray(f, dtype=np.float64)
+                except (TypeError, ValueError):
+                    return f"a ThrustCommand whose thrust is not numbers: {cmd.thrust!r}"
+                if f.shape != (3,):
+                    return f"a ThrustCommand whose thrust has shape {f.shape}, expected (3,)"
+            fx, fy, fz = f.tolist()
+            if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+                return f"a non-finite thrust {[fx, fy, fz]}"
             yaw = yaw_now if cmd.yaw is None else cmd.yaw
             if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not math.isfinite(yaw):
                 return f"a ThrustCommand whose yaw is not a finite angle: {cmd.yaw!r}"
-            fx, fy, fz = f.tolist()
             sp = force_setpoint(fx, fy, fz, float(yaw))
             f_vec, f_mag, m_ref = (fx, fy, fz), sp.f, sp.m_ref
         elif isinstance(cmd, AttitudeCommand):
@@ -1004,6 +1005,8 @@ class _Loop:
         path = cmd.predicted_path
         if path is None:
             y = None  # no prediction: the row shows the command (as PX4 always did)
+        elif type(path) is np.ndarray and path.ndim == 2 and path.shape[1] == 3:
+            y = path
         else:
             try:
                 y = np.asarray(path, dtype=np.float64)
