@@ -297,10 +297,16 @@ class Helix:
             raise ConfigError(f"reference.printed must be true or false, got {self.printed!r}")
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1:
+            t = np.atleast_1d(t)
         wt = self.omega * t
-        y = -self.radius * (np.cos(wt) if self.printed else np.sin(wt))
-        return np.column_stack([self.radius * np.cos(wt), y, self.climb * t + self.z0])
+        c = np.cos(wt)
+        out = np.empty((t.size, 3))  # (the MPC's preview calls this every step: no stacking)
+        out[:, 0] = self.radius * c
+        out[:, 1] = -self.radius * (c if self.printed else np.sin(wt))
+        out[:, 2] = self.climb * t + self.z0
+        return out
 
     def setpoint(self, t: np.ndarray) -> TrajectorySetpoint:
         """Position, velocity and acceleration at times ``t`` [s], analytic:
