@@ -104,6 +104,22 @@ RATE_RANGE = (20.0, 500.0)
 integrates 40 ms per 50 ms period, as PX4 itself would) to 500 Hz (PX4's 2 ms floor on dt)."""
 
 
+def check_rate(rate: object) -> float:
+    """PX4's rate [Hz] as a float, or a ConfigError naming ``px4_rate_hz`` and its range."""
+    lo, hi = RATE_RANGE
+    bad = isinstance(rate, bool) or not isinstance(rate, int | float)
+    if bad or not lo <= rate <= hi:  # type: ignore[operator]  # NaN fails the comparison too
+        raise ConfigError(f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}")
+    return float(rate)  # type: ignore[arg-type]
+
+
+def check_feedforward(ff: object) -> bool | None:
+    """``px4_feedforward``: True, False or None (as the preview), else a ConfigError."""
+    if ff is not None and not isinstance(ff, bool):
+        raise ConfigError(f"px4_feedforward must be true or false, got {ff!r}")
+    return ff
+
+
 def px4_dt(elapsed: float) -> float:
     """The period PX4 integrates with [s]: ``elapsed`` clamped to [DT_MIN, DT_MAX] (Run())."""
     return min(max(float(elapsed), DT_MIN), DT_MAX)

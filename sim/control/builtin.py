@@ -74,14 +74,8 @@ class PX4Controller:
     name = "px4"
 
     def __init__(self, rate_hz: float | None = None, feedforward: bool | None = None) -> None:
-        rate = px4_port.RATE_HZ if rate_hz is None else rate_hz
-        lo, hi = px4_port.RATE_RANGE
-        if isinstance(rate, bool) or not isinstance(rate, int | float) or not lo <= rate <= hi:
-            raise ConfigError(
-                f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}"
-            )
-        if feedforward is not None and not isinstance(feedforward, bool):
-            raise ConfigError(f"px4_feedforward must be true or false, got {feedforward!r}")
+        rate = px4_port.RATE_HZ if rate_hz is None else px4_port.check_rate(rate_hz)
+        px4_port.check_feedforward(feedforward)
         self.rate_hz = float(rate)
         self.period = 1.0 / self.rate_hz
         self.feedforward = feedforward

@@ -23,7 +23,6 @@ MuJoCo's order (w, x, y, z), body to world; body rates in the body frame.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -288,26 +287,3 @@ class Controller(Protocol):
     def update(self, obs: Observation) -> ThrustCommand | AttitudeCommand:
         """One step: read the observation, return the command to hold until the next call."""
         ...
-
-
-def finite_vector(name: str, v: object, n: int) -> np.ndarray:
-    """``v`` as a finite float array of shape (n,), or ValueError naming ``name``."""
-    a = np.asarray(v, dtype=np.float64)
-    if a.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
-    return a
-
-
-def finite_scalar(name: str, v: object) -> float:
-    """``v`` as a finite float, or ValueError naming ``name``."""
-    if isinstance(v, bool):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    try:
-        f = float(v)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {type(v).__name__}") from None
-    if not math.isfinite(f):
-        raise ValueError(f"{name} must be finite, got {f}")
-    return f

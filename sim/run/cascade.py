@@ -60,16 +60,13 @@ from quadmpc.sim.control.interface import (
     State,
     ThrustCommand,
 )
-from quadmpc.sim.control.loader import BUILTIN, controller_label, resolve_spec
+from quadmpc.sim.control.loader import controller_label, resolve_spec
 from quadmpc.sim.control.loader import where as _where
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.scenarios import Scenario
 
 MODES = ("ideal", "full")
-CONTROLLERS = tuple(BUILTIN)
-"""The built-in outer-loop controllers: the paper's MPC, PX4's cascaded position controller and
-the SE(3) geometric controller (baselines); any other is loaded by its spec."""
 
 
 class Divergence(NamedTuple):
@@ -180,15 +177,8 @@ class RunSettings:
     def _check_px4(self) -> None:
         rate, ff = self.px4_rate_hz, self.px4_feedforward
         if rate is not None:
-            lo, hi = px4_port.RATE_RANGE
-            bad = isinstance(rate, bool) or not isinstance(rate, int | float)
-            if bad or not lo <= rate <= hi:  # NaN fails the comparison too
-                raise ConfigError(
-                    f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}"
-                )
-            object.__setattr__(self, "px4_rate_hz", float(rate))
-        if ff is not None and not isinstance(ff, bool):
-            raise ConfigError(f"px4_feedforward must be true or false, got {ff!r}")
+            object.__setattr__(self, "px4_rate_hz", px4_port.check_rate(rate))
+        px4_port.check_feedforward(ff)
         if self.controller != "px4" and (rate is not None or ff is not None):
             given = (
                 "px4_rate_hz (--px4-rate)"
