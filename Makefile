@@ -45,6 +45,7 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python bench/bench_mpc.py --out bench/results/mpc.json
 	$(BIN)/python bench/bench_cascade.py --out bench/results/cascade.json
+	$(BIN)/python bench/bench_instructions.py --out bench/results/instructions.json
 	$(BIN)/python bench/bench_recorder.py --out bench/results/recorder.json
 	$(BIN)/python bench/bench_study.py --repeat 3 --out bench/results/study.json
 	$(BIN)/python bench/bench_reproduce.py --out bench/results/reproduce.json

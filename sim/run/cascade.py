@@ -829,8 +829,11 @@ class _Loop:
                 return np.vstack([v0, sp.velocity]), np.vstack([a0, sp.acceleration])
 
         else:
-            pos = np.broadcast_to(now, (N + 1, 3))
-            yaw = np.full(N + 1, self.yaw_tick[j])
+            # a fresh array filled with row 0 (np.broadcast_to and np.full cost ~5 us more)
+            pos = np.empty((N + 1, 3))
+            pos[:] = now
+            yaw = np.empty(N + 1)
+            yaw.fill(self.yaw_tick[j])
 
             def fill() -> tuple[np.ndarray, np.ndarray]:
                 v0, a0 = self._derivatives_now(j)
