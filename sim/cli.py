@@ -276,35 +276,6 @@ def _check_writable(folder: Path) -> None:
         pass
 
 
-def _expand(name: str) -> tuple[Scenario, ...]:
-    if name in SWEEPS:
-        return scenarios.sweep(name)
-    if name not in PAPER:
-        raise QuadmpcError(f"unknown scenario {name!r}; choose one of {', '.join(PAPER + SWEEPS)}")
-    return (scenarios.get(name),)
-
-
-def _settings(base: Any, args: argparse.Namespace) -> Any:
-    from quadmpc.sim.run.config_file import make_settings
-
-    over: dict[str, Any] = dict(base)
-    if args.mode is not None:
-        over["mode"] = args.mode
-    if args.preview:
-        over["preview"] = True
-    if args.solver is not None:
-        over["solver"] = args.solver
-    if args.controller is not None:
-        over["controller"] = args.controller
-    if args.rotor_lag is not None:
-        over["rotor_lag_tau"] = args.rotor_lag
-    if args.px4_rate is not None:
-        over["px4_rate_hz"] = args.px4_rate
-    if args.px4_feedforward is not None:
-        over["px4_feedforward"] = args.px4_feedforward
-    return make_settings(over)
-
-
 def _run_one(
     sc: Scenario,
     settings: Any,
@@ -324,15 +295,15 @@ def _run_one(
     recording that does not fit (a full disk) costs the recording, not the run's results; its
     failure is then raised as :class:`OutputError`.
     """
-    from quadmpc.sim.output.folders import write_run
-    from quadmpc.sim.run.cascade import run
+    from quadmpc._api import simulate
 
     recording_error: tuple[Path, BaseException] | None = None
     if live is not None:
         from quadmpc.sim.output.recorder import LiveRecorder
 
         with LiveRecorder(scenario=sc, path=record_to, **live) as rec:
-            res = run(sc, settings, observer=rec.on_sample)
+            result = simulate(sc, settings, observer=rec.on_sample)
+            res = result.raw
             try:
                 rec.finish(res)
             except (OSError, RuntimeError) as exc:
@@ -340,15 +311,10 @@ def _run_one(
                     raise
                 recording_error = (record_to, exc)
     else:
-        res = run(sc, settings)
-
-    def extras(folder: Path) -> None:
-        if plot:
-            from quadmpc.sim.output.figures import run_figures
-
-            run_figures(res, folder / "figures")
-
-    folder, metrics = write_run(res, out, extras=extras)
+        result = simulate(sc, settings)
+        res = result.raw
+    folder = result.save(out, plot=plot)
+    metrics = dict(result.metrics)
     if res.error is not None:
         line = (
             f"{label} {res.name}: the controller failed at t = {res.t_phys.size * res.dt:.3f} s "
@@ -392,10 +358,8 @@ def _run_one(
     if record_in_folder:
         targets.append(folder / "recording.rrd")
     for target in targets:
-        from quadmpc.sim.output import recorder
-
         try:
-            recorder.record(res, target)
+            result.record(target)
         except (OSError, RuntimeError) as exc:
             if isinstance(exc, QuadmpcError):
                 raise
@@ -445,9 +409,6 @@ CLI_OPTIONS = {
 }
 """The run settings the command line sets: field (as messages name it) -> option."""
 
-MPC_ONLY_OPTIONS = ("--N", "--M", "--constraint", "--facets", "--tilt-margin", "--solver")
-"""Options PX4's position controller has no use for (no horizon, thrust set or QP solver)."""
-
 
 def _given(args: argparse.Namespace) -> dict[str, Any]:
     """The run settings given on the command line, by field name (see CLI_OPTIONS)."""
@@ -464,101 +425,57 @@ def _given(args: argparse.Namespace) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
 
-def _in_cli_words(exc: QuadmpcError, given: dict[str, Any]) -> QuadmpcError:
-    """A configuration error whose message starts with a field the command line gave, with the
-    field named as its option (``tilt_margin_deg must be ...`` -> ``--tilt-margin must be ...``)."""
-    message = str(exc)
-    head = message.split(" ", 1)[0]
-    if head in given:
-        return type(exc)(CLI_OPTIONS[head] + message[len(head) :])
-    return exc
+CLI_WORDS = {
+    **CLI_OPTIONS,
+    "controller": "--controller",
+    "px4_rate_hz": "--px4-rate",
+    "px4_feedforward": "--px4-feedforward",
+    "preview": "--preview",
+}
+"""How messages name each field on the command line (Python's :func:`quadmpc.run` names its
+keyword instead)."""
 
 
-def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any]:
+def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[str]]:
     """The runs of ``quadmpc run`` and their settings, resolved from the scenario (or file) and
-    the options, without running anything; QuadmpcError (exit 2) for bad input.
+    the options, and validated, without running anything; QuadmpcError (exit 2) for bad input.
+    The third item: one warning line per setting of a scenario file that the run ignores.
 
-    An option that does not apply to the run is refused (MPC options with ``--controller px4``,
-    ``--facets`` and ``--solver`` with the cone), so that it cannot look as if it had an effect;
-    the same setting from a scenario file is a warning (the file may serve both controllers).
-    Run names come from the result (:mod:`quadmpc.sim.run.naming`), never from the options.
+    The options go to :func:`quadmpc._api.plan` as the keywords of :func:`quadmpc.run` do (one
+    path for both). An option that does not apply to the run is refused (MPC options with
+    ``--controller px4``, ``--facets`` and ``--solver`` with the cone), so that it cannot look
+    as if it had an effect; the same setting from a scenario file is a warning (the file may
+    serve both controllers). Run names come from the result (:mod:`quadmpc.sim.run.naming`),
+    never from the options.
     """
-    from quadmpc.sim.run.config_file import load
+    from quadmpc import _api
 
-    base_run: dict[str, Any] = {}
     if args.config is not None:
         if args.scenario is not None:
             raise QuadmpcError("give either a scenario name or --config, not both")
-        sc, base_run = load(args.config)
-        todo = (sc,)
+        source: Any = Path(args.config)
     elif args.scenario is None:
         raise QuadmpcError("give a scenario name (see 'quadmpc list') or --config FILE.toml")
+    elif args.scenario not in PAPER + SWEEPS:
+        raise QuadmpcError(
+            f"unknown scenario {args.scenario!r}; choose one of {', '.join(PAPER + SWEEPS)}"
+        )
     else:
-        todo = _expand(args.scenario)
-    swept = {"sweep-N": "N", "sweep-M": "M"}.get(args.scenario or "")
-    if swept is not None and getattr(args, swept) is not None:
-        raise QuadmpcError(f"--{swept}: {args.scenario} sweeps {swept} itself; give only the other")
-    given = _given(args)
-    mpc_changes = {
-        k: given[k] for k in ("N", "M", "constraint", "facets", "tilt_margin_deg") if k in given
+        source = args.scenario
+    given = _given(args) | {
+        "preview": args.preview,
+        "controller": args.controller,
+        "px4_rate_hz": args.px4_rate,
+        "px4_feedforward": args.px4_feedforward,
     }
-    try:
-        if mpc_changes:
-            todo = tuple(s.with_mpc(**mpc_changes) for s in todo)
-        settings = _settings(base_run, args)
-    except QuadmpcError as exc:
-        raise _in_cli_words(exc, given) from None
-    options = [CLI_OPTIONS[k] for k in given]
-    if settings.controller != "mpc":
-        bad = [o for o in MPC_ONLY_OPTIONS if o in options]
-        if bad:
-            raise QuadmpcError(
-                f"{bad[0]} does not apply to controller {settings.controller} (PX4's position "
-                "controller has no horizon, thrust set or QP solver); leave it out"
-            )
-        if swept is not None:
-            raise QuadmpcError(
-                f"{args.scenario} sweeps the MPC's horizon {swept}, which controller "
-                f"{settings.controller} does not have (its runs would all be the same); run "
-                "pulse instead"
-            )
-    for s in todo:
-        if settings.controller == "mpc" and s.mpc.constraint == "cone":
-            for option, why in (("--facets", "has no facets"), ("--solver", "runs on Clarabel")):
-                if option in options:
-                    raise QuadmpcError(
-                        f"{option} does not apply to constraint cone (the cone {why}); leave it out"
-                    )
-    return todo, settings
-
-
-def ignored_settings(todo: tuple[Scenario, ...], settings: Any) -> list[str]:
-    """One warning line per setting of a scenario file that the run ignores (PX4's controller
-    and the MPC's options, the cone and ``facets``); never part of the run name."""
-    from quadmpc.sim.run import naming
-
-    where = f"controller {settings.controller}" if settings.controller != "mpc" else "the cone"
-    lines: dict[str, str] = {}
-    for s in todo:
-        for key, value in naming.not_applicable(s.mpc, settings):
-            value = list(value) if isinstance(value, tuple) else value
-            lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
-    return list(lines.values())
+    return _api.plan(source, given, CLI_WORDS)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     _check_out(args.out)
-    todo, settings = plan_run(args)
-    given = _given(args)
-    # validate every configuration before running anything (what each run checks first)
-    from quadmpc.sim.run.cascade import validate
-
-    for s in todo:
-        try:
-            validate(s, settings)
-        except QuadmpcError as exc:
-            raise _in_cli_words(exc, given) from None
-    for line in ignored_settings(todo, settings):
+    # every configuration validated before running anything (what each run checks first)
+    todo, settings, ignored = plan_run(args)
+    for line in ignored:
         warnings.warn(line, stacklevel=1)
     live = None
     if args.spawn:

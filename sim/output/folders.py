@@ -274,13 +274,15 @@ def write_run(
     out: Path,
     name: str | None = None,
     extras: Callable[[Path], None] | None = None,
+    metrics: dict[str, Any] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Write the run's files to ``out/<name>/``; returns the folder and the metrics.
 
     ``extras(folder)`` may add files (figures, a recording) inside the same atomic write.
+    ``metrics``: the run's :func:`compute` already made (else computed here).
     """
     name = name or run.name
-    metrics = compute(run)
+    metrics = compute(run) if metrics is None else metrics
     table = mpc_rate_table(run)
     toml_text = config_file.dump(run.scenario, run.settings, run.scenario.name, run.mpc_config)
 

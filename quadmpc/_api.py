@@ -1,0 +1,492 @@
+"""The public API behind ``quadmpc.run`` and ``quadmpc.study`` (what ``quadmpc run`` and
+``quadmpc study`` call too: the command line parses its options into the same keywords).
+
+Internal module: use the names :mod:`quadmpc` exports.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from quadmpc.mpc.errors import ConfigError, QuadmpcError, SimulationError
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from quadmpc.sim.run.cascade import RunResult, RunSettings
+    from quadmpc.sim.run.scenarios import Scenario
+    from quadmpc.sim.studies.runner import Outcome
+    from quadmpc.sim.studies.spec import Study
+
+PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
+SWEEPS = ("sweep-N", "sweep-M")
+
+SETTINGS = {
+    "mode": "mode",
+    "preview": "preview",
+    "N": "N",
+    "M": "M",
+    "solver": "solver",
+    "constraint": "constraint",
+    "facets": "facets",
+    "tilt_margin": "tilt_margin_deg",
+    "controller": "controller",
+    "px4_rate": "px4_rate_hz",
+    "px4_feedforward": "px4_feedforward",
+    "rotor_lag": "rotor_lag_tau",
+}
+"""The keywords of :func:`run` (``quadmpc run``'s options, ``--tilt-margin`` as ``tilt_margin``)
+-> the field each sets (of the scenario's MPCConfig or of RunSettings)."""
+
+KEYWORDS = {field: kw for kw, field in SETTINGS.items()}
+"""How messages name a field for a Python caller: the keyword of :func:`run`."""
+
+MPC_FIELDS = ("N", "M", "constraint", "facets", "tilt_margin_deg")
+"""The fields that change the scenario's MPC (the rest are run settings)."""
+
+NAMED_FIELDS = (*MPC_FIELDS, "solver", "rotor_lag_tau", "mode")
+"""Fields whose errors are reworded to name the caller's option or keyword."""
+
+MPC_ONLY_FIELDS = (*MPC_FIELDS, "solver")
+"""Settings PX4's position controller has no use for (no horizon, thrust set or QP solver)."""
+
+
+# ------------------------------------------------------------------ resolving a configuration
+def _source(scenario: Any) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
+    """The scenarios ``scenario`` names, the ``[run]`` keys it sets and the sweep it names."""
+    from quadmpc.sim.run import config_file, scenarios
+    from quadmpc.sim.run.scenarios import Scenario
+
+    if isinstance(scenario, Scenario):
+        return (scenario,), {}, None
+    if isinstance(scenario, Mapping):
+        sc, base_run = config_file.from_dict(dict(scenario), "scenario table", "scenario")
+        return (sc,), base_run, None
+    if isinstance(scenario, Path) or (
+        isinstance(scenario, str) and (scenario.endswith(".toml") or Path(scenario).is_file())
+    ):
+        sc, base_run = config_file.load(Path(scenario))
+        return (sc,), base_run, None
+    if isinstance(scenario, str):
+        if scenario in SWEEPS:
+            return scenarios.sweep(scenario), {}, scenario
+        if scenario in PAPER:
+            return (scenarios.get(scenario),), {}, None
+        raise ConfigError(
+            f"unknown scenario {scenario!r}; choose one of {', '.join(PAPER + SWEEPS)}"
+        )
+    raise ConfigError(
+        "scenario must be a scenario name, a TOML file path, a Scenario or a dict in the TOML's "
+        f"shape, got {type(scenario).__name__}"
+    )
+
+
+def _reworded(exc: QuadmpcError, given: Mapping[str, Any], words: Mapping[str, str]) -> Exception:
+    """A configuration error whose message starts with a field the caller gave, with the field
+    named as the caller named it (``tilt_margin_deg must be ...`` -> ``--tilt-margin must be
+    ...`` on the command line, ``tilt_margin must be ...`` from Python)."""
+    message = str(exc)
+    head = message.split(" ", 1)[0]
+    if head in given and head in words:
+        return ConfigError(words[head] + message[len(head) :])
+    return exc
+
+
+def plan(
+    scenario: Any, given: Mapping[str, Any], words: Mapping[str, str] = KEYWORDS
+) -> tuple[tuple[Scenario, ...], RunSettings, list[str]]:
+    """The runs of a configuration and their settings, validated, without running anything.
+
+    Parameters
+    ----------
+    scenario
+        A paper scenario's or sweep's name, a TOML file (a path), a ``Scenario``, or a dict in
+        the TOML's shape.
+    given
+        The settings the caller gave, by field (:data:`SETTINGS`' values); None = not given.
+        They override the file's ``[run]`` keys and the scenario's MPC settings.
+    words
+        How messages name each field (:data:`KEYWORDS` from Python; the CLI's options).
+
+    Returns
+    -------
+    scenarios, settings, ignored
+        ``ignored``: one line per setting of a scenario file that the run ignores.
+
+    Raises
+    ------
+    ConfigError
+        Bad input: one line naming the parameter and what it may be.
+    """
+    from quadmpc.sim.run import naming
+    from quadmpc.sim.run.cascade import validate
+    from quadmpc.sim.run.config_file import make_settings
+
+    given = {k: v for k, v in given.items() if v is not None}
+    todo, base_run, swept_name = _source(scenario)
+    swept = {"sweep-N": "N", "sweep-M": "M"}.get(swept_name or "")
+    if swept is not None and swept in given:
+        raise ConfigError(
+            f"{words.get(swept, swept)}: {swept_name} sweeps {swept} itself; give only the other"
+        )
+    named = {k: v for k, v in given.items() if k in NAMED_FIELDS}
+    try:
+        mpc_changes = {k: given[k] for k in MPC_FIELDS if k in given}
+        if mpc_changes:
+            todo = tuple(s.with_mpc(**mpc_changes) for s in todo)
+        over = dict(base_run) | {k: v for k, v in given.items() if k not in MPC_FIELDS}
+        settings = make_settings(over)
+    except QuadmpcError as exc:
+        raise _reworded(exc, named, words) from None
+    if settings.controller != "mpc":
+        bad = [k for k in MPC_ONLY_FIELDS if k in given]
+        if bad:
+            raise ConfigError(
+                f"{words.get(bad[0], bad[0])} does not apply to controller {settings.controller} "
+                "(PX4's position controller has no horizon, thrust set or QP solver); leave it out"
+            )
+        if swept is not None:
+            raise ConfigError(
+                f"{swept_name} sweeps the MPC's horizon {swept}, which controller "
+                f"{settings.controller} does not have (its runs would all be the same); run "
+                "pulse instead"
+            )
+    for s in todo:
+        if settings.controller == "mpc" and s.mpc.constraint == "cone":
+            for key, why in (("facets", "has no facets"), ("solver", "runs on Clarabel")):
+                if key in given:
+                    raise ConfigError(
+                        f"{words.get(key, key)} does not apply to constraint cone (the cone "
+                        f"{why}); leave it out"
+                    )
+    for s in todo:  # every configuration checked before anything runs
+        try:
+            validate(s, settings)
+        except QuadmpcError as exc:
+            if isinstance(exc, SimulationError):
+                raise
+            raise _reworded(exc, named, words) from None
+    where = f"controller {settings.controller}" if settings.controller != "mpc" else "the cone"
+    lines: dict[str, str] = {}
+    for s in todo:
+        for key, value in naming.not_applicable(s.mpc, settings):
+            value = list(value) if isinstance(value, tuple) else value
+            lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
+    return todo, settings, list(lines.values())
+
+
+def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`run`'s keywords as fields; an unknown keyword is a ConfigError listing them."""
+    unknown = sorted(set(settings) - set(SETTINGS))
+    if unknown:
+        raise ConfigError(
+            f"run() got an unknown setting {unknown[0]!r}; the settings are " + ", ".join(SETTINGS)
+        )
+    return {SETTINGS[k]: v for k, v in settings.items()}
+
+
+def _as_config_error(exc: QuadmpcError) -> QuadmpcError:
+    """Bad input as the one documented class, ConfigError (same one-line message); a
+    SimulationError (a run that could not go on) stays what it is."""
+    if isinstance(exc, ConfigError | SimulationError):
+        return exc
+    return ConfigError(str(exc))
+
+
+# ------------------------------------------------------------------ one run
+class Result:
+    """One finished run: its metrics, time series and status, and the files the CLI writes.
+
+    ``quadmpc.run`` returns it; a run that diverged or whose controller failed is a Result too
+    (``status`` says so), never an exception.
+
+    Attributes
+    ----------
+    raw : RunResult
+        The simulator's own arrays (MPC-rate and 1 kHz signals); internal in shape.
+    """
+
+    def __init__(self, raw: RunResult) -> None:
+        self.raw = raw
+        self._metrics: dict[str, Any] | None = None
+
+    @property
+    def name(self) -> str:
+        """The run's name, that of its folder: ``<scenario>[-<tags>]-<mode>[-preview][-px4]``."""
+        return self.raw.name
+
+    @property
+    def status(self) -> Literal["ok", "diverged", "error"]:
+        """``"ok"``; ``"diverged"`` (the vehicle did: ``metrics['diverged_at_s']`` and
+        ``metrics['diverged_cause']`` say when and why); ``"error"`` (the controller raised or
+        gave a bad command: ``metrics['error']``). The series end where the run ended."""
+        return self.raw.status  # type: ignore[return-value]
+
+    @property
+    def ok(self) -> bool:
+        """Whether the run went to its end (``status == "ok"``)."""
+        return self.status == "ok"
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """What ``metrics.json`` holds, as a dict (SI units, angles in degrees, None where a
+        value is undefined): e.g. ``rms_error_settled_m`` [m], ``max_tilt_act_deg``,
+        ``violations_act`` (``count``, worst sizes), ``solver_failures``, ``steps``."""
+        if self._metrics is None:
+            from quadmpc.sim.output.folders import strict_json
+            from quadmpc.sim.run.metrics import compute
+
+            self._metrics = strict_json(compute(self.raw))
+        return self._metrics
+
+    @property
+    def timeseries(self) -> pa.Table:
+        """The columns of ``timeseries.csv`` (one row per MPC step) as an Arrow table; call
+        ``.to_pandas()`` on it for a DataFrame (needs pandas)."""
+        import pyarrow as pa
+
+        from quadmpc.sim.output.folders import CSV_COLUMNS, mpc_rate_table
+
+        table = mpc_rate_table(self.raw)
+        return pa.table({c: table[c] for c in CSV_COLUMNS})
+
+    def save(self, out: Path | str = "results", plot: bool = False) -> Path:
+        """Write the run's folder ``out/<name>/`` (timeseries.csv, metrics.json, config.toml;
+        with ``plot`` the figures), as ``quadmpc run --out OUT`` does; returns the folder.
+
+        The folder is written under a temporary name and renamed into place when complete: an
+        earlier folder of the same name is replaced only then. OSError if it cannot be written.
+        """
+        from quadmpc.sim.output.folders import remove_stale_temps, write_run
+
+        out = Path(out)
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"out: {out} exists and is not a folder")
+        remove_stale_temps(out)
+
+        def extras(folder: Path) -> None:
+            if plot:
+                from quadmpc.sim.output.figures import run_figures
+
+                run_figures(self.raw, folder / "figures")
+
+        folder, _ = write_run(self.raw, out, extras=extras, metrics=self.metrics)
+        return folder
+
+    def record(self, path: Path | str) -> Path:
+        """Save a Rerun recording of the run to ``path`` (``.rrd``), as ``--record`` does;
+        returns the path. An earlier file there is replaced only by a complete one."""
+        from quadmpc.sim.output import recorder
+
+        path = Path(path)
+        if path.suffix != ".rrd":
+            raise ConfigError(f"record: the file must end in .rrd, got {path}")
+        return recorder.record(self.raw, path)
+
+    def __repr__(self) -> str:
+        rms = self.metrics["rms_error_settled_m"]
+        rms_text = "n/a" if rms is None else f"{rms * 100:.2f} cm"
+        return f"<quadmpc.Result {self.name}: {self.status}, rms after settle {rms_text}>"
+
+
+def simulate(
+    scenario: Scenario, settings: RunSettings, observer: Callable[[Any], None] | None = None
+) -> Result:
+    """Run one resolved configuration (from :func:`plan`); ``observer`` gets every MPC sample."""
+    from quadmpc.sim.run.cascade import run as cascade_run
+
+    return Result(cascade_run(scenario, settings, observer=observer))
+
+
+def run(scenario: Any, **settings: Any) -> Result:
+    """Run one scenario and return its :class:`Result` (no files are written).
+
+    Parameters
+    ----------
+    scenario : str, Path, Scenario or dict
+        A paper scenario's name (``"pulse"``, ``"spiral"``, ``"spiral-printed"``,
+        ``"abrupt"``), a TOML scenario file, a ``Scenario``, or a dict in the TOML file's
+        shape (e.g. ``{"base": "pulse", "duration": 5.0, "run": {"mode": "ideal"}}``).
+    **settings
+        ``quadmpc run``'s options under the same names: ``mode`` ("ideal" | "full"),
+        ``preview`` (bool), ``N``, ``M`` (horizons), ``solver`` ("piqp" | "daqp"),
+        ``constraint`` ("pyramid" | "circumscribed" | "cone"), ``facets``, ``tilt_margin``
+        [deg], ``controller`` ("mpc", "px4", "se3" or "package.module:factory"),
+        ``px4_rate`` [Hz], ``px4_feedforward`` (bool), ``rotor_lag`` [s]. They override the
+        file's ``[run]`` keys and the scenario's ``[mpc]``.
+
+    Returns
+    -------
+    Result
+        ``.metrics``, ``.timeseries``, ``.status``, ``.save(out)``, ``.record(path)``.
+
+    Raises
+    ------
+    ConfigError
+        Bad input, before anything runs; the message is one line naming the parameter and its
+        allowed range. A run that diverges is not an error: its ``status`` is "diverged".
+    """
+    try:
+        todo, resolved, ignored = plan(scenario, _given(settings))
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+    if len(todo) > 1:
+        raise ConfigError(
+            f"{scenario} is a sweep of {len(todo)} runs; run pulse with N= or M= for one of "
+            "them, or quadmpc.study for many"
+        )
+    for line in ignored:
+        warnings.warn(line, stacklevel=2)
+    return simulate(todo[0], resolved)
+
+
+# ------------------------------------------------------------------ studies
+def load_study(study: Any) -> Study:
+    """A study from a built-in name, a study file (path) or a dict in the study file's shape."""
+    from quadmpc.sim.studies import runner, spec
+
+    if isinstance(study, Mapping):
+        import tomli_w
+
+        try:
+            text = tomli_w.dumps(dict(study))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"study table: not TOML data: {exc}") from None
+        return spec.loads(text, "study table", Path.cwd(), set(runner.metric_names()))
+    if isinstance(study, str | Path):
+        return runner.load(str(study))
+    raise ConfigError(
+        "study must be a built-in study's name, a study file or a dict in its shape, got "
+        f"{type(study).__name__}"
+    )
+
+
+def carry_out(study: Study, out: Path | str, **options: Any) -> Outcome:
+    """Carry out a loaded study into ``out/<name>/`` (``quadmpc study``'s path too)."""
+    from quadmpc.sim.studies import runner
+
+    return runner.run(study, Path(out), **options)
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """A finished study: its table of runs and where its files are.
+
+    Attributes
+    ----------
+    name : str
+        The study's name (its folder's).
+    table : pyarrow.Table
+        ``runs.parquet``: one row per run, ``index``, ``status``, ``error``, the factors and
+        ``metric.<name>`` columns (``.to_pandas()`` for a DataFrame).
+    folder : Path or None
+        ``<out>/<name>/`` (runs.parquet, summary.md, figures/), or None when no ``out`` was
+        given (the files were written to a temporary folder, since removed).
+    total, ran, failed : int
+        Runs in the study, run now, and not finished (error, diverged, killed, timeout).
+    """
+
+    name: str
+    table: pa.Table
+    folder: Path | None
+    total: int
+    ran: int
+    failed: int
+    wall_s: float = field(default=math.nan)
+
+    def metric(self, name: str, finished_only: bool = True) -> list[float]:
+        """The values of metric ``name`` (``rms_error_settled_m``, ...) over the runs, in run
+        order; only the finished runs (status ok or solver_failures) unless told otherwise; a
+        run without a value is left out. ConfigError for a metric the table does not have."""
+        from quadmpc.sim.studies.summary import FINISHED
+
+        col = name if name.startswith("metric.") else f"metric.{name}"
+        if col not in self.table.column_names:
+            have = sorted(c[7:] for c in self.table.column_names if c.startswith("metric."))
+            raise ConfigError(
+                f"metric {name!r} is not in the study's table; it has {', '.join(have)}"
+            )
+        rows = self.table.select(["status", col]).to_pylist()
+        return [
+            float(r[col])
+            for r in rows
+            if r[col] is not None and (not finished_only or r["status"] in FINISHED)
+        ]
+
+    def __repr__(self) -> str:
+        return f"<quadmpc.StudyResult {self.name}: {self.total} runs, {self.failed} failed>"
+
+
+def study(
+    study: Any,
+    out: Path | str | None = None,
+    *,
+    engine: str = "local",
+    jobs: int | None = None,
+    resume: bool = False,
+    keep_runs: bool = False,
+    record: bool = False,
+    run_timeout: float | None = None,
+    address: str | None = None,
+) -> StudyResult:
+    """Carry out a study and return its :class:`StudyResult`, as ``quadmpc study`` does.
+
+    Parameters
+    ----------
+    study : str, Path or dict
+        A built-in study's name (``quadmpc study list``), a study file, or a dict in the study
+        file's shape.
+    out : path or None
+        Write ``out/<name>/`` (as ``--out``); None: a temporary folder, removed afterwards (the
+        table is kept in memory).
+    engine, jobs, resume, keep_runs, record, run_timeout, address
+        ``quadmpc study``'s options of the same names.
+
+    Raises
+    ------
+    ConfigError
+        Bad input (a study file's error, an option out of range), before any run. A run that
+        fails is a row of the table, not an exception.
+    """
+    import pyarrow.parquet as pq
+
+    try:
+        st = load_study(study)
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+    options = {
+        "engine": engine,
+        "jobs": jobs,
+        "address": address,
+        "resume": resume,
+        "keep_runs": keep_runs,
+        "record": record,
+        "run_timeout": run_timeout,
+    }
+    try:
+        if out is None:
+            with tempfile.TemporaryDirectory(prefix="quadmpc-study-") as tmp:
+                res = carry_out(st, tmp, **options)
+                table = pq.read_table(res.folder / "runs.parquet")
+            folder = None
+        else:
+            res = carry_out(st, out, **options)
+            table = pq.read_table(res.folder / "runs.parquet")
+            folder = res.folder
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+    return StudyResult(
+        name=st.name,
+        table=table,
+        folder=folder,
+        total=res.total,
+        ran=res.ran,
+        failed=res.failed,
+        wall_s=res.wall_s,
+    )
