@@ -304,6 +304,23 @@ def simulate(
     return Result(cascade_run(scenario, settings, observer=observer))
 
 
+def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, RunSettings]:
+    """:func:`plan` for one run from :func:`run`'s arguments; the file's ignored settings are
+    warnings; ConfigError for bad input and for a sweep (many runs)."""
+    try:
+        todo, resolved, ignored = plan(scenario, _given(settings))
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+    if len(todo) > 1:
+        raise ConfigError(
+            f"{scenario} is a sweep of {len(todo)} runs; run pulse with N= or M= for one of "
+            "them, or quadmpc.study for many"
+        )
+    for line in ignored:
+        warnings.warn(line, stacklevel=3)
+    return todo[0], resolved
+
+
 def run(scenario: Any, **settings: Any) -> Result:
     """Run one scenario and return its :class:`Result` (no files are written).
 
@@ -332,25 +349,24 @@ def run(scenario: Any, **settings: Any) -> Result:
         Bad input, before anything runs; the message is one line naming the parameter and its
         allowed range. A run that diverges is not an error: its ``status`` is "diverged".
     """
-    try:
-        todo, resolved, ignored = plan(scenario, _given(settings))
-    except QuadmpcError as exc:
-        raise _as_config_error(exc) from None
-    if len(todo) > 1:
-        raise ConfigError(
-            f"{scenario} is a sweep of {len(todo)} runs; run pulse with N= or M= for one of "
-            "them, or quadmpc.study for many"
-        )
-    for line in ignored:
-        warnings.warn(line, stacklevel=2)
-    return simulate(todo[0], resolved)
+    return simulate(*resolve_one(scenario, settings))
 
 
 # ------------------------------------------------------------------ studies
 def load_study(study: Any) -> Study:
-    """A study from a built-in name, a study file (path) or a dict in the study file's shape."""
+    """A study from a built-in name, a study file (path) or a dict in the study file's shape
+    (a loaded ``Study`` as it is); ConfigError for bad input."""
+    try:
+        return _load_study(study)
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+
+
+def _load_study(study: Any) -> Study:
     from quadmpc.sim.studies import runner, spec
 
+    if isinstance(study, spec.Study):
+        return study
     if isinstance(study, Mapping):
         import tomli_w
 
@@ -374,6 +390,10 @@ def carry_out(study: Study, out: Path | str, **options: Any) -> Outcome:
     return runner.run(study, Path(out), **options)
 
 
+NOT_METRICS = ("index", "point", "draw", "seed", "status", "error", "run_wall_s")
+"""Columns of runs.parquet that are not metrics (besides the factors)."""
+
+
 @dataclass(frozen=True)
 class StudyResult:
     """A finished study: its table of runs and where its files are.
@@ -384,12 +404,14 @@ class StudyResult:
         The study's name (its folder's).
     table : pyarrow.Table
         ``runs.parquet``: one row per run, ``index``, ``status``, ``error``, the factors and
-        ``metric.<name>`` columns (``.to_pandas()`` for a DataFrame).
+        one column per metric (``.to_pandas()`` for a DataFrame).
     folder : Path or None
         ``<out>/<name>/`` (runs.parquet, summary.md, figures/), or None when no ``out`` was
         given (the files were written to a temporary folder, since removed).
     total, ran, failed : int
         Runs in the study, run now, and not finished (error, diverged, killed, timeout).
+    factors : tuple of str
+        The columns that are the study's factors (its grid and random paths).
     """
 
     name: str
@@ -399,6 +421,7 @@ class StudyResult:
     ran: int
     failed: int
     wall_s: float = field(default=math.nan)
+    factors: tuple[str, ...] = ()
 
     def metric(self, name: str, finished_only: bool = True) -> list[float]:
         """The values of metric ``name`` (``rms_error_settled_m``, ...) over the runs, in run
@@ -406,9 +429,13 @@ class StudyResult:
         run without a value is left out. ConfigError for a metric the table does not have."""
         from quadmpc.sim.studies.summary import FINISHED
 
-        col = name if name.startswith("metric.") else f"metric.{name}"
-        if col not in self.table.column_names:
-            have = sorted(c[7:] for c in self.table.column_names if c.startswith("metric."))
+        col = name
+        if col in NOT_METRICS or col in self.factors or col not in self.table.column_names:
+            have = [
+                c
+                for c in self.table.column_names
+                if c not in NOT_METRICS and c not in self.factors and c != "steps"
+            ]
             raise ConfigError(
                 f"metric {name!r} is not in the study's table; it has {', '.join(have)}"
             )
@@ -456,10 +483,7 @@ def study(
     """
     import pyarrow.parquet as pq
 
-    try:
-        st = load_study(study)
-    except QuadmpcError as exc:
-        raise _as_config_error(exc) from None
+    st = load_study(study)
     options = {
         "engine": engine,
         "jobs": jobs,
@@ -489,4 +513,7 @@ def study(
         ran=res.ran,
         failed=res.failed,
         wall_s=res.wall_s,
+        factors=tuple(
+            c for c in table.column_names if c.split("[", 1)[0] in set(st.grid) | set(st.random)
+        ),
     )

@@ -40,7 +40,9 @@ def test_the_wheel_has_one_top_level_name(wheel):
     assert top == {"quadmpc", f"{wheel.name.split('-')[0]}-{wheel.name.split('-')[1]}.dist-info"}
     for pkg in ("mpc", "attitude", "sim", "models"):
         assert f"quadmpc/{pkg}/__init__.py" in names
-    assert "quadmpc/__init__.py" not in names  # an implicit namespace package
+    # the public API: a real package (quadmpc/), typed (PEP 561), with its pytest plugin
+    for name in ("__init__.py", "_api.py", "testing.py", "pytest_plugin.py", "py.typed"):
+        assert f"quadmpc/{name}" in names, name
     assert "quadmpc/models/quadrotor/quadrotor.xml" in names
     assert "quadmpc/models/quadrotor/scene.xml" in names
     assert "quadmpc/models/quadrotor/LICENSE" in names  # Menagerie's per-model licence
@@ -50,6 +52,8 @@ def test_the_wheel_has_one_top_level_name(wheel):
     assert f"{dist}/licenses/LICENSE" in lic
     text = zipfile.ZipFile(wheel).read(f"{dist}/licenses/LICENSE").decode()
     assert "Apache License" in text and "Version 2.0" in text
+    entry_points = zipfile.ZipFile(wheel).read(f"{dist}/entry_points.txt").decode()
+    assert "[pytest11]\nquadmpc = quadmpc.pytest_plugin" in entry_points
 
 
 def test_the_wheel_runs_without_the_source_tree(wheel, tmp_path):
@@ -77,8 +81,10 @@ def test_the_wheel_runs_without_the_source_tree(wheel, tmp_path):
         (work / name / "__init__.py").write_text("raise ImportError('shadowed')\n")
     deps = sysconfig.get_paths()["purelib"]
     code = (
-        "import sys, quadmpc.sim.run.model as m, quadmpc.sim.cli as cli\n"
+        "import sys, quadmpc, quadmpc.sim.run.model as m, quadmpc.sim.cli as cli\n"
         f"assert m.__file__.startswith({str(target)!r}), m.__file__\n"
+        f"assert quadmpc.__file__.startswith({str(target)!r}), quadmpc.__file__\n"
+        "assert callable(quadmpc.run) and callable(quadmpc.study)\n"
         "print((m.MODEL_DIR / 'quadrotor.xml').is_file())\n"
         "sys.exit(cli.main(['list']))\n"
     )
