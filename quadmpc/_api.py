@@ -66,7 +66,9 @@ def _source(scenario: Any) -> tuple[tuple[Scenario, ...], dict[str, Any], str | 
     if isinstance(scenario, Scenario):
         return (scenario,), {}, None
     if isinstance(scenario, Mapping):
-        sc, base_run = config_file.from_dict(dict(scenario), "scenario table", "scenario")
+        base = scenario.get("base")  # the run's default name: the base scenario's
+        stem = base if isinstance(base, str) and base in PAPER else "scenario"
+        sc, base_run = config_file.from_dict(dict(scenario), "scenario table", stem)
         return (sc,), base_run, None
     if isinstance(scenario, Path) or (
         isinstance(scenario, str) and (scenario.endswith(".toml") or Path(scenario).is_file())

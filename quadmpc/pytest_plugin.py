@@ -61,7 +61,7 @@ def _write(item: pytest.Item, results: Sequence[Result]) -> str | None:
     written: dict[int, Path] = item.stash.setdefault(_WRITTEN, {})
     keep = item.config.getoption("--quadmpc-keep")
     if keep:
-        base = Path(keep) / _safe(item.nodeid)
+        base = Path(keep).resolve() / _safe(item.nodeid)
     else:
         base = item.stash[_FACTORY].getbasetemp() / "quadmpc" / _safe(item.nodeid)
     folders = []
