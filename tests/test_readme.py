@@ -193,3 +193,33 @@ def test_readme_controller_example_is_the_example_file():
     root = Path(__file__).resolve().parent.parent
     code = _python_block("class PD:")
     assert code == (root / "examples" / "pd_controller.py").read_text()
+
+
+# ------------------------------------------------------------------ From Python and pytest
+def test_readme_python_api_snippets_run(tmp_path, monkeypatch, capsys):
+    """The section's two snippets, as written, and what the text around them says."""
+    import quadmpc
+
+    monkeypatch.chdir(tmp_path)
+    three = _python_block('quadmpc.run("pulse"')
+    assert len([ln for ln in three.splitlines() if ln.strip()]) == 3
+    scope: dict = {}
+    exec(compile(three, "README.md", "exec"), scope)
+    status, settle = capsys.readouterr().out.split()
+    assert status == "ok" and settle.startswith("2.46")  # the comment's number
+    exec(compile(_python_block("short = quadmpc.run"), "README.md", "exec"), scope)
+    assert (tmp_path / "results" / "spiral-full-preview" / "metrics.json").is_file()
+    assert scope["rows"].num_rows == 100 and 0 < scope["tilt"] <= 12.0
+    with pytest.raises(quadmpc.ConfigError) as exc:
+        quadmpc.run("pulse", tilt_margin=-1)
+    assert f"`{exc.value}`" in " ".join(README.split())
+
+
+def test_readme_pytest_snippet_is_the_example():
+    """The test shown is examples/test_my_tuning.py's own (tests/test_pytest_plugin.py runs
+    that file through the installed plugin)."""
+    (code,) = [b for b in _blocks("python") if "def test_" in b]
+    example = (
+        Path(__file__).resolve().parent.parent / "examples" / "test_my_tuning.py"
+    ).read_text()
+    assert code in example
