@@ -58,7 +58,9 @@ MPC_ONLY_FIELDS = (*MPC_FIELDS, "solver")
 
 
 # ------------------------------------------------------------------ resolving a configuration
-def _source(scenario: Any) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
+def _source(
+    scenario: Any, words: Mapping[str, str] = KEYWORDS
+) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
     """The scenarios ``scenario`` names, the ``[run]`` keys it sets and the sweep it names."""
     from quadmpc.sim.run import config_file, scenarios
     from quadmpc.sim.run.scenarios import Scenario
@@ -73,7 +75,14 @@ def _source(scenario: Any) -> tuple[tuple[Scenario, ...], dict[str, Any], str | 
     if isinstance(scenario, Path) or (
         isinstance(scenario, str) and (scenario.endswith(".toml") or Path(scenario).is_file())
     ):
-        sc, base_run = config_file.load(Path(scenario))
+        try:
+            sc, base_run = config_file.load(Path(scenario))
+        except ConfigError as exc:  # the file's own errors name the file: keep them
+            word = words.get("config", "scenario")
+            message = str(exc)
+            if message.startswith("--config: ") and word != "--config":
+                raise ConfigError(f"{word}: {message.removeprefix('--config: ')}") from None
+            raise
         return (sc,), base_run, None
     if isinstance(scenario, str):
         if scenario in SWEEPS:
@@ -131,7 +140,7 @@ def plan(
     from quadmpc.sim.run.config_file import make_settings
 
     given = {k: v for k, v in given.items() if v is not None}
-    todo, base_run, swept_name = _source(scenario)
+    todo, base_run, swept_name = _source(scenario, words)
     swept = {"sweep-N": "N", "sweep-M": "M"}.get(swept_name or "")
     if swept is not None and swept in given:
         raise ConfigError(

@@ -431,6 +431,7 @@ CLI_WORDS = {
     "px4_rate_hz": "--px4-rate",
     "px4_feedforward": "--px4-feedforward",
     "preview": "--preview",
+    "config": "--config",
 }
 """How messages name each field on the command line (Python's :func:`quadmpc.run` names its
 keyword instead)."""

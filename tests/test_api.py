@@ -54,25 +54,26 @@ def test_import_quadmpc_loads_no_simulator():
 def test_the_api_prints_what_the_cli_writes(tmp_path):
     """The issue's one-liner against ``quadmpc run spiral --preview`` (the README's commands,
     in fresh processes, the paper's 60 s spiral)."""
-    for source, args, name in (("'spiral'", ["spiral"], "spiral-full-preview"),):
-        code = (
-            f"import quadmpc; r = quadmpc.run({source}, preview=True); "
-            "print(r.metrics['rms_error_settled_m'])"
-        )
-        py = subprocess.run(
-            [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True
-        )
-        assert py.returncode == 0, py.stderr
-        cli = subprocess.run(
-            [str(BIN / "quadmpc"), "run", *args, "--preview", "--out", "out"],
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-        )
-        assert cli.returncode == 0, cli.stderr
-        m = json.loads((tmp_path / "out" / name / "metrics.json").read_text())
-        assert py.stdout.strip() == repr(m["rms_error_settled_m"])
-        assert 0 < m["rms_error_settled_m"] < 0.5
+    code = (
+        "import quadmpc; r = quadmpc.run('spiral', preview=True); "
+        "print(r.metrics['rms_error_settled_m'])"
+    )
+    # both at once (two cores): each is the 60 s spiral, about 3 s
+    py = subprocess.Popen(
+        [sys.executable, "-c", code], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    cli = subprocess.run(
+        [str(BIN / "quadmpc"), "run", "spiral", "--preview", "--out", "out"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    out, err = py.communicate(timeout=120)
+    assert py.returncode == 0, err.decode()
+    assert cli.returncode == 0, cli.stderr
+    m = json.loads((tmp_path / "out" / "spiral-full-preview" / "metrics.json").read_text())
+    assert out.decode().strip() == repr(m["rms_error_settled_m"])
+    assert 0 < m["rms_error_settled_m"] < 0.05  # README: 0.61 cm
 
 
 def test_result_timeseries_and_save_match_the_files(pulse_ideal, tmp_path):
@@ -159,8 +160,10 @@ def test_bad_keywords_and_types_are_config_errors():
         quadmpc.run("pulse", N=0)
     with pytest.raises(quadmpc.ConfigError, match="sweep-N sweeps N itself"):
         quadmpc.run("sweep-N", N=40)
-    with pytest.raises(quadmpc.ConfigError, match=r"^--config: cannot read"):
+    with pytest.raises(quadmpc.ConfigError, match=r"^scenario: cannot read missing\.toml: No such"):
         quadmpc.run("missing.toml")
+    with pytest.raises(quadmpc.ConfigError, match=r"^preview must be true or false, got 'yes'"):
+        quadmpc.run("pulse", preview="yes")
     with pytest.raises(quadmpc.ConfigError, match="no study file 'nope'"):
         quadmpc.study("nope")
 
@@ -303,3 +306,22 @@ def test_study_table_and_percentile(tmp_path):
         (tmp_path / "f").write_text("")
         quadmpc.study(spec, tmp_path / "f", engine="serial")
     assert math.isfinite(st.wall_s)
+
+
+def test_a_failed_save_leaves_the_earlier_folder(pulse_ideal, tmp_path, monkeypatch):
+    """A full disk while writing: OSError, and the earlier results of the same name intact."""
+    import errno
+
+    from quadmpc.sim.output import folders
+
+    first = pulse_ideal.save(tmp_path)
+    before = (first / "metrics.json").read_text()
+
+    def full(path, table):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(folders, "_write_csv", full)
+    with pytest.raises(OSError, match="No space left"):
+        pulse_ideal.save(tmp_path)
+    assert (first / "metrics.json").read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [first.name]  # no temporary left

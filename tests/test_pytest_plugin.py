@@ -98,3 +98,15 @@ def test_fixtures_cache_and_plain_failures_get_files(tmp_path):
     assert (folder / "pulse-ideal" / "metrics.json").is_file(), res.stdout
     assert f"run files: {folder / 'pulse-ideal'} (each with recording.rrd)" in res.stdout
     assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == [folder.name]
+
+
+def test_files_that_cannot_be_written_do_not_hide_the_failure(tmp_path):
+    """--quadmpc-keep naming a file: the test still fails with its own message, and one line
+    says why its files are missing."""
+    (tmp_path / "test_plain.py").write_text(PLAIN)
+    (tmp_path / "kept").write_text("a file, not a folder")
+    res = _pytest(tmp_path, "test_plain.py", "--quadmpc-keep", "kept", "-k", "plain_assert")
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert "assert 1.0 < 0.5" in res.stdout
+    assert "run files: could not be written under" in res.stdout
+    assert "INTERNALERROR" not in res.stdout + res.stderr

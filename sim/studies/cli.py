@@ -29,6 +29,7 @@ def run_timeout_arg(text: str) -> float:
 
 def cmd_study(args: argparse.Namespace) -> int:
     """``quadmpc study list`` or ``quadmpc study FILE.toml|NAME [options]``."""
+    from quadmpc import _api
     from quadmpc.sim.studies import runner, spec
 
     if args.study == "list":
@@ -36,8 +37,9 @@ def cmd_study(args: argparse.Namespace) -> int:
             st = spec.loads(text, name, runner.Path.cwd(), set(runner.metric_names()))
             print(f"{name:<12}{st.total:>5} runs  {st.description}")
         return 0
-    study = runner.load(args.study)
-    res = runner.run(
+    # the same two calls as quadmpc.study (quadmpc/_api.py): load, then carry out
+    study = _api.load_study(args.study)
+    res = _api.carry_out(
         study,
         args.out,
         engine=args.engine,
