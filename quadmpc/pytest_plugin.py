@@ -40,6 +40,7 @@ _STUDIES: dict[Any, StudyResult] = {}
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
+    """``--quadmpc-keep DIR``: where failing tests' run files go."""
     group = parser.getgroup("quadmpc")
     group.addoption(
         "--quadmpc-keep",
@@ -98,6 +99,8 @@ def _quadmpc_failure_files(
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
+    """A test that failed without a quadmpc assertion: write the runs its fixtures gave and
+    add a report section saying where."""
     report = yield
     if report.when == "call" and report.failed:
         used = item.stash.get(_USED, [])
