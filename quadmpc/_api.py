@@ -210,6 +210,17 @@ def _as_config_error(exc: QuadmpcError) -> QuadmpcError:
     return ConfigError(str(exc))
 
 
+def _as_keyword(exc: QuadmpcError) -> QuadmpcError:
+    """A study's option error as :func:`study`'s keyword names it (``--engine must be ...`` ->
+    ``engine must be ...``; ``--run-timeout`` -> ``run_timeout``)."""
+    message = str(exc)
+    head = message.split(" ", 1)[0]
+    if not head.startswith("--") or isinstance(exc, SimulationError):
+        return exc
+    word = head[2:].rstrip(":").replace("-", "_")
+    return ConfigError(word + message[len(head.rstrip(":")) :])
+
+
 # ------------------------------------------------------------------ one run
 class Result:
     """One finished run: its metrics, time series and status, and the files the CLI writes.
@@ -515,7 +526,7 @@ def study(
             table = pq.read_table(res.folder / "runs.parquet")
             folder = res.folder
     except QuadmpcError as exc:
-        raise _as_config_error(exc) from None
+        raise _as_keyword(_as_config_error(exc)) from None
     return StudyResult(
         name=st.name,
         table=table,

@@ -302,9 +302,11 @@ def test_study_table_and_percentile(tmp_path):
     assert f"worst {max(values):.6g} in run {i} (mpc.phi_max_deg = {phi!r})" in str(exc.value)
     with pytest.raises(quadmpc.ConfigError, match="metric 'rms' is not in the study's table"):
         st.metric("rms")
-    with pytest.raises(quadmpc.ConfigError, match="exists and is not a folder"):
-        (tmp_path / "f").write_text("")
+    (tmp_path / "f").write_text("")
+    with pytest.raises(quadmpc.ConfigError, match=r"^out: .*f exists and is not a folder"):
         quadmpc.study(spec, tmp_path / "f", engine="serial")
+    with pytest.raises(quadmpc.ConfigError, match=r"^engine must be one of local, serial, ray"):
+        quadmpc.study(spec, engine="gpu")
     assert math.isfinite(st.wall_s)
 
 
