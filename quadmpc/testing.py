@@ -6,7 +6,7 @@ recording were written, e.g.::
 
     pulse-N20-M3-ideal: assert_tracks(rms_below=0.01, after=20.0) failed
       rms error after 20.0 s is 4.70 cm, allowed 1.00 cm; worst 9.80 cm at t = 12.30 s on x
-      run files: /tmp/pytest-of-me/pytest-7/quadmpc0/test_pulse/pulse-N20-M3-ideal
+      run files: <basetemp>/quadmpc/test_pulse/pulse-N20-M3-ideal (each with recording.rrd)
 
 They work in any test runner (they only raise); pytest hides their own frames from the
 traceback. Errors are measured from the 1 kHz signals (the body position against the
