@@ -83,6 +83,18 @@ def test_same_configuration_is_not_run_again(quadmpc_run):
     assert r is SEEN[0]
 
 
+STUDY = {"name": "one", "base": "pulse", "set": {"duration": 1.0, "settle_time": 0.5}}
+
+
+def test_study_first(quadmpc_study):
+    SEEN.append(quadmpc_study(STUDY, engine="serial"))
+    assert SEEN[-1].total == 1 and SEEN[-1].folder is None
+
+
+def test_same_study_is_not_run_again(quadmpc_study):
+    assert quadmpc_study(dict(STUDY), engine="serial") is SEEN[-1]
+
+
 def test_a_plain_assert_failure_gets_the_files(quadmpc_run):
     r = quadmpc_run({"base": "pulse", "duration": 2.0, "settle_time": 1.0}, mode="ideal")
     assert r.metrics["max_error_m"] < 0.5
@@ -93,7 +105,7 @@ def test_fixtures_cache_and_plain_failures_get_files(tmp_path):
     (tmp_path / "test_plain.py").write_text(PLAIN)
     res = _pytest(tmp_path, "test_plain.py", "--quadmpc-keep", "kept")
     assert res.returncode == 1, res.stdout + res.stderr
-    assert "2 passed, 1 failed" in res.stdout.replace("1 failed, 2 passed", "2 passed, 1 failed")
+    assert "1 failed, 4 passed" in res.stdout, res.stdout
     folder = tmp_path / "kept" / "test_a_plain_assert_failure_gets_the_files"
     assert (folder / "pulse-ideal" / "metrics.json").is_file(), res.stdout
     assert f"run files: {folder / 'pulse-ideal'} (each with recording.rrd)" in res.stdout
