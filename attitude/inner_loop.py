@@ -25,7 +25,7 @@ __all__ = ["InnerLoop"]
 
 
 class InnerLoop:
-    """Attitude PD + mixer for one quadrotor, with a set-point held between MPC samples.
+    """Attitude PD + mixer for one multirotor, with a set-point held between MPC samples.
 
     Parameters
     ----------
@@ -44,6 +44,7 @@ class InnerLoop:
         "_kp",
         "_mix",
         "_q",
+        "_quad",
         "_rx",
         "_ry",
         "_rz",
@@ -60,6 +61,7 @@ class InnerLoop:
         self._c, self._rx, self._ry, self._rz = mixer.coefficients
         self._t_min, self._t_max = mixer.limits
         self._mix = mixer.mix
+        self._quad = len(self._c) == 4  # the unrolled four-rotor path below
         self._q = (1.0, 0.0, 0.0, 0.0)
         self._f = 0.0
 
@@ -70,8 +72,8 @@ class InnerLoop:
 
     def rotor_thrusts(
         self, qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float
-    ) -> tuple[float, float, float, float, bool]:
-        """Rotor thrusts [N] and the mixer's saturation flag for the current state.
+    ) -> tuple:
+        """Rotor thrusts [N] (n of them) and the mixer's saturation flag for the current state.
 
         Parameters
         ----------
@@ -101,6 +103,8 @@ class InnerLoop:
             t2 += d2 * wz * wx
             t3 += d3 * wx * wy
         f = self._f
+        if not self._quad:
+            return self._mix(f, t1, t2, t3)
         c0, c1, c2, c3 = self._c
         x0, x1, x2, x3 = self._rx
         y0, y1, y2, y3 = self._ry

@@ -1,11 +1,13 @@
-"""Control allocation: collective thrust and body torques <-> four rotor thrusts.
+"""Control allocation: collective thrust and body torques <-> n rotor thrusts (n >= 4).
 
 Conventions: body frame with z along the rotor thrust (see :mod:`quadmpc.attitude.mrp`). Rotor ``i``
 sits at ``(x_i, y_i, 0)`` [m] in the body frame and makes a force ``t_i`` [N] along body +z,
 hence a torque ``(x_i, y_i, 0) x (0, 0, t_i) = (y_i t_i, -x_i t_i, 0)``, plus a reaction
 (drag) torque ``k_i t_i`` about body +z with the signed yaw coefficient ``k_i`` [m] (MuJoCo's
 ``<motor gear="0 0 1 0 0 k_i">``). So ``[f, tau_x, tau_y, tau_z] = A t`` with the allocation
-matrix rows ``[1 1 1 1]``, ``[y_i]``, ``[-x_i]``, ``[k_i]``; the mixer applies ``A^-1``.
+matrix rows ``[1 ... 1]``, ``[y_i]``, ``[-x_i]``, ``[k_i]`` (4 x n); the mixer applies ``A^-1``
+for four rotors and the Moore-Penrose pseudo-inverse ``A^+ = A^T (A A^T)^-1`` (the
+minimum-norm rotor thrusts, as PX4's control allocation for any rotor count) for more.
 
 Saturation policy (sequential desaturation, in the spirit of PX4's
 ``ControlAllocationSequentialDesaturation``, with strict priorities
@@ -35,14 +37,19 @@ pairwise conditions ``s (rho_j - rho_i) <= hi_j - lo_i`` (``rho_i = r_i / c_i``,
 ``lo_i = t_min / c_i``, ``hi_i = t_max / c_i``), ``y`` from the room of each rotor.
 
 The result is always within ``[t_min, t_max]`` and its unmix is, up to round-off,
-``(F, s tau_x, s tau_y, y tau_z)``. The per-step functions use plain floats; ``A^-1`` is
-computed once in the constructor.
+``(F, s tau_x, s tau_y, y tau_z)``. The per-step functions use plain floats (loops over the n
+rotors; a dedicated unrolled path for four); ``A^-1`` / ``A^+`` and every per-rotor coefficient
+are computed once in the constructor. The steps are unchanged for n > 4: the patterns ``c, r,
+z`` are the columns of ``A^+`` and the pairwise conditions of step 3 run over all n (n - 1) / 2
+pairs (the rotors' null space, which could buy more authority, is not used, as in PX4's
+sequential desaturation).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,20 +60,22 @@ __all__ = ["Mixer", "MixerGeometry"]
 
 _COND_MAX = 1e8
 _PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+N_ROTORS_MAX = 64
+"""Most rotors a geometry may have (a bound against typos, not a physical limit)."""
 
 
 @dataclass(frozen=True)
 class MixerGeometry:
-    """Rotor layout and thrust limits of a quadrotor, for :class:`Mixer`.
+    """Rotor layout and thrust limits of a multirotor (n >= 4 rotors), for :class:`Mixer`.
 
     Read these from the vehicle model (MJCF sites and actuator ``gear``/``ctrlrange``).
 
     Parameters
     ----------
-    rotor_xy : 4 pairs of floats
-        Rotor positions ``(x_i, y_i)`` [m], body frame, relative to the centre of mass.
-        Stored as a tuple of 4 tuples.
-    yaw_coefficients : 4 floats
+    rotor_xy : n pairs of floats
+        Rotor positions ``(x_i, y_i)`` [m], body frame, relative to the centre of mass, n in
+        [4, 64]. Stored as a tuple of n tuples.
+    yaw_coefficients : n floats
         Signed ``k_i`` [m]: rotor ``i`` makes the yaw torque ``k_i t_i`` about body +z.
     t_min, t_max : float
         Thrust limits of every rotor [N], finite, ``t_min < t_max``.
@@ -75,8 +84,9 @@ class MixerGeometry:
     ------
     ConfigError
         If a value is not finite, the shapes are wrong, ``t_min >= t_max``, the allocation matrix
-        is singular (condition number >= 1e8), some rotor's share of the collective thrust is not
-        > 0, or zero torque cannot be produced within the limits at any collective thrust.
+        does not have rank 4 (condition number >= 1e8), some rotor's share of the collective
+        thrust is not > 0, or zero torque cannot be produced within the limits at any
+        collective thrust.
     """
 
     rotor_xy: tuple[tuple[float, float], ...]
@@ -89,10 +99,13 @@ class MixerGeometry:
             rows = tuple(tuple(p) for p in self.rotor_xy)
         except TypeError:
             raise ConfigError(
-                f"rotor_xy must be 4 (x, y) pairs in m, got {self.rotor_xy!r}"
+                f"rotor_xy must be 4 to {N_ROTORS_MAX} (x, y) pairs in m, got {self.rotor_xy!r}"
             ) from None
-        if len(rows) != 4 or any(len(p) != 2 for p in rows):
-            raise ConfigError(f"rotor_xy must be 4 (x, y) pairs in m, got {self.rotor_xy!r}")
+        if not 4 <= len(rows) <= N_ROTORS_MAX or any(len(p) != 2 for p in rows):
+            raise ConfigError(
+                f"rotor_xy must be 4 to {N_ROTORS_MAX} (x, y) pairs in m, got {self.rotor_xy!r}"
+            )
+        n = len(rows)
         xy = tuple(
             (_finite(f"rotor_xy[{i}][0]", p[0], "m"), _finite(f"rotor_xy[{i}][1]", p[1], "m"))
             for i, p in enumerate(rows)
@@ -101,10 +114,12 @@ class MixerGeometry:
             ks = tuple(self.yaw_coefficients)
         except TypeError:
             raise ConfigError(
-                f"yaw_coefficients must be 4 numbers in m, got {self.yaw_coefficients!r}"
+                f"yaw_coefficients must be {n} numbers in m, got {self.yaw_coefficients!r}"
             ) from None
-        if len(ks) != 4:
-            raise ConfigError(f"yaw_coefficients must have 4 entries (m), got {len(ks)}")
+        if len(ks) != n:
+            raise ConfigError(
+                f"yaw_coefficients must have {n} entries (one per rotor, m), got {len(ks)}"
+            )
         k = tuple(_finite(f"yaw_coefficients[{i}]", v, "m") for i, v in enumerate(ks))
         t_min = _finite("t_min", self.t_min, "N")
         t_max = _finite("t_max", self.t_max, "N")
@@ -119,10 +134,10 @@ class MixerGeometry:
         cond = np.linalg.cond(A)
         if not cond < _COND_MAX:
             raise ConfigError(
-                "rotor_xy / yaw_coefficients: the allocation matrix must be invertible "
+                "rotor_xy / yaw_coefficients: the allocation matrix must have rank 4 "
                 f"(condition number < {_COND_MAX:g}), got {cond:g}"
             )
-        c = np.linalg.inv(A)[:, 0]
+        c = self.inverse()[:, 0]
         if not np.all(c > 0.0):
             raise ConfigError(
                 "rotor_xy / yaw_coefficients: every rotor's share of the collective thrust "
@@ -135,17 +150,28 @@ class MixerGeometry:
                 f"[{np.max(t_min / c):g}, {np.min(t_max / c):g}] N)"
             )
 
+    @property
+    def n_rotors(self) -> int:
+        """Number of rotors n."""
+        return len(self.rotor_xy)
+
+    def inverse(self) -> np.ndarray:
+        """``A^-1`` (n = 4) or the pseudo-inverse ``A^+`` (n > 4), shape (n, 4): the
+        minimum-norm rotor thrusts of a wrench, ``t = A^+ [f, tau]``."""
+        A = self.allocation_matrix()
+        return np.linalg.inv(A) if A.shape[1] == 4 else np.linalg.pinv(A)
+
     def allocation_matrix(self) -> np.ndarray:
-        """Allocation matrix ``A`` (4, 4): ``[f, tau_x, tau_y, tau_z] = A @ t``.
+        """Allocation matrix ``A`` (4, n): ``[f, tau_x, tau_y, tau_z] = A @ t``.
 
         Returns
         -------
-        numpy.ndarray, shape (4, 4)
-            Rows ``[1]*4``, ``[y_i]`` [m], ``[-x_i]`` [m], ``[k_i]`` [m].
+        numpy.ndarray, shape (4, n)
+            Rows ``[1]*n``, ``[y_i]`` [m], ``[-x_i]`` [m], ``[k_i]`` [m].
         """
         return np.array(
             [
-                [1.0] * 4,
+                [1.0] * len(self.rotor_xy),
                 [p[1] for p in self.rotor_xy],
                 [-p[0] for p in self.rotor_xy],
                 list(self.yaw_coefficients),
@@ -159,8 +185,8 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 
 def _yaw_interval(
-    b: tuple[float, float, float, float],
-    z: tuple[float, float, float, float],
+    b: tuple[float, ...] | list[float],
+    z: tuple[float, ...] | list[float],
     t_min: float,
     t_max: float,
 ) -> tuple[float, float]:
@@ -189,7 +215,7 @@ def _yaw_interval(
 
 
 class Mixer:
-    """Allocate collective thrust and body torques to four rotors with priority desaturation.
+    """Allocate collective thrust and body torques to n rotors with priority desaturation.
 
     Parameters
     ----------
@@ -207,6 +233,8 @@ class Mixer:
         "_c",
         "_hi",
         "_lo",
+        "_n",
+        "_pairs",
         "_rx",
         "_ry",
         "_rz",
@@ -221,7 +249,9 @@ class Mixer:
             raise ConfigError(f"geometry must be a MixerGeometry, got {type(geometry).__name__}")
         self.geometry = geometry
         A = geometry.allocation_matrix()
-        inv = np.linalg.inv(A)
+        inv = geometry.inverse()
+        self._n = A.shape[1]
+        self._pairs = tuple((i, j) for i in range(self._n) for j in range(i + 1, self._n))
         self._A = tuple(tuple(float(v) for v in row) for row in A)
         # Columns of A^-1: rotor thrust per unit collective / tau_x / tau_y / tau_z.
         self._c = tuple(float(v) for v in inv[:, 0])
@@ -249,9 +279,7 @@ class Mixer:
         """Rotor thrust limits ``(t_min, t_max)`` [N]."""
         return self._t_min, self._t_max
 
-    def mix(
-        self, f: float, tau_x: float, tau_y: float, tau_z: float
-    ) -> tuple[float, float, float, float, bool]:
+    def mix(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:
         """Rotor thrusts for a collective thrust and body torques (see the module's policy).
 
         Parameters
@@ -264,7 +292,7 @@ class Mixer:
         Returns
         -------
         tuple
-            ``(t1, t2, t3, t4, saturated)``: rotor thrusts [N], each in ``[t_min, t_max]``, and
+            ``(t1, ..., tn, saturated)``: rotor thrusts [N], each in ``[t_min, t_max]``, and
             whether the demand had to be changed to fit the limits.
 
         Raises
@@ -272,6 +300,8 @@ class Mixer:
         ValueError
             If the demand is not finite (NaN or infinite).
         """
+        if self._n != 4:
+            return self.mix_n(f, tau_x, tau_y, tau_z)
         c0, c1, c2, c3 = self._c
         x0, x1, x2, x3 = self._rx
         y0, y1, y2, y3 = self._ry
@@ -365,21 +395,85 @@ class Mixer:
             True,
         )
 
-    def unmix(
-        self, t1: float, t2: float, t3: float, t4: float
-    ) -> tuple[float, float, float, float]:
-        """Collective thrust and body torques produced by four rotor thrusts (``A t``).
+    def mix_n(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:
+        """:meth:`mix` for any n, in loops over the rotors (what :meth:`mix` runs for n > 4;
+        for n = 4 the same policy, unrolled, agrees with it to round-off)."""
+        c, rx, ry, rz = self._c, self._rx, self._ry, self._rz
+        lo = self._t_min
+        hi = self._t_max
+        r = [tau_x * rx[i] + tau_y * ry[i] for i in range(self._n)]
+        z = [tau_z * zi for zi in rz]
+        t = [f * ci + ri + zi for ci, ri, zi in zip(c, r, z, strict=True)]
+        for ti in t:
+            if not lo <= ti <= hi:
+                return self._desaturate_n(f, r, z)
+        return (*t, False)
+
+    def _desaturate_n(self, f: float, r: list[float], z: list[float]) -> tuple[Any, ...]:
+        """Steps 2-5 of the saturation policy for n rotors (as :meth:`_desaturate`)."""
+        c, lo, hi = self._c, self._lo, self._hi
+        t_min = self._t_min
+        t_max = self._t_max
+        n = self._n
+        if not (math.isfinite(f) and math.isfinite(sum(r) + sum(z))):
+            raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
+        # Step 2: full roll/pitch and collective with a reduced yaw y in [0, 1], if one fits.
+        b = [f * c[i] + r[i] for i in range(n)]
+        y_lo, y_hi = _yaw_interval(b, z, t_min, t_max)
+        if y_lo <= y_hi:
+            return (*(_clip(b[i] + y_hi * z[i], t_min, t_max) for i in range(n)), True)
+        # Step 3: largest s in [0, 1] with max_i(lo_i - s rho_i) <= min_j(hi_j - s rho_j).
+        p = [r[i] / c[i] for i in range(n)]
+        F_lo = max(lo[i] - p[i] for i in range(n))
+        F_hi = min(hi[i] - p[i] for i in range(n))
+        s = 1.0
+        if F_lo > F_hi:
+            if self._uniform:  # equal shares: the binding pair is (min rho, max rho)
+                s = (hi[0] - lo[0]) / (max(p) - min(p))
+            else:
+                for i, j in self._pairs:
+                    d = p[j] - p[i]
+                    if d > 0.0:
+                        cand = (hi[j] - lo[i]) / d
+                    elif d < 0.0:
+                        cand = (lo[j] - hi[i]) / d
+                    else:
+                        continue
+                    if cand < s:
+                        s = cand
+            p = [s * v for v in p]
+            r = [s * v for v in r]
+            F_lo = max(lo[i] - p[i] for i in range(n))
+            F_hi = min(hi[i] - p[i] for i in range(n))
+            if F_lo > F_hi:  # only by round-off, at the extreme s
+                F_lo = F_hi = 0.5 * (F_lo + F_hi)
+        # Step 4: collective clipped to the range that fits s r.
+        F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
+        b = [F * c[i] + r[i] for i in range(n)]
+        # Step 5: largest yaw factor in [0, 1] that the remaining room allows (0 always fits).
+        y = _yaw_interval(b, z, t_min, t_max)[1]
+        if y < 0.0:  # round-off only: a rotor already at a limit
+            y = 0.0
+        return (*(_clip(b[i] + y * z[i], t_min, t_max) for i in range(n)), True)
+
+    def unmix(self, *t: float) -> tuple[float, float, float, float]:
+        """Collective thrust and body torques produced by n rotor thrusts (``A t``).
 
         Parameters
         ----------
-        t1, t2, t3, t4 : float
-            Rotor thrusts [N], in the order of ``MixerGeometry.rotor_xy``.
+        *t : float
+            n rotor thrusts [N], in the order of ``MixerGeometry.rotor_xy``.
 
         Returns
         -------
         tuple of 4 floats
             ``(f, tau_x, tau_y, tau_z)``: [N], [N m] body frame.
         """
+        if len(t) != self._n:
+            raise ValueError(f"Mixer.unmix: {self._n} rotor thrusts expected, got {len(t)}")
+        if self._n != 4:
+            return tuple(sum(a * ti for a, ti in zip(row, t, strict=True)) for row in self._A)  # type: ignore[return-value]
+        t1, t2, t3, t4 = t
         a, b, c, d = self._A
         return (
             a[0] * t1 + a[1] * t2 + a[2] * t3 + a[3] * t4,

@@ -9,12 +9,19 @@ the MJCF says", so ``VehicleConfig()`` is the nominal vehicle.
 The defaults change nothing; the allowed ranges are wide bounds against typos, not typical
 values. A rotor's complete loss (scale 0, studied by Mueller and D'Andrea, "Stability and
 control of a quadrocopter despite the complete loss of one, two, or three propellers", ICRA
-2014) is excluded: the mixer here assumes four working rotors.
+2014) is accepted only where the remaining rotors still produce thrust and all three torques
+(the allocation keeps rank 4: a hexarotor, not a quadrotor); the run checks it
+(:func:`quadmpc.sim.run.cascade.check_run`). The mixer is not told: it keeps allocating to
+every rotor, as a controller that has not detected the failure would.
+
+``model`` is the vehicle itself (the MJCF the controllers know, ``--vehicle``): a built-in
+name or a file keeping the vehicle contract.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from quadmpc.mpc.config import MASS_RANGE
 from quadmpc.mpc.errors import ConfigError
@@ -28,7 +35,7 @@ INERTIA_SCALE_RANGE = (0.1, 10.0)
 COM_OFFSET_MAX_M = 0.2
 """Largest centre-of-mass offset per body axis [m] (the arms are 0.225 m long)."""
 ROTOR_SCALE_RANGE = (0.0, 1.5)
-"""Rotor thrust factors lie in (0, 1.5]: 0 (a lost rotor) is excluded, the mixer assumes four."""
+"""Rotor thrust factors lie in [0, 1.5]: 0 is a lost rotor (where the allocation keeps rank 4)."""
 
 
 @dataclass(frozen=True)
@@ -49,16 +56,22 @@ class VehicleConfig:
         body origin stays the point that is measured, controlled and logged (``Plant.position``,
         as a motion-capture system tracks the body frame); ``Plant.com_position`` gives the
         centre of mass.
-    rotor_thrust_scale : 4 floats
+    rotor_thrust_scale : n floats or None
         Rotor i produces ``scale_i`` times its command (thrust and yaw torque, both proportional
-        to the rotor speed squared), each in (0, 1.5]: e.g. 0.8 for a worn motor. The limit
+        to the rotor speed squared), each in [0, 1.5]: e.g. 0.8 for a worn motor, 0 a lost one.
+        One entry per rotor of the vehicle (checked against the model); None: all 1. The limit
         ``ctrlrange`` stays on the command, so a weak rotor's largest thrust shrinks too.
+    model : str or None
+        The vehicle (``--vehicle``, TOML ``model``): a built-in name (quadrotor, x2, cf2, hexa)
+        or the path of an MJCF file that keeps the vehicle contract; None: the default
+        quadrotor. A file is resolved to an absolute path (config.toml names it so).
     """
 
     mass_kg: float | None = None
     inertia_scale: float | Vec3 = 1.0
     com_offset_m: Vec3 = (0.0, 0.0, 0.0)
-    rotor_thrust_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    rotor_thrust_scale: tuple[float, ...] | None = None
+    model: str | None = None
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -89,16 +102,23 @@ class VehicleConfig:
             )
         s(self, "com_offset_m", com)
         r = self.rotor_thrust_scale
-        if isinstance(r, str | bytes) or not hasattr(r, "__iter__") or len(tuple(r)) != 4:
-            raise ConfigError(f"vehicle.rotor_thrust_scale must be 4 numbers, got {r!r}")
-        rs = tuple(finite_number(f"vehicle.rotor_thrust_scale[{i}]", v) for i, v in enumerate(r))
-        lo, hi = ROTOR_SCALE_RANGE
-        for i, v in enumerate(rs):
-            if not lo < v <= hi:
+        if r is not None:
+            if isinstance(r, str | bytes) or not hasattr(r, "__iter__") or len(tuple(r)) < 4:
                 raise ConfigError(
-                    f"vehicle.rotor_thrust_scale[{i}] must be in ({lo:g}, {hi:g}], got {v!r}"
+                    f"vehicle.rotor_thrust_scale must be one number per rotor (>= 4), got {r!r}"
                 )
-        s(self, "rotor_thrust_scale", rs)
+            rs = tuple(
+                finite_number(f"vehicle.rotor_thrust_scale[{i}]", v) for i, v in enumerate(r)
+            )
+            lo, hi = ROTOR_SCALE_RANGE
+            for i, v in enumerate(rs):
+                if not lo <= v <= hi:
+                    raise ConfigError(
+                        f"vehicle.rotor_thrust_scale[{i}] must be in [{lo:g}, {hi:g}], got {v!r}"
+                    )
+            s(self, "rotor_thrust_scale", None if all(v == 1.0 for v in rs) else rs)
+        if self.model is not None:
+            s(self, "model", _resolve_model(self.model))
 
     @property
     def enabled(self) -> bool:
@@ -107,7 +127,7 @@ class VehicleConfig:
             self.mass_kg is not None
             or self.inertia_scale != (1.0, 1.0, 1.0)
             or self.com_offset_m != (0.0, 0.0, 0.0)
-            or self.rotor_thrust_scale != (1.0, 1.0, 1.0, 1.0)
+            or self.rotor_thrust_scale is not None
         )
 
     @property
@@ -116,9 +136,30 @@ class VehicleConfig:
         return (
             self.inertia_scale != (1.0, 1.0, 1.0)
             or self.com_offset_m != (0.0, 0.0, 0.0)
-            or self.rotor_thrust_scale != (1.0, 1.0, 1.0, 1.0)
+            or self.rotor_thrust_scale is not None
         )
+
+    def scales(self, n: int) -> tuple[float, ...]:
+        """The rotor factors of an n-rotor vehicle (all 1 when ``rotor_thrust_scale`` is None)."""
+        return (1.0,) * n if self.rotor_thrust_scale is None else self.rotor_thrust_scale
 
     def hover_thrust(self, nominal_mass: float, g: float) -> float:
         """The real vehicle's weight [N]: what its thrust must equal to hover."""
         return (nominal_mass if self.mass_kg is None else self.mass_kg) * g
+
+
+def _resolve_model(model: object) -> str | None:
+    """A built-in vehicle name as it is, a file path made absolute, "quadrotor" as None."""
+    from quadmpc.sim.run.model import BUILTIN_VEHICLES, DEFAULT_VEHICLE, vehicle_files
+
+    if not isinstance(model, str) or not model:
+        raise ConfigError(
+            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
+            f"FILE.xml, got {model!r}"
+        )
+    if model == DEFAULT_VEHICLE:
+        return None
+    if model in BUILTIN_VEHICLES:
+        return model
+    vehicle_files(model)  # exists, .xml
+    return str(Path(model).resolve())

@@ -425,12 +425,73 @@ def mpc_config_for(scenario: Scenario, settings: RunSettings, vp: VehicleParams)
     and ``[vehicle]`` may make the simulated vehicle differ from it.
     """
     check_run(scenario, settings)
+    check_vehicle(scenario, settings, vp)
+    f_min, f_max = vehicle_limits(scenario, vp)
     return replace(
         scenario.mpc,
         mass=vp.mass if scenario.mpc_mass is None else scenario.mpc_mass,
         g=vp.gravity if scenario.mpc_g is None else scenario.mpc_g,
         preview=settings.preview,
+        f_min=f_min,
+        f_max=f_max,
     )
+
+
+def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]:
+    """The thrust limits ``(f_min, f_max)`` [N] of the scenario on the vehicle ``vp``.
+
+    The paper's limits are newtons for its 1 kg vehicle (the default MJCF): on another vehicle
+    they scale with its weight, ``f * (m g) / (m_0 g_0)``, the same thrust-to-weight limits,
+    unless the scenario gives its own (``[mpc] f_min`` / ``f_max`` in a file,
+    ``Scenario.mpc_limits_given``). The default vehicle keeps them as they are. Raises
+    ConfigError (exit 2) when the limits cannot hold the vehicle or exceed its rotors.
+    """
+    from quadmpc.sim.run.model import DEFAULT_VEHICLE, nominal_params
+
+    f_min, f_max = scenario.mpc.f_min, scenario.mpc.f_max
+    if vp.label != DEFAULT_VEHICLE and not scenario.mpc_limits_given:
+        ref = nominal_params()
+        w = (vp.mass * vp.gravity) / (ref.mass * ref.gravity)
+        f_min, f_max = f_min * w, f_max * w
+    weight = vp.mass * vp.gravity
+    what = f"vehicle {vp.label!r}"
+    if not f_min < weight < f_max:
+        raise ConfigError(
+            f"mpc.f_min, f_max = [{f_min:.4g}, {f_max:.4g}] N cannot hold {what}: its weight "
+            f"m g = {weight:.4g} N must lie between them"
+        )
+    top = vp.n_rotors * vp.thrust_max
+    if f_max > top:
+        raise ConfigError(
+            f"mpc.f_max = {f_max:.4g} N exceeds what the rotors of {what} can give "
+            f"({vp.n_rotors} x {vp.thrust_max:g} N = {top:.4g} N)"
+        )
+    return f_min, f_max
+
+
+def check_vehicle(scenario: Scenario, settings: RunSettings, vp: VehicleParams) -> None:
+    """Refuse a ``[vehicle]`` table the vehicle ``vp`` cannot have: a ``rotor_thrust_scale``
+    without one entry per rotor, or with lost rotors (scale 0) that leave the allocation
+    below rank 4 (thrust and the three torques)."""
+    scale = scenario.conditions.vehicle.rotor_thrust_scale
+    if scale is None:
+        return
+    n = vp.n_rotors
+    if len(scale) != n:
+        raise ConfigError(
+            f"vehicle.rotor_thrust_scale must have one entry per rotor ({n} for vehicle "
+            f"{vp.label!r}), got {len(scale)}"
+        )
+    lost = [i for i, v in enumerate(scale) if v == 0.0]
+    if lost:
+        rank = int(np.linalg.matrix_rank(vp.effectiveness_matrix() * np.asarray(scale), tol=1e-9))
+        if rank < 4:
+            names = ", ".join(f"vehicle.rotor_thrust_scale[{i}]" for i in lost)
+            raise ConfigError(
+                f"{names} = 0: without that rotor vehicle {vp.label!r} cannot produce thrust "
+                f"and all three torques (allocation rank {rank} < 4); use a scale in "
+                f"(0, 1.5], or a vehicle with more rotors"
+            )
 
 
 class Plan(NamedTuple):
@@ -458,7 +519,11 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
         from quadmpc.sim.run.model import nominal_params
 
         lag = settings.rotor_lag_tau if settings.mode == "full" else None
-        vp = nominal_params(rotor_lag_tau=lag, timestep=settings.physics_dt)
+        vp = nominal_params(
+            rotor_lag_tau=lag,
+            timestep=settings.physics_dt,
+            model=scenario.conditions.vehicle.model,
+        )
     cfg = mpc_config_for(scenario, settings, vp)
     dt = vp.timestep
     spm = whole_multiple("Ts / physics_dt", cfg.ts, dt)
@@ -1150,7 +1215,9 @@ class _Loop:
         ex = ey = ez = 0.0  # scenario force [N], world frame
         wx = wy = wz = 0.0
         n = 0
-        r: tuple[float, float, float, float, bool] = (0.0, 0.0, 0.0, 0.0, False)
+        nr = vp.n_rotors
+        quad = nr == 4
+        r: tuple = (0.0,) * nr + (False,)
         for k in range(self.K):
             if k and self._diverged(n):
                 return
@@ -1197,10 +1264,14 @@ class _Loop:
                     except ValueError as exc:  # non-finite demand: the vehicle diverged
                         self._diverged(n, f"non-finite rotor demand ({exc})")
                         return
-                    rotor_ctrl[0] = r[0]
-                    rotor_ctrl[1] = r[1]
-                    rotor_ctrl[2] = r[2]
-                    rotor_ctrl[3] = r[3]
+                    if quad:
+                        rotor_ctrl[0] = r[0]
+                        rotor_ctrl[1] = r[1]
+                        rotor_ctrl[2] = r[2]
+                        rotor_ctrl[3] = r[3]
+                    else:
+                        for j in range(nr):
+                            rotor_ctrl[j] = r[j]
                 step(m, d)
                 qappend(qp)
                 fappend(r)  # rotor commands and the mixer's saturation flag
@@ -1218,14 +1289,15 @@ class _Loop:
         q = rows(self.qlog, 7)
         pos, quat = q[:, 0:3], q[:, 3:7]
         n = q.shape[0]
+        nr = self.plant.params.n_rotors
         if settings.mode == "ideal":
-            rotor = np.zeros((n, 4))
+            rotor = np.zeros((n, nr))
             f_act = rows(self.flog, 3)
             saturated = np.zeros(n, dtype=bool)
         else:
-            cmd = rows(self.flog, 5)
-            saturated = cmd[:, 4] > 0.5
-            rotor = rows(self.laglog, 4) if len(self.laglog) else cmd[:, :4]
+            cmd = rows(self.flog, nr + 1)
+            saturated = cmd[:, nr] > 0.5
+            rotor = rows(self.laglog, nr) if len(self.laglog) else cmd[:, :nr]
             # what the rotors produce: a weak rotor ([vehicle] rotor_thrust_scale) gives less
             # than its command (MuJoCo's gear scales the actuator force)
             scale = self.plant.real["rotor_thrust_scale"]

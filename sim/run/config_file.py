@@ -297,6 +297,8 @@ def from_dict(
             raise ConfigError("[mpc] must be a table")
         _unknown("[mpc]", m, _MPC_KEYS)
         mc = dict(m)
+        if "f_min" in mc or "f_max" in mc:
+            changes["mpc_limits_given"] = True
         for k in ("mass", "g"):  # the MPC's own model of the vehicle (Scenario.mpc_mass, mpc_g)
             if k in mc:
                 v = finite_number(f"mpc.{k}", mc.pop(k))
@@ -490,7 +492,7 @@ def _plain(value: Any) -> Any:
 def _condition_tables(c: Conditions) -> dict[str, Any]:
     """The tables of the conditions that are on (none at all for a nominal run)."""
     out: dict[str, Any] = {}
-    if c.vehicle.enabled:
+    if c.vehicle.enabled or c.vehicle.model is not None:
         out["vehicle"] = _plain(c.vehicle)
     if c.wind.enabled:
         w = _plain(c.wind)
@@ -532,6 +534,8 @@ def as_table(
         if f.name in ("mass", "g", "preview"):
             continue  # the MPC's model of the vehicle is above, preview is in [run]
         v = getattr(cfg, f.name)
+        if f.name in ("f_min", "f_max") and mpc_config is not None:
+            v = getattr(mpc_config, f.name)  # scaled to the vehicle (vehicle_limits)
         if f.name == "phi_max":
             mpc["phi_max_deg"] = math.degrees(v)
         else:

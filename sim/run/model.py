@@ -17,7 +17,8 @@ import functools
 import importlib.resources
 import math
 import numbers
-from dataclasses import dataclass, replace
+import re
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Final
 
@@ -27,7 +28,10 @@ import numpy as np
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 
-MODEL_DIR: Final[Path] = Path(str(importlib.resources.files("quadmpc.models"))) / "quadrotor"
+MODELS_ROOT: Final[Path] = Path(str(importlib.resources.files("quadmpc.models")))
+"""Directory of the built-in vehicles (``models/`` in the repository), one folder each."""
+
+MODEL_DIR: Final[Path] = MODELS_ROOT / "quadrotor"
 """Directory of the quadrotor MJCF (``models/quadrotor`` in the repository, installed as the
 package data of ``quadmpc.models``)."""
 
@@ -36,6 +40,20 @@ VEHICLE_XML: Final[Path] = MODEL_DIR / "quadrotor.xml"
 
 SCENE_XML: Final[Path] = MODEL_DIR / "scene.xml"
 """The vehicle plus a visual floor, a light and the ``track`` camera."""
+
+DEFAULT_VEHICLE: Final[str] = "quadrotor"
+"""The vehicle a run flies unless ``--vehicle`` / ``[vehicle] model`` names another."""
+
+BUILTIN_VEHICLES: Final[tuple[str, ...]] = ("quadrotor", "x2", "cf2", "hexa")
+"""The built-in vehicles, each a folder ``models/<name>/`` with ``<name>.xml`` and ``scene.xml``
+(MuJoCo Menagerie's layout)."""
+
+CONTRACT_TIMESTEP: Final[float] = 0.001
+"""Physics step [s] of every vehicle: a file with another step (Menagerie's X2: 10 ms, Euler)
+is compiled at this step with RK4, the 1 kHz inner loop's rate (one notice line)."""
+
+HOVER_ATOL_N: Final[float] = 1e-9
+"""The mixer's hover rotor thrusts must sum to m g within this [N], with zero moment."""
 
 # Names are the model's interface; the numbers behind them live only in the MJCF.
 VEHICLE_BODY: Final[str] = "quadrotor"
@@ -60,31 +78,105 @@ _ATOL: Final[float] = 1e-9
 # order is True), so integer fields of the model are converted with int() before comparing.
 
 
+def vehicle_files(model: str | None = None) -> tuple[Path, Path]:
+    """The MJCF files of a vehicle: ``(vehicle, scene)``.
+
+    Parameters
+    ----------
+    model
+        A built-in vehicle's name (:data:`BUILTIN_VEHICLES`; None: :data:`DEFAULT_VEHICLE`) or
+        the path of an MJCF file ``FILE.xml`` that keeps the vehicle contract (README,
+        "Any multirotor"); a file is both the vehicle and its scene.
+
+    Raises
+    ------
+    ConfigError
+        If ``model`` is neither a built-in name nor an existing ``.xml`` file.
+    """
+    if model is None or model == DEFAULT_VEHICLE:
+        return VEHICLE_XML, SCENE_XML
+    if not isinstance(model, str) or not model:
+        raise ConfigError(f"vehicle.model must be a vehicle name or an MJCF file, got {model!r}")
+    if model in BUILTIN_VEHICLES:
+        folder = MODELS_ROOT / model
+        return folder / f"{model}.xml", folder / "scene.xml"
+    path = Path(model)
+    if path.suffix.lower() != ".xml":
+        raise ConfigError(
+            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
+            f"FILE.xml, got {model!r}"
+        )
+    if not path.is_file():
+        raise ConfigError(f"vehicle.model: no such MJCF file {model!r}")
+    return path, path
+
+
+def vehicle_label(model: str | None) -> str:
+    """A short name of the vehicle: the built-in name, or the file's stem."""
+    if model is None:
+        return DEFAULT_VEHICLE
+    return model if model in BUILTIN_VEHICLES else Path(model).stem
+
+
+def _spec(path: Path) -> mujoco.MjSpec:
+    """The file parsed into a spec; a file MuJoCo cannot read is one ConfigError line."""
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except ValueError as exc:
+        raise ConfigError(f"vehicle file {path}: {_mujoco_error(exc)}") from None
+
+
+def _compile(spec: mujoco.MjSpec, path: Path) -> mujoco.MjModel:
+    """``spec.compile()``; a missing mesh or texture file is named as such (ConfigError)."""
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        text = _mujoco_error(exc)
+        match = re.search(r"Error opening file '([^']*)'", text)
+        if match:
+            raise ConfigError(
+                f"vehicle file {path}: mesh or texture file {match.group(1)!r} not found "
+                f"(relative to the file's folder and its compiler assetdir/meshdir/texturedir)"
+            ) from None
+        raise ConfigError(f"vehicle file {path}: {text}") from None
+
+
+def _mujoco_error(exc: BaseException) -> str:
+    """MuJoCo's message on one line."""
+    return " ".join(str(exc).split()).removeprefix("Error: ")
+
+
 def load_model(
     rotor_lag_tau: float | None = None,
     scene: bool = True,
     timestep: float | None = None,
     vehicle: VehicleConfig | None = None,
+    model: str | None = None,
 ) -> mujoco.MjModel:
-    """Compile the quadrotor model, optionally with a first-order lag on the four rotors.
+    """Compile a vehicle's model, optionally with a first-order lag on its rotors.
 
     Parameters
     ----------
     rotor_lag_tau
-        Rotor time constant [s], or ``None`` (default) for no lag: each rotor's thrust then equals
-        its (clamped) ``ctrl`` at once, as in the paper. With a value, each rotor becomes
+        Rotor time constant [s], or ``None`` (default) for the file's own: each rotor's thrust
+        then equals its (clamped) ``ctrl`` at once, as in the paper, unless the file gives
+        its rotors ``dyntype="filter"``. With a value, each rotor becomes
         ``thrust_dot = (ctrl - thrust) / tau`` through MuJoCo actuator dynamics on the same site
         and gear (edited with :class:`mujoco.MjSpec` before compiling). Must be finite and at
         least one physics timestep (1 ms in the shipped model, or ``timestep``).
     scene
         ``True`` (default) loads ``scene.xml`` (floor, light, ``track`` camera); ``False`` loads
-        the vehicle alone (``quadrotor.xml``). The physics is the same.
+        the vehicle alone (``quadrotor.xml``). The physics is the same. A user's file is both.
     timestep
-        Physics step [s] to compile with instead of the MJCF's (1 ms); None keeps the MJCF's.
+        Physics step [s] to compile with instead of the MJCF's (1 ms); None keeps the MJCF's
+        (a user's file at another step: :data:`CONTRACT_TIMESTEP` with RK4).
     vehicle
         How the simulated vehicle differs from the MJCF (:class:`VehicleConfig`: mass, inertia,
         centre of mass, rotor strength), applied to the spec before compiling; None or the
-        default: the MJCF as it is. The file is never edited.
+        default: the MJCF as it is. The file is never edited. Its ``model`` names the vehicle
+        when ``model`` is None.
+    model
+        The vehicle (:func:`vehicle_files`); None: ``vehicle.model``, else the default.
 
     Returns
     -------
@@ -94,7 +186,8 @@ def load_model(
     Raises
     ------
     ConfigError
-        If ``rotor_lag_tau`` is not ``None`` and not a finite number >= the physics timestep.
+        If ``rotor_lag_tau`` is not ``None`` and not a finite number >= the physics timestep,
+        or the vehicle's file cannot be read or compiled.
 
     Notes
     -----
@@ -105,9 +198,13 @@ def load_model(
     tau = 50 ms). Under the other integrators ``filterexact`` is used. The ``hover`` keyframe
     gets the matching activation (thrust = its ctrl), so a reset to it starts in equilibrium.
     """
+    if model is None and vehicle is not None:
+        model = vehicle.model
+    if vehicle is not None and vehicle.model != model:
+        vehicle = replace(vehicle, model=model)
     # A study or a sweep compiles the same model again and again (about 20 ms each time); the
     # compiled model is cached per set of arguments and every caller gets its own copy.
-    args = (rotor_lag_tau, scene, timestep, vehicle)
+    args = (rotor_lag_tau, scene, timestep, vehicle, model)
     try:
         hash(args)
     except TypeError:  # a bad (unhashable) value: validated, and refused, uncached
@@ -115,16 +212,18 @@ def load_model(
     return copy.copy(_compiled(*args))
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)
 def _compiled(
     rotor_lag_tau: float | None,
     scene: bool,
     timestep: float | None,
     vehicle: VehicleConfig | None,
+    model: str | None,
 ) -> mujoco.MjModel:
     """:func:`load_model`'s work, once per set of arguments (never hand out this instance)."""
-    path = SCENE_XML if scene else VEHICLE_XML
-    spec = mujoco.MjSpec.from_file(str(path))
+    vxml, sxml = vehicle_files(model)
+    path = sxml if scene else vxml
+    spec = _spec(path)
     if timestep is not None:
         if (
             isinstance(timestep, bool)
@@ -133,26 +232,62 @@ def _compiled(
         ):
             raise ConfigError(f"physics timestep must be a finite time > 0 s, got {timestep!r}")
         spec.option.timestep = float(timestep)  # before the lag check: tau >= this step
+    elif model not in (None, DEFAULT_VEHICLE):
+        spec.option.timestep = CONTRACT_TIMESTEP
+    if model not in (None, DEFAULT_VEHICLE):
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
     if rotor_lag_tau is not None:
         tau = _check_rotor_lag_tau(rotor_lag_tau, spec.option.timestep)
         _add_rotor_lag(spec, tau)
     if vehicle is not None and vehicle.enabled:
-        _apply_vehicle(spec, vehicle)
-    return spec.compile()
+        _apply_vehicle(spec, vehicle, _compile(spec.copy(), path))
+    return _compile(spec, path)
 
 
-def _apply_vehicle(spec: mujoco.MjSpec, v: VehicleConfig) -> None:
-    """The real vehicle: the body's mass, inertia and centre of mass, each rotor's strength."""
-    body = spec.body(VEHICLE_BODY)
-    if body is None:
-        raise ConfigError(f"model: body {VEHICLE_BODY!r} not found")
+def _free_body(spec: mujoco.MjSpec) -> mujoco.MjsBody:
+    """The spec's top-level body with a free joint (the vehicle; the contract checks it)."""
+    for body in spec.worldbody.bodies:
+        if any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in body.joints):
+            return body
+    raise ConfigError("vehicle: the model has no free-floating body (a body with a freejoint)")
+
+
+def _apply_vehicle(spec: mujoco.MjSpec, v: VehicleConfig, nominal: mujoco.MjModel) -> None:
+    """The real vehicle: the body's mass, inertia and centre of mass, each rotor's strength.
+
+    ``nominal`` is the spec compiled as it is: the free body's compiled inertial (also when
+    the file lets MuJoCo derive it from the geoms) is the one the factors apply to.
+    """
+    body = _free_body(spec)
+    b = int(nominal.jnt_bodyid[_free_joint(nominal, "vehicle")])
+    if not body.explicitinertial or not np.allclose(body.iquat, [1.0, 0.0, 0.0, 0.0]):
+        body.explicitinertial = True  # the compiled inertial, made explicit
+        body.mass = float(nominal.body_mass[b])
+        body.ipos = [float(x) for x in nominal.body_ipos[b]]
+        body.iquat = [float(x) for x in nominal.body_iquat[b]]
+        body.inertia = [float(x) for x in nominal.body_inertia[b]]
+        body.fullinertia = [math.nan] * 6
     if v.mass_kg is not None:
-        body.mass = v.mass_kg
+        others = float(nominal.body_subtreemass[b] - nominal.body_mass[b])
+        if not v.mass_kg > others:
+            raise ConfigError(
+                f"vehicle.mass_kg must exceed the {others:g} kg of the vehicle's child bodies, "
+                f"got {v.mass_kg!r}"
+            )
+        body.mass = v.mass_kg - others if others else v.mass_kg
     body.inertia = [float(i) * s for i, s in zip(body.inertia, v.inertia_scale, strict=True)]
-    body.ipos = list(v.com_offset_m)  # the MJCF's centre of mass is the body origin
-    for name, scale in zip(ROTOR_ACTUATORS, v.rotor_thrust_scale, strict=True):
-        actuator = spec.actuator(name)
-        actuator.gear = [float(g) * scale for g in actuator.gear]  # thrust and yaw torque
+    if any(v.com_offset_m):
+        ipos = [float(x) for x in nominal.body_ipos[b]]
+        body.ipos = [p + c for p, c in zip(ipos, v.com_offset_m, strict=True)]
+    if v.rotor_thrust_scale is not None:
+        n = len(spec.actuators)
+        if len(v.rotor_thrust_scale) != n:
+            raise ConfigError(
+                f"vehicle.rotor_thrust_scale must have one entry per rotor ({n} for vehicle "
+                f"{vehicle_label(v.model)!r}), got {len(v.rotor_thrust_scale)}"
+            )
+        for actuator, scale in zip(spec.actuators, v.rotor_thrust_scale, strict=True):
+            actuator.gear = [float(g) * scale for g in actuator.gear]  # thrust and yaw torque
 
 
 ROTOR_LAG_MAX = 1.0
@@ -162,28 +297,31 @@ anything longer is a typo rather than an experiment."""
 
 
 def nominal_params(
-    rotor_lag_tau: float | None = None, timestep: float | None = None
+    rotor_lag_tau: float | None = None,
+    timestep: float | None = None,
+    model: str | None = None,
 ) -> VehicleParams:
-    """``vehicle_params(load_model(rotor_lag_tau, timestep=timestep))`` without compiling a model
-    per time constant: the MJCF's parameters at ``timestep`` (compiled once per step and kept),
-    with ``rotor_lag_tau`` checked as :func:`load_model` checks it and set in the result.
+    """``vehicle_params(load_model(rotor_lag_tau, timestep=timestep, model=model))`` without
+    compiling a model per time constant: the MJCF's parameters at ``timestep`` (compiled once
+    per step and kept), with ``rotor_lag_tau`` checked as :func:`load_model` checks it and set
+    in the result.
 
     The rotor lag changes only the actuators' dynamics, not what :class:`VehicleParams` reads
     (mass, inertia, geometry, limits); a study whose runs each draw their own lag validates
     them all on one compiled model (issue 9). Raises ConfigError as :func:`load_model` does.
     """
     try:
-        vp = _nominal(timestep)
+        vp = _nominal(timestep, model)
     except TypeError:  # an unhashable timestep: load_model refuses it with its own message
-        vp = vehicle_params(load_model(timestep=timestep))
+        vp = vehicle_params(load_model(timestep=timestep, model=model), model=model)
     if rotor_lag_tau is None:
         return vp
     return replace(vp, rotor_lag_tau=_check_rotor_lag_tau(rotor_lag_tau, vp.timestep))
 
 
 @functools.lru_cache(maxsize=16)
-def _nominal(timestep: float | None) -> VehicleParams:
-    return vehicle_params(load_model(timestep=timestep))
+def _nominal(timestep: float | None, model: str | None = None) -> VehicleParams:
+    return vehicle_params(load_model(timestep=timestep, model=model), model=model)
 
 
 def _check_rotor_lag_tau(rotor_lag_tau: object, timestep: float) -> float:
@@ -201,15 +339,13 @@ def _check_rotor_lag_tau(rotor_lag_tau: object, timestep: float) -> float:
 
 
 def _add_rotor_lag(spec: mujoco.MjSpec, tau: float) -> None:
-    """Give the rotor actuators in ``spec`` first-order dynamics with time constant ``tau``."""
+    """Give the rotor actuators in ``spec`` (all its actuators) first-order dynamics with time
+    constant ``tau``."""
     if spec.option.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         dyntype = mujoco.mjtDyn.mjDYN_FILTER
     else:
         dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
-    for name in ROTOR_ACTUATORS:
-        actuator = spec.actuator(name)
-        if actuator is None:
-            raise ConfigError(f"model: rotor actuator {name!r} not found")
+    for actuator in spec.actuators:  # every actuator is a rotor (the vehicle contract)
         actuator.dyntype = dyntype
         actuator.dynprm[0] = tau
 
@@ -225,47 +361,62 @@ def _add_rotor_lag(spec: mujoco.MjSpec, tau: float) -> None:
 
 @dataclass(frozen=True, eq=False)
 class VehicleParams:
-    """Vehicle parameters read from a compiled model by :func:`vehicle_params`.
+    """Vehicle parameters read from a compiled model by :func:`vehicle_params` (the vehicle
+    contract: README, "Any multirotor").
 
     Arrays are read-only copies. ``eq=False``: instances compare (and hash) by identity.
 
     Attributes
     ----------
     mass
-        Total mass of the vehicle subtree [kg] (``body_subtreemass``).
+        Total mass of the vehicle subtree [kg] (``body_subtreemass`` of the free body).
     inertia
-        Principal moments of inertia about the centre of mass, body axes [kg m^2], shape (3,).
+        Moments of inertia of the subtree about its centre of mass, body axes [kg m^2], shape
+        (3,): the diagonal of ``inertia_tensor`` (what the PD law uses).
     gravity
         Magnitude of ``model.opt.gravity`` [m/s^2].
     rotor_pos
-        Thrust points relative to the centre of mass, body frame [m], shape (4, 3). Only x and y
+        Thrust points relative to the centre of mass, body frame [m], shape (n, 3). Only x and y
         enter the torques (the thrust is along body z).
     yaw_coeff
-        Signed yaw-torque coefficients k_i [m], shape (4,): rotor i adds ``k_i * thrust_i`` about
+        Signed yaw-torque coefficients k_i [m], shape (n,): rotor i adds ``k_i * thrust_i`` about
         body +z (negative for CCW rotors, seen from above).
     thrust_min, thrust_max
-        Per-rotor thrust limits [N] (``actuator_ctrlrange``, equal for the four rotors).
+        Per-rotor thrust limits [N] (``actuator_ctrlrange``, equal for every rotor).
     rotor_lag_tau
         Rotor time constant [s], or ``None`` when the thrust follows ``ctrl`` at once.
     timestep
         Physics timestep [s].
     body_id
-        Id of the vehicle body.
+        Id of the vehicle body (the free body).
     qpos_adr, dof_adr
         Address of the free joint in ``qpos`` (position 3, quaternion w x y z 4) and in ``qvel``
         (world-frame linear velocity 3, body-frame angular velocity 3).
     actuator_ids
-        Ids of the four rotor actuators, in rotor order 1..4 (``ctrl`` = thrust [N]).
+        Ids of the n rotor actuators, in rotor order 1..n (``ctrl`` = thrust [N]).
     imu_site_id
-        Id of the ``imu`` site (at the centre of mass, axes = body axes).
+        Id of the ``imu`` site, or None when the file has none.
     gyro_adr, accel_adr, quat_adr
         ``sensordata`` addresses of the IMU gyro (3, body frame [rad/s]), accelerometer (3,
-        specific force in the body frame [m/s^2]) and orientation (4, w x y z, body to world).
+        specific force in the body frame [m/s^2]) and orientation (4, w x y z, body to world);
+        None when the file has no such sensor (the loops read the state, not the sensors).
     rotor_force_adr
-        ``sensordata`` addresses of the four rotors' ``actuatorfrc`` sensors (thrust [N]).
+        ``sensordata`` addresses of the rotors' ``actuatorfrc`` sensors (thrust [N]), or None.
     rotor_drag
         Linear rotor-drag coefficients (k_x, k_y, k_z) [N/(m/s)], body axes, from the MJCF's
-        ``<numeric name="rotor_drag">`` (used only by runs with wind or aerodynamics).
+        ``<numeric name="rotor_drag">`` (used only by runs with wind or aerodynamics); without
+        one, the default quadrotor's per kilogram times this vehicle's mass (a notice).
+    com
+        Centre of mass of the subtree relative to the free body's origin, body frame [m], (3,).
+    inertia_tensor
+        Inertia tensor about the centre of mass, body axes [kg m^2], shape (3, 3).
+    body_name, actuator_names
+        Names in the file (empty strings for unnamed elements).
+    label
+        The vehicle's name (built-in) or the file's stem.
+    notices
+        One line each: what the contract read differently from the file (drag scaled, step
+        changed, products of inertia left to the loop as a disturbance).
     """
 
     mass: float
@@ -281,16 +432,30 @@ class VehicleParams:
     qpos_adr: int
     dof_adr: int
     actuator_ids: tuple[int, ...]
-    imu_site_id: int
-    gyro_adr: int
-    accel_adr: int
-    quat_adr: int
-    rotor_force_adr: tuple[int, ...]
+    imu_site_id: int | None
+    gyro_adr: int | None
+    accel_adr: int | None
+    quat_adr: int | None
+    rotor_force_adr: tuple[int, ...] | None
     rotor_drag: tuple[float, float, float]
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    inertia_tensor: np.ndarray | None = None
+    body_name: str = VEHICLE_BODY
+    actuator_names: tuple[str, ...] = ROTOR_ACTUATORS
+    label: str = DEFAULT_VEHICLE
+    notices: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.actuator_ids)
-        for name, shape in (("inertia", (3,)), ("rotor_pos", (n, 3)), ("yaw_coeff", (n,))):
+        if self.inertia_tensor is None:
+            object.__setattr__(self, "inertia_tensor", np.diag(np.asarray(self.inertia, float)))
+        for name, shape in (
+            ("inertia", (3,)),
+            ("rotor_pos", (n, 3)),
+            ("yaw_coeff", (n,)),
+            ("com", (3,)),
+            ("inertia_tensor", (3, 3)),
+        ):
             value = np.array(getattr(self, name), dtype=float)
             if value.shape != shape:
                 raise ConfigError(
@@ -298,7 +463,7 @@ class VehicleParams:
                 )
             value.setflags(write=False)
             object.__setattr__(self, name, value)
-        if len(self.rotor_force_adr) != n:
+        if self.rotor_force_adr is not None and len(self.rotor_force_adr) != n:
             raise ConfigError(f"VehicleParams.rotor_force_adr must have {n} entries")
         if not (self.mass > 0 and self.gravity > 0 and self.timestep > 0):
             raise ConfigError("VehicleParams.mass, gravity and timestep must be > 0")
@@ -310,18 +475,29 @@ class VehicleParams:
 
     @property
     def n_rotors(self) -> int:
-        """Number of rotors (4)."""
+        """Number of rotors n (>= 4)."""
         return len(self.actuator_ids)
 
     @property
     def rotor_xy(self) -> np.ndarray:
-        """Rotor positions (x_i, y_i) relative to the centre of mass, body frame [m], (4, 2)."""
+        """Rotor positions (x_i, y_i) relative to the centre of mass, body frame [m], (n, 2)."""
         return self.rotor_pos[:, :2]
 
     @property
     def hover_thrust_per_rotor(self) -> float:
-        """Per-rotor thrust that balances gravity, m g / n [N]."""
+        """Mean per-rotor thrust that balances gravity, m g / n [N]."""
         return self.mass * self.gravity / self.n_rotors
+
+    @property
+    def hover_thrusts(self) -> tuple[float, ...]:
+        """Rotor thrusts [N] that hold the vehicle with zero torque: ``m g c`` with ``c`` the
+        mixer's collective column (the minimum-norm solution of ``E t = (m g, 0, 0, 0)``);
+        equal, ``m g / n``, for a symmetric layout."""
+        c = np.linalg.pinv(self.effectiveness_matrix())[:, 0]
+        n = self.n_rotors
+        if np.all(np.abs(c - 1.0 / n) <= 1e-12):
+            return (self.hover_thrust_per_rotor,) * n
+        return tuple(float(self.mass * self.gravity * ci) for ci in c)
 
     @property
     def thrust_to_weight(self) -> float:
@@ -339,13 +515,41 @@ class VehicleParams:
         return np.vstack([np.ones(self.n_rotors), y, -x, self.yaw_coeff])
 
 
-def vehicle_params(model: mujoco.MjModel) -> VehicleParams:
-    """Read the vehicle parameters from a compiled quadrotor model.
+_PRODUCTS_MAX: Final[float] = 0.25
+"""Largest product of inertia accepted, as a fraction of the smaller of its two moments: the PD
+law uses the diagonal (body axes), the products act on it as a small disturbance torque."""
+
+
+def _free_joint(model: mujoco.MjModel, what: str) -> int:
+    """The model's one free joint (ConfigError naming what is wrong otherwise)."""
+    free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == mujoco.mjtJoint.mjJNT_FREE]
+    if not free:
+        raise ConfigError(
+            f"{what}: no free-floating body (the vehicle must be a body with a <freejoint/>)"
+        )
+    if len(free) > 1:
+        raise ConfigError(f"{what}: {len(free)} free joints; the contract takes one vehicle")
+    return free[0]
+
+
+def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> VehicleParams:
+    """Read the vehicle parameters from a compiled model (the vehicle contract).
+
+    The contract (README, "Any multirotor"): one free-floating body, whose subtree is the
+    vehicle (rigid: no other joints), and n >= 4 actuators, every one a rotor: a ``motor`` or
+    ``general`` actuator at a site of the vehicle whose z axis is the body's z axis, with gear
+    ``0 0 1 0 0 k`` (thrust along the site's z, yaw reaction k [m]), a fixed gain of 1 and no
+    bias (force = ctrl [N]) and its ``ctrlrange`` the rotor's thrust range [N] (the same for
+    every rotor); optional ``dyntype="filter"`` (or ``filterexact``) is the rotor lag. The
+    rotors must produce the collective thrust and the three torques (rank 4) and hold the
+    vehicle's weight with zero torque inside their range.
 
     Parameters
     ----------
+    compiled
+        A compiled model (:func:`load_model`).
     model
-        A model from :func:`load_model` (or any model with the same names).
+        The vehicle's name or file (:func:`vehicle_files`), for the messages and ``label``.
 
     Returns
     -------
@@ -354,78 +558,172 @@ def vehicle_params(model: mujoco.MjModel) -> VehicleParams:
     Raises
     ------
     ConfigError
-        If the model breaks an assumption the project relies on; the message names the model
-        field and what it must be.
+        If the model breaks the contract; the one-line message names what breaks.
     """
-    body_id = _id(model, mujoco.mjtObj.mjOBJ_BODY, VEHICLE_BODY)
-    joint_id = _id(model, mujoco.mjtObj.mjOBJ_JOINT, ROOT_JOINT)
-    if int(model.jnt_type[joint_id]) != mujoco.mjtJoint.mjJNT_FREE or model.jnt_bodyid[
-        joint_id
-    ] != (body_id):
-        raise ConfigError(f"model: joint {ROOT_JOINT!r} must be a free joint of {VEHICLE_BODY!r}")
+    model_name = model
+    model = compiled
+    label = vehicle_label(model_name)
+    what = f"vehicle {label!r}"
+    notices: list[str] = []
+    joint_id = _free_joint(model, what)
+    body_id = int(model.jnt_bodyid[joint_id])
+    if int(model.body_parentid[body_id]) != 0:
+        raise ConfigError(f"{what}: the free body must be a child of the world body")
+    subtree = [b for b in range(model.nbody) if _in_subtree(model, b, body_id)]
+    for b in subtree:
+        if b != body_id and int(model.body_jntnum[b]) > 0:
+            raise ConfigError(
+                f"{what}: body {_name(model, mujoco.mjtObj.mjOBJ_BODY, b)!r} has a joint: the "
+                f"vehicle (the free body's subtree) must be rigid"
+            )
+    # Kinematics at the identity pose: world frame = body frame of the free body.
+    data = mujoco.MjData(model)
+    qadr = int(model.jnt_qposadr[joint_id])
+    data.qpos[qadr : qadr + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    mujoco.mj_kinematics(model, data)
 
     mass = float(model.body_subtreemass[body_id])
-    if abs(mass - float(model.body_mass[body_id])) > _ATOL:
-        raise ConfigError(
-            f"model: body {VEHICLE_BODY!r} must carry all the vehicle's mass (no massive child "
-            f"bodies); body_mass={model.body_mass[body_id]}, body_subtreemass={mass}"
-        )
-    iquat = np.asarray(model.body_iquat[body_id])
-    if not np.allclose(iquat, [1.0, 0.0, 0.0, 0.0], atol=_ATOL):
-        raise ConfigError(
-            f"model: body_iquat of {VEHICLE_BODY!r} must be the identity (principal axes of "
-            f"inertia aligned with the body frame), got {iquat}"
-        )
-    com = np.asarray(model.body_ipos[body_id])
+    if not mass > 0.0:
+        raise ConfigError(f"{what}: the vehicle has no mass")
+    if len(subtree) == 1:
+        com = np.array(model.body_ipos[body_id])
+    else:
+        com = sum(model.body_mass[b] * data.xipos[b] for b in subtree) / mass
+    J = np.zeros((3, 3))
+    for b in subtree:
+        R = data.ximat[b].reshape(3, 3)
+        J = J + R @ np.diag(model.body_inertia[b]) @ R.T
+        d = data.xipos[b] - com
+        if d.any():
+            J = J + model.body_mass[b] * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    inertia = np.array([J[0, 0], J[1, 1], J[2, 2]])
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        lim = _PRODUCTS_MAX * min(inertia[i], inertia[j])
+        if abs(J[i, j]) > lim:
+            raise ConfigError(
+                f"{what}: product of inertia J_{'xyz'[i]}{'xyz'[j]} = {J[i, j]:.4g} kg m^2 is "
+                f"more than {_PRODUCTS_MAX:g} of the moments (principal axes not the body axes, "
+                f"body_iquat {np.round(model.body_iquat[body_id], 6).tolist()}): the PD law "
+                f"uses the body-axis moments"
+            )
+        if abs(J[i, j]) > 1e-12 * max(inertia):
+            notices.append(
+                f"{what}: product of inertia J_{'xyz'[i]}{'xyz'[j]} = {J[i, j]:.3g} kg m^2 "
+                f"({abs(J[i, j]) / min(inertia[i], inertia[j]):.1%} of the moments): the PD "
+                f"law uses the body-axis moments"
+            )
 
-    actuator_ids = tuple(_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ROTOR_ACTUATORS)
+    if model.nu < 4:
+        raise ConfigError(
+            f"{what}: fewer than four rotors ({model.nu} actuator(s)); the contract needs "
+            f"n >= 4 thrust actuators"
+        )
+    actuator_ids = tuple(range(model.nu))
+    names = tuple(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in actuator_ids)
     rotor_pos, yaw_coeff, ranges, taus = [], [], [], []
-    for name, a in zip(ROTOR_ACTUATORS, actuator_ids, strict=True):
-        rotor_pos.append(_rotor_site_pos(model, name, a, body_id) - com)
+    for a, name in zip(actuator_ids, names, strict=True):
+        who = f"{what}: actuator {name or a!r}"
+        if int(model.actuator_trntype[a]) != mujoco.mjtTrn.mjTRN_SITE:
+            raise ConfigError(
+                f"{who} does not act at a site (each rotor is a motor/general actuator with "
+                f"site=...)"
+            )
+        s = int(model.actuator_trnid[a, 0])
+        if not _in_subtree(model, int(model.site_bodyid[s]), body_id):
+            raise ConfigError(f"{who}: its site is not on the vehicle (the free body's subtree)")
+        axis = data.site_xmat[s].reshape(3, 3)[:, 2]
+        if not np.allclose(axis, [0.0, 0.0, 1.0], atol=_ATOL):
+            raise ConfigError(
+                f"{who}: rotor axis not along body z (its site's z axis is "
+                f"{np.round(axis, 6).tolist()} in the body frame)"
+            )
         gear = np.asarray(model.actuator_gear[a])
         if not np.allclose(gear[:5], [0.0, 0.0, 1.0, 0.0, 0.0], atol=_ATOL):
             raise ConfigError(
-                f"model: actuator_gear of {name!r} must be (0, 0, 1, 0, 0, k) (thrust along the "
-                f"site's +z), got {gear}"
+                f"{who}: actuator_gear must be (0, 0, 1, 0, 0, k) (thrust along the site's +z, "
+                f"rotor axis along body z), got {gear.tolist()}"
             )
+        rotor_pos.append(np.array(data.site_xpos[s]) - com)
         yaw_coeff.append(float(gear[5]))
-        _check_force_is_ctrl(model, name, a)
+        _check_force_is_ctrl(model, name or str(a), a)
         if not model.actuator_ctrllimited[a]:
-            raise ConfigError(f"model: actuator {name!r} must be ctrllimited")
+            raise ConfigError(f"{who} must be ctrllimited (ctrlrange = the thrust range [N])")
         ranges.append(tuple(float(v) for v in model.actuator_ctrlrange[a]))
-        taus.append(_rotor_tau(model, name, a))
+        taus.append(_rotor_tau(model, name or str(a), a))
     if len(set(ranges)) != 1:
-        raise ConfigError(f"model: actuator_ctrlrange must be equal for the rotors, got {ranges}")
+        raise ConfigError(f"{what}: actuator_ctrlrange must be equal for the rotors, got {ranges}")
     if len(set(taus)) != 1:
-        raise ConfigError(f"model: the rotors must share one time constant, got {taus}")
+        raise ConfigError(f"{what}: the rotors must share one time constant, got {taus}")
     thrust_min, thrust_max = ranges[0]
+    if thrust_min < 0.0:
+        raise ConfigError(f"{what}: ctrlrange must be a thrust range >= 0 N, got {ranges[0]}")
 
-    imu_site_id = _id(model, mujoco.mjtObj.mjOBJ_SITE, IMU_SITE)
-    if model.site_bodyid[imu_site_id] != body_id:
-        raise ConfigError(f"model: site {IMU_SITE!r} must belong to body {VEHICLE_BODY!r}")
+    E = np.vstack([np.ones(len(names)), [p[1] for p in rotor_pos], [-p[0] for p in rotor_pos]])
+    if np.linalg.matrix_rank(E, tol=1e-9) < 3:
+        raise ConfigError(
+            f"{what}: the rotors cannot produce roll and pitch torques (rotor positions "
+            f"{np.round(np.array(rotor_pos)[:, :2], 4).tolist()} m about the centre of mass)"
+        )
+    if np.linalg.matrix_rank(np.vstack([E, yaw_coeff]), tol=1e-9) < 4:
+        raise ConfigError(
+            f"{what}: the allocation cannot produce yaw (rank 3 < 4): yaw coefficients "
+            f"k = {yaw_coeff} m (gear[5]) need opposite signs on opposite spins"
+        )
 
+    imu_site_id = _optional_id(model, mujoco.mjtObj.mjOBJ_SITE, IMU_SITE)
+    if imu_site_id is not None and not _in_subtree(
+        model, int(model.site_bodyid[imu_site_id]), body_id
+    ):
+        raise ConfigError(f"{what}: site {IMU_SITE!r} must belong to the vehicle")
     site = mujoco.mjtObj.mjOBJ_SITE
-    gyro_adr = _sensor_adr(model, GYRO_SENSOR, mujoco.mjtSensor.mjSENS_GYRO, site, imu_site_id)
-    accel_adr = _sensor_adr(
-        model, ACCEL_SENSOR, mujoco.mjtSensor.mjSENS_ACCELEROMETER, site, imu_site_id
-    )
-    quat_adr = _sensor_adr(model, QUAT_SENSOR, mujoco.mjtSensor.mjSENS_FRAMEQUAT, site, imu_site_id)
-    rotor_force_adr = tuple(
-        _sensor_adr(model, s, mujoco.mjtSensor.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
-        for s, a in zip(ROTOR_FORCE_SENSORS, actuator_ids, strict=True)
-    )
+    gyro_adr = accel_adr = quat_adr = None
+    if imu_site_id is not None:
+        gyro_adr = _optional_sensor_adr(
+            model, GYRO_SENSOR, mujoco.mjtSensor.mjSENS_GYRO, site, imu_site_id
+        )
+        accel_adr = _optional_sensor_adr(
+            model, ACCEL_SENSOR, mujoco.mjtSensor.mjSENS_ACCELEROMETER, site, imu_site_id
+        )
+        quat_adr = _optional_sensor_adr(
+            model, QUAT_SENSOR, mujoco.mjtSensor.mjSENS_FRAMEQUAT, site, imu_site_id
+        )
+    force = [
+        _optional_sensor_adr(
+            model,
+            f"{n}_force",
+            mujoco.mjtSensor.mjSENS_ACTUATORFRC,
+            mujoco.mjtObj.mjOBJ_ACTUATOR,
+            a,
+        )
+        for n, a in zip(names, actuator_ids, strict=True)
+    ]
+    rotor_force_adr = tuple(force) if all(f is not None for f in force) else None
 
-    drag_id = _id(model, mujoco.mjtObj.mjOBJ_NUMERIC, ROTOR_DRAG)
-    adr, size = int(model.numeric_adr[drag_id]), int(model.numeric_size[drag_id])
-    if size != 3:
-        raise ConfigError(f"model: numeric {ROTOR_DRAG!r} must have 3 values, got {size}")
-    kx, ky, kz = (float(v) for v in model.numeric_data[adr : adr + 3])
-    if min(kx, ky, kz) < 0.0:
-        raise ConfigError(f"model: numeric {ROTOR_DRAG!r} must be >= 0, got {(kx, ky, kz)}")
-
-    return VehicleParams(
+    drag_id = _optional_id(model, mujoco.mjtObj.mjOBJ_NUMERIC, ROTOR_DRAG)
+    if drag_id is not None:
+        adr, size = int(model.numeric_adr[drag_id]), int(model.numeric_size[drag_id])
+        if size != 3:
+            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must have 3 values, got {size}")
+        kx, ky, kz = (float(v) for v in model.numeric_data[adr : adr + 3])
+        if min(kx, ky, kz) < 0.0:
+            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must be >= 0, got {(kx, ky, kz)}")
+    else:
+        if model_name in (None, DEFAULT_VEHICLE):
+            raise ConfigError(f"model: no numeric named {ROTOR_DRAG!r}")
+        ref = _nominal(None)
+        kx, ky, kz = (k / ref.mass * mass for k in ref.rotor_drag)
+        notices.append(
+            f"{what}: no <numeric name={ROTOR_DRAG!r}>: rotor drag scaled from the default "
+            f"vehicle's by mass, ({kx:.3g}, {ky:.3g}, {kz:.3g}) N/(m/s)"
+        )
+    if model.opt.density > 0.0 or model.opt.viscosity > 0.0:
+        notices.append(
+            f"{what}: the file sets density {model.opt.density:g} / viscosity "
+            f"{model.opt.viscosity:g}: MuJoCo's own fluid forces act on it too"
+        )
+    vp = VehicleParams(
         mass=mass,
-        inertia=np.array(model.body_inertia[body_id]),
+        inertia=inertia,
         gravity=float(np.linalg.norm(model.opt.gravity)),
         rotor_pos=np.array(rotor_pos),
         yaw_coeff=np.array(yaw_coeff),
@@ -434,7 +732,7 @@ def vehicle_params(model: mujoco.MjModel) -> VehicleParams:
         rotor_lag_tau=taus[0],
         timestep=float(model.opt.timestep),
         body_id=body_id,
-        qpos_adr=int(model.jnt_qposadr[joint_id]),
+        qpos_adr=qadr,
         dof_adr=int(model.jnt_dofadr[joint_id]),
         actuator_ids=actuator_ids,
         imu_site_id=imu_site_id,
@@ -443,7 +741,68 @@ def vehicle_params(model: mujoco.MjModel) -> VehicleParams:
         quat_adr=quat_adr,
         rotor_force_adr=rotor_force_adr,
         rotor_drag=(kx, ky, kz),
+        com=com,
+        inertia_tensor=J,
+        body_name=_name(model, mujoco.mjtObj.mjOBJ_BODY, body_id),
+        actuator_names=names,
+        label=label,
+        notices=tuple(notices) + _file_notices(model_name),
     )
+    hover = vp.hover_thrusts
+    if not all(thrust_min <= t <= thrust_max for t in hover):
+        raise ConfigError(
+            f"{what}: the rotors cannot hold the vehicle: hover needs "
+            f"{min(hover):.4g}-{max(hover):.4g} N per rotor, ctrlrange is "
+            f"[{thrust_min:g}, {thrust_max:g}] N ({mass:g} kg)"
+        )
+    return vp
+
+
+@functools.lru_cache(maxsize=16)
+def _file_notices(model_name: str | None) -> tuple[str, ...]:
+    """What compiling a user's file changed: its step and integrator (:data:`CONTRACT_TIMESTEP`)."""
+    if model_name in (None, DEFAULT_VEHICLE):
+        return ()
+    spec = _spec(vehicle_files(model_name)[1])
+    o = spec.option
+    if o.timestep == CONTRACT_TIMESTEP and o.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        return ()
+    return (
+        f"vehicle {vehicle_label(model_name)!r}: the file's step {o.timestep:g} s "
+        f"({o.integrator.name.removeprefix('mjINT_')}) runs at {CONTRACT_TIMESTEP:g} s, RK4 "
+        f"(the 1 kHz inner loop)",
+    )
+
+
+def _in_subtree(model: mujoco.MjModel, b: int, root: int) -> bool:
+    """Is body ``b`` the body ``root`` or one of its descendants?"""
+    while b > 0:
+        if b == root:
+            return True
+        b = int(model.body_parentid[b])
+    return b == root
+
+
+def _name(model: mujoco.MjModel, objtype: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(model, objtype, i) or ""
+
+
+def _optional_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int | None:
+    i = mujoco.mj_name2id(model, objtype, name)
+    return None if i < 0 else int(i)
+
+
+def _optional_sensor_adr(
+    model: mujoco.MjModel,
+    name: str,
+    sensor_type: mujoco.mjtSensor,
+    objtype: mujoco.mjtObj,
+    objid: int,
+) -> int | None:
+    """:func:`_sensor_adr` of a sensor the file may lack (None then)."""
+    if _optional_id(model, mujoco.mjtObj.mjOBJ_SENSOR, name) is None:
+        return None
+    return _sensor_adr(model, name, sensor_type, objtype, objid)
 
 
 def _id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
@@ -453,22 +812,6 @@ def _id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
         kind = objtype.name.removeprefix("mjOBJ_").lower()
         raise ConfigError(f"model: no {kind} named {name!r}")
     return int(i)
-
-
-def _rotor_site_pos(model: mujoco.MjModel, name: str, a: int, body_id: int) -> np.ndarray:
-    """Position of rotor actuator ``a``'s site in the body frame; checks its axes are the body's."""
-    if int(model.actuator_trntype[a]) != mujoco.mjtTrn.mjTRN_SITE:
-        raise ConfigError(f"model: actuator {name!r} must act on a site (trntype site)")
-    s = int(model.actuator_trnid[a, 0])
-    if model.site_bodyid[s] != body_id:
-        raise ConfigError(f"model: the site of actuator {name!r} must belong to {VEHICLE_BODY!r}")
-    quat = np.asarray(model.site_quat[s])
-    if not np.allclose(quat, [1.0, 0.0, 0.0, 0.0], atol=_ATOL):
-        raise ConfigError(
-            f"model: site_quat of the site of {name!r} must be the identity (thrust along body "
-            f"+z), got {quat}"
-        )
-    return np.array(model.site_pos[s])
 
 
 def _check_force_is_ctrl(model: mujoco.MjModel, name: str, a: int) -> None:

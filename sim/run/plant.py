@@ -74,11 +74,13 @@ class Plant:
         )
         # what the controllers know: the nominal vehicle of the MJCF
         nominal = (
-            load_model(rotor_lag_tau=rotor_lag_tau, scene=True, timestep=timestep)
+            load_model(
+                rotor_lag_tau=rotor_lag_tau, scene=True, timestep=timestep, model=vehicle.model
+            )
             if vehicle.enabled
             else self.model
         )
-        self.params: VehicleParams = vehicle_params(nominal)
+        self.params: VehicleParams = vehicle_params(nominal, model=vehicle.model)
         p = self.params
         self.real = self._real_vehicle(vehicle)
         self.data = mujoco.MjData(self.model)
@@ -101,7 +103,7 @@ class Plant:
             "mass": float(m.body_mass[b]),
             "inertia": [float(x) for x in m.body_inertia[b]],
             "com_offset": [float(x) for x in m.body_ipos[b]],
-            "rotor_thrust_scale": list(v.rotor_thrust_scale),
+            "rotor_thrust_scale": list(v.scales(self.params.n_rotors)),
         }
 
     @property
@@ -110,12 +112,13 @@ class Plant:
         return float(self.model.opt.timestep)
 
     def reset(self, position: tuple[float, float, float]) -> None:
-        """At rest, level, at ``position`` [m]; rotors at hover thrust m*g/4 (and so their lag)."""
+        """At rest, level, at ``position`` [m]; rotors at their hover thrusts (m g / n each for a
+        symmetric layout; and so their lag)."""
         mujoco.mj_resetData(self.model, self.data)
         q = self._q
         self.qpos[q : q + 3] = position
         self.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
-        hover = self.params.hover_thrust_per_rotor
+        hover = self.params.hover_thrusts
         self.ctrl[self._act] = hover
         if self.model.na:
             self.data.act[:] = hover
@@ -200,7 +203,7 @@ class Plant:
         return x
 
     def rotor_thrusts(self) -> np.ndarray:
-        """Thrust each rotor produced over the last step [N], shape (4,)."""
+        """Thrust each rotor produced over the last step [N], shape (n,)."""
         return self.actuator_force[self._act].copy()
 
     def fast_io(
@@ -213,18 +216,18 @@ class Plant:
         Returns ``(read_pose, read_rates, rotor_ctrl, read_rotor_force)``: ``read_pose()`` gives
         ``[x, y, z, qw, qx, qy, qz]`` and ``read_rates()`` the body rates ``[wx, wy, wz]`` as
         plain floats (one call each, bound ``tolist`` of views into MjData); ``rotor_ctrl`` is the
-        view of the four rotor commands (write ``rotor_ctrl[i] = t``); ``read_rotor_force()``
+        view of the n rotor commands (write ``rotor_ctrl[i] = t``); ``read_rotor_force()``
         gives the thrust each rotor produced over the last step.
         """
-        a0 = self._act[0]
-        if self._act != list(range(a0, a0 + 4)):
-            raise ConfigError("model: the four rotor actuators must have consecutive ids")
+        a0, n = self._act[0], len(self._act)
+        if self._act != list(range(a0, a0 + n)):
+            raise ConfigError("model: the rotor actuators must have consecutive ids")
         q, v = self._q, self._v
         return (
             self.qpos[q : q + 7].tolist,
             self.qvel[v + 3 : v + 6].tolist,
-            self.ctrl[a0 : a0 + 4],
-            self.actuator_force[a0 : a0 + 4].tolist,
+            self.ctrl[a0 : a0 + n],
+            self.actuator_force[a0 : a0 + n].tolist,
         )
 
     def fast_velocity(self) -> Callable[[], list[float]]:
@@ -234,8 +237,8 @@ class Plant:
         return self.qvel[v : v + 3].tolist
 
     # ------------------------------------------------------------- inputs
-    def set_rotor_thrusts(self, thrusts: tuple[float, float, float, float]) -> None:
-        """Command the four rotors [N] (clamped to ctrlrange by MuJoCo)."""
+    def set_rotor_thrusts(self, thrusts: tuple[float, ...]) -> None:
+        """Command the n rotors [N] (clamped to ctrlrange by MuJoCo)."""
         self.ctrl[self._act] = thrusts
 
     def set_world_force(self, force: tuple[float, float, float]) -> None:

@@ -108,6 +108,11 @@ class Scenario:
         all off by default.
     heading : Heading or None
         Heading command psi_d(t) (full mode only); None: no heading change (decision 12).
+    mpc_limits_given : bool
+        The scenario gives its own thrust limits (a file's ``[mpc] f_min`` / ``f_max``): they
+        are used as they are on every vehicle; otherwise the limits, newtons for the paper's
+        1 kg vehicle, scale with the vehicle's weight
+        (:func:`quadmpc.sim.run.cascade.vehicle_limits`).
     mpc_mass, mpc_g : float or None
         The MPC's own model of the vehicle [kg], [m/s^2] (TOML ``[mpc] mass``, ``g``); None:
         the MJCF's nominal values. ``conditions.vehicle.mass_kg`` is the real vehicle's.
@@ -125,6 +130,7 @@ class Scenario:
     heading: Heading | None = None
     mpc_mass: float | None = None
     mpc_g: float | None = None
+    mpc_limits_given: bool = False
 
     def __post_init__(self) -> None:
         duration = finite_number("duration", self.duration)
