@@ -80,6 +80,15 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"quadmpc {version('quadmpc')}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("list", help="list the paper's scenarios and sweeps")
+    veh = sub.add_parser(
+        "vehicle",
+        help="print what the vehicle contract reads from a vehicle (a built-in or an MJCF file)",
+        description="Read a vehicle as the runs do (mass, inertia, rotors, limits, allocation) "
+        "and print it; a file that breaks the vehicle contract is one line, exit 2.",
+    )
+    veh.add_argument(
+        "vehicle", metavar="NAME|FILE.xml", help="quadrotor, x2, cf2, hexa, or an MJCF file"
+    )
 
     run = sub.add_parser(
         "run",
@@ -164,6 +173,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="TAU",
         help="first-order rotor lag [s], full mode only (default: none)",
+    )
+    run.add_argument(
+        "--vehicle",
+        default=None,
+        metavar="NAME|FILE.xml",
+        help="the vehicle: quadrotor (default), x2, cf2, hexa, or an MJCF file keeping the "
+        "vehicle contract (see 'quadmpc vehicle')",
     )
     run.add_argument("--config", type=Path, help="user scenario (TOML)")
     run.add_argument(
@@ -424,6 +440,81 @@ CONTROLLER_FAILED = 4
 """Exit code of a command in which a controller failed during a run (its files are written)."""
 
 
+def cmd_vehicle(args: argparse.Namespace) -> int:
+    """``quadmpc vehicle NAME|FILE.xml``: the vehicle as the contract reads it (stdout), its
+    notices as warnings (stderr)."""
+    from quadmpc.sim.conditions.vehicle import VehicleConfig
+    from quadmpc.sim.run.model import nominal_params
+
+    model = VehicleConfig(model=args.vehicle).model
+    vp = nominal_params(model=model)
+    for line in vp.notices:
+        warnings.warn(line, stacklevel=1)
+    print(vehicle_report(vp))
+    return 0
+
+
+def vehicle_report(vp: Any) -> str:
+    """The text ``quadmpc vehicle`` prints for :class:`VehicleParams` ``vp``."""
+    import numpy as np
+
+    from quadmpc.attitude.mixer import Mixer, MixerGeometry
+
+    E = vp.effectiveness_matrix()
+    rank = int(np.linalg.matrix_rank(E, tol=1e-9))
+    mixer = Mixer(
+        MixerGeometry(
+            rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
+            yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
+            t_min=vp.thrust_min,
+            t_max=vp.thrust_max,
+        )
+    )
+    weight = vp.mass * vp.gravity
+    *hover, _ = mixer.mix(weight, 0.0, 0.0, 0.0)
+    J = vp.inertia_tensor
+    lines = [
+        f"vehicle        {vp.label} (body {vp.body_name!r}, {vp.n_rotors} rotors)",
+        f"mass           {vp.mass:.6g} kg (weight {weight:.6g} N, g = {vp.gravity:g} m/s^2)",
+        f"centre of mass {_vec(vp.com)} m from the body origin, body frame",
+        "inertia        about the centre of mass, body axes [kg m^2]:",
+        *(f"               {_vec(row)}" for row in J),
+        f"thrust range   [{vp.thrust_min:g}, {vp.thrust_max:g}] N per rotor"
+        + (f", lag tau = {vp.rotor_lag_tau:g} s" if vp.rotor_lag_tau else ", no lag"),
+        f"hover          {_vec(hover)} N per rotor (sum {sum(hover):.9g} N)",
+        f"thrust/weight  {vp.thrust_to_weight:.4g}",
+        f"drag           {_vec(vp.rotor_drag)} N/(m/s), body x, y, z",
+        f"physics step   {vp.timestep:g} s",
+        "rotors         #  actuator      x [m]      y [m]      z [m]     k [m]  spin",
+    ]
+    rows = zip(vp.actuator_names, vp.rotor_pos, vp.yaw_coeff, strict=True)
+    for i, (name, p, k) in enumerate(rows, 1):
+        spin = "CCW" if k < 0 else "CW" if k > 0 else "-"
+        lines.append(
+            f"               {i:<2} {name or '-':<10} {p[0]:>+9.4f}  {p[1]:>+9.4f}  {p[2]:>+9.4f} "
+            f" {k:>+8.5f}  {spin}"
+        )
+    lines.append(f"allocation     rank {rank} of 4 (thrust, roll, pitch, yaw)")
+    _, rx, ry, rz = mixer.coefficients
+    for axis, col in (("roll  tau_x", rx), ("pitch tau_y", ry), ("yaw   tau_z", rz)):
+        margin = _margin(hover, col, vp)
+        lines.append(f"margin {axis}  +-{margin:.4g} N m at hover (along the mixer pattern)")
+    return "\n".join(lines)
+
+
+def _vec(v: Any) -> str:
+    return "(" + ", ".join(f"{float(x):.6g}" for x in v) + ")"
+
+
+def _margin(hover: list[float], col: tuple[float, ...], vp: Any) -> float:
+    """Largest torque of either sign about one axis that fits the rotors' range at hover."""
+    best = float("inf")
+    for h, r in zip(hover, col, strict=True):
+        if r:
+            best = min(best, (vp.thrust_max - h) / abs(r), (h - vp.thrust_min) / abs(r))
+    return best
+
+
 def cmd_list() -> int:
     for name in PAPER:
         sc = scenarios.get(name)
@@ -498,6 +589,9 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any]:
     swept = {"sweep-N": "N", "sweep-M": "M"}.get(args.scenario or "")
     if swept is not None and getattr(args, swept) is not None:
         raise QuadmpcError(f"--{swept}: {args.scenario} sweeps {swept} itself; give only the other")
+    vehicle = getattr(args, "vehicle", None)
+    if vehicle is not None:
+        todo = tuple(with_vehicle(s, vehicle) for s in todo)
     given = _given(args)
     mpc_changes = {
         k: given[k] for k in ("N", "M", "constraint", "facets", "tilt_margin_deg") if k in given
@@ -532,6 +626,28 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any]:
     return todo, settings
 
 
+def with_vehicle(sc: Scenario, model: str) -> Scenario:
+    """The scenario flown on vehicle ``model`` (``--vehicle``; replaces ``[vehicle] model``)."""
+    from dataclasses import replace
+
+    try:
+        v = replace(sc.conditions.vehicle, model=model)
+    except QuadmpcError as exc:
+        raise QuadmpcError(str(exc).replace("vehicle.model", "--vehicle", 1)) from None
+    return replace(sc, conditions=replace(sc.conditions, vehicle=v))
+
+
+def vehicle_notices(todo: tuple[Scenario, ...], settings: Any) -> list[str]:
+    """The vehicle contract's notices (drag scaled, step changed, ...), once per vehicle."""
+    from quadmpc.sim.run.model import nominal_params
+
+    lines: dict[str, None] = {}
+    for s in todo:
+        vp = nominal_params(timestep=settings.physics_dt, model=s.conditions.vehicle.model)
+        lines.update(dict.fromkeys(vp.notices))
+    return list(lines)
+
+
 def ignored_settings(todo: tuple[Scenario, ...], settings: Any) -> list[str]:
     """One warning line per setting of a scenario file that the run ignores (PX4's controller
     and the MPC's options, the cone and ``facets``); never part of the run name."""
@@ -558,7 +674,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             validate(s, settings)
         except QuadmpcError as exc:
             raise _in_cli_words(exc, given) from None
-    for line in ignored_settings(todo, settings):
+    for line in ignored_settings(todo, settings) + vehicle_notices(todo, settings):
         warnings.warn(line, stacklevel=1)
     live = None
     if args.spawn:
@@ -930,6 +1046,8 @@ def _main(args: argparse.Namespace) -> int:
             return cmd_list()
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "vehicle":
+            return cmd_vehicle(args)
         if args.command == "study":
             from quadmpc.sim.studies.cli import cmd_study
 

@@ -104,9 +104,9 @@ GOOD_K = SYMMETRIC.yaw_coefficients
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"rotor_xy": GOOD_XY[:3]}, r"rotor_xy must be 4 \(x, y\) pairs in m"),
-        ({"rotor_xy": (*GOOD_XY[:3], (0.1,))}, r"rotor_xy must be 4 \(x, y\) pairs in m"),
-        ({"rotor_xy": 3.0}, r"rotor_xy must be 4 \(x, y\) pairs in m"),
+        ({"rotor_xy": GOOD_XY[:3]}, r"rotor_xy must be 4 to 64 \(x, y\) pairs in m"),
+        ({"rotor_xy": (*GOOD_XY[:3], (0.1,))}, r"rotor_xy must be 4 to 64 \(x, y\) pairs in m"),
+        ({"rotor_xy": 3.0}, r"rotor_xy must be 4 to 64 \(x, y\) pairs in m"),
         (
             {"rotor_xy": (*GOOD_XY[:3], (0.1, math.nan))},
             r"rotor_xy\[3\]\[1\] must be a finite number \[m\]",
@@ -117,9 +117,9 @@ GOOD_K = SYMMETRIC.yaw_coefficients
         ({"t_max": -1.0}, r"t_max must be > t_min"),
         ({"t_min": math.nan}, r"t_min must be a finite number \[N\]"),
         # Equal yaw coefficients: the yaw row is a multiple of the thrust row.
-        ({"yaw_coefficients": (K, K, K, K)}, r"allocation matrix must be invertible"),
+        ({"yaw_coefficients": (K, K, K, K)}, r"allocation matrix must have rank 4"),
         # All four rotors on one line: no pitch authority.
-        ({"rotor_xy": ((0.1, 0.1), (0.1, -0.1), (0.1, 0.2), (0.1, -0.2))}, r"invertible"),
+        ({"rotor_xy": ((0.1, 0.1), (0.1, -0.1), (0.1, 0.2), (0.1, -0.2))}, r"rank 4"),
         # Centre of mass outside the rotor square: some rotor must pull down to hover.
         (
             {"rotor_xy": tuple((x + 0.3, y) for x, y in GOOD_XY)},

@@ -9,6 +9,7 @@ differs from the default (which is every paper scenario's):
 ========================  ==================  ======================================
 setting                   default             tag
 ========================  ==================  ======================================
+``vehicle.model``         ``"quadrotor"``     the vehicle's name (``x2``) or file stem
 ``mpc.N``, ``mpc.M``      70, 10              ``N<N>-M<M>`` (both, as the sweeps)
 ``mpc.constraint``        ``"pyramid"``       ``circumscribed`` / ``cone``
 ``mpc.facets``            4                   ``f<facets>`` (not with the cone)
@@ -30,12 +31,14 @@ Pure Python: nothing here imports the simulator.
 
 from __future__ import annotations
 
+import re
 from dataclasses import MISSING, fields
+from pathlib import PurePath
 from typing import Any
 
 from quadmpc.mpc.config import MPCConfig
 
-__all__ = ["DEFAULT_MPC", "not_applicable", "run_name", "run_tags"]
+__all__ = ["DEFAULT_MPC", "not_applicable", "run_name", "run_tags", "vehicle_tag"]
 
 DEFAULT_MPC = MPCConfig()
 """The MPC settings the tags are taken against: the paper's (Sec. 4), every paper scenario's
@@ -103,6 +106,17 @@ def run_tags(mpc: MPCConfig, settings: Any) -> list[str]:
     return tags
 
 
+def vehicle_tag(scenario: Any) -> list[str]:
+    """``[<vehicle>]`` for a run on another vehicle than the default quadrotor: a built-in's
+    name, or a file's stem made a valid folder name; ``[]`` for the default."""
+    conditions = getattr(scenario, "conditions", None)
+    model = getattr(getattr(conditions, "vehicle", None), "model", None)
+    if model is None:
+        return []
+    stem = PurePath(model).stem if model.lower().endswith(".xml") else model
+    return [re.sub(r"[^A-Za-z0-9._]", "_", stem)]
+
+
 def run_name(scenario: Any, settings: Any) -> str:
     """The name of a run and of its folder: ``<scenario>[-<tags>]-<mode>[-preview][-px4]``.
 
@@ -113,7 +127,8 @@ def run_name(scenario: Any, settings: Any) -> str:
     settings : RunSettings
         Its ``mode``, ``preview``, ``controller``, ``solver`` and ``rotor_lag_tau`` are read.
     """
-    parts = [scenario.name, *run_tags(scenario.mpc, settings), settings.mode]
+    parts = [scenario.name, *vehicle_tag(scenario), *run_tags(scenario.mpc, settings)]
+    parts.append(settings.mode)
     if settings.preview:
         parts.append("preview")
     if settings.controller != "mpc":
