@@ -247,7 +247,9 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 
 
 def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
-    """The visible geoms of body ``quadrotor`` in a compiled model, in model order.
+    """The visible geoms of the vehicle (the free body and its subtree, as the vehicle contract
+    reads it) in a compiled model, in model order, in the free body's frame. Mesh geoms are
+    left out (drawn as nothing; a vehicle of meshes only falls back to nothing drawn).
 
     Parameters
     ----------
@@ -264,18 +266,22 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
         If the body is missing, has no geoms, or has a geom type Rerun has no primitive for
         here (mesh, plane, height field, SDF).
     """
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, VEHICLE_BODY)
-    if body < 0:
-        raise ValueError(f"model has no body {VEHICLE_BODY!r}")
+    free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == mujoco.mjtJoint.mjJNT_FREE]
+    if not free:
+        raise ValueError("model has no free-floating body (the vehicle)")
+    body = int(model.jnt_bodyid[free[0]])
+    vehicle_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or VEHICLE_BODY
     out = []
     for g in range(model.ngeom):
         if model.geom_bodyid[g] != body or model.geom_rgba[g, 3] <= 0:
             continue
+        if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_MESH:
+            continue  # meshes: not drawn (primitives only)
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
         kind = _GEOM_KINDS.get(int(model.geom_type[g]))
         if kind is None:
             raise ValueError(
-                f"geom {name!r} of {VEHICLE_BODY!r} has type {int(model.geom_type[g])}; the "
+                f"geom {name!r} of {vehicle_name!r} has type {int(model.geom_type[g])}; the "
                 f"recorder draws {', '.join(_GEOM_KINDS.values())}"
             )
         out.append(
@@ -289,7 +295,7 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
             )
         )
     if not out:
-        raise ValueError(f"body {VEHICLE_BODY!r} has no visible geoms")
+        raise ValueError(f"body {vehicle_name!r} has no visible geoms")
     return tuple(out)
 
 
@@ -614,8 +620,8 @@ def _send_forces(
     )
     _scalars(rec, "plots/tilt/act", idx, tilt_deg(f_act))
     _scalars(rec, "plots/thrust/act", idx, np.linalg.norm(f_act, axis=1))
-    for i, name in enumerate(_ROTORS):
-        _scalars(rec, f"plots/rotors/{name}", idx, rotor[:, i])
+    for i in range(rotor.shape[1]):  # n rotors: plots/rotors/1..n
+        _scalars(rec, f"plots/rotors/{i + 1}", idx, rotor[:, i])
 
 
 def _send_trajectory(rec: rr.RecordingStream, t_ns: np.ndarray, segments: list[np.ndarray]) -> None:
@@ -657,15 +663,23 @@ def _floor_z(model: mujoco.MjModel) -> float:
 _Scene = tuple[tuple[GeomShape, ...], float]
 
 
-@functools.lru_cache(maxsize=1)
-def _shipped_scene() -> _Scene:
-    """Vehicle geoms and floor height of the shipped ``scene.xml`` (compiled once, ~30 ms)."""
-    model = load_model(scene=True)
+@functools.lru_cache(maxsize=8)
+def _shipped_scene(vehicle: str | None = None) -> _Scene:
+    """Vehicle geoms and floor height of a vehicle's scene (compiled once, ~30 ms): the
+    shipped ``scene.xml`` for None, else the vehicle named (``[vehicle] model``)."""
+    model = load_model(scene=True, model=vehicle)
     return vehicle_geoms(model), _floor_z(model)
 
 
-def _scene_of(model: mujoco.MjModel | None) -> _Scene:
-    return _shipped_scene() if model is None else (vehicle_geoms(model), _floor_z(model))
+def _scene_of(model: mujoco.MjModel | str | None) -> _Scene:
+    if model is None or isinstance(model, str):
+        return _shipped_scene(model)
+    return vehicle_geoms(model), _floor_z(model)
+
+
+def _vehicle_of(scenario: Any) -> str | None:
+    """The ``[vehicle] model`` of a scenario (None: the default quadrotor)."""
+    return getattr(getattr(getattr(scenario, "conditions", None), "vehicle", None), "model", None)
 
 
 def _send_result(rec: rr.RecordingStream, result: RunResult, scene: _Scene) -> None:
@@ -740,7 +754,7 @@ def record(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temp_path(path)
-    scene = _scene_of(model)
+    scene = _scene_of(model if model is not None else _vehicle_of(result.scenario))
     rec = rr.RecordingStream(app_id, send_properties=True)
     try:
         rec.save(tmp, default_blueprint=default_blueprint(result.r_d))
@@ -976,7 +990,7 @@ class LiveRecorder:
         self._finished = False
         self._live = True  # False after a streaming error: finish() then sends the rest
         self._model, self._app_id = model, app_id
-        geoms, self._floor_z = _scene_of(model)
+        geoms, self._floor_z = _scene_of(model if model is not None else _vehicle_of(scenario))
 
         # Rerun ignores spawn() without an enabled recording ("Rerun is disabled - spawn() call
         # ignored"): the stream exists before the viewer is spawned for it.
