@@ -769,7 +769,7 @@ def _file_notices(model_name: str | None) -> tuple[str, ...]:
         return ()
     return (
         f"vehicle {vehicle_label(model_name)!r}: the file's step {o.timestep:g} s "
-        f"({o.integrator.name.removeprefix('mjINT_')}) runs at {CONTRACT_TIMESTEP:g} s, RK4 "
+        f"({mujoco.mjtIntegrator(o.integrator).name.removeprefix('mjINT_')}) runs at {CONTRACT_TIMESTEP:g} s, RK4 "
         f"(the 1 kHz inner loop)",
     )
 
