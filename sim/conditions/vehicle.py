@@ -116,7 +116,7 @@ class VehicleConfig:
                     raise ConfigError(
                         f"vehicle.rotor_thrust_scale[{i}] must be in [{lo:g}, {hi:g}], got {v!r}"
                     )
-            s(self, "rotor_thrust_scale", None if all(v == 1.0 for v in rs) else rs)
+            s(self, "rotor_thrust_scale", rs)
         if self.model is not None:
             s(self, "model", _resolve_model(self.model))
 
@@ -127,8 +127,14 @@ class VehicleConfig:
             self.mass_kg is not None
             or self.inertia_scale != (1.0, 1.0, 1.0)
             or self.com_offset_m != (0.0, 0.0, 0.0)
-            or self.rotor_thrust_scale is not None
+            or self._scaled
         )
+
+    @property
+    def _scaled(self) -> bool:
+        """A rotor_thrust_scale other than all ones."""
+        r = self.rotor_thrust_scale
+        return r is not None and any(v != 1.0 for v in r)
 
     @property
     def needs_rotors(self) -> bool:
@@ -136,7 +142,7 @@ class VehicleConfig:
         return (
             self.inertia_scale != (1.0, 1.0, 1.0)
             or self.com_offset_m != (0.0, 0.0, 0.0)
-            or self.rotor_thrust_scale is not None
+            or self._scaled
         )
 
     def scales(self, n: int) -> tuple[float, ...]:

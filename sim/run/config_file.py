@@ -312,6 +312,14 @@ def from_dict(
         for k in ("mu", "rho"):
             if k in mc and isinstance(mc[k], list):
                 mc[k] = tuple(mc[k])
+        model = changes["conditions"].vehicle.model
+        if model is not None and "mass" not in mc:
+            # the file's limits are checked against the vehicle it names, not the paper's 1 kg
+            from quadmpc.sim.run.model import nominal_params
+
+            vp = nominal_params(model=model)
+            mc.setdefault("mass", vp.mass)
+            mc.setdefault("g", vp.gravity)
         try:
             changes["mpc"] = replace(sc.mpc, **mc)
         except ConfigError as exc:  # MPCConfig names its field; the file's key is mpc.<key>

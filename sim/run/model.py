@@ -752,7 +752,7 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
     if not all(thrust_min <= t <= thrust_max for t in hover):
         raise ConfigError(
             f"{what}: the rotors cannot hold the vehicle: hover needs "
-            f"{min(hover):.4g}-{max(hover):.4g} N per rotor, ctrlrange is "
+            f"{min(hover):.6g}-{max(hover):.6g} N per rotor, ctrlrange is "
             f"[{thrust_min:g}, {thrust_max:g}] N ({mass:g} kg)"
         )
     return vp
@@ -767,10 +767,10 @@ def _file_notices(model_name: str | None) -> tuple[str, ...]:
     o = spec.option
     if o.timestep == CONTRACT_TIMESTEP and o.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         return ()
+    integrator = mujoco.mjtIntegrator(o.integrator).name.removeprefix("mjINT_")
     return (
         f"vehicle {vehicle_label(model_name)!r}: the file's step {o.timestep:g} s "
-        f"({mujoco.mjtIntegrator(o.integrator).name.removeprefix('mjINT_')}) runs at {CONTRACT_TIMESTEP:g} s, RK4 "
-        f"(the 1 kHz inner loop)",
+        f"({integrator}) runs at {CONTRACT_TIMESTEP:g} s, RK4 (the 1 kHz inner loop)",
     )
 
 

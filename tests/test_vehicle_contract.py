@@ -1,0 +1,532 @@
+"""The vehicle contract (issue 15): what is read from an MJCF, what breaks it, how it flies.
+
+References independent of the code under test: rigid-body statics and the parallel-axis
+theorem written out here, MuJoCo's own forward dynamics (qacc at hover), scipy's linprog for
+the mixer's priorities, the analytic critically damped step response of the attitude loop, and
+the published numbers each built-in vehicle's README cites.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from quadmpc.attitude.control import AttitudeController, AttitudeGains
+from quadmpc.attitude.inner_loop import InnerLoop
+from quadmpc.attitude.mixer import Mixer, MixerGeometry
+from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.run.model import (
+    BUILTIN_VEHICLES,
+    load_model,
+    nominal_params,
+    vehicle_files,
+    vehicle_params,
+)
+
+QUADMPC = Path(sys.executable).with_name("quadmpc")
+DATA = Path(__file__).parent / "data"
+MENAGERIE_LIKE = DATA / "menagerie_like" / "x2like.xml"
+
+
+def mixer_of(vp) -> Mixer:
+    return Mixer(
+        MixerGeometry(
+            rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
+            yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
+            t_min=vp.thrust_min,
+            t_max=vp.thrust_max,
+        )
+    )
+
+
+# --- broken contracts: one line naming what breaks -------------------------------------------
+
+ROTORS = """
+      <site name="s1" pos="0.1 -0.1 0"/><site name="s2" pos="-0.1 0.1 0"/>
+      <site name="s3" pos="0.1 0.1 0"/><site name="s4" pos="-0.1 -0.1 0"/>"""
+MOTORS = """
+    <motor name="m1" site="s1" gear="0 0 1 0 0 -0.02" ctrlrange="0 5"/>
+    <motor name="m2" site="s2" gear="0 0 1 0 0 -0.02" ctrlrange="0 5"/>
+    <motor name="m3" site="s3" gear="0 0 1 0 0 0.02" ctrlrange="0 5"/>
+    <motor name="m4" site="s4" gear="0 0 1 0 0 0.02" ctrlrange="0 5"/>"""
+
+
+def mjcf(
+    body: str = '<freejoint/><inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.02"/>',
+    sites: str = ROTORS,
+    motors: str = MOTORS,
+    extra: str = "",
+) -> str:
+    return textwrap.dedent(f"""\
+        <mujoco><compiler autolimits="true"/>{extra}
+          <worldbody><body name="v">{body}{sites}
+          </body></worldbody>
+          <actuator>{motors}
+          </actuator>
+        </mujoco>""")
+
+
+BROKEN = {
+    "no free body": (
+        mjcf(body='<inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.02"/>'),
+        r"no free-floating body",
+    ),
+    "actuator on a joint": (
+        mjcf(motors=MOTORS.replace('site="s4" gear="0 0 1 0 0 0.02"', 'joint="root"')).replace(
+            "<freejoint/>", '<freejoint name="root"/>'
+        ),
+        r"actuator 'm4' does not act at a site",
+    ),
+    "rotor axis not along body z": (
+        mjcf(
+            sites=ROTORS.replace(
+                'name="s3" pos="0.1 0.1 0"', 'name="s3" pos="0.1 0.1 0" euler="0.2 0 0"'
+            )
+        ),
+        r"actuator 'm3': rotor axis not along body z",
+    ),
+    "gear not a thrust along z": (
+        mjcf(motors=MOTORS.replace('gear="0 0 1 0 0 -0.02"', 'gear="0 0.3 1 0 0 -0.02"', 1)),
+        r"actuator 'm1': actuator_gear must be \(0, 0, 1, 0, 0, k\)",
+    ),
+    "fewer than four rotors": (
+        mjcf(motors="\n".join(MOTORS.strip().splitlines()[:3])),
+        r"fewer than four rotors \(3 actuator",
+    ),
+    # Menagerie's skydio_x2 before its pull request 220: the two rotors on each side share a
+    # spin, so the yaw row is a multiple of the roll row.
+    "no yaw (Menagerie X2's old gears)": (
+        mjcf(
+            motors=MOTORS.replace(
+                's2" gear="0 0 1 0 0 -0.02"', 's2" gear="0 0 1 0 0 0.02"'
+            ).replace('s4" gear="0 0 1 0 0 0.02"', 's4" gear="0 0 1 0 0 -0.02"')
+        ),
+        r"the allocation cannot produce yaw \(rank 3 < 4\)",
+    ),
+    "rotors too weak to hover": (
+        mjcf(motors=MOTORS.replace('ctrlrange="0 5"', 'ctrlrange="0 2"')),
+        r"the rotors cannot hold the vehicle: hover needs 2.4525-2.4525 N per rotor",
+    ),
+    "missing mesh": (
+        mjcf(
+            extra='<asset><mesh name="m" file="nope.obj"/></asset>',
+            body='<freejoint/><inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.02"/>'
+            '<geom type="mesh" mesh="m" mass="0"/>',
+        ),
+        r"mesh or texture file 'nope.obj' not found",
+    ),
+    "missing texture": (
+        mjcf(extra='<asset><texture name="t" type="2d" file="nope.png"/></asset>'),
+        r"mesh or texture file 'nope.png' not found",
+    ),
+    "not MJCF": ("<mujoco><worldbody><body></mujoco>", r"vehicle file .*XML parse error"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN))
+def test_broken_contract_is_one_line(case, tmp_path) -> None:
+    text, match = BROKEN[case]
+    path = tmp_path / "v.xml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match) as err:
+        nominal_params(model=str(path))
+    assert "\n" not in str(err.value)
+
+
+def test_broken_contract_cli_exit_2_before_anything_runs(tmp_path) -> None:
+    """The user's path: `quadmpc vehicle FILE` and `quadmpc run --vehicle FILE` both refuse a
+    file without yaw in one line, exit 2, no traceback, and nothing is written."""
+    path = tmp_path / "noyaw.xml"
+    path.write_text(BROKEN["no yaw (Menagerie X2's old gears)"][0])
+    for argv in (
+        ["vehicle", str(path)],
+        ["run", "pulse", "--vehicle", str(path), "--out", str(tmp_path / "out")],
+    ):
+        p = subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2, p.stderr
+        assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+        assert "cannot produce yaw" in p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["vehicle", "octo"], r"vehicle.model must be one of quadrotor, x2, cf2, hexa"),
+        (["vehicle", "missing.xml"], r"no such MJCF file 'missing.xml'"),
+        (["run", "pulse", "--vehicle", "nope"], r"--vehicle must be one of quadrotor"),
+    ],
+)
+def test_unknown_vehicle_cli(argv, match, tmp_path) -> None:
+    p = subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1
+    assert re.search(match, p.stderr), p.stderr
+
+
+# --- what is read: subtree mass and inertia about its centre of mass, rotors, lag, drag ------
+
+
+def test_subtree_inertia_about_its_centre_of_mass(tmp_path) -> None:
+    """A vehicle of two welded bodies: mass, centre of mass and inertia tensor against the
+    parallel-axis theorem written out by hand; rotors relative to that centre; yaw from gear;
+    the rotor lag from dyntype filter; the drag scaled from the default by mass (a notice)."""
+    child = (
+        '<body name="payload" pos="0.1 0 0.05">'
+        '<inertial pos="0 0 0" mass="0.5" diaginertia="0.001 0.002 0.003"/></body>'
+    )
+    motors = MOTORS.replace("<motor ", '<general dyntype="filter" dynprm="0.03" ')
+    motors = motors.replace("/>", ' gainprm="1"/>')
+    path = tmp_path / "two.xml"
+    path.write_text(mjcf(sites=ROTORS + child, motors=motors))
+    vp = nominal_params(model=str(path))
+    assert vp.mass == pytest.approx(1.5, abs=1e-12)
+    com = np.array([0.5 * 0.1, 0.0, 0.5 * 0.05]) / 1.5
+    np.testing.assert_allclose(vp.com, com, atol=1e-12)
+    # parallel axis: J = sum_b (J_b + m_b (|d|^2 I - d d^T)), d from the common centre
+    J = np.zeros((3, 3))
+    for m, Jb, p in (
+        (1.0, np.diag([0.01, 0.01, 0.02]), np.zeros(3)),
+        (0.5, np.diag([0.001, 0.002, 0.003]), np.array([0.1, 0.0, 0.05])),
+    ):
+        d = p - com
+        J += Jb + m * (d @ d * np.eye(3) - np.outer(d, d))
+    np.testing.assert_allclose(vp.inertia_tensor, J, atol=1e-12)
+    np.testing.assert_allclose(vp.inertia, np.diag(J), atol=1e-12)
+    np.testing.assert_allclose(
+        vp.rotor_pos[:, :2],
+        np.array([[0.1, -0.1], [-0.1, 0.1], [0.1, 0.1], [-0.1, -0.1]]) - com[:2],
+    )
+    np.testing.assert_allclose(vp.rotor_pos[:, 2], -com[2])
+    np.testing.assert_allclose(vp.yaw_coeff, [-0.02, -0.02, 0.02, 0.02])
+    assert (vp.thrust_min, vp.thrust_max) == (0.0, 5.0)
+    assert vp.rotor_lag_tau == pytest.approx(0.03)
+    default = nominal_params()
+    np.testing.assert_allclose(vp.rotor_drag, np.array(default.rotor_drag) * 1.5, rtol=1e-12)
+    assert any("rotor drag scaled from the default" in n for n in vp.notices)
+    assert any("product of inertia J_xz" in n for n in vp.notices)
+
+
+def test_default_vehicle_reads_the_mjcf_fields_exactly() -> None:
+    """The default quadrotor: what the contract reads equals the compiled fields bit for bit
+    (its runs stay bit-identical to before the contract)."""
+    m = load_model()
+    vp = vehicle_params(m)
+    b = vp.body_id
+    assert vp.mass == float(m.body_subtreemass[b])
+    assert np.array_equal(vp.inertia, m.body_inertia[b])
+    sites = [int(m.actuator_trnid[a, 0]) for a in vp.actuator_ids]
+    assert np.array_equal(vp.rotor_pos, m.site_pos[sites])
+    assert vp.hover_thrusts == (m.body_mass[b] * 9.81 / 4,) * 4
+    assert vp.notices == ()
+
+
+# --- every built-in vehicle -------------------------------------------------------------------
+
+PUBLISHED = {
+    # (mass kg, thrust range N, |yaw coefficient| m, n rotors): the sources in models/<name>/README
+    "quadrotor": (1.0, 5.886, 0.038255, 4),
+    "x2": (1.325, 13.0, 0.0201, 4),  # Menagerie skydio_x2
+    "cf2": (0.027, 0.1573, 0.024424, 4),  # Foerster 2015: Ct 3.25e-4 N/krpm^2 at 22 krpm, Cd/Ct
+    "hexa": (1.5, 8.54858e-6 * 838**2, 0.016, 6),  # RotorS firefly.xacro
+}
+
+
+@pytest.fixture(scope="module", params=BUILTIN_VEHICLES)
+def builtin(request):
+    return request.param, nominal_params(model=request.param)
+
+
+def test_builtin_vehicles_have_menagerie_folders(builtin) -> None:
+    name, vp = builtin
+    vehicle, scene = vehicle_files(name)
+    folder = vehicle.parent
+    assert vehicle.name == f"{name}.xml" and scene.name == "scene.xml"
+    for f in ("README.md", "LICENSE", "CHANGELOG.md", f"{name}.png"):
+        assert (folder / f).is_file(), f
+    m, F, k, n = PUBLISHED[name]
+    assert vp.mass == pytest.approx(m)
+    assert vp.thrust_max == pytest.approx(F, rel=1e-4)
+    np.testing.assert_allclose(np.abs(vp.yaw_coeff), k, rtol=1e-4)
+    assert vp.n_rotors == n
+    assert (vp.timestep, vp.label) == (0.001, name)
+
+
+def test_hover_holds_on_every_vehicle(builtin) -> None:
+    """The mixer's hover: rotor thrusts sum to m g within 1e-9 N, with zero torque by the
+    statics written out here (r_i x t_i e_z + k_i t_i e_z), and MuJoCo's forward dynamics
+    with those thrusts give zero acceleration (linear and angular)."""
+    name, vp = builtin
+    *t, sat = mixer_of(vp).mix(vp.mass * vp.gravity, 0.0, 0.0, 0.0)
+    assert not sat
+    assert abs(sum(t) - vp.mass * vp.gravity) <= 1e-9
+    tau = sum(
+        np.cross(p, [0.0, 0.0, ti]) + np.array([0.0, 0.0, k * ti])
+        for p, k, ti in zip(vp.rotor_pos, vp.yaw_coeff, t, strict=True)
+    )
+    assert np.abs(tau).max() <= 1e-9
+    m = load_model(model=None if name == "quadrotor" else name)
+    d = mujoco.MjData(m)
+    d.qpos[vp.qpos_adr + 2] = 1.0
+    d.ctrl[list(vp.actuator_ids)] = t
+    mujoco.mj_forward(m, d)
+    assert np.abs(d.qacc[vp.dof_adr : vp.dof_adr + 6]).max() < 1e-9
+
+
+def test_random_controls_five_seconds_without_warnings(builtin) -> None:
+    """Menagerie's own test, per vehicle at the project's 1 ms RK4 (the cf2's 27 g and
+    1.4e-5 kg m^2 included): random controls inside ctrlrange, no MuJoCo warning."""
+    name, _vp = builtin
+    m = load_model(model=None if name == "quadrotor" else name)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    lo, hi = m.actuator_ctrlrange.T
+    for _ in range(50):
+        d.ctrl[:] = rng.uniform(lo, hi)
+        mujoco.mj_step(m, d, nstep=100)
+    assert all(w.number == 0 for w in d.warning)
+    assert np.isfinite(d.qpos).all()
+
+
+def _lp(c, A_ub, b_ub, bounds):
+    """min c @ v subject to A_ub v <= b_ub (scipy HiGHS); None when infeasible."""
+    res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    return None if res.status == 2 else res
+
+
+def test_mixer_priorities_against_linprog(builtin) -> None:
+    """Random demands on every vehicle: each step of the priority policy is the LP optimum of
+    that step over the mixer's rotor patterns t = F c + s r + y z (c, r, z: columns of A^+):
+    yaw cut alone when that is enough, else the largest roll/pitch factor s that some
+    collective fits, the collective clipped to what fits, then the largest yaw factor."""
+    _name, vp = builtin
+    mixer = mixer_of(vp)
+    inv = mixer.geometry.inverse()
+    c = inv[:, 0]
+    lo, hi = vp.thrust_min, vp.thrust_max
+    n = vp.n_rotors
+    W = vp.mass * vp.gravity
+    rng = np.random.default_rng(15)
+    box = np.vstack([np.eye(n), -np.eye(n)])
+    seen = {"unsat": 0, "yaw": 0, "rp": 0}
+    for _ in range(150):
+        f = rng.uniform(-0.2, 2.5) * W
+        tx, ty = rng.normal(0.0, 0.4, 2) * W * np.abs(vp.rotor_pos[:, :2]).max()
+        tz = rng.normal(0.0, 0.4) * W * np.abs(vp.yaw_coeff).max()
+        r = inv[:, 1] * tx + inv[:, 2] * ty
+        z = inv[:, 3] * tz
+        b0 = f * c + r
+        *t, sat = mixer.mix(f, tx, ty, tz)
+        t = np.array(t)
+        assert np.all(t >= lo) and np.all(t <= hi)
+        F2, tx2, ty2, tz2 = mixer.unmix(*t)
+        if not sat:
+            seen["unsat"] += 1
+            np.testing.assert_allclose((F2, tx2, ty2, tz2), (f, tx, ty, tz), atol=1e-9 * W)
+            continue
+        # steps 1-2: some y in [0, 1] keeps f c + r + y z in the box?
+        A = box @ z[:, None]
+        ub = np.hstack([hi - b0, b0 - lo])
+        best_y = _lp([-1.0], A, ub, [(0.0, 1.0)])
+        if best_y is not None and abs(-best_y.fun) > 1e-6 and np.all(A @ [0.0] <= ub + 1e-9):
+            seen["yaw"] += 1
+            np.testing.assert_allclose((F2, tx2, ty2), (f, tx, ty), atol=1e-9 * W)
+            assert tz2 == pytest.approx(-best_y.fun * tz, abs=1e-6 * abs(tz) + 1e-12)
+            continue
+        if best_y is not None:
+            continue  # on the boundary between the cases, where round-off decides
+        seen["rp"] += 1
+        # step 3: max s in [0, 1] such that some F fits F c + s r in the box
+        A = np.hstack([box @ c[:, None], box @ r[:, None]])
+        res = _lp(
+            [0.0, -1.0],
+            A,
+            np.hstack([hi * np.ones(n), -lo * np.ones(n)]),
+            [(None, None), (0.0, 1.0)],
+        )
+        s_best = -res.fun
+        np.testing.assert_allclose((tx2, ty2), (s_best * tx, s_best * ty), atol=1e-7 * W)
+        # step 4: the collective clipped to the interval of collectives that fit s r
+        sr = s_best * r
+        ub = np.hstack([hi - sr, sr - lo])
+        F_lo = _lp([1.0], box @ c[:, None], ub, [(None, None)]).fun
+        F_hi = -_lp([-1.0], box @ c[:, None], ub, [(None, None)]).fun
+        assert F2 == pytest.approx(min(max(f, F_lo), F_hi), abs=1e-6 * W)
+        # step 5: the largest yaw factor the remaining room allows
+        b = F2 * c + sr
+        y = _lp([-1.0], box @ z[:, None], np.hstack([hi - b, b - lo]), [(0.0, 1.0)])
+        y_best = -y.fun if y is not None else 0.0
+        assert tz2 == pytest.approx(y_best * tz, abs=1e-6 * abs(tz) + 1e-9)
+    assert min(seen.values()) > 0, seen  # every branch was exercised
+
+
+def test_generic_n_rotor_path_equals_the_unrolled_quad_path() -> None:
+    """The loop over n rotors (hexa's path) gives the four-rotor path's thrusts on a quad."""
+    vp = nominal_params(model="x2")
+    mixer = mixer_of(vp)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        f, tx, ty, tz = rng.uniform(-5, 60), *rng.normal(0, 2, 2), rng.normal(0, 0.3)
+        a, b = mixer.mix(f, tx, ty, tz), mixer.mix_n(f, tx, ty, tz)
+        assert a[-1] == b[-1]
+        np.testing.assert_allclose(a[:-1], b[:-1], atol=1e-9)
+
+
+def test_attitude_loop_keeps_its_frequency_on_every_vehicle(builtin) -> None:
+    """The PD gains scale with each vehicle's inertia: a 3 deg roll step in MuJoCo (the inner
+    loop at 1 kHz on the real rigid body, gravity off) follows the analytic critically damped
+    response 1 - (1 + wn t) exp(-wn t) at the same wn = 25 rad/s on every vehicle."""
+    name, vp = builtin
+    m = load_model(model=None if name == "quadrotor" else name)
+    m.opt.gravity[:] = 0.0
+    d = mujoco.MjData(m)
+    gains = AttitudeGains()
+    loop = InnerLoop(AttitudeController(gains, tuple(vp.inertia.tolist())), mixer_of(vp))
+    phi = math.radians(3.0)
+    loop.set_reference(vp.mass * vp.gravity, (math.tan(phi / 4), 0.0, 0.0))
+    q, v = vp.qpos_adr, vp.dof_adr
+    roll = []
+    for _ in range(250):
+        qw, qx, qy, qz = d.qpos[q + 3 : q + 7]
+        wx, wy, wz = d.qvel[v + 3 : v + 6]
+        *t, _ = loop.rotor_thrusts(qw, qx, qy, qz, wx, wy, wz)
+        d.ctrl[list(vp.actuator_ids)] = t
+        mujoco.mj_step(m, d)
+        roll.append(2 * math.atan2(d.qpos[q + 4], d.qpos[q + 3]))
+    tt = np.arange(1, 251) * vp.timestep
+    wn = gains.wn[0]
+    expected = phi * (1 - (1 + wn * tt) * np.exp(-wn * tt))
+    assert np.abs(np.array(roll) - expected).max() < 0.03 * phi
+
+
+# --- the user's path: runs on other vehicles --------------------------------------------------
+
+
+def _run(argv, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """The spiral (20 s, preview) on x2 and cf2 and on the Menagerie-structured file, and the
+    abrupt run on the hexa with rotor 1 at 60 %: one run each, shared by the tests below."""
+    tmp = tmp_path_factory.mktemp("flights")
+    (tmp / "spiral20.toml").write_text(
+        'name = "spiral20"\nbase = "spiral"\nduration = 20.0\nsettle_time = 10.0\n'
+    )
+    (tmp / "hexa60.toml").write_text(
+        'name = "hexa60"\nbase = "abrupt"\nduration = 14.0\n'
+        '[vehicle]\nmodel = "hexa"\nrotor_thrust_scale = [0.6, 1, 1, 1, 1, 1]\n'
+    )
+    assets = tmp / "x2like"
+    shutil.copytree(MENAGERIE_LIKE.parent, assets)
+    out = {}
+    for key, argv in {
+        "x2": ["--vehicle", "x2"],
+        "cf2": ["--vehicle", "cf2"],
+        "x2like": ["--vehicle", str(assets / "x2like.xml")],
+    }.items():
+        p = _run(["run", "--config", "spiral20.toml", "--preview", *argv, "--out", "out"], tmp)
+        out[key] = p
+    out["hexa60"] = _run(["run", "--config", "hexa60.toml", "--out", "out"], tmp)
+    return tmp, out
+
+
+@pytest.mark.parametrize(
+    ("key", "folder", "weight"),
+    [
+        ("x2", "spiral20-x2-full-preview", 1.325),
+        ("cf2", "spiral20-cf2-full-preview", 0.027),
+        ("x2like", "spiral20-x2like-full-preview", 1.1),
+    ],
+)
+def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
+    """`quadmpc run spiral --vehicle ...` tracks the helix (the paper's 2 m radius, unscaled),
+    with the spiral's limits (2-13 N for 1 kg) scaled by weight in config.toml and metrics."""
+    tmp, out = flights
+    assert out[key].returncode == 0, out[key].stderr
+    metrics = json.loads((tmp / "out" / folder / "metrics.json").read_text())
+    assert metrics["status"] == "ok"
+    assert metrics["rms_error_settled_m"] < 0.02
+    assert metrics["f_min_N"] == pytest.approx(2.0 * weight)
+    assert metrics["f_max_N"] == pytest.approx(13.0 * weight)
+    assert metrics["violations_cmd"]["count"] == 0
+    assert metrics["max_tilt_act_deg"] < 12.5
+    config = (tmp / "out" / folder / "config.toml").read_text()
+    assert f"f_max = {13.0 * weight!r}" in config
+
+
+def test_menagerie_structured_file_notices(flights) -> None:
+    """The file's 10 ms Euler step, its fluid settings and its missing rotor_drag are one
+    warning line each; the run goes on."""
+    _, out = flights
+    err = out["x2like"].stderr
+    assert "the file's step 0.01 s (EULER) runs at 0.001 s, RK4" in err
+    assert "no <numeric name='rotor_drag'>" in err
+    assert "density 1.225" in err
+    assert "Traceback" not in err
+
+
+def test_menagerie_structured_file_without_its_assets(tmp_path) -> None:
+    shutil.copy(MENAGERIE_LIKE, tmp_path / "x2like.xml")
+    p = _run(["vehicle", "x2like.xml"], tmp_path)
+    assert p.returncode == 2
+    assert "mesh or texture file" in p.stderr and "not found" in p.stderr
+    assert p.stderr.count("\n") == 1
+
+
+def test_hexa_with_one_rotor_at_60_percent_flies_the_abrupt_run(flights) -> None:
+    tmp, out = flights
+    assert out["hexa60"].returncode == 0, out["hexa60"].stderr
+    m = json.loads((tmp / "out" / "hexa60-hexa-full" / "metrics.json").read_text())
+    assert m["status"] == "ok"
+    assert m["max_tilt_act_deg"] < 15.0
+    assert m["f_max_N"] == pytest.approx(13.0 * 1.5)
+
+
+@pytest.mark.parametrize(
+    ("toml", "match"),
+    [
+        (
+            '[vehicle]\nmodel = "x2"\n[mpc]\nf_max = 12.0\n',
+            r"mass\*g = 12.9983 N must lie in \[f_min, f_max\*cos\(phi_max\)\] = \[2, 11.8177\] N",
+        ),
+        (
+            '[vehicle]\nmodel = "cf2"\n[mpc]\nf_min = 0.05\nf_max = 0.7\n',
+            r"mpc.f_max = 0.7 N exceeds what the rotors of vehicle 'cf2' can give \(4 x 0.1573",
+        ),
+        ('[vehicle]\nmodel = "hexa"\nrotor_thrust_scale = [1, 1, 1, 1]\n', r"6 for vehicle 'hexa'"),
+        (
+            "[vehicle]\nrotor_thrust_scale = [1, 0, 1, 1]\n",
+            r"vehicle.rotor_thrust_scale\[1\] = 0: .*allocation rank 3 < 4",
+        ),
+    ],
+)
+def test_limits_that_cannot_hold_the_vehicle_exit_2(toml, match, tmp_path) -> None:
+    (tmp_path / "s.toml").write_text('name = "s"\nbase = "pulse"\nduration = 2.0\n' + toml)
+    (tmp_path / "out" / "s-full").mkdir(parents=True)
+    (tmp_path / "out" / "s-full" / "keep.txt").write_text("earlier results")
+    p = _run(["run", "--config", "s.toml", "--out", "out"], tmp_path)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.count("\n") == 1
+    assert re.search(match, p.stderr), p.stderr
+    assert (tmp_path / "out" / "s-full" / "keep.txt").read_text() == "earlier results"
+
+
+def test_vehicle_command_prints_the_contract(tmp_path) -> None:
+    p = _run(["vehicle", "hexa"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "6 rotors" in p.stdout and "rank 4 of 4" in p.stdout
+    assert "thrust/weight  2.448" in p.stdout
+    assert "sum 14.715 N" in p.stdout
