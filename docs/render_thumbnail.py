@@ -1,8 +1,10 @@
-"""Render models/quadrotor/quadrotor.png, the model's thumbnail (as MuJoCo Menagerie has).
+"""Render models/<name>/<name>.png, each built-in vehicle's thumbnail (as MuJoCo Menagerie has).
 
-Run from the repository root: ``MUJOCO_GL=egl .venv/bin/python docs/render_thumbnail.py``
-(headless, on the CPU through Mesa; needs PyOpenGL: ``.venv/bin/pip install pyopengl``). The
-vehicle hovers at its `hover` keyframe, seen by a free camera from the front right and above.
+Run from the repository root: ``MUJOCO_GL=egl .venv/bin/python docs/render_thumbnail.py [NAME...]``
+(headless, on the CPU through Mesa; needs PyOpenGL: ``.venv/bin/pip install pyopengl``); without
+a name, every built-in vehicle. The vehicle hovers at its `hover` keyframe, seen by a free
+camera from the front right and above, at a distance of 2.2 times its size (the largest
+extent of its rotor sites from the centre of mass plus a rotor radius, at least 0.1 m).
 """
 
 from __future__ import annotations
@@ -16,13 +18,21 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import matplotlib.image
 import mujoco
 
-from quadmpc.sim.run.model import load_model
-
-OUT = Path(__file__).resolve().parent.parent / "models" / "quadrotor" / "quadrotor.png"
+from quadmpc.sim.run.model import BUILTIN_VEHICLES, load_model, vehicle_files, vehicle_params
 
 
 def main() -> int:
-    model = load_model(scene=True)
+    for name in sys.argv[1:] or BUILTIN_VEHICLES:
+        render(name)
+    return 0
+
+
+def render(name: str) -> None:
+    """Write ``models/<name>/<name>.png``."""
+    out = vehicle_files(name)[0].with_suffix(".png")
+    model = load_model(scene=True, model=name)
+    vp = vehicle_params(model, model=name)
+    size = max(float(abs(vp.rotor_pos[:, :2]).max()) * 1.6, 0.1)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(
         model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "hover")
@@ -30,13 +40,12 @@ def main() -> int:
     mujoco.mj_forward(model, data)
     cam = mujoco.MjvCamera()
     cam.lookat[:] = data.qpos[:3]
-    cam.distance, cam.azimuth, cam.elevation = 1.0, 150.0, -35.0
+    cam.distance, cam.azimuth, cam.elevation = 2.2 * size, 150.0, -35.0
     with mujoco.Renderer(model, height=480, width=640) as r:
         r.update_scene(data, camera=cam)
         img = r.render()
-    matplotlib.image.imsave(OUT, img)
-    print(OUT.relative_to(Path.cwd()) if OUT.is_relative_to(Path.cwd()) else OUT.name)
-    return 0
+    matplotlib.image.imsave(out, img)
+    print(out.relative_to(Path.cwd()) if out.is_relative_to(Path.cwd()) else out.name)
 
 
 if __name__ == "__main__":
