@@ -431,15 +431,35 @@ def flights(tmp_path_factory):
     )
     assets = tmp / "x2like"
     shutil.copytree(MENAGERIE_LIKE.parent, assets)
-    out = {}
-    for key, argv in {
+    argvs = {
         "x2": ["--vehicle", "x2"],
         "cf2": ["--vehicle", "cf2"],
         "x2like": ["--vehicle", str(assets / "x2like.xml")],
-    }.items():
-        p = _run(["run", "--config", "spiral20.toml", "--preview", *argv, "--out", "out"], tmp)
-        out[key] = p
-    out["hexa60"] = _run(["run", "--config", "hexa60.toml", "--out", "out"], tmp)
+        "cf2-px4": ["--vehicle", "cf2", "--controller", "px4"],
+        "hexa-se3": ["--vehicle", "hexa", "--controller", "se3"],
+    }
+    cmds = {
+        k: ["run", "--config", "spiral20.toml", "--preview", *a, "--out", "out"]
+        for k, a in argvs.items()
+    }
+    cmds["hexa60"] = ["run", "--config", "hexa60.toml", "--out", "out"]
+    # two at a time (CI has two cores); different run names, one output folder
+    out = {}
+    keys = list(cmds)
+    for i in range(0, len(keys), 2):
+        procs = {
+            k: subprocess.Popen(
+                [QUADMPC, *cmds[k]],
+                cwd=tmp,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for k in keys[i : i + 2]
+        }
+        for k, proc in procs.items():
+            stdout, stderr = proc.communicate(timeout=300)
+            out[k] = subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
     return tmp, out
 
 
@@ -465,6 +485,39 @@ def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
     assert metrics["max_tilt_act_deg"] < 12.5
     config = (tmp / "out" / folder / "config.toml").read_text()
     assert f"f_max = {13.0 * weight!r}" in config
+
+
+@pytest.mark.parametrize(
+    ("key", "folder", "weight"),
+    [
+        ("cf2-px4", "spiral20-cf2-full-preview-px4", 0.027),
+        ("hexa-se3", "spiral20-hexa-full-preview-se3", 1.5),
+    ],
+)
+def test_baselines_fly_with_the_vehicles_limits(flights, key, folder, weight) -> None:
+    """PX4's position controller and the SE(3) controller get the vehicle's mass and its
+    weight-scaled limits: their commands stay inside them and the helix is tracked."""
+    tmp, out = flights
+    assert out[key].returncode == 0, out[key].stderr
+    m = json.loads((tmp / "out" / folder / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["rms_error_settled_m"] < 0.02
+    assert m["f_max_N"] == pytest.approx(13.0 * weight)
+    assert m["max_f_cmd_N"] <= 13.0 * weight * (1 + 1e-12)
+    assert m["violations_cmd"]["count"] == 0
+
+
+def test_study_with_vehicle_model_as_a_factor(tmp_path) -> None:
+    (tmp_path / "v.toml").write_text(
+        'name = "vehicles"\nbase = "pulse"\nseed = 1\nruns = 1\n'
+        "[set]\nduration = 2.0\nsettle_time = 1.0\n"
+        '[grid]\n"vehicle.model" = ["quadrotor", "cf2", "hexa"]\n'
+        '[output]\nmetrics = ["f_max_N", "vehicle_mass_kg"]\n'
+    )
+    p = _run(["study", "v.toml", "--out", "out", "--jobs", "1"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    summary = (tmp_path / "out" / "vehicles" / "summary.md").read_text()
+    for model, f_max in (("quadrotor", "10"), ("cf2", "0.27"), ("hexa", "15")):
+        assert re.search(rf"vehicle.model = {model} \| 1 \| 0 \|.*\| {f_max} \|", summary), summary
 
 
 def test_menagerie_structured_file_notices(flights) -> None:
