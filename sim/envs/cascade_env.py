@@ -300,7 +300,11 @@ class CascadeEnv(gymnasium.Env):
         self._episode = _seeded(sc, wind_seed, sensors_seed)
         sim = Simulation(self._episode, self.settings)
         scale = sim.plant.real["rotor_thrust_scale"]
-        assert len(scale) == 4
+        if len(scale) != 4:
+            raise ConfigError(
+                f"the Gymnasium environment flies four-rotor vehicles only; vehicle "
+                f"{sim.plant.params.label!r} has {len(scale)} rotors"
+            )
         self._scale = tuple(float(s) for s in scale)
         collecting = gc.isenabled()
         obs = sim.start()  # the Simulation pauses the garbage collector for the run ...
