@@ -531,6 +531,24 @@ def test_menagerie_structured_file_notices(flights) -> None:
     assert "Traceback" not in err
 
 
+def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
+    """`[vehicle] model = "x2like/x2like.xml"` in sub/s.toml is sub/x2like/x2like.xml, whatever
+    the working folder; config.toml names it absolutely and reruns it."""
+    sub = tmp_path / "sub"
+    shutil.copytree(MENAGERIE_LIKE.parent, sub / "x2like")
+    (sub / "s.toml").write_text(
+        'name = "s"\nbase = "pulse"\nduration = 1.0\nsettle_time = 0.5\n'
+        '[vehicle]\nmodel = "x2like/x2like.xml"\n'
+    )
+    p = _run(["run", "--config", "sub/s.toml", "--out", "out"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    config = tmp_path / "out" / "s-x2like-full" / "config.toml"
+    assert f'model = "{(sub / "x2like" / "x2like.xml").resolve()}"' in config.read_text()
+    p = _run(["run", "--config", str(config), "--out", "again"], sub)
+    assert p.returncode == 0, p.stderr
+    assert (sub / "again" / "s-x2like-full" / "metrics.json").exists()
+
+
 def test_menagerie_structured_file_without_its_assets(tmp_path) -> None:
     shutil.copy(MENAGERIE_LIKE, tmp_path / "x2like.xml")
     p = _run(["vehicle", "x2like.xml"], tmp_path)

@@ -173,16 +173,29 @@ def _resolve(path: str, folder: Path | None) -> Path:
 
 
 def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """A scenario table with its file paths (``[reference] path``) made absolute from
-    ``folder`` when relative; other tables are returned as they are (not copied).
+    """A scenario table with its file paths (``[reference] path``, ``[vehicle] model``) made
+    absolute from ``folder`` when relative; other tables are returned as they are (not copied).
 
     For readers that hold a scenario table apart from its file (a study's ``scenario = FILE``):
     the file's relative paths are relative to the file, as :func:`load` takes them.
     """
+    d = _vehicle_path(d, folder)
     ref = d.get("reference")
     if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
         return d
     return {**d, "reference": {**ref, "path": str(_resolve(ref["path"], folder).resolve())}}
+
+
+def _vehicle_path(d: dict[str, Any], folder: Path | None) -> dict[str, Any]:
+    """``[vehicle] model``, when a relative ``.xml`` path, taken from ``folder`` (the scenario
+    file's, as ``[reference] path``); a built-in name is left as it is."""
+    v = d.get("vehicle")
+    if not isinstance(v, dict) or not isinstance(v.get("model"), str):
+        return d
+    model = v["model"]
+    if not model.lower().endswith(".xml"):
+        return d
+    return {**d, "vehicle": {**v, "model": str(_resolve(model, folder).resolve())}}
 
 
 def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
@@ -290,6 +303,7 @@ def from_dict(
         # a new reference drops the base's heading; a file's yaw_deg column is its heading
         ref = changes["reference"]
         changes["heading"] = ref.heading() if isinstance(ref, FileTrajectory) else None
+    d = _vehicle_path(d, Path(folder) if folder is not None else _base_dir(source))
     changes["conditions"] = _conditions(d, sc.conditions)
     if "mpc" in d:
         m = d["mpc"]
