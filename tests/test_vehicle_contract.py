@@ -434,7 +434,7 @@ def flights(tmp_path_factory):
     argvs = {
         "x2": ["--vehicle", "x2"],
         "cf2": ["--vehicle", "cf2"],
-        "x2like": ["--vehicle", str(assets / "x2like.xml")],
+        "x2like": ["--vehicle", str(assets / "x2like.xml"), "--record", "x2like.rrd"],
         "cf2-px4": ["--vehicle", "cf2", "--controller", "px4"],
         "hexa-se3": ["--vehicle", "hexa", "--controller", "se3"],
     }
@@ -547,6 +547,39 @@ def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
     p = _run(["run", "--config", str(config), "--out", "again"], sub)
     assert p.returncode == 0, p.stderr
     assert (sub / "again" / "s-x2like-full" / "metrics.json").exists()
+
+
+def test_recording_draws_the_files_mesh(flights) -> None:
+    """The recording of the Menagerie-structured run has the file's mesh as a Rerun Mesh3D
+    whose vertices, in the body frame, are the OBJ's vertices times the file's 0.01 scale."""
+    from rerun.chunk import RrdReader
+
+    from quadmpc.sim.output.recorder import vehicle_geoms
+
+    tmp, out = flights
+    assert out["x2like"].returncode == 0, out["x2like"].stderr
+    obj = MENAGERIE_LIKE.parent / "assets" / "body_lowpoly.obj"
+    expected = (
+        np.array(
+            [
+                [float(x) for x in line.split()[1:]]
+                for line in obj.read_text().splitlines()
+                if line.startswith("v ")
+            ]
+        )
+        * 0.01
+    )
+    (mesh,) = [g for g in vehicle_geoms(load_model(model=str(MENAGERIE_LIKE))) if g.kind == "mesh"]
+    for v in expected:  # every OBJ vertex is a vertex of the drawn mesh (MuJoCo may split some)
+        assert np.abs(mesh.vertices - v).max(axis=1).min() < 1e-7  # float32 in MuJoCo
+    for v in mesh.vertices:
+        assert np.abs(expected - v).max(axis=1).min() < 1e-7
+    kinds = {
+        c.entity_path: c.to_record_batch().schema.names
+        for c in RrdReader(tmp / "x2like.rrd").stream()
+        if c.entity_path.startswith("/world/vehicle/")
+    }
+    assert any("Mesh3D:vertex_positions" in names for names in kinds.values()), kinds
 
 
 def test_menagerie_structured_file_without_its_assets(tmp_path) -> None:

@@ -211,7 +211,7 @@ class GeomShape:
     name
         Geom name in the MJCF (``world/vehicle/<name>``).
     kind
-        ``"box"``, ``"capsule"``, ``"cylinder"``, ``"sphere"`` or ``"ellipsoid"``.
+        ``"box"``, ``"capsule"``, ``"cylinder"``, ``"sphere"``, ``"ellipsoid"`` or ``"mesh"``.
     size
         MuJoCo ``geom_size`` [m], shape (3,): half sizes (box, ellipsoid); radius and half length
         along the geom's z (capsule, cylinder); radius (sphere).
@@ -220,7 +220,10 @@ class GeomShape:
     quat_xyzw
         Geom orientation relative to the body, Rerun's (x, y, z, w) order, shape (4,).
     rgba
-        Colour in [0, 1], shape (4,).
+        Colour in [0, 1], shape (4,) (a mesh's: its material's when it has one).
+    vertices, faces
+        A mesh's vertices in the body frame [m], shape (v, 3), and its triangles (f, 3) (the
+        compiled model's ``mesh_vert``/``mesh_face``, placed by the geom's pose); None else.
     """
 
     name: str
@@ -229,6 +232,8 @@ class GeomShape:
     pos: np.ndarray
     quat_xyzw: np.ndarray
     rgba: np.ndarray
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
 
 
 _GEOM_KINDS: Final[dict[int, str]] = {
@@ -247,9 +252,8 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 
 
 def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
-    """The visible geoms of the vehicle (the free body and its subtree, as the vehicle contract
-    reads it) in a compiled model, in model order, in the free body's frame. Mesh geoms are
-    left out (drawn as nothing; a vehicle of meshes only falls back to nothing drawn).
+    """The visible geoms of the vehicle (the free body of the model) in a compiled model, in
+    model order, in its frame: primitives, and meshes as triangle meshes.
 
     Parameters
     ----------
@@ -273,11 +277,12 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
     vehicle_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or VEHICLE_BODY
     out = []
     for g in range(model.ngeom):
-        if model.geom_bodyid[g] != body or model.geom_rgba[g, 3] <= 0:
+        if model.geom_bodyid[g] != body or _rgba(model, g)[3] <= 0:
             continue
-        if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_MESH:
-            continue  # meshes: not drawn (primitives only)
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_MESH:
+            out.append(_mesh_shape(model, g, name))
+            continue
         kind = _GEOM_KINDS.get(int(model.geom_type[g]))
         if kind is None:
             raise ValueError(
@@ -291,12 +296,38 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
                 size=np.array(model.geom_size[g], dtype=float),
                 pos=np.array(model.geom_pos[g], dtype=float),
                 quat_xyzw=wxyz_to_xyzw(model.geom_quat[g]),
-                rgba=np.array(model.geom_rgba[g], dtype=float),
+                rgba=_rgba(model, g),
             )
         )
     if not out:
         raise ValueError(f"body {vehicle_name!r} has no visible geoms")
     return tuple(out)
+
+
+def _rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """A geom's colour: its material's when it has one (as MuJoCo renders it), else its own."""
+    mat = int(model.geom_matid[g])
+    return np.array(model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g], dtype=float)
+
+
+def _mesh_shape(model: mujoco.MjModel, g: int, name: str) -> GeomShape:
+    """A mesh geom as a :class:`GeomShape` with its triangles in the body frame."""
+    mesh = int(model.geom_dataid[g])
+    va, vn = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+    fa, fn = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, model.geom_quat[g])
+    verts = np.asarray(model.mesh_vert[va : va + vn], dtype=float) @ R.reshape(3, 3).T
+    return GeomShape(
+        name=name,
+        kind="mesh",
+        size=np.array(model.geom_size[g], dtype=float),
+        pos=np.array(model.geom_pos[g], dtype=float),
+        quat_xyzw=wxyz_to_xyzw(model.geom_quat[g]),
+        rgba=_rgba(model, g),
+        vertices=verts + model.geom_pos[g],
+        faces=np.array(model.mesh_face[fa : fa + fn], dtype=np.uint32),
+    )
 
 
 def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -314,6 +345,10 @@ def geom_archetype(g: GeomShape) -> Any:
     """
     color = [g.rgba]
     q = [g.quat_xyzw]
+    if g.kind == "mesh":
+        return rr.Mesh3D(
+            vertex_positions=g.vertices, triangle_indices=g.faces, albedo_factor=g.rgba
+        )
     if g.kind == "box":
         return rr.Boxes3D(
             half_sizes=[g.size], centers=[g.pos], quaternions=q, colors=color, fill_mode="solid"
