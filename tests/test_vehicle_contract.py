@@ -130,6 +130,19 @@ BROKEN = {
         mjcf(extra='<asset><texture name="t" type="2d" file="nope.png"/></asset>'),
         r"mesh or texture file 'nope.png' not found",
     ),
+    "two free bodies": (
+        mjcf().replace(
+            "</worldbody>",
+            '<body name="box"><freejoint/><geom size="0.1" mass="1"/></body></worldbody>',
+        ),
+        r"2 free joints; the contract takes one vehicle",
+    ),
+    "thrust range not limited": (
+        mjcf(
+            motors=MOTORS.replace('ctrlrange="0 5"/>', 'ctrlrange="0 5" ctrllimited="false"/>', 1)
+        ),
+        r"actuator 'm1' must be ctrllimited",
+    ),
     "not MJCF": ("<mujoco><worldbody><body></mujoco>", r"vehicle file .*XML parse error"),
 }
 
