@@ -647,3 +647,41 @@ def test_vehicle_command_prints_the_contract(tmp_path) -> None:
     assert "6 rotors" in p.stdout and "rank 4 of 4" in p.stdout
     assert "thrust/weight  2.448" in p.stdout
     assert "sum 14.715 N" in p.stdout
+
+
+def test_config_toml_reruns_the_cf2_flight(flights) -> None:
+    """config.toml of a run on cf2 (its model and its resolved, weight-scaled limits) reruns
+    the same flight. Not bit for bit: ``phi_max_deg = 12.000000000000002`` reads back one ulp
+    off radians(12) (as on the default vehicle, before this contract), so the rows agree to
+    1e-9 instead."""
+    import csv
+
+    tmp, _ = flights
+    folder = tmp / "out" / "spiral20-cf2-full-preview"
+    config = (folder / "config.toml").read_text()
+    assert 'model = "cf2"' in config and "f_max = 0.351" in config
+    p = _run(["run", "--config", str(folder / "config.toml"), "--out", "again"], tmp)
+    assert p.returncode == 0, p.stderr
+
+    def table(path: Path) -> np.ndarray:
+        rows = list(csv.DictReader(path.open()))
+        keys = [k for k in rows[0] if k not in ("qp_us", "ctrl_us", "qp_status")]
+        return np.array([[float(r[k]) for k in keys] for r in rows])
+
+    again = tmp / "again" / "spiral20-cf2-full-preview" / "timeseries.csv"
+    np.testing.assert_allclose(table(again), table(folder / "timeseries.csv"), atol=1e-9)
+
+
+def test_vehicle_tag_in_run_names() -> None:
+    from types import SimpleNamespace
+
+    from quadmpc.sim.conditions.vehicle import VehicleConfig
+    from quadmpc.sim.run.naming import vehicle_tag
+
+    def tag(model):
+        v = VehicleConfig(model=model)
+        return vehicle_tag(SimpleNamespace(conditions=SimpleNamespace(vehicle=v)))
+
+    assert tag("quadrotor") == [] and VehicleConfig(model="quadrotor").model is None
+    assert tag("hexa") == ["hexa"]
+    assert tag(str(MENAGERIE_LIKE)) == ["x2like"]

@@ -52,7 +52,7 @@ Entity path                    Rate       Content
 ``plots/thrust/cmd``           mpc        Scalars: \\|f_cmd\\| [N]
 ``plots/thrust/act``           physics    Scalars: \\|f_act\\| [N]
 ``plots/thrust/{f_min,f_max}`` mpc        Scalars: the thrust limits of Problem 1 [N]
-``plots/rotors/{1..n}``         physics    Scalars: rotor thrusts [N] (zeros in ideal mode), one per rotor
+``plots/rotors/{1..n}``         physics    Scalars: rotor thrusts [N], one per rotor (0 in ideal)
 ``plots/qp/solve_us``          mpc        Scalars: QP solve time [us]
 ``plots/qp/iterations``        mpc        Scalars: QP iterations
 =============================  =========  ========================================================

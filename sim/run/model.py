@@ -1,13 +1,18 @@
-"""The quadrotor MJCF: where it lives, how to load it, and the vehicle parameters it defines.
+"""Vehicle MJCFs: where they live, how to load them, and the vehicle contract that reads them.
 
-The MJCF in ``models/quadrotor`` is the source of truth for the vehicle. Nothing here repeats a
-number from it: :func:`vehicle_params` reads mass, inertia, rotor geometry, yaw coefficients and
-thrust limits from the *compiled* model, and checks the assumptions the rest of the project makes
-(principal axes aligned with the body frame, thrust along body +z, force = ctrl in newtons).
+The MJCF is the source of truth for the vehicle. Nothing here repeats a number from it:
+:func:`vehicle_params` reads mass and inertia (of the free body's subtree, about its centre of
+mass), rotor geometry, yaw coefficients, thrust limits, the rotor lag and the drag from the
+*compiled* model, and checks the contract the rest of the project relies on (one free body,
+n >= 4 site rotors with thrust along body +z, force = ctrl in newtons, an allocation of rank 4;
+``models/README.md``). The built-in vehicles (:data:`BUILTIN_VEHICLES`) live in ``models/<name>``;
+any file that keeps the contract is flown the same way (:func:`vehicle_files`).
 
-Frames: the body frame is x forward, y left, z up (the thrust direction, ``Z_B`` of the paper) with
-its origin at the centre of mass. Rotor numbering follows PX4's "Quadrotor X" (see the README):
-1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW.
+Frames: the body frame is x forward, y left, z up (the thrust direction, ``Z_B`` of the paper),
+its origin the free body's origin (the centre of mass for the default quadrotor; the rotors are
+taken relative to the centre of mass). The default quadrotor's rotor numbering follows PX4's
+"Quadrotor X" (see its README): 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right
+CW.
 """
 
 from __future__ import annotations
