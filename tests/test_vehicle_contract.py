@@ -685,3 +685,22 @@ def test_vehicle_tag_in_run_names() -> None:
     assert tag("quadrotor") == [] and VehicleConfig(model="quadrotor").model is None
     assert tag("hexa") == ["hexa"]
     assert tag(str(MENAGERIE_LIKE)) == ["x2like"]
+
+
+def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
+    """`[vehicle] mass_kg` on x2 changes the simulated x2; the MPC keeps the x2's 1.325 kg (the
+    MJCF it knows), and the real vehicle's inertia is the x2's, made explicit and scaled."""
+    (tmp_path / "s.toml").write_text(
+        'name = "s"\nbase = "pulse"\nduration = 2.0\nsettle_time = 1.0\n'
+        '[vehicle]\nmodel = "x2"\nmass_kg = 1.4\ninertia_scale = 1.1\n'
+    )
+    p = _run(["run", "--config", "s.toml", "--out", "out"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((tmp_path / "out" / "s-x2-full" / "metrics.json").read_text())
+    assert (m["vehicle_mass_kg"], m["mpc_mass_kg"]) == (1.4, 1.325)
+    from quadmpc.sim.conditions.vehicle import VehicleConfig
+
+    real = load_model(vehicle=VehicleConfig(model="x2", inertia_scale=1.1))
+    nominal = load_model(model="x2")
+    b = nominal_params(model="x2").body_id
+    np.testing.assert_allclose(real.body_inertia[b], 1.1 * nominal.body_inertia[b], rtol=1e-12)
