@@ -40,6 +40,7 @@ SETTINGS = {
     "px4_rate": "px4_rate_hz",
     "px4_feedforward": "px4_feedforward",
     "rotor_lag": "rotor_lag_tau",
+    "vehicle": "vehicle",
 }
 """The keywords of :func:`run` (``quadmpc run``'s options, ``--tilt-margin`` as ``tilt_margin``)
 -> the field each sets (of the scenario's MPCConfig or of RunSettings)."""
@@ -147,6 +148,9 @@ def plan(
             f"{words.get(swept, swept)}: {swept_name} sweeps {swept} itself; give only the other"
         )
     named = {k: v for k, v in given.items() if k in NAMED_FIELDS}
+    vehicle = given.pop("vehicle", None)
+    if vehicle is not None:
+        todo = tuple(_with_vehicle(s, vehicle, words.get("vehicle", "vehicle")) for s in todo)
     try:
         mpc_changes = {k: given[k] for k in MPC_FIELDS if k in given}
         if mpc_changes:
@@ -189,7 +193,30 @@ def plan(
         for key, value in naming.not_applicable(s.mpc, settings):
             value = list(value) if isinstance(value, tuple) else value
             lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
-    return todo, settings, list(lines.values())
+    return todo, settings, list(lines.values()) + _vehicle_notices(todo, settings)
+
+
+def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
+    """The scenario flown on vehicle ``model`` (a built-in's name or an MJCF file; replaces
+    the scenario's ``[vehicle] model``)."""
+    from dataclasses import replace
+
+    try:
+        v = replace(sc.conditions.vehicle, model=model)
+    except QuadmpcError as exc:
+        raise ConfigError(str(exc).replace("vehicle.model", word, 1)) from None
+    return replace(sc, conditions=replace(sc.conditions, vehicle=v))
+
+
+def _vehicle_notices(todo: tuple[Scenario, ...], settings: RunSettings) -> list[str]:
+    """The vehicle contract's notices (drag scaled, step changed, ...), once per vehicle."""
+    from quadmpc.sim.run.model import nominal_params
+
+    lines: dict[str, None] = {}
+    for s in todo:
+        vp = nominal_params(timestep=settings.physics_dt, model=s.conditions.vehicle.model)
+        lines.update(dict.fromkeys(vp.notices))
+    return list(lines)
 
 
 def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
@@ -357,8 +384,9 @@ def run(scenario: Any, **settings: Any) -> Result:
         ``preview`` (bool), ``N``, ``M`` (horizons), ``solver`` ("piqp" | "daqp"),
         ``constraint`` ("pyramid" | "circumscribed" | "cone"), ``facets``, ``tilt_margin``
         [deg], ``controller`` ("mpc", "px4", "se3" or "package.module:factory"),
-        ``px4_rate`` [Hz], ``px4_feedforward`` (bool), ``rotor_lag`` [s]. They override the
-        file's ``[run]`` keys and the scenario's ``[mpc]``.
+        ``px4_rate`` [Hz], ``px4_feedforward`` (bool), ``rotor_lag`` [s], ``vehicle`` (a
+        built-in vehicle's name or an MJCF file). They override the file's ``[run]`` keys,
+        the scenario's ``[mpc]`` and its ``[vehicle] model``.
 
     Returns
     -------

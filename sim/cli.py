@@ -80,6 +80,15 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"quadmpc {version('quadmpc')}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("list", help="list the paper's scenarios and sweeps")
+    veh = sub.add_parser(
+        "vehicle",
+        help="print what the vehicle contract reads from a vehicle (a built-in or an MJCF file)",
+        description="Read a vehicle as the runs do (mass, inertia, rotors, limits, allocation) "
+        "and print it; a file that breaks the vehicle contract is one line, exit 2.",
+    )
+    veh.add_argument(
+        "vehicle", metavar="NAME|FILE.xml", help="quadrotor, x2, cf2, hexa, or an MJCF file"
+    )
 
     run = sub.add_parser(
         "run",
@@ -164,6 +173,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="TAU",
         help="first-order rotor lag [s], full mode only (default: none)",
+    )
+    run.add_argument(
+        "--vehicle",
+        default=None,
+        metavar="NAME|FILE.xml",
+        help="the vehicle: quadrotor (default), x2, cf2, hexa, or an MJCF file keeping the "
+        "vehicle contract (see 'quadmpc vehicle')",
     )
     run.add_argument("--config", type=Path, help="user scenario (TOML)")
     run.add_argument(
@@ -388,6 +404,81 @@ CONTROLLER_FAILED = 4
 """Exit code of a command in which a controller failed during a run (its files are written)."""
 
 
+def cmd_vehicle(args: argparse.Namespace) -> int:
+    """``quadmpc vehicle NAME|FILE.xml``: the vehicle as the contract reads it (stdout), its
+    notices as warnings (stderr)."""
+    from quadmpc.sim.conditions.vehicle import VehicleConfig
+    from quadmpc.sim.run.model import nominal_params
+
+    model = VehicleConfig(model=args.vehicle).model
+    vp = nominal_params(model=model)
+    for line in vp.notices:
+        warnings.warn(line, stacklevel=1)
+    print(vehicle_report(vp))
+    return 0
+
+
+def vehicle_report(vp: Any) -> str:
+    """The text ``quadmpc vehicle`` prints for :class:`VehicleParams` ``vp``."""
+    import numpy as np
+
+    from quadmpc.attitude.mixer import Mixer, MixerGeometry
+
+    E = vp.effectiveness_matrix()
+    rank = int(np.linalg.matrix_rank(E, tol=1e-9))
+    mixer = Mixer(
+        MixerGeometry(
+            rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
+            yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
+            t_min=vp.thrust_min,
+            t_max=vp.thrust_max,
+        )
+    )
+    weight = vp.mass * vp.gravity
+    *hover, _ = mixer.mix(weight, 0.0, 0.0, 0.0)
+    J = vp.inertia_tensor
+    lines = [
+        f"vehicle        {vp.label} (body {vp.body_name!r}, {vp.n_rotors} rotors)",
+        f"mass           {vp.mass:.6g} kg (weight {weight:.6g} N, g = {vp.gravity:g} m/s^2)",
+        f"centre of mass {_vec(vp.com)} m from the body origin, body frame",
+        "inertia        about the centre of mass, body axes [kg m^2]:",
+        *(f"               {_vec(row)}" for row in J),
+        f"thrust range   [{vp.thrust_min:g}, {vp.thrust_max:g}] N per rotor"
+        + (f", lag tau = {vp.rotor_lag_tau:g} s" if vp.rotor_lag_tau else ", no lag"),
+        f"hover          {_vec(hover)} N per rotor (sum {sum(hover):.9g} N)",
+        f"thrust/weight  {vp.thrust_to_weight:.4g}",
+        f"drag           {_vec(vp.rotor_drag)} N/(m/s), body x, y, z",
+        f"physics step   {vp.timestep:g} s",
+        "rotors         #  actuator      x [m]      y [m]      z [m]     k [m]  spin",
+    ]
+    rows = zip(vp.actuator_names, vp.rotor_pos, vp.yaw_coeff, strict=True)
+    for i, (name, p, k) in enumerate(rows, 1):
+        spin = "CCW" if k < 0 else "CW" if k > 0 else "-"
+        lines.append(
+            f"               {i:<2} {name or '-':<10} {p[0]:>+9.4f}  {p[1]:>+9.4f}  {p[2]:>+9.4f} "
+            f" {k:>+8.5f}  {spin}"
+        )
+    lines.append(f"allocation     rank {rank} of 4 (thrust, roll, pitch, yaw)")
+    _, rx, ry, rz = mixer.coefficients
+    for axis, col in (("roll  tau_x", rx), ("pitch tau_y", ry), ("yaw   tau_z", rz)):
+        margin = _margin(hover, col, vp)
+        lines.append(f"margin {axis}  +-{margin:.4g} N m at hover (along the mixer pattern)")
+    return "\n".join(lines)
+
+
+def _vec(v: Any) -> str:
+    return "(" + ", ".join(f"{float(x):.6g}" for x in v) + ")"
+
+
+def _margin(hover: list[float], col: tuple[float, ...], vp: Any) -> float:
+    """Largest torque of either sign about one axis that fits the rotors' range at hover."""
+    best = float("inf")
+    for h, r in zip(hover, col, strict=True):
+        if r:
+            best = min(best, (vp.thrust_max - h) / abs(r), (h - vp.thrust_min) / abs(r))
+    return best
+
+
 def cmd_list() -> int:
     for name in PAPER:
         sc = scenarios.get(name)
@@ -432,6 +523,7 @@ CLI_WORDS = {
     "px4_feedforward": "--px4-feedforward",
     "preview": "--preview",
     "config": "--config",
+    "vehicle": "--vehicle",
 }
 """How messages name each field on the command line (Python's :func:`quadmpc.run` names its
 keyword instead)."""
@@ -468,6 +560,7 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[
         "controller": args.controller,
         "px4_rate_hz": args.px4_rate,
         "px4_feedforward": args.px4_feedforward,
+        "vehicle": getattr(args, "vehicle", None),
     }
     return _api.plan(source, given, CLI_WORDS)
 
@@ -848,6 +941,8 @@ def _main(args: argparse.Namespace) -> int:
             return cmd_list()
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "vehicle":
+            return cmd_vehicle(args)
         if args.command == "study":
             from quadmpc.sim.studies.cli import cmd_study
 

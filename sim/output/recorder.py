@@ -52,7 +52,7 @@ Entity path                    Rate       Content
 ``plots/thrust/cmd``           mpc        Scalars: \\|f_cmd\\| [N]
 ``plots/thrust/act``           physics    Scalars: \\|f_act\\| [N]
 ``plots/thrust/{f_min,f_max}`` mpc        Scalars: the thrust limits of Problem 1 [N]
-``plots/rotors/{1,2,3,4}``     physics    Scalars: rotor thrusts [N] (zeros in ideal mode)
+``plots/rotors/{1..n}``         physics    Scalars: rotor thrusts [N], one per rotor (0 in ideal)
 ``plots/qp/solve_us``          mpc        Scalars: QP solve time [us]
 ``plots/qp/iterations``        mpc        Scalars: QP iterations
 =============================  =========  ========================================================
@@ -211,7 +211,7 @@ class GeomShape:
     name
         Geom name in the MJCF (``world/vehicle/<name>``).
     kind
-        ``"box"``, ``"capsule"``, ``"cylinder"``, ``"sphere"`` or ``"ellipsoid"``.
+        ``"box"``, ``"capsule"``, ``"cylinder"``, ``"sphere"``, ``"ellipsoid"`` or ``"mesh"``.
     size
         MuJoCo ``geom_size`` [m], shape (3,): half sizes (box, ellipsoid); radius and half length
         along the geom's z (capsule, cylinder); radius (sphere).
@@ -220,7 +220,10 @@ class GeomShape:
     quat_xyzw
         Geom orientation relative to the body, Rerun's (x, y, z, w) order, shape (4,).
     rgba
-        Colour in [0, 1], shape (4,).
+        Colour in [0, 1], shape (4,) (a mesh's: its material's when it has one).
+    vertices, faces
+        A mesh's vertices in the body frame [m], shape (v, 3), and its triangles (f, 3) (the
+        compiled model's ``mesh_vert``/``mesh_face``, placed by the geom's pose); None else.
     """
 
     name: str
@@ -229,6 +232,8 @@ class GeomShape:
     pos: np.ndarray
     quat_xyzw: np.ndarray
     rgba: np.ndarray
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
 
 
 _GEOM_KINDS: Final[dict[int, str]] = {
@@ -247,7 +252,8 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 
 
 def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
-    """The visible geoms of body ``quadrotor`` in a compiled model, in model order.
+    """The visible geoms of the vehicle (the free body of the model) in a compiled model, in
+    model order, in its frame: primitives, and meshes as triangle meshes.
 
     Parameters
     ----------
@@ -264,18 +270,23 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
         If the body is missing, has no geoms, or has a geom type Rerun has no primitive for
         here (mesh, plane, height field, SDF).
     """
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, VEHICLE_BODY)
-    if body < 0:
-        raise ValueError(f"model has no body {VEHICLE_BODY!r}")
+    free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == mujoco.mjtJoint.mjJNT_FREE]
+    if not free:
+        raise ValueError("model has no free-floating body (the vehicle)")
+    body = int(model.jnt_bodyid[free[0]])
+    vehicle_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or VEHICLE_BODY
     out = []
     for g in range(model.ngeom):
-        if model.geom_bodyid[g] != body or model.geom_rgba[g, 3] <= 0:
+        if model.geom_bodyid[g] != body or _rgba(model, g)[3] <= 0:
             continue
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_MESH:
+            out.append(_mesh_shape(model, g, name))
+            continue
         kind = _GEOM_KINDS.get(int(model.geom_type[g]))
         if kind is None:
             raise ValueError(
-                f"geom {name!r} of {VEHICLE_BODY!r} has type {int(model.geom_type[g])}; the "
+                f"geom {name!r} of {vehicle_name!r} has type {int(model.geom_type[g])}; the "
                 f"recorder draws {', '.join(_GEOM_KINDS.values())}"
             )
         out.append(
@@ -285,12 +296,38 @@ def vehicle_geoms(model: mujoco.MjModel) -> tuple[GeomShape, ...]:
                 size=np.array(model.geom_size[g], dtype=float),
                 pos=np.array(model.geom_pos[g], dtype=float),
                 quat_xyzw=wxyz_to_xyzw(model.geom_quat[g]),
-                rgba=np.array(model.geom_rgba[g], dtype=float),
+                rgba=_rgba(model, g),
             )
         )
     if not out:
-        raise ValueError(f"body {VEHICLE_BODY!r} has no visible geoms")
+        raise ValueError(f"body {vehicle_name!r} has no visible geoms")
     return tuple(out)
+
+
+def _rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """A geom's colour: its material's when it has one (as MuJoCo renders it), else its own."""
+    mat = int(model.geom_matid[g])
+    return np.array(model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g], dtype=float)
+
+
+def _mesh_shape(model: mujoco.MjModel, g: int, name: str) -> GeomShape:
+    """A mesh geom as a :class:`GeomShape` with its triangles in the body frame."""
+    mesh = int(model.geom_dataid[g])
+    va, vn = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+    fa, fn = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, model.geom_quat[g])
+    verts = np.asarray(model.mesh_vert[va : va + vn], dtype=float) @ R.reshape(3, 3).T
+    return GeomShape(
+        name=name,
+        kind="mesh",
+        size=np.array(model.geom_size[g], dtype=float),
+        pos=np.array(model.geom_pos[g], dtype=float),
+        quat_xyzw=wxyz_to_xyzw(model.geom_quat[g]),
+        rgba=_rgba(model, g),
+        vertices=verts + model.geom_pos[g],
+        faces=np.array(model.mesh_face[fa : fa + fn], dtype=np.uint32),
+    )
 
 
 def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -308,6 +345,10 @@ def geom_archetype(g: GeomShape) -> Any:
     """
     color = [g.rgba]
     q = [g.quat_xyzw]
+    if g.kind == "mesh":
+        return rr.Mesh3D(
+            vertex_positions=g.vertices, triangle_indices=g.faces, albedo_factor=g.rgba
+        )
     if g.kind == "box":
         return rr.Boxes3D(
             half_sizes=[g.size], centers=[g.pos], quaternions=q, colors=color, fill_mode="solid"
@@ -614,8 +655,8 @@ def _send_forces(
     )
     _scalars(rec, "plots/tilt/act", idx, tilt_deg(f_act))
     _scalars(rec, "plots/thrust/act", idx, np.linalg.norm(f_act, axis=1))
-    for i, name in enumerate(_ROTORS):
-        _scalars(rec, f"plots/rotors/{name}", idx, rotor[:, i])
+    for i in range(rotor.shape[1]):  # n rotors: plots/rotors/1..n
+        _scalars(rec, f"plots/rotors/{i + 1}", idx, rotor[:, i])
 
 
 def _send_trajectory(rec: rr.RecordingStream, t_ns: np.ndarray, segments: list[np.ndarray]) -> None:
@@ -657,15 +698,23 @@ def _floor_z(model: mujoco.MjModel) -> float:
 _Scene = tuple[tuple[GeomShape, ...], float]
 
 
-@functools.lru_cache(maxsize=1)
-def _shipped_scene() -> _Scene:
-    """Vehicle geoms and floor height of the shipped ``scene.xml`` (compiled once, ~30 ms)."""
-    model = load_model(scene=True)
+@functools.lru_cache(maxsize=8)
+def _shipped_scene(vehicle: str | None = None) -> _Scene:
+    """Vehicle geoms and floor height of a vehicle's scene (compiled once, ~30 ms): the
+    shipped ``scene.xml`` for None, else the vehicle named (``[vehicle] model``)."""
+    model = load_model(scene=True, model=vehicle)
     return vehicle_geoms(model), _floor_z(model)
 
 
-def _scene_of(model: mujoco.MjModel | None) -> _Scene:
-    return _shipped_scene() if model is None else (vehicle_geoms(model), _floor_z(model))
+def _scene_of(model: mujoco.MjModel | str | None) -> _Scene:
+    if model is None or isinstance(model, str):
+        return _shipped_scene(model)
+    return vehicle_geoms(model), _floor_z(model)
+
+
+def _vehicle_of(scenario: Any) -> str | None:
+    """The ``[vehicle] model`` of a scenario (None: the default quadrotor)."""
+    return getattr(getattr(getattr(scenario, "conditions", None), "vehicle", None), "model", None)
 
 
 def _send_result(rec: rr.RecordingStream, result: RunResult, scene: _Scene) -> None:
@@ -740,7 +789,7 @@ def record(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temp_path(path)
-    scene = _scene_of(model)
+    scene = _scene_of(model if model is not None else _vehicle_of(result.scenario))
     rec = rr.RecordingStream(app_id, send_properties=True)
     try:
         rec.save(tmp, default_blueprint=default_blueprint(result.r_d))
@@ -976,7 +1025,7 @@ class LiveRecorder:
         self._finished = False
         self._live = True  # False after a streaming error: finish() then sends the rest
         self._model, self._app_id = model, app_id
-        geoms, self._floor_z = _scene_of(model)
+        geoms, self._floor_z = _scene_of(model if model is not None else _vehicle_of(scenario))
 
         # Rerun ignores spawn() without an enabled recording ("Rerun is disabled - spawn() call
         # ignored"): the stream exists before the viewer is spawned for it.

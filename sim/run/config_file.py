@@ -173,16 +173,29 @@ def _resolve(path: str, folder: Path | None) -> Path:
 
 
 def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """A scenario table with its file paths (``[reference] path``) made absolute from
-    ``folder`` when relative; other tables are returned as they are (not copied).
+    """A scenario table with its file paths (``[reference] path``, ``[vehicle] model``) made
+    absolute from ``folder`` when relative; other tables are returned as they are (not copied).
 
     For readers that hold a scenario table apart from its file (a study's ``scenario = FILE``):
     the file's relative paths are relative to the file, as :func:`load` takes them.
     """
+    d = _vehicle_path(d, folder)
     ref = d.get("reference")
     if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
         return d
     return {**d, "reference": {**ref, "path": str(_resolve(ref["path"], folder).resolve())}}
+
+
+def _vehicle_path(d: dict[str, Any], folder: Path | None) -> dict[str, Any]:
+    """``[vehicle] model``, when a relative ``.xml`` path, taken from ``folder`` (the scenario
+    file's, as ``[reference] path``); a built-in name is left as it is."""
+    v = d.get("vehicle")
+    if not isinstance(v, dict) or not isinstance(v.get("model"), str):
+        return d
+    model = v["model"]
+    if not model.lower().endswith(".xml"):
+        return d
+    return {**d, "vehicle": {**v, "model": str(_resolve(model, folder).resolve())}}
 
 
 def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
@@ -290,6 +303,7 @@ def from_dict(
         # a new reference drops the base's heading; a file's yaw_deg column is its heading
         ref = changes["reference"]
         changes["heading"] = ref.heading() if isinstance(ref, FileTrajectory) else None
+    d = _vehicle_path(d, Path(folder) if folder is not None else _base_dir(source))
     changes["conditions"] = _conditions(d, sc.conditions)
     if "mpc" in d:
         m = d["mpc"]
@@ -297,6 +311,8 @@ def from_dict(
             raise ConfigError("[mpc] must be a table")
         _unknown("[mpc]", m, _MPC_KEYS)
         mc = dict(m)
+        if "f_min" in mc or "f_max" in mc:
+            changes["mpc_limits_given"] = True
         for k in ("mass", "g"):  # the MPC's own model of the vehicle (Scenario.mpc_mass, mpc_g)
             if k in mc:
                 v = finite_number(f"mpc.{k}", mc.pop(k))
@@ -310,6 +326,14 @@ def from_dict(
         for k in ("mu", "rho"):
             if k in mc and isinstance(mc[k], list):
                 mc[k] = tuple(mc[k])
+        model = changes["conditions"].vehicle.model
+        if model is not None and "mass" not in mc:
+            # the file's limits are checked against the vehicle it names, not the paper's 1 kg
+            from quadmpc.sim.run.model import nominal_params
+
+            vp = nominal_params(model=model)
+            mc.setdefault("mass", vp.mass)
+            mc.setdefault("g", vp.gravity)
         try:
             changes["mpc"] = replace(sc.mpc, **mc)
         except ConfigError as exc:  # MPCConfig names its field; the file's key is mpc.<key>
@@ -490,7 +514,7 @@ def _plain(value: Any) -> Any:
 def _condition_tables(c: Conditions) -> dict[str, Any]:
     """The tables of the conditions that are on (none at all for a nominal run)."""
     out: dict[str, Any] = {}
-    if c.vehicle.enabled:
+    if c.vehicle.enabled or c.vehicle.model is not None:
         out["vehicle"] = _plain(c.vehicle)
     if c.wind.enabled:
         w = _plain(c.wind)
@@ -532,6 +556,8 @@ def as_table(
         if f.name in ("mass", "g", "preview"):
             continue  # the MPC's model of the vehicle is above, preview is in [run]
         v = getattr(cfg, f.name)
+        if f.name in ("f_min", "f_max") and mpc_config is not None:
+            v = getattr(mpc_config, f.name)  # scaled to the vehicle (vehicle_limits)
         if f.name == "phi_max":
             mpc["phi_max_deg"] = math.degrees(v)
         else:
