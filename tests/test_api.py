@@ -327,3 +327,18 @@ def test_a_failed_save_leaves_the_earlier_folder(pulse_ideal, tmp_path, monkeypa
         pulse_ideal.save(tmp_path)
     assert (first / "metrics.json").read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [first.name]  # no temporary left
+
+
+def test_run_takes_the_vehicle_as_the_command_line_does():
+    """``vehicle=`` is ``--vehicle``: the pulse's limits (2-10 N for the 1 kg vehicle) scale
+    with the Crazyflie's weight (27 g: the same thrust-to-weight limits), and a name that is
+    not a vehicle is one ConfigError line naming the keyword."""
+    r = quadmpc.run(
+        {"base": "pulse", "duration": 3.0, "settle_time": 1.0}, vehicle="cf2", mode="ideal"
+    )
+    assert r.status == "ok" and r.name == "pulse-cf2-ideal"
+    assert r.metrics["vehicle_mass_kg"] == pytest.approx(0.027)
+    assert r.metrics["f_min_N"] == pytest.approx(2.0 * 0.027, rel=1e-9)
+    assert r.metrics["f_max_N"] == pytest.approx(10.0 * 0.027, rel=1e-9)
+    with pytest.raises(quadmpc.ConfigError, match=r"^vehicle must be one of .*got 'nope'$"):
+        quadmpc.run("pulse", vehicle="nope")
