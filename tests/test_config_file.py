@@ -242,3 +242,17 @@ def test_a_constant_heading_on_a_file_without_yaw_is_kept(tmp_path):
     d["reference"]["smoothing_m"] = 20.0
     with pytest.raises(ConfigError, match=r"reference.smoothing_m must be in \[0, 10\] m"):
         config_file.from_dict(d, "f.toml", "f", tmp_path)
+
+
+@pytest.mark.parametrize("deg", [0.0, 10.0, 12.0, 12.5, 30.0, 1e-7, 89.99999, 45.123456789012345])
+def test_phi_max_deg_is_written_so_that_it_reads_back_to_the_same_radians(deg):
+    """config.toml's ``phi_max_deg`` goes back through ``math.radians`` on reading: the written
+    number must give the very float the run used (degrees(radians(12)) = 12.000000000000002
+    does not), so that a run's config.toml reruns it bit for bit."""
+    import math
+
+    from quadmpc.sim.run.config_file import degrees_exact
+
+    rad = math.radians(deg)
+    assert math.radians(degrees_exact(rad)) == rad
+    assert len(repr(degrees_exact(rad))) <= len(repr(math.degrees(rad)))

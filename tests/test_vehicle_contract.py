@@ -651,9 +651,8 @@ def test_vehicle_command_prints_the_contract(tmp_path) -> None:
 
 def test_config_toml_reruns_the_cf2_flight(flights) -> None:
     """config.toml of a run on cf2 (its model and its resolved, weight-scaled limits) reruns
-    the same flight. Not bit for bit: ``phi_max_deg = 12.000000000000002`` reads back one ulp
-    off radians(12) (as on the default vehicle, before this contract), so the rows agree to
-    1e-9 instead."""
+    the same flight, bit for bit (``phi_max_deg`` is written as the decimal that reads back to
+    the same radians: 12, not 12.000000000000002)."""
     import csv
 
     tmp, _ = flights
@@ -669,7 +668,8 @@ def test_config_toml_reruns_the_cf2_flight(flights) -> None:
         return np.array([[float(r[k]) for k in keys] for r in rows])
 
     again = tmp / "again" / "spiral20-cf2-full-preview" / "timeseries.csv"
-    np.testing.assert_allclose(table(again), table(folder / "timeseries.csv"), atol=1e-9)
+    assert "phi_max_deg = 12.0\n" in config
+    np.testing.assert_array_equal(table(again), table(folder / "timeseries.csv"))
 
 
 def test_vehicle_tag_in_run_names() -> None:

@@ -533,6 +533,22 @@ def _condition_tables(c: Conditions) -> dict[str, Any]:
     return out
 
 
+def degrees_exact(rad: float) -> float:
+    """``rad`` in degrees, as the shortest decimal that reads back (through ``math.radians``,
+    as ``[mpc] phi_max_deg`` is read) to the same float: ``math.degrees(math.radians(12))`` is
+    12.000000000000002, whose radians is one ulp off, so a written config.toml would not rerun
+    bit for bit."""
+    d = math.degrees(rad)
+    for digits in range(16):
+        c = round(d, digits)
+        if math.radians(c) == rad:
+            return c
+    for c in (math.nextafter(d, math.inf), math.nextafter(d, -math.inf)):
+        if math.radians(c) == rad:
+            return c
+    return d
+
+
 def as_table(
     sc: Scenario, settings: RunSettings, name: str, mpc_config: MPCConfig | None = None
 ) -> dict[str, Any]:
@@ -559,7 +575,7 @@ def as_table(
         if f.name in ("f_min", "f_max") and mpc_config is not None:
             v = getattr(mpc_config, f.name)  # scaled to the vehicle (vehicle_limits)
         if f.name == "phi_max":
-            mpc["phi_max_deg"] = math.degrees(v)
+            mpc["phi_max_deg"] = degrees_exact(v)
         else:
             mpc[f.name] = list(v) if isinstance(v, tuple) else v
     run = {k: getattr(settings, k) for k in sorted(_RUN_KEYS) if getattr(settings, k) is not None}
