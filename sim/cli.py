@@ -23,6 +23,7 @@ from typing import Any, NoReturn
 
 from quadmpc.mpc.config import FACETS_RANGE
 from quadmpc.mpc.errors import QuadmpcError, SimulationError
+from quadmpc.sim.output.serve import DEFAULT_BIND, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.scenarios import Scenario
 
@@ -187,6 +188,18 @@ def _parser() -> argparse.ArgumentParser:
         metavar="URL",
         help="stream to a running Rerun viewer (default: Rerun's default address)",
     )
+    live.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="serve Rerun's web viewer on PORT (default: 9090), stream the run to it and keep "
+        "serving the finished recording until Ctrl-C (or --serve-for); prints the URL to open",
+    )
+    _serve_options(run)
+    _video_options(run)
 
     rep = sub.add_parser(
         "reproduce",
@@ -217,7 +230,79 @@ def _parser() -> argparse.ArgumentParser:
         "comparison table, on every scenario (repeatable)",
     )
     _study_parser(sub)
+    view = sub.add_parser(
+        "view",
+        help="open a saved recording (.rrd) in Rerun's viewer, or serve it to a browser",
+        description="Open FILE.rrd in Rerun's native viewer, or with --serve host Rerun's web "
+        "viewer for it until Ctrl-C (or --serve-for) and print the URL to open.",
+    )
+    view.add_argument("file", type=Path, metavar="FILE.rrd", help="a Rerun recording")
+    view.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="serve the web viewer on PORT (default: 9090) instead of opening a window",
+    )
+    _serve_options(view)
     return ap
+
+
+def _serve_options(p: argparse.ArgumentParser) -> None:
+    """--grpc-port, --bind, --serve-for (of run and view)."""
+    p.add_argument(
+        "--grpc-port",
+        type=_int_in("--grpc-port", 1, 65535),
+        default=DEFAULT_GRPC_PORT,
+        metavar="PORT",
+        help="with --serve: port of the recording server the viewer reads from (default: 9876)",
+    )
+    p.add_argument(
+        "--bind",
+        default=DEFAULT_BIND,
+        metavar="ADDRESS",
+        help="with --serve: address to listen on (default: 127.0.0.1, this machine only; the "
+        "viewer has no authentication)",
+    )
+    p.add_argument(
+        "--serve-for",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --serve: stop serving after SECONDS (default: until Ctrl-C)",
+    )
+
+
+def _video_options(p: argparse.ArgumentParser) -> None:
+    """--video and its settings (of run)."""
+    p.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE.mp4",
+        help="render the run offscreen (MuJoCo) into an H.264 video; needs quadmpc[video]",
+    )
+    p.add_argument(
+        "--video-fps",
+        type=float,
+        default=None,
+        metavar="FPS",
+        help="frames per second of the video, 1-120 (default: 30)",
+    )
+    p.add_argument(
+        "--video-speed",
+        type=float,
+        default=None,
+        metavar="X",
+        help="simulated seconds per second of video, 0.05-100 (default: 1, real time)",
+    )
+    p.add_argument(
+        "--video-size",
+        default=None,
+        metavar="WxH",
+        help="frame size in pixels, even numbers, 32x32 to 3840x2160 (default: 640x480)",
+    )
 
 
 def _study_parser(sub: Any) -> None:
@@ -560,8 +645,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise _in_cli_words(exc, given) from None
     for line in ignored_settings(todo, settings):
         warnings.warn(line, stacklevel=1)
+    serve = _serve_options_of(args)
+    video = _video_plan(args, len(todo))
     live = None
-    if args.spawn:
+    if serve is not None:
+        live = {"connect": serve.local_grpc_url}
+    elif args.spawn:
         live = {"spawn": True}
     elif args.connect is not None:
         if args.connect is not True:
@@ -579,6 +668,30 @@ def cmd_run(args: argparse.Namespace) -> int:
         from quadmpc.sim.output.folders import remove_stale_temps
 
         remove_stale_temps(args.record.parent)
+    server = None
+    if serve is not None:
+        from quadmpc.sim.output.serve import WebViewer
+
+        server = WebViewer(serve).start()
+        print(f"quadmpc: web viewer at {serve.url}", flush=True)
+    try:
+        code = _run_all(args, todo, settings, live, video)
+        if server is None:
+            return code
+        return _keep_serving(server, serve, code, "the finished run")
+    finally:
+        if server is not None:
+            server.stop()
+
+
+def _run_all(
+    args: argparse.Namespace,
+    todo: tuple[Scenario, ...],
+    settings: Any,
+    live: dict[str, Any] | None,
+    video: Any,
+) -> int:
+    """The runs of ``quadmpc run``: each run's folder, recording and video; the exit code."""
     diverged = failed = 0
     done = {}
     for i, s in enumerate(todo):
@@ -596,12 +709,132 @@ def cmd_run(args: argparse.Namespace) -> int:
             record_to=record_to,
             live=live,
         )
+        if video is not None:
+            _write_video(res, video, len(todo) > 1, Path(metrics["folder"]))
         diverged += metrics["status"] == "diverged"
         failed += metrics["status"] == "error"
         done[res.name] = res
     if args.plot and args.scenario in SWEEPS:
         _sweep_figure(args.scenario, done, args.out)
     return CONTROLLER_FAILED if failed else DIVERGED if diverged else 0
+
+
+def _serve_options_of(args: argparse.Namespace) -> Any:
+    """The :class:`ServeOptions` of ``--serve`` (None without it); the other serve options
+    without ``--serve`` are bad input. Warns (one line) about an address beyond this machine."""
+    from quadmpc.sim.output.serve import ServeOptions
+
+    if args.serve is None:
+        for given, option in (
+            (args.bind != DEFAULT_BIND, "--bind"),
+            (args.grpc_port != DEFAULT_GRPC_PORT, "--grpc-port"),
+            (args.serve_for is not None, "--serve-for"),
+        ):
+            if given:
+                raise QuadmpcError(f"{option} applies only with --serve")
+        return None
+    opts = ServeOptions(
+        web_port=args.serve, grpc_port=args.grpc_port, bind=args.bind, serve_for_s=args.serve_for
+    )
+    line = opts.warning()
+    if line is not None:
+        warnings.warn(line, stacklevel=1)
+    return opts
+
+
+def _keep_serving(server: Any, serve: Any, code: int, what: str) -> int:
+    """Serve until Ctrl-C (130), SIGTERM (143) or ``--serve-for``; then ``code``."""
+    how = "until Ctrl-C" if serve.serve_for_s is None else f"for {serve.serve_for_s:g} s"
+    print(f"quadmpc: serving {what} at {serve.url} {how}", file=sys.stderr, flush=True)
+    try:
+        ended = not server.wait(serve.serve_for_s)
+    except KeyboardInterrupt:
+        server.stop()
+        print("quadmpc: stopped serving (interrupted); files are complete", file=sys.stderr)
+        return 130
+    except _Terminated:
+        server.stop()
+        print("quadmpc: stopped serving (SIGTERM); files are complete", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    if ended:
+        raise SimulationError(f"the Rerun server ended by itself ({server.last_error()})")
+    return code
+
+
+def _video_plan(args: argparse.Namespace, runs: int) -> Any:
+    """The :class:`VideoOptions` of ``--video`` (None without it), with the encoder, the
+    OpenGL backend and the folder checked before any run starts."""
+    given = [
+        o
+        for o, v in (
+            ("--video-fps", args.video_fps),
+            ("--video-speed", args.video_speed),
+            ("--video-size", args.video_size),
+        )
+        if v is not None
+    ]
+    if args.video is None:
+        if given:
+            raise QuadmpcError(f"{given[0]} applies only with --video FILE.mp4")
+        return None
+    if args.video.suffix != ".mp4":
+        raise QuadmpcError(f"--video: the file must end in .mp4, got {args.video}")
+    from quadmpc.sim.output import video
+
+    size = video.parse_size(args.video_size) if args.video_size is not None else (640, 480)
+    opts = video.VideoOptions(
+        fps=30.0 if args.video_fps is None else args.video_fps,
+        speed=1.0 if args.video_speed is None else args.video_speed,
+        width=size[0],
+        height=size[1],
+    )
+    video.check_encoder()
+    video.check_gl()
+    _check_writable(args.video.parent)
+    return (args.video, opts)
+
+
+def _write_video(res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path) -> Path:
+    """Render one run's video (after its folder is written); OutputError naming the video."""
+    from quadmpc.sim.output import video
+
+    target, opts = plan
+    if per_run:  # a sweep: one file per run
+        target = target.with_name(f"{target.stem}-{res.name}{target.suffix}")
+    try:
+        video.write_video(res, target, opts)
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise OutputError(
+            f"cannot write the video {target}: {why}; the run's results are in {folder}"
+        ) from exc
+    print(f"{res.name}: video -> {target}", file=sys.stderr, flush=True)
+    return target
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """``quadmpc view FILE.rrd [--serve PORT]``: the native viewer, or the web viewer."""
+    from quadmpc.sim.output.serve import WebViewer, check_recording, rerun_executable
+
+    check_recording(args.file)
+    serve = _serve_options_of(args)
+    if serve is None:
+        import subprocess
+
+        from quadmpc.sim.output.recorder import _has_display
+
+        if not _has_display():
+            raise QuadmpcError(
+                "view: no display (DISPLAY/WAYLAND_DISPLAY unset) for the native viewer; "
+                "use --serve to watch it in a browser"
+            )
+        return subprocess.call([str(rerun_executable()), str(args.file)])
+    server = WebViewer(serve, recording=args.file).start()
+    try:
+        print(f"quadmpc: web viewer at {serve.url}", flush=True)
+        return _keep_serving(server, serve, 0, str(args.file))
+    finally:
+        server.stop()
 
 
 SWEEP_FIGURES = {"sweep-N": "fig6a", "sweep-M": "fig6b"}
@@ -890,6 +1123,19 @@ def _quiet_rust_log() -> None:
     os.environ.setdefault("RUST_LOG", "off")
 
 
+def _offscreen_gl() -> None:
+    """``MUJOCO_GL=egl`` on Linux without a display, unless the user set ``MUJOCO_GL``.
+
+    MuJoCo reads it once, at its first import; ``--video`` renders offscreen (Mesa's EGL
+    renders on the CPU, no display or GPU needed). With a display MuJoCo's default (GLFW) is
+    kept.
+    """
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command; returns the exit code.
 
@@ -898,6 +1144,7 @@ def main(argv: list[str] | None = None) -> int:
     (:data:`BROKEN_PIPE_EXIT`) the reader of standard output went away, silently.
     """
     _quiet_rust_log()
+    _offscreen_gl()
     stdout = sys.stdout
     sys.stdout = _Stdout(stdout)
     previous = None
@@ -930,6 +1177,8 @@ def _main(args: argparse.Namespace) -> int:
             return cmd_list()
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "view":
+            return cmd_view(args)
         if args.command == "study":
             from quadmpc.sim.studies.cli import cmd_study
 

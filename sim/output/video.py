@@ -1,0 +1,287 @@
+"""Videos of a finished run: MuJoCo's offscreen renderer, encoded to H.264 MP4 with PyAV.
+
+Runs return data; this module only consumes a finished
+:class:`~quadmpc.sim.run.cascade.RunResult`. Each frame puts the vehicle of the shipped
+``scene.xml`` at the run's pose (``result.pos``, ``result.quat``) at that instant, looks at it
+with a camera that follows the vehicle (MuJoCo's tracking camera), and draws into the scene,
+with the colours of the Rerun recording (:mod:`quadmpc.sim.output.recorder`):
+
+- the reference path r_d (the whole run, pale blue),
+- the flown path up to that instant (orange),
+- the MPC's predicted horizon r(k+1..k+N) of the MPC step in force (magenta).
+
+Frame i shows simulated time ``i * speed / fps`` (``speed`` 1 = real time), up to the end of
+the run. The file is written to a temporary file beside the target and renamed over it only
+when complete: a failure (a full disk) leaves no partial video and an earlier one intact.
+
+Encoder: PyAV (the ``video`` extra). It links FFmpeg's libraries (with libx264) into the
+process, so an I/O error of the encoder is a Python ``OSError`` with its errno (a full disk is
+ENOSPC, reported naming the video), there is no ffmpeg child process to leave behind on Ctrl-C
+or SIGTERM, and the same package decodes the file in the tests. (imageio-ffmpeg pipes frames to
+an ffmpeg executable instead: its errors arrive as text on the child's stderr.)
+
+Offscreen OpenGL: ``MUJOCO_GL`` must name a backend before ``mujoco`` is first imported; the
+command sets ``egl`` on Linux without a display (Mesa's EGL renders on the CPU). Sizes above
+the model's ``<visual><global offwidth offheight>`` would raise, so the model copy used here
+is given the requested size.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Final
+
+import mujoco
+import numpy as np
+
+from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.output.recorder import PREDICTION_COLOR, REFERENCE_COLOR, TRAJECTORY_COLOR
+from quadmpc.sim.run.cascade import RunResult
+from quadmpc.sim.run.model import load_model, vehicle_params
+
+FPS_RANGE: Final[tuple[float, float]] = (1.0, 120.0)
+"""Allowed frames per second."""
+
+SPEED_RANGE: Final[tuple[float, float]] = (0.05, 100.0)
+"""Allowed simulated seconds per second of video."""
+
+SIZE_RANGE: Final[tuple[tuple[int, int], tuple[int, int]]] = ((32, 32), (3840, 2160))
+"""Smallest and largest frame size (width, height) [px]."""
+
+GL_PACKAGES: Final[str] = (
+    "install Debian's libegl1 and libgl1-mesa-dri and set MUJOCO_GL=egl (or libosmesa6 with "
+    "MUJOCO_GL=osmesa)"
+)
+"""What the one-line error of a machine without an OpenGL backend tells the user to do."""
+
+PATH_WIDTH_PX: Final[float] = 3.0
+"""Line width of the drawn paths [px]."""
+
+MAX_SEGMENTS: Final[int] = 600
+"""Most line segments drawn for the reference and for the flown path (subsampled evenly)."""
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"640x480"`` -> (640, 480); :class:`ConfigError` naming ``--video-size`` otherwise."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--video-size must look like 640x480 (WxH), got {text!r}") from None
+    return w, h
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    """How a run is filmed.
+
+    Parameters
+    ----------
+    fps
+        Frames per second of the video, in :data:`FPS_RANGE`.
+    speed
+        Simulated seconds per second of video (1: real time), in :data:`SPEED_RANGE`.
+    width, height
+        Frame size [px], even numbers (H.264's 4:2:0 sampling) in :data:`SIZE_RANGE`.
+    distance
+        Distance of the camera from the vehicle [m], > 0.
+    elevation, azimuth
+        Camera angles [deg] (MuJoCo's ``mjvCamera`` convention).
+    """
+
+    fps: float = 30.0
+    speed: float = 1.0
+    width: int = 640
+    height: int = 480
+    distance: float = 4.0
+    elevation: float = -20.0
+    azimuth: float = 135.0
+
+    def __post_init__(self) -> None:
+        for name, v, (lo, hi) in (
+            ("--video-fps", self.fps, FPS_RANGE),
+            ("--video-speed", self.speed, SPEED_RANGE),
+        ):
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise ConfigError(f"{name} must be in [{lo:g}, {hi:g}], got {v!r}")
+        (w0, h0), (w1, h1) = SIZE_RANGE
+        w, h = self.width, self.height
+        if not (isinstance(w, int) and isinstance(h, int) and w0 <= w <= w1 and h0 <= h <= h1) or (
+            w % 2 or h % 2
+        ):
+            raise ConfigError(
+                f"--video-size must be even numbers from {w0}x{h0} to {w1}x{h1}, got {w}x{h}"
+            )
+        if not (math.isfinite(self.distance) and self.distance > 0):
+            raise ConfigError(f"distance must be a finite length > 0 m, got {self.distance!r}")
+
+    def frame_times(self, t_end: float) -> np.ndarray:
+        """Simulated time of every frame [s]: ``i * speed / fps`` for i = 0.. up to ``t_end``."""
+        n = math.floor(t_end * self.fps / self.speed + 1e-9) + 1
+        return np.arange(n) * (self.speed / self.fps)
+
+
+def check_encoder() -> None:
+    """PyAV with an H.264 encoder is installed; else :class:`ConfigError` (exit 2)."""
+    try:
+        import av
+    except ImportError:
+        raise ConfigError(
+            "--video needs the optional extra: pip install 'quadmpc[video]' (PyAV)"
+        ) from None
+    if "libx264" not in av.codecs_available:
+        raise ConfigError("--video: this PyAV build has no libx264 (H.264) encoder")
+
+
+def check_gl() -> None:
+    """An offscreen OpenGL context can be made; else one-line :class:`ConfigError` naming the
+    Debian packages and ``MUJOCO_GL``. Runs in about 0.1 s, before the run starts."""
+    backend = os.environ.get("MUJOCO_GL", "") or "default"
+    try:
+        model = mujoco.MjModel.from_xml_string("<mujoco/>")
+        with mujoco.Renderer(model, 32, 32):
+            pass
+    except Exception as exc:
+        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(
+            f"--video: no OpenGL backend for offscreen rendering (MUJOCO_GL={backend}: {why}); "
+            f"{GL_PACKAGES}"
+        ) from None
+
+
+_OFF: Final = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
+"""Render flags turned off: shadows and floor reflections cost most of a CPU-rendered frame."""
+
+
+def _subsample(n: int, most: int) -> np.ndarray:
+    """Indices 0..n-1, at most ``most + 1`` of them, first and last kept."""
+    if n <= most + 1:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, most + 1).round().astype(int))
+
+
+def _add_polyline(scn: Any, points: np.ndarray, rgb: tuple[float, ...], width: float) -> None:
+    """Append line segments through ``points`` (m, 3) to the scene, as room allows."""
+    rgba = np.array([*rgb, 1.0], dtype=np.float32)
+    eye = np.eye(3).ravel()
+    for a, b in itertools.pairwise(points):
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+        g.emission = 1.0  # the path's own colour, not shaded by the scene's lights
+        scn.ngeom += 1
+
+
+def frames(result: RunResult, options: VideoOptions) -> Iterator[np.ndarray]:
+    """The video's frames, (height, width, 3) uint8 RGB each (see the module docstring)."""
+    o = options
+    model = load_model(scene=True)
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), o.width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), o.height)
+    model.vis.quality.offsamples = 0  # no multisampling: 4x MSAA costs ~2.5x per CPU frame
+    params = vehicle_params(model)
+    data = mujoco.MjData(model)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE  # its lookat is set to the vehicle every frame
+    cam.distance, cam.elevation, cam.azimuth = o.distance, o.elevation, o.azimuth
+    q = params.qpos_adr
+    ref = result.r_d[_subsample(len(result.r_d), MAX_SEGMENTS)]
+    n_phys = result.t_phys.size
+    spm = max(1, round(result.mpc_config.ts / result.dt))
+    with mujoco.Renderer(model, o.height, o.width) as renderer:
+        for t in o.frame_times(float(result.t_phys[-1]) if n_phys else 0.0):
+            i = min(int(np.searchsorted(result.t_phys, t + 1e-9, side="right")) - 1, n_phys - 1)
+            i = max(i, 0)
+            data.qpos[q : q + 3] = result.pos[i]
+            data.qpos[q + 3 : q + 7] = result.quat[i]
+            mujoco.mj_kinematics(model, data)
+            cam.lookat[:] = result.pos[i]
+            renderer.update_scene(data, camera=cam)
+            scn = renderer.scene
+            for flag in _OFF:
+                scn.flags[flag] = False
+            _add_polyline(scn, ref, REFERENCE_COLOR, PATH_WIDTH_PX)
+            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
+            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
+            k = min(i // spm, len(result.y_pred) - 1)
+            if k >= 0:
+                _add_polyline(scn, result.y_pred[k], PREDICTION_COLOR, PATH_WIDTH_PX)
+            yield renderer.render()
+
+
+def _temp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+
+
+def _open_container(path: Path) -> Any:
+    import av
+
+    return av.open(str(path), mode="w", format="mp4")
+
+
+def write_video(
+    result: RunResult,
+    path: Path | str,
+    options: VideoOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Render ``result`` and encode it to ``path`` (H.264, yuv420p, MP4); returns ``path``.
+
+    Parameters
+    ----------
+    result
+        A finished run.
+    path
+        Target ``.mp4``; written to a temporary file beside it and renamed when complete.
+    options
+        Frame rate, speed, size and camera (default :class:`VideoOptions`).
+    progress
+        Called with (frames done, frames in all) after each frame.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (ENOSPC for a full disk), naming ``path``; the temporary
+        file is removed and an earlier file at ``path`` is left as it was.
+    """
+    import av
+
+    o = options or VideoOptions()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_path(path)
+    total = o.frame_times(float(result.t_phys[-1]) if result.t_phys.size else 0.0).size
+    container = None
+    try:
+        container = _open_container(tmp)
+        stream = container.add_stream("libx264", rate=Fraction(o.fps).limit_denominator(1001))
+        stream.width, stream.height, stream.pix_fmt = o.width, o.height, "yuv420p"
+        stream.options = {"crf": "23", "preset": "veryfast"}
+        for j, rgb in enumerate(frames(result, o)):
+            for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
+                container.mux(packet)
+            if progress is not None:
+                progress(j + 1, total)
+        for packet in stream.encode():
+            container.mux(packet)
+        container.close()
+        container = None
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+    finally:
+        if container is not None:
+            try:
+                container.close()
+            except Exception:  # the first error matters
+                pass
+        tmp.unlink(missing_ok=True)
+    return path
