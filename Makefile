@@ -11,7 +11,7 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: run test lint format bench docs-figures lock clean
+.PHONY: run test system-deps lint format bench docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +22,19 @@ $(STAMP): pyproject.toml $(LOCK)
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/
 
-test: $(STAMP)
+# The browser test (tests/test_web_viewer.py) drives Debian's chromium, the video tests render
+# with Mesa's EGL on the CPU: installed with apt-get when missing (needs root, as on CI; about
+# 90 s for chromium). Where that cannot be done, say so and go on: under CI=true those tests
+# then fail, never skip.
+system-deps:
+	@command -v chromium >/dev/null 2>&1 || { echo "make: installing Debian's chromium for the browser test"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	  || echo "make: could not install chromium (not root, or no apt-get): the browser test needs it"; }
+	@ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1' || { echo "make: installing libegl1 libgl1-mesa-dri for --video"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1-mesa-dri >/dev/null) \
+	  || echo "make: could not install libegl1 libgl1-mesa-dri: the video tests need them"; }
+
+test: $(STAMP) system-deps
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q

@@ -668,12 +668,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from quadmpc.sim.output.folders import remove_stale_temps
 
         remove_stale_temps(args.record.parent)
-    server = None
-    if serve is not None:
-        from quadmpc.sim.output.serve import WebViewer
-
-        server = WebViewer(serve).start()
-        print(f"quadmpc: web viewer at {serve.url}", flush=True)
+    server = None if serve is None else _start_server(serve)
     try:
         code = _run_all(args, todo, settings, live, video)
         if server is None:
@@ -736,10 +731,20 @@ def _serve_options_of(args: argparse.Namespace) -> Any:
     opts = ServeOptions(
         web_port=args.serve, grpc_port=args.grpc_port, bind=args.bind, serve_for_s=args.serve_for
     )
-    line = opts.warning()
+    return opts
+
+
+def _start_server(serve: Any, recording: Path | None = None) -> Any:
+    """Start the web viewer; once it listens, warn (one line) about an address beyond this
+    machine and print the one line with the URL (standard output)."""
+    from quadmpc.sim.output.serve import WebViewer
+
+    server = WebViewer(serve, recording=recording).start()
+    line = serve.warning()
     if line is not None:
         warnings.warn(line, stacklevel=1)
-    return opts
+    print(f"quadmpc: web viewer at {serve.url}", flush=True)
+    return server
 
 
 def _keep_serving(server: Any, serve: Any, code: int, what: str) -> int:
@@ -814,7 +819,7 @@ def _write_video(res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path) 
 
 def cmd_view(args: argparse.Namespace) -> int:
     """``quadmpc view FILE.rrd [--serve PORT]``: the native viewer, or the web viewer."""
-    from quadmpc.sim.output.serve import WebViewer, check_recording, rerun_executable
+    from quadmpc.sim.output.serve import check_recording, rerun_executable
 
     check_recording(args.file)
     serve = _serve_options_of(args)
@@ -829,9 +834,8 @@ def cmd_view(args: argparse.Namespace) -> int:
                 "use --serve to watch it in a browser"
             )
         return subprocess.call([str(rerun_executable()), str(args.file)])
-    server = WebViewer(serve, recording=args.file).start()
+    server = _start_server(serve, args.file)
     try:
-        print(f"quadmpc: web viewer at {serve.url}", flush=True)
         return _keep_serving(server, serve, 0, str(args.file))
     finally:
         server.stop()
@@ -1123,17 +1127,34 @@ def _quiet_rust_log() -> None:
     os.environ.setdefault("RUST_LOG", "off")
 
 
-def _offscreen_gl() -> None:
-    """``MUJOCO_GL=egl`` on Linux without a display, unless the user set ``MUJOCO_GL``.
+MUJOCO_GL_VALUES = ("egl", "osmesa", "glx", "glfw", "disabled")
+"""Values of ``MUJOCO_GL`` that MuJoCo accepts on Linux (it also takes on/off spellings)."""
+
+_MUJOCO_GL_OK = (*MUJOCO_GL_VALUES, "", "enable", "enabled", "on", "true", "1", "disable")
+_MUJOCO_GL_OK += ("off", "false", "0", "wgl", "cgl")
+
+
+def _offscreen_gl() -> str | None:
+    """``MUJOCO_GL=egl`` on Linux without a display, unless the user set ``MUJOCO_GL``; the
+    one-line error for a value MuJoCo refuses (its ``import mujoco`` would raise), else None.
 
     MuJoCo reads it once, at its first import; ``--video`` renders offscreen (Mesa's EGL
     renders on the CPU, no display or GPU needed). With a display MuJoCo's default (GLFW) is
     kept.
     """
+    given = os.environ.get("MUJOCO_GL")
+    if given is not None:
+        if given.lower().strip() not in _MUJOCO_GL_OK:
+            return (
+                f"MUJOCO_GL={given!r} is not an OpenGL backend MuJoCo knows; use one of "
+                f"{', '.join(MUJOCO_GL_VALUES)}, or unset it"
+            )
+        return None
     if sys.platform.startswith("linux") and not (
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     ):
-        os.environ.setdefault("MUJOCO_GL", "egl")
+        os.environ["MUJOCO_GL"] = "egl"
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1144,7 +1165,10 @@ def main(argv: list[str] | None = None) -> int:
     (:data:`BROKEN_PIPE_EXIT`) the reader of standard output went away, silently.
     """
     _quiet_rust_log()
-    _offscreen_gl()
+    bad_gl = _offscreen_gl()
+    if bad_gl is not None:
+        print(f"quadmpc: error: {bad_gl}", file=sys.stderr)
+        return 2
     stdout = sys.stdout
     sys.stdout = _Stdout(stdout)
     previous = None
