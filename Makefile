@@ -60,6 +60,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_recorder.py --out bench/results/recorder.json
 	$(BIN)/python bench/bench_study.py --repeat 3 --out bench/results/study.json
 	$(BIN)/python bench/bench_reproduce.py --out bench/results/reproduce.json
+	$(BIN)/python bench/bench_video.py --out bench/results/video.json
 
 docs-figures: run
 	mkdir -p docs/figures && cp results/figures/fig*.png results/figures/constraint_sets.png docs/figures/

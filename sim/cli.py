@@ -1,4 +1,5 @@
-"""The ``quadmpc`` command: list the paper's scenarios, run one, or reproduce them all.
+"""The ``quadmpc`` command: list the paper's scenarios, run one, reproduce them all, or view a
+recording (native viewer, or Rerun's web viewer served to a browser).
 
 Exit codes: 0 done; 1 results could not be written; 2 bad input (an unknown scenario, a horizon
 out of range, a bad TOML file: one line naming the problem, nothing is written and earlier
@@ -6,7 +7,8 @@ results stay intact, and a controller that does not load is bad input too); 3 a 
 (its files are written up to that moment, and one line says when and why); 4 a controller
 failed during a run (it raised, or returned something that is not a finite command: the run
 ends there with status "error", its files are written up to then, and one line names the
-exception, file and line); 130 interrupted, 143 terminated.
+exception, file and line); 130 interrupted, 143 terminated (also how ``--serve`` and ``view
+--serve`` end on Ctrl-C / SIGTERM, with their files complete).
 """
 
 from __future__ import annotations
