@@ -223,6 +223,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="worker processes (default: the number of cores)",
     )
+    _video_options(rep, "also render a video.mp4 into every paper run's folder")
     rep.add_argument(
         "--controller",
         action="append",
@@ -277,14 +278,18 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _video_options(p: argparse.ArgumentParser) -> None:
-    """--video and its settings (of run)."""
-    p.add_argument(
-        "--video",
-        type=Path,
-        metavar="FILE.mp4",
-        help="render the run offscreen (MuJoCo) into an H.264 video; needs quadmpc[video]",
-    )
+def _video_options(p: argparse.ArgumentParser, flag: str | None = None) -> None:
+    """--video and its settings: ``--video FILE.mp4`` (run), or a flag whose help is ``flag``
+    (reproduce, study: a video.mp4 in each run folder)."""
+    if flag is None:
+        p.add_argument(
+            "--video",
+            type=Path,
+            metavar="FILE.mp4",
+            help="render the run offscreen (MuJoCo) into an H.264 video; needs quadmpc[video]",
+        )
+    else:
+        p.add_argument("--video", action="store_true", help=flag)
     p.add_argument(
         "--video-fps",
         type=float,
@@ -336,6 +341,18 @@ def _study_parser(sub: Any) -> None:
     st.add_argument(
         "--record", action="store_true", help="rerun the worst runs in full into worst/"
     )
+    st.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
+        "(default: 9090) once the study is done, until Ctrl-C (or --serve-for)",
+    )
+    _serve_options(st)
+    _video_options(st, "with --record: also a video.mp4 in each worst run's folder")
     from quadmpc.sim.studies.cli import run_timeout_arg
 
     st.add_argument(
@@ -768,9 +785,10 @@ def _keep_serving(server: Any, serve: Any, code: int, what: str) -> int:
     return code
 
 
-def _video_plan(args: argparse.Namespace, runs: int) -> Any:
+def _video_plan(args: argparse.Namespace, runs: int, isolated: bool = False) -> Any:
     """The :class:`VideoOptions` of ``--video`` (None without it), with the encoder, the
-    OpenGL backend and the folder checked before any run starts."""
+    OpenGL backend (``isolated``: probed in a fresh process, for commands that fork workers)
+    and the folder checked before any run starts."""
     given = [
         o
         for o, v in (
@@ -780,11 +798,11 @@ def _video_plan(args: argparse.Namespace, runs: int) -> Any:
         )
         if v is not None
     ]
-    if args.video is None:
+    if not args.video:
         if given:
-            raise QuadmpcError(f"{given[0]} applies only with --video FILE.mp4")
+            raise QuadmpcError(f"{given[0]} applies only with --video")
         return None
-    if args.video.suffix != ".mp4":
+    if isinstance(args.video, Path) and args.video.suffix != ".mp4":
         raise QuadmpcError(f"--video: the file must end in .mp4, got {args.video}")
     from quadmpc.sim.output import video
 
@@ -796,7 +814,9 @@ def _video_plan(args: argparse.Namespace, runs: int) -> Any:
         height=size[1],
     )
     video.check_encoder()
-    video.check_gl()
+    video.check_gl(isolated)
+    if not isinstance(args.video, Path):
+        return opts
     _check_writable(args.video.parent)
     return (args.video, opts)
 
@@ -917,11 +937,21 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, total: int) -> dict:
+def _reproduce_task(
+    spec: Any,
+    keep_dir: str | None,
+    out: Path,
+    record: bool,
+    total: int,
+    video: Any = None,
+    videos: int = 0,
+) -> dict:
     """One run of ``reproduce`` in a worker: run, write its folder, send the result back.
 
-    A failure is sent back as a row (``status`` "error", ``output`` True when a file could not
-    be written) so that the parent can report it as the CLI does for a single run."""
+    ``video`` (VideoOptions): also a ``video.mp4`` in the folder of each of the first
+    ``videos`` runs of the plan (the paper's runs). A failure is sent back as a row (``status``
+    "error", ``output`` True when a file could not be written) so that the parent can report it
+    as the CLI does for a single run."""
     try:
         metrics, res = _run_one(
             spec.scenario,
@@ -930,6 +960,9 @@ def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, to
             f"[{spec.index + 1}/{total}]",
             record_in_folder=record,
         )
+        if video is not None and spec.index < videos:
+            folder = Path(metrics["folder"])
+            _write_video(res, (folder / "video.mp4", video), False, folder)
     except (OutputError, OSError) as exc:
         msg = str(exc) if isinstance(exc, OutputError) else f"cannot write results: {exc}"
         return {"index": spec.index, "status": "error", "error": msg, "output": True}
@@ -939,11 +972,17 @@ def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, to
 
 
 def run_plan(
-    plan: list[tuple[Scenario, Any]], out: Path, record: bool = False, jobs: int | None = None
+    plan: list[tuple[Scenario, Any]],
+    out: Path,
+    record: bool = False,
+    jobs: int | None = None,
+    video: Any = None,
+    videos: int = 0,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run ``plan`` through the study engine's local pool (one worker per core by default);
-    each worker writes its runs' folders. Returns the metrics rows in plan order and the
-    results by run name. A run that fails in its worker is a SimulationError naming it."""
+    each worker writes its runs' folders (and with ``video`` a video.mp4 in those of the first
+    ``videos`` runs). Returns the metrics rows in plan order and the results by run name. A run
+    that fails in its worker is a SimulationError naming it."""
     import functools
 
     from quadmpc.sim.studies.engine import run_local
@@ -953,7 +992,9 @@ def run_plan(
         RunSpec(index=i, point=i, draw=0, seed=0, factors={}, scenario=sc, settings=st)
         for i, (sc, st) in enumerate(plan)
     ]
-    task = functools.partial(_reproduce_task, out=out, record=record, total=len(plan))
+    task = functools.partial(
+        _reproduce_task, out=out, record=record, total=len(plan), video=video, videos=videos
+    )
     got: dict[int, dict[str, Any]] = {}
     for batch in run_local(specs, jobs=jobs, task=task):
         for row in batch:
@@ -1028,12 +1069,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         resolved = loader.resolve_spec(spec)
         loader.make(resolved)
         specs.append(resolved)
+    video = _video_plan(args, 0, isolated=True)
     plan = reproduce_plan()
     cases = comparison_plan(tuple(specs))
     names = {_run_name(sc, st) for sc, st in plan}
     extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
     t0 = time.perf_counter()
-    rows, runs = run_plan(plan + extra, args.out, record=args.record, jobs=args.jobs)
+    rows, runs = run_plan(
+        plan + extra, args.out, record=args.record, jobs=args.jobs, video=video, videos=len(plan)
+    )
     paper_rows = rows[: len(plan)]
     by_name = {m["name"]: m for m in rows}
     # figures and report only once every run is done; each replaces its predecessor atomically

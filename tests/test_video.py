@@ -183,3 +183,76 @@ def test_full_disk_while_encoding_keeps_the_run_and_names_the_video(tmp_path, fu
     assert target.read_bytes() == b"old"
     assert sorted(p.name for p in full_disk.iterdir()) == ["v.mp4"]
     assert "Traceback" not in r.stderr
+
+
+TINY_STUDY = (
+    'name = "tiny"\nbase = "pulse"\nruns = 2\n[set]\nduration = 1.0\n"run.mode" = "ideal"\n'
+)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_study_record_video_and_serve_the_worst_runs(tmp_path):
+    """``study --record --video --serve``: a decodable video.mp4 beside each worst run's
+    recording (1 s at 5 fps: 5 frames), then those recordings served (one URL line)."""
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    ports = ["--serve", str(_free_port()), "--grpc-port", str(_free_port()), "--serve-for", "0.3"]
+    small = ["--video-size", "64x48", "--video-fps", "5"]
+    study = ["study", "tiny.toml", "--out", "st", "--engine", "serial", "--record", "--video"]
+    r = _quadmpc([*study, *small, *ports], tmp_path)
+    assert r.returncode == 0, r.stderr
+    worst = sorted((tmp_path / "st" / "tiny" / "worst").iterdir())
+    assert len(worst) == 2
+    for folder in worst:
+        frames, _ = _decode(folder / "video.mp4")
+        assert len(frames) == 5 and frames[0].shape == (48, 64, 3)
+        assert (folder / "recording.rrd").is_file()
+    assert r.stdout.count("web viewer at http://127.0.0.1:") == 1
+    assert "serving 2 worst runs" in r.stderr
+
+
+def test_study_serve_or_video_without_record_is_exit_2(tmp_path, capsys):
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    for opt in ("--serve", "--video"):
+        out = tmp_path / "out"
+        assert main(["study", str(tmp_path / "tiny.toml"), "--out", str(out), opt]) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert f"{opt} needs --record" in line
+        assert not out.exists()
+
+
+REPRODUCE_ONE = """
+import dataclasses, sys
+import quadmpc.sim.cli as cli
+plan = cli.reproduce_plan()
+short = [(dataclasses.replace(sc, duration=1.0, settle_time=0.0), st) for sc, st in plan[:1]]
+cli.reproduce_plan = lambda: short
+cli.comparison_plan = lambda controllers=(): []
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+VID = ["--video", "--video-size", "64x48", "--video-fps", "10"]
+
+
+def test_reproduce_video_gives_one_per_paper_run(tmp_path):
+    """``reproduce --video`` (its plan cut to one paper run of 1 s): video.mp4 in the run's
+    folder, 1 s at 10 fps = 10 frames."""
+    r = subprocess.run(
+        [sys.executable, "-c", REPRODUCE_ONE, "reproduce", "--out", "rep", "--jobs", "1", *VID],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
+    assert r.returncode == 0, r.stderr
+    (video,) = (tmp_path / "rep").glob("*/video.mp4")
+    frames, _ = _decode(video)
+    assert len(frames) == 10

@@ -185,6 +185,12 @@ def check_recording(path: Path) -> Path:
     return path
 
 
+def check_ports(options: ServeOptions) -> None:
+    """Both ports of ``options`` can be listened on now (before a long run starts)."""
+    check_bindable(options.bind, options.web_port, "--serve")
+    check_bindable(options.bind, options.grpc_port, "--grpc-port")
+
+
 def check_bindable(bind: str, port: int, option: str) -> None:
     """Whether ``bind:port`` can be listened on now; one-line :class:`ConfigError`
     naming ``option`` otherwise (a port in use, an address not of this machine)."""
@@ -231,7 +237,8 @@ class WebViewer:
     options
         Address, ports and serving time.
     recording
-        An ``.rrd`` file to serve; None: start empty and take streams on the gRPC port.
+        An ``.rrd`` file (or several) to serve; None: start empty and take streams on the gRPC
+        port.
 
     Raises
     ------
@@ -240,21 +247,23 @@ class WebViewer:
         recording, or a server that does not come up (its last error line).
     """
 
-    def __init__(self, options: ServeOptions, recording: Path | None = None) -> None:
+    def __init__(self, options: ServeOptions, recording: Path | list[Path] | None = None) -> None:
         self.options = options
-        self.recording = None if recording is None else check_recording(recording)
+        if recording is None:
+            files: list[Path] = []
+        else:
+            files = [recording] if isinstance(recording, Path) else list(recording)
+        self.recordings = [check_recording(Path(f)) for f in files]
         self.process: subprocess.Popen[bytes] | None = None
         self._log = None
 
     def start(self, timeout_s: float = START_TIMEOUT_S) -> WebViewer:
         """Start the server and wait until both ports listen."""
         o = self.options
-        check_bindable(o.bind, o.web_port, "--serve")
-        check_bindable(o.bind, o.grpc_port, "--grpc-port")
+        check_ports(o)
         cmd = [str(rerun_executable()), "--serve-web", "--bind", o.bind]
         cmd += ["--port", str(o.grpc_port), "--web-viewer-port", str(o.web_port)]
-        if self.recording is not None:
-            cmd.append(str(self.recording))
+        cmd += [str(f) for f in self.recordings]
         env = dict(os.environ)
         env["RUST_LOG"] = "warn"  # only its errors, kept to explain a failure
         self._log = tempfile.TemporaryFile()

@@ -139,14 +139,33 @@ def check_encoder() -> None:
         raise ConfigError("--video: this PyAV build has no libx264 (H.264) encoder")
 
 
-def check_gl() -> None:
+_PROBE = """
+import mujoco
+with mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 32, 32):
+    pass
+"""
+
+
+def check_gl(isolated: bool = False) -> None:
     """An offscreen OpenGL context can be made; else one-line :class:`ConfigError` naming the
-    Debian packages and ``MUJOCO_GL``. Runs in about 0.1 s, before the run starts."""
+    Debian packages and ``MUJOCO_GL``. Runs before the run starts: in this process (about
+    0.1 s), or with ``isolated`` in a fresh Python (about 1 s) for a process that forks workers
+    afterwards (an EGL context made before ``fork`` makes the children's renderers hang)."""
     backend = os.environ.get("MUJOCO_GL", "") or "default"
     try:
-        model = mujoco.MjModel.from_xml_string("<mujoco/>")
-        with mujoco.Renderer(model, 32, 32):
-            pass
+        if isolated:
+            import subprocess
+            import sys
+
+            r = subprocess.run(
+                [sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=60
+            )
+            if r.returncode != 0:
+                lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+                raise RuntimeError(lines[-1].split(": ", 1)[-1] if lines else "probe failed")
+        else:
+            with mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 32, 32):
+                pass
     except Exception as exc:
         why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ConfigError(
@@ -208,12 +227,14 @@ def frames(result: RunResult, options: VideoOptions) -> Iterator[np.ndarray]:
             scn = renderer.scene
             for flag in _OFF:
                 scn.flags[flag] = False
-            _add_polyline(scn, ref, REFERENCE_COLOR, PATH_WIDTH_PX)
-            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
-            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
+            # where lines coincide the first drawn wins the depth test: the prediction, then
+            # the flown path, then the reference (seen where the vehicle has not been)
             k = min(i // spm, len(result.y_pred) - 1)
             if k >= 0:
                 _add_polyline(scn, result.y_pred[k], PREDICTION_COLOR, PATH_WIDTH_PX)
+            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
+            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
+            _add_polyline(scn, ref, REFERENCE_COLOR, PATH_WIDTH_PX)
             yield renderer.render()
 
 

@@ -29,6 +29,7 @@ def run_timeout_arg(text: str) -> float:
 
 def cmd_study(args: argparse.Namespace) -> int:
     """``quadmpc study list`` or ``quadmpc study FILE.toml|NAME [options]``."""
+    from quadmpc.mpc.errors import QuadmpcError
     from quadmpc.sim.studies import runner, spec
 
     if args.study == "list":
@@ -36,6 +37,18 @@ def cmd_study(args: argparse.Namespace) -> int:
             st = spec.loads(text, name, runner.Path.cwd(), set(runner.metric_names()))
             print(f"{name:<12}{st.total:>5} runs  {st.description}")
         return 0
+    from quadmpc.sim import cli
+
+    if not args.record:
+        for given, option in ((args.serve is not None, "--serve"), (args.video, "--video")):
+            if given:
+                raise QuadmpcError(f"{option} needs --record (it is about the worst runs)")
+    serve = cli._serve_options_of(args)
+    video = cli._video_plan(args, 0)
+    if serve is not None:
+        from quadmpc.sim.output.serve import check_ports
+
+        check_ports(serve)  # a taken port is bad input before the study, not after it
     study = runner.load(args.study)
     res = runner.run(
         study,
@@ -48,6 +61,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         record=args.record,
         stream=sys.stderr,
         run_timeout=getattr(args, "run_timeout", None),
+        video=video,
     )
     rate = res.ran / res.wall_s if res.wall_s > 0 else 0.0
     skipped = f", {res.skipped} already done" if res.skipped else ""
@@ -65,4 +79,14 @@ def cmd_study(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
-    return 0
+    if serve is None:
+        return 0
+    recordings = sorted((res.folder / "worst").glob("*/recording.rrd"))
+    if not recordings:
+        print("quadmpc: no worst run to serve (no run finished)", file=sys.stderr)
+        return 0
+    server = cli._start_server(serve, recordings)
+    try:
+        return cli._keep_serving(server, serve, 0, f"{len(recordings)} worst runs")
+    finally:
+        server.stop()

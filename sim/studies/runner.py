@@ -336,6 +336,7 @@ def run(
     record: bool = False,
     stream: TextIO | None = None,
     run_timeout: float | None = None,
+    video: Any = None,
 ) -> Outcome:
     """Carry out ``study`` into ``out/<name>/``; bad input raises before anything runs.
 
@@ -401,6 +402,7 @@ def run(
                 t_start,
                 validate_s,
                 run_timeout,
+                video,
             )
     finally:
         if ray_started:
@@ -423,6 +425,7 @@ def _run(
     t_start: float,
     validate_s: float,
     run_timeout: float | None = None,
+    video: Any = None,
 ) -> Outcome:
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
 
@@ -488,7 +491,7 @@ def _run(
     write_file_atomically(folder / "summary.md", summary.markdown(study, rows, fcols))
     write_atomically(folder / "figures", lambda f: summary.figures(study, rows, fcols, f))
     if record:
-        _record_worst(study, rows, by_index, folder / "worst")
+        _record_worst(study, rows, by_index, folder / "worst", video)
     return Outcome(
         folder=folder,
         total=study.total,
@@ -505,9 +508,14 @@ def _run(
 
 
 def _record_worst(
-    study: Study, rows: list[dict[str, Any]], by_index: dict[int, RunSpec], out: Path
+    study: Study,
+    rows: list[dict[str, Any]],
+    by_index: dict[int, RunSpec],
+    out: Path,
+    video: Any = None,
 ) -> None:
-    """Rerun the worst runs in full: time series, figures and recording.rrd per run folder."""
+    """Rerun the worst runs in full: time series, figures and recording.rrd per run folder
+    (and video.mp4 with ``video``, a :class:`quadmpc.sim.output.video.VideoOptions`)."""
     import warnings
 
     from quadmpc.sim.output.figures import run_figures
@@ -525,6 +533,10 @@ def _record_worst(
         def extras(folder: Path, res: Any = res) -> None:
             run_figures(res, folder / "figures")
             record(res, folder / "recording.rrd")
+            if video is not None:
+                from quadmpc.sim.output.video import write_video
+
+                write_video(res, folder / "video.mp4", video)
 
         try:
             write_run(res, out, name=engines.run_folder_name(spec.index), extras=extras)
