@@ -418,8 +418,11 @@ def _run_one(
     record_to: Path | None = None,
     record_in_folder: bool = False,
     live: dict[str, Any] | None = None,
+    quiet: bool = False,
 ) -> tuple[dict[str, Any], Any]:
     """Run, write the run folder (and figures) in one atomic step, then the recording.
+
+    ``quiet``: no line per run (``reproduce`` shows progress instead); warnings still go out.
 
     ``record_to``: save a Rerun recording there; ``record_in_folder``: save it as
     ``recording.rrd`` inside the run folder; ``live``: keyword arguments of
@@ -470,7 +473,8 @@ def _run_one(
             f"{_f(metrics['max_tilt_act_deg'], '.2f')} deg, "
             f"{_f(metrics['real_time_factor'], '.0f')}x real time -> {folder}"
         )
-    print(line, file=sys.stderr, flush=True)
+    if not quiet:
+        print(line, file=sys.stderr, flush=True)
     if metrics["solver_failures"]:
         why = sorted({str(x) for x in res.qp_status} - {"solved"})
         warnings.warn(
@@ -821,7 +825,9 @@ def _video_plan(args: argparse.Namespace, runs: int, isolated: bool = False) -> 
     return (args.video, opts)
 
 
-def _write_video(res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path) -> Path:
+def _write_video(
+    res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path, quiet: bool = False
+) -> Path:
     """Render one run's video (after its folder is written); OutputError naming the video."""
     from quadmpc.sim.output import video
 
@@ -835,7 +841,8 @@ def _write_video(res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path) 
         raise OutputError(
             f"cannot write the video {target}: {why}; the run's results are in {folder}"
         ) from exc
-    print(f"{res.name}: video -> {target}", file=sys.stderr, flush=True)
+    if not quiet:
+        print(f"{res.name}: video -> {target}", file=sys.stderr, flush=True)
     return target
 
 
@@ -959,16 +966,21 @@ def _reproduce_task(
             out,
             f"[{spec.index + 1}/{total}]",
             record_in_folder=record,
+            quiet=True,
         )
         if video is not None and spec.index < videos:
             folder = Path(metrics["folder"])
-            _write_video(res, (folder / "video.mp4", video), False, folder)
+            _write_video(res, (folder / "video.mp4", video), False, folder, quiet=True)
     except (OutputError, OSError) as exc:
         msg = str(exc) if isinstance(exc, OutputError) else f"cannot write results: {exc}"
         return {"index": spec.index, "status": "error", "error": msg, "output": True}
     except Exception as exc:  # reported by the parent, naming the run
         return {"index": spec.index, "status": "error", "error": f"{type(exc).__name__}: {exc}"}
     return {"index": spec.index, "status": "ok", "metrics": metrics, "result": res}
+
+
+BAD_STATUS = ("diverged", "error")
+"""Run statuses that ``reproduce``'s progress line counts as failures."""
 
 
 def run_plan(
@@ -981,8 +993,10 @@ def run_plan(
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run ``plan`` through the study engine's local pool (one worker per core by default);
     each worker writes its runs' folders (and with ``video`` a video.mp4 in those of the first
-    ``videos`` runs). Returns the metrics rows in plan order and the results by run name. A run
-    that fails in its worker is a SimulationError naming it."""
+    ``videos`` runs). On a terminal one progress line (runs done / total, failures, ETA, as
+    ``study`` shows it) replaces the line per run; otherwise nothing is printed while it runs.
+    Returns the metrics rows in plan order and the results by run name. A run that fails in its
+    worker is a SimulationError naming it."""
     import functools
 
     from quadmpc.sim.studies.engine import run_local
@@ -995,10 +1009,20 @@ def run_plan(
     task = functools.partial(
         _reproduce_task, out=out, record=record, total=len(plan), video=video, videos=videos
     )
+    from quadmpc.sim.studies.runner import Progress
+
     got: dict[int, dict[str, Any]] = {}
-    for batch in run_local(specs, jobs=jobs, task=task):
-        for row in batch:
-            got[row["index"]] = row
+    progress = Progress(len(specs), 0, sys.stderr)  # on a terminal only
+    failed = 0
+    try:
+        for batch in run_local(specs, jobs=jobs, task=task):
+            for row in batch:
+                got[row["index"]] = row
+                metrics = row.get("metrics") or {}
+                failed += row.get("status") != "ok" or metrics.get("status") in BAD_STATUS
+            progress.update(len(got), failed)
+    finally:
+        progress.close()
     bad = [(i, r) for i, r in sorted(got.items()) if r.get("status") != "ok"]
     if bad or len(got) != len(specs):
         i, r = bad[0] if bad else (min(set(range(len(specs))) - set(got)), {"error": "lost"})
