@@ -61,8 +61,13 @@ GL_PACKAGES: Final[str] = (
 )
 """What the one-line error of a machine without an OpenGL backend tells the user to do."""
 
-PATH_WIDTH_PX: Final[float] = 3.0
-"""Line width of the drawn paths [px]."""
+REFERENCE_WIDTH_PX: Final[float] = 1.5
+"""Line width of the reference [px]: thinner than the flown path and the prediction, which
+lie on it when the tracking is good; their wider lines then still show their own colour
+around it, whichever wins the depth test where they coincide."""
+
+PATH_WIDTH_PX: Final[float] = 4.0
+"""Line width of the flown path and of the prediction [px]."""
 
 MAX_SEGMENTS: Final[int] = 600
 """Most line segments drawn for the reference and for the flown path (subsampled evenly)."""
@@ -227,14 +232,12 @@ def frames(result: RunResult, options: VideoOptions) -> Iterator[np.ndarray]:
             scn = renderer.scene
             for flag in _OFF:
                 scn.flags[flag] = False
-            # where lines coincide the first drawn wins the depth test: the prediction, then
-            # the flown path, then the reference (seen where the vehicle has not been)
+            _add_polyline(scn, ref, REFERENCE_COLOR, REFERENCE_WIDTH_PX)
+            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
+            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
             k = min(i // spm, len(result.y_pred) - 1)
             if k >= 0:
                 _add_polyline(scn, result.y_pred[k], PREDICTION_COLOR, PATH_WIDTH_PX)
-            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
-            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
-            _add_polyline(scn, ref, REFERENCE_COLOR, PATH_WIDTH_PX)
             yield renderer.render()
 
 
