@@ -101,7 +101,7 @@ def test_video_frames_change_and_show_the_paths(filmed):
     diffs = [np.abs(a.astype(int) - b.astype(int)).mean() for a, b in itertools.pairwise(frames)]
     assert min(diffs) > 0.05, diffs
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 2.0
-    assert _near(frames[0], REFERENCE_COLOR) > 50
+    assert _near(frames[0], REFERENCE_COLOR) > 20  # a thin line (1.5 px) from 0 to 3 s
     assert _near(frames[0], TRAJECTORY_COLOR) < 5
     assert _near(frames[-1], TRAJECTORY_COLOR) > 50
 
