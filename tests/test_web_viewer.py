@@ -36,6 +36,7 @@ CHROMIUM_ARGS = [
     "--ignore-gpu-blocklist",
 ]
 RENDER_TIMEOUT_S = 90.0
+VIEWPORT = {"width": 960, "height": 600}
 PATH_RGB = np.array([round(255 * c) for c in TRAJECTORY_COLOR])
 
 
@@ -111,7 +112,7 @@ def _path_pixels(png: Path) -> tuple[int, float]:
 def _shoot(browser, urls: list[str], pngs: list[Path]) -> list[int]:
     """Open every URL at once (the pages load side by side), wait until each has drawn the
     recording (the path's colour in its 3D view), keep the screenshots; path pixels of each."""
-    pages = [browser.new_page(viewport={"width": 1280, "height": 800}) for _ in urls]
+    pages = [browser.new_page(viewport=VIEWPORT) for _ in urls]
     try:
         for page, url in zip(pages, urls, strict=True):
             page.goto(url, wait_until="commit")
