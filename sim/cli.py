@@ -836,6 +836,13 @@ def _write_video(
         target = target.with_name(f"{target.stem}-{res.name}{target.suffix}")
     try:
         video.write_video(res, target, opts)
+    except (KeyboardInterrupt, _Terminated):
+        print(
+            f"quadmpc: no video written ({target}, stopped while encoding); the run's results "
+            f"are in {folder}",
+            file=sys.stderr,
+        )
+        raise
     except OSError as exc:
         why = exc.strerror or str(exc)
         raise OutputError(

@@ -13,6 +13,7 @@ import itertools
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import av  # the video extra, in the test extra too
@@ -256,3 +257,32 @@ def test_reproduce_video_gives_one_per_paper_run(tmp_path):
     (video,) = (tmp_path / "rep").glob("*/video.mp4")
     frames, _ = _decode(video)
     assert len(frames) == 10
+
+
+def test_sigterm_while_encoding_keeps_the_run_and_no_partial_video(tmp_path):
+    """SIGTERM during the video (the 60 s spiral, 1800 frames): exit 143, the run folder
+    written, no video and no temporary file, and a line naming the video."""
+    import signal
+
+    p = subprocess.Popen(
+        [QUADMPC, "run", "spiral", "--mode", "ideal", "--out", "out", "--video", "v.mp4"],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert "spiral-ideal" in p.stderr.readline()  # the run's line: its folder is written
+        deadline = time.monotonic() + 30
+        while not list(tmp_path.glob(".v.mp4.*.tmp")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(30)
+        err = p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert code == 143, err
+    assert "no video written (v.mp4" in err and "Traceback" not in err
+    assert (tmp_path / "out" / "spiral-ideal" / "metrics.json").is_file()
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["out"]
