@@ -375,3 +375,14 @@ def test_killed_outright_leaves_no_server(tmp_path, rrd):
         if p.poll() is None:
             p.kill()
             p.wait()
+
+
+def test_view_without_display_or_serve_is_one_line_exit_2(tmp_path, rrd):
+    """The native viewer needs a display: without one, one line pointing to --serve."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run(
+        [QUADMPC, "view", str(rrd)], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert r.returncode == 2
+    (line,) = r.stderr.strip().splitlines()
+    assert "no display" in line and "--serve" in line
