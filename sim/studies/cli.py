@@ -44,7 +44,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             if given:
                 raise QuadmpcError(f"{option} needs --record (it is about the worst runs)")
     serve = cli._serve_options_of(args)
-    video = cli._video_plan(args, 0)
+    video = cli._video_plan(args, 0, isolated=True)  # the local engine forks workers after it
     if serve is not None:
         from quadmpc.sim.output.serve import check_ports
 

@@ -344,7 +344,9 @@ def run(
     into the same folder is refused. With ``keep_runs`` a run folder that cannot be written
     leaves its row (with metrics) in the table and is listed in :attr:`Outcome.unwritten`;
     resuming with ``keep_runs`` writes the missing folders again. ``run_timeout`` [s] (in
-    (0, 86400]): a run that takes longer is a ``timeout`` row (:mod:`.engine`).
+    (0, 86400]): a run that takes longer is a ``timeout`` row (:mod:`.engine`). ``video`` (a
+    :class:`quadmpc.sim.output.video.VideoOptions`, with ``record``): also a ``video.mp4`` in
+    each worst run's folder.
 
     ``resume`` runs the runs that have no row; every row already in the table is kept,
     failures (``error``, ``diverged``, ``killed``, ``timeout``) included: they are results of
