@@ -34,7 +34,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 from urllib.parse import quote
 
 from quadmpc.mpc.errors import ConfigError
@@ -219,14 +219,24 @@ def _listening(host: str, port: int) -> bool:
         return False
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    """Linux: the child gets SIGTERM when quadmpc ends, however it ends (prctl PR_SET_PDEATHSIG)."""
+def _death_signal() -> Any:
+    """Linux: a ``preexec_fn`` that makes the child get SIGTERM when quadmpc ends, however it
+    ends (``prctl(PR_SET_PDEATHSIG)``); None elsewhere. The C function is looked up here, in
+    the parent: the child, forked while other threads may hold locks, only calls it."""
+    if not sys.platform.startswith("linux"):
+        return None
     try:
         import ctypes
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
-    except Exception:
-        pass
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    term = int(signal.SIGTERM)
+
+    def set_death_signal() -> None:  # pragma: no cover - runs in the child before exec
+        prctl(1, term, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+
+    return set_death_signal
 
 
 class WebViewer:
@@ -274,7 +284,7 @@ class WebViewer:
             stderr=self._log,
             env=env,
             start_new_session=True,
-            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            preexec_fn=_death_signal(),
         )
         host = o.local_grpc_url.split("//", 1)[1].rsplit(":", 1)[0].strip("[]")
         deadline = time.monotonic() + timeout_s
