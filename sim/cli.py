@@ -834,6 +834,9 @@ def _write_video(
     target, opts = plan
     if per_run:  # a sweep: one file per run
         target = target.with_name(f"{target.stem}-{res.name}{target.suffix}")
+    if res.t_phys.size == 0:  # a controller that failed at once: nothing to film
+        warnings.warn(f"{res.name}: no video ({target}): the run has no samples", stacklevel=1)
+        return target
     try:
         video.write_video(res, target, opts)
     except (KeyboardInterrupt, _Terminated):

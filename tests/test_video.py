@@ -286,3 +286,16 @@ def test_sigterm_while_encoding_keeps_the_run_and_no_partial_video(tmp_path):
     assert "no video written (v.mp4" in err and "Traceback" not in err
     assert (tmp_path / "out" / "spiral-ideal" / "metrics.json").is_file()
     assert sorted(x.name for x in tmp_path.iterdir()) == ["out"]
+
+
+@pytest.mark.parametrize("module", ["av", "OpenGL"])
+def test_missing_video_extra_is_one_line_exit_2(tmp_path, capsys, monkeypatch, module):
+    """Without quadmpc[video] (PyAV, PyOpenGL): one line naming the extra, before the run."""
+    monkeypatch.setitem(sys.modules, module, None)  # `import module` raises ImportError
+    (tmp_path / "short.toml").write_text(SHORT)
+    out = tmp_path / "out"
+    cfg = ["--config", str(tmp_path / "short.toml"), "--out", str(out), "--video", "v.mp4"]
+    assert main(["run", *cfg]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "pip install 'quadmpc[video]'" in line and module in line
+    assert not out.exists()

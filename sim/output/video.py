@@ -133,12 +133,13 @@ class VideoOptions:
 
 
 def check_encoder() -> None:
-    """PyAV with an H.264 encoder is installed; else :class:`ConfigError` (exit 2)."""
+    """PyAV with an H.264 encoder, and PyOpenGL, are installed; else :class:`ConfigError`."""
     try:
         import av
-    except ImportError:
+        import OpenGL  # noqa: F401  (mujoco.Renderer's EGL/OSMesa bindings)
+    except ImportError as exc:
         raise ConfigError(
-            "--video needs the optional extra: pip install 'quadmpc[video]' (PyAV)"
+            f"--video needs the optional extra: pip install 'quadmpc[video]' (missing: {exc.name})"
         ) from None
     if "libx264" not in av.codecs_available:
         raise ConfigError("--video: this PyAV build has no libx264 (H.264) encoder")
