@@ -1215,12 +1215,13 @@ _MUJOCO_GL_OK += ("off", "false", "0", "wgl", "cgl")
 
 
 def _offscreen_gl() -> str | None:
-    """``MUJOCO_GL=egl`` on Linux without a display, unless the user set ``MUJOCO_GL``; the
-    one-line error for a value MuJoCo refuses (its ``import mujoco`` would raise), else None.
+    """``MUJOCO_GL=egl`` on Linux, unless the user set ``MUJOCO_GL``; the one-line error for a
+    value MuJoCo refuses (its ``import mujoco`` would raise), else None.
 
-    MuJoCo reads it once, at its first import; ``--video`` renders offscreen (Mesa's EGL
-    renders on the CPU, no display or GPU needed). With a display MuJoCo's default (GLFW) is
-    kept.
+    MuJoCo reads it once, at its first import; ``--video`` renders offscreen, and EGL (Mesa's
+    renders on the CPU) needs no display or GPU. MuJoCo's default, GLFW, would need a display
+    and the ``glfw`` package, which ``mujoco-core`` does not install, so EGL is chosen with a
+    display too.
     """
     given = os.environ.get("MUJOCO_GL")
     if given is not None:
@@ -1230,9 +1231,7 @@ def _offscreen_gl() -> str | None:
                 f"{', '.join(MUJOCO_GL_VALUES)}, or unset it"
             )
         return None
-    if sys.platform.startswith("linux") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    ):
+    if sys.platform.startswith("linux"):
         os.environ["MUJOCO_GL"] = "egl"
     return None
 

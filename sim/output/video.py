@@ -21,7 +21,7 @@ or SIGTERM, and the same package decodes the file in the tests. (imageio-ffmpeg 
 an ffmpeg executable instead: its errors arrive as text on the child's stderr.)
 
 Offscreen OpenGL: ``MUJOCO_GL`` must name a backend before ``mujoco`` is first imported; the
-command sets ``egl`` on Linux without a display (Mesa's EGL renders on the CPU). Sizes above
+command sets ``egl`` on Linux unless the user set it (Mesa's EGL renders on the CPU). Sizes above
 the model's ``<visual><global offwidth offheight>`` would raise, so the model copy used here
 is given the requested size.
 """
