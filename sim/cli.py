@@ -1,4 +1,5 @@
-"""The ``quadmpc`` command: list the paper's scenarios, run one, or reproduce them all.
+"""The ``quadmpc`` command: list the paper's scenarios, run one, reproduce them all, or view a
+recording (native viewer, or Rerun's web viewer served to a browser).
 
 Exit codes: 0 done; 1 results could not be written; 2 bad input (an unknown scenario, a horizon
 out of range, a bad TOML file: one line naming the problem, nothing is written and earlier
@@ -6,7 +7,8 @@ results stay intact, and a controller that does not load is bad input too); 3 a 
 (its files are written up to that moment, and one line says when and why); 4 a controller
 failed during a run (it raised, or returned something that is not a finite command: the run
 ends there with status "error", its files are written up to then, and one line names the
-exception, file and line); 130 interrupted, 143 terminated.
+exception, file and line); 130 interrupted, 143 terminated (also how ``--serve`` and ``view
+--serve`` end on Ctrl-C / SIGTERM, with their files complete).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any, NoReturn
 
 from quadmpc.mpc.config import FACETS_RANGE
 from quadmpc.mpc.errors import QuadmpcError, SimulationError
+from quadmpc.sim.output.serve import DEFAULT_BIND, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.scenarios import Scenario
 
@@ -203,6 +206,18 @@ def _parser() -> argparse.ArgumentParser:
         metavar="URL",
         help="stream to a running Rerun viewer (default: Rerun's default address)",
     )
+    live.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="serve Rerun's web viewer on PORT (default: 9090), stream the run to it and keep "
+        "serving the finished recording until Ctrl-C (or --serve-for); prints the URL to open",
+    )
+    _serve_options(run)
+    _video_options(run)
 
     rep = sub.add_parser(
         "reproduce",
@@ -224,6 +239,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="worker processes (default: the number of cores)",
     )
+    _video_options(rep, "also render a video.mp4 into every paper run's folder")
     rep.add_argument(
         "--controller",
         action="append",
@@ -233,7 +249,83 @@ def _parser() -> argparse.ArgumentParser:
         "comparison table, on every scenario (repeatable)",
     )
     _study_parser(sub)
+    view = sub.add_parser(
+        "view",
+        help="open a saved recording (.rrd) in Rerun's viewer, or serve it to a browser",
+        description="Open FILE.rrd in Rerun's native viewer, or with --serve host Rerun's web "
+        "viewer for it until Ctrl-C (or --serve-for) and print the URL to open.",
+    )
+    view.add_argument("file", type=Path, metavar="FILE.rrd", help="a Rerun recording")
+    view.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="serve the web viewer on PORT (default: 9090) instead of opening a window",
+    )
+    _serve_options(view)
     return ap
+
+
+def _serve_options(p: argparse.ArgumentParser) -> None:
+    """--grpc-port, --bind, --serve-for (of run and view)."""
+    p.add_argument(
+        "--grpc-port",
+        type=_int_in("--grpc-port", 1, 65535),
+        default=DEFAULT_GRPC_PORT,
+        metavar="PORT",
+        help="with --serve: port of the recording server the viewer reads from (default: 9876)",
+    )
+    p.add_argument(
+        "--bind",
+        default=DEFAULT_BIND,
+        metavar="ADDRESS",
+        help="with --serve: address to listen on (default: 127.0.0.1, this machine only; the "
+        "viewer has no authentication)",
+    )
+    p.add_argument(
+        "--serve-for",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --serve: stop serving after SECONDS (default: until Ctrl-C)",
+    )
+
+
+def _video_options(p: argparse.ArgumentParser, flag: str | None = None) -> None:
+    """--video and its settings: ``--video FILE.mp4`` (run), or a flag whose help is ``flag``
+    (reproduce, study: a video.mp4 in each run folder)."""
+    if flag is None:
+        p.add_argument(
+            "--video",
+            type=Path,
+            metavar="FILE.mp4",
+            help="render the run offscreen (MuJoCo) into an H.264 video; needs quadmpc[video]",
+        )
+    else:
+        p.add_argument("--video", action="store_true", help=flag)
+    p.add_argument(
+        "--video-fps",
+        type=float,
+        default=None,
+        metavar="FPS",
+        help="frames per second of the video, 1-120 (default: 30)",
+    )
+    p.add_argument(
+        "--video-speed",
+        type=float,
+        default=None,
+        metavar="X",
+        help="simulated seconds per second of video, 0.05-100 (default: 1, real time)",
+    )
+    p.add_argument(
+        "--video-size",
+        default=None,
+        metavar="WxH",
+        help="frame size in pixels, even numbers, 32x32 to 3840x2160 (default: 640x480)",
+    )
 
 
 def _study_parser(sub: Any) -> None:
@@ -265,6 +357,18 @@ def _study_parser(sub: Any) -> None:
     st.add_argument(
         "--record", action="store_true", help="rerun the worst runs in full into worst/"
     )
+    st.add_argument(
+        "--serve",
+        nargs="?",
+        const=DEFAULT_WEB_PORT,
+        default=None,
+        type=_int_in("--serve", 1, 65535),
+        metavar="PORT",
+        help="with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
+        "(default: 9090) once the study is done, until Ctrl-C (or --serve-for)",
+    )
+    _serve_options(st)
+    _video_options(st, "with --record: also a video.mp4 in each worst run's folder")
     from quadmpc.sim.studies.cli import run_timeout_arg
 
     st.add_argument(
@@ -301,8 +405,11 @@ def _run_one(
     record_to: Path | None = None,
     record_in_folder: bool = False,
     live: dict[str, Any] | None = None,
+    quiet: bool = False,
 ) -> tuple[dict[str, Any], Any]:
     """Run, write the run folder (and figures) in one atomic step, then the recording.
+
+    ``quiet``: no line per run (``reproduce`` shows progress instead); warnings still go out.
 
     ``record_to``: save a Rerun recording there; ``record_in_folder``: save it as
     ``recording.rrd`` inside the run folder; ``live``: keyword arguments of
@@ -348,7 +455,8 @@ def _run_one(
             f"{_f(metrics['max_tilt_act_deg'], '.2f')} deg, "
             f"{_f(metrics['real_time_factor'], '.0f')}x real time -> {folder}"
         )
-    print(line, file=sys.stderr, flush=True)
+    if not quiet:
+        print(line, file=sys.stderr, flush=True)
     if metrics["solver_failures"]:
         why = sorted({str(x) for x in res.qp_status} - {"solved"})
         warnings.warn(
@@ -571,8 +679,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     todo, settings, ignored = plan_run(args)
     for line in ignored:
         warnings.warn(line, stacklevel=1)
+    serve = _serve_options_of(args)
+    video = _video_plan(args, len(todo))
     live = None
-    if args.spawn:
+    if serve is not None:
+        live = {"connect": serve.local_grpc_url}
+    elif args.spawn:
         live = {"spawn": True}
     elif args.connect is not None:
         if args.connect is not True:
@@ -590,6 +702,25 @@ def cmd_run(args: argparse.Namespace) -> int:
         from quadmpc.sim.output.folders import remove_stale_temps
 
         remove_stale_temps(args.record.parent)
+    server = None if serve is None else _start_server(serve)
+    try:
+        code = _run_all(args, todo, settings, live, video)
+        if server is None:
+            return code
+        return _keep_serving(server, serve, code, "the finished run")
+    finally:
+        if server is not None:
+            server.stop()
+
+
+def _run_all(
+    args: argparse.Namespace,
+    todo: tuple[Scenario, ...],
+    settings: Any,
+    live: dict[str, Any] | None,
+    video: Any,
+) -> int:
+    """The runs of ``quadmpc run``: each run's folder, recording and video; the exit code."""
     diverged = failed = 0
     done = {}
     for i, s in enumerate(todo):
@@ -607,12 +738,157 @@ def cmd_run(args: argparse.Namespace) -> int:
             record_to=record_to,
             live=live,
         )
+        if video is not None:
+            _write_video(res, video, len(todo) > 1, Path(metrics["folder"]))
         diverged += metrics["status"] == "diverged"
         failed += metrics["status"] == "error"
         done[res.name] = res
     if args.plot and args.scenario in SWEEPS:
         _sweep_figure(args.scenario, done, args.out)
     return CONTROLLER_FAILED if failed else DIVERGED if diverged else 0
+
+
+def _serve_options_of(args: argparse.Namespace) -> Any:
+    """The :class:`ServeOptions` of ``--serve`` (None without it); the other serve options
+    without ``--serve`` are bad input. Warns (one line) about an address beyond this machine."""
+    from quadmpc.sim.output.serve import ServeOptions
+
+    if args.serve is None:
+        for given, option in (
+            (args.bind != DEFAULT_BIND, "--bind"),
+            (args.grpc_port != DEFAULT_GRPC_PORT, "--grpc-port"),
+            (args.serve_for is not None, "--serve-for"),
+        ):
+            if given:
+                raise QuadmpcError(f"{option} applies only with --serve")
+        return None
+    opts = ServeOptions(
+        web_port=args.serve, grpc_port=args.grpc_port, bind=args.bind, serve_for_s=args.serve_for
+    )
+    return opts
+
+
+def _start_server(serve: Any, recording: Path | None = None) -> Any:
+    """Start the web viewer; once it listens, warn (one line) about an address beyond this
+    machine and print the one line with the URL (standard output)."""
+    from quadmpc.sim.output.serve import WebViewer
+
+    server = WebViewer(serve, recording=recording).start()
+    line = serve.warning()
+    if line is not None:
+        warnings.warn(line, stacklevel=1)
+    print(f"quadmpc: web viewer at {serve.url}", flush=True)
+    return server
+
+
+def _keep_serving(server: Any, serve: Any, code: int, what: str) -> int:
+    """Serve until Ctrl-C (130), SIGTERM (143) or ``--serve-for``; then ``code``."""
+    how = "until Ctrl-C" if serve.serve_for_s is None else f"for {serve.serve_for_s:g} s"
+    print(f"quadmpc: serving {what} at {serve.url} {how}", file=sys.stderr, flush=True)
+    try:
+        ended = not server.wait(serve.serve_for_s)
+    except KeyboardInterrupt:
+        server.stop()
+        print("quadmpc: stopped serving (interrupted); files are complete", file=sys.stderr)
+        return 130
+    except _Terminated:
+        server.stop()
+        print("quadmpc: stopped serving (SIGTERM); files are complete", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    if ended:
+        raise SimulationError(f"the Rerun server ended by itself ({server.last_error()})")
+    return code
+
+
+def _video_plan(args: argparse.Namespace, runs: int, isolated: bool = False) -> Any:
+    """The :class:`VideoOptions` of ``--video`` (None without it), with the encoder, the
+    OpenGL backend (``isolated``: probed in a fresh process, for commands that fork workers)
+    and the folder checked before any run starts."""
+    given = [
+        o
+        for o, v in (
+            ("--video-fps", args.video_fps),
+            ("--video-speed", args.video_speed),
+            ("--video-size", args.video_size),
+        )
+        if v is not None
+    ]
+    if not args.video:
+        if given:
+            raise QuadmpcError(f"{given[0]} applies only with --video")
+        return None
+    if isinstance(args.video, Path) and args.video.suffix != ".mp4":
+        raise QuadmpcError(f"--video: the file must end in .mp4, got {args.video}")
+    from quadmpc.sim.output import video
+
+    size = video.parse_size(args.video_size) if args.video_size is not None else (640, 480)
+    opts = video.VideoOptions(
+        fps=30.0 if args.video_fps is None else args.video_fps,
+        speed=1.0 if args.video_speed is None else args.video_speed,
+        width=size[0],
+        height=size[1],
+    )
+    video.check_encoder()
+    video.check_gl(isolated)
+    if not isinstance(args.video, Path):
+        return opts
+    _check_writable(args.video.parent)
+    return (args.video, opts)
+
+
+def _write_video(
+    res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path, quiet: bool = False
+) -> Path:
+    """Render one run's video (after its folder is written); OutputError naming the video."""
+    from quadmpc.sim.output import video
+
+    target, opts = plan
+    if per_run:  # a sweep: one file per run
+        target = target.with_name(f"{target.stem}-{res.name}{target.suffix}")
+    if res.t_phys.size == 0:  # a controller that failed at once: nothing to film
+        warnings.warn(f"{res.name}: no video ({target}): the run has no samples", stacklevel=1)
+        return target
+    try:
+        video.write_video(res, target, opts)
+    except (KeyboardInterrupt, _Terminated):
+        print(
+            f"quadmpc: no video written ({target}, stopped while encoding); the run's results "
+            f"are in {folder}",
+            file=sys.stderr,
+        )
+        raise
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise OutputError(
+            f"cannot write the video {target}: {why}; the run's results are in {folder}"
+        ) from exc
+    if not quiet:
+        print(f"{res.name}: video -> {target}", file=sys.stderr, flush=True)
+    return target
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """``quadmpc view FILE.rrd [--serve PORT]``: the native viewer, or the web viewer."""
+    from quadmpc.sim.output.serve import check_recording, rerun_executable
+
+    check_recording(args.file)
+    serve = _serve_options_of(args)
+    if serve is None:
+        import subprocess
+
+        from quadmpc.sim.output.recorder import _has_display
+
+        if not _has_display():
+            raise QuadmpcError(
+                "view: no display (DISPLAY/WAYLAND_DISPLAY unset) for the native viewer; "
+                "use --serve to watch it in a browser"
+            )
+        return subprocess.call([str(rerun_executable()), str(args.file)])
+    server = _start_server(serve, args.file)
+    try:
+        return _keep_serving(server, serve, 0, str(args.file))
+    finally:
+        server.stop()
 
 
 SWEEP_FIGURES = {"sweep-N": "fig6a", "sweep-M": "fig6b"}
@@ -689,11 +965,21 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, total: int) -> dict:
+def _reproduce_task(
+    spec: Any,
+    keep_dir: str | None,
+    out: Path,
+    record: bool,
+    total: int,
+    video: Any = None,
+    videos: int = 0,
+) -> dict:
     """One run of ``reproduce`` in a worker: run, write its folder, send the result back.
 
-    A failure is sent back as a row (``status`` "error", ``output`` True when a file could not
-    be written) so that the parent can report it as the CLI does for a single run."""
+    ``video`` (VideoOptions): also a ``video.mp4`` in the folder of each of the first
+    ``videos`` runs of the plan (the paper's runs). A failure is sent back as a row (``status``
+    "error", ``output`` True when a file could not be written) so that the parent can report it
+    as the CLI does for a single run."""
     try:
         metrics, res = _run_one(
             spec.scenario,
@@ -701,7 +987,11 @@ def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, to
             out,
             f"[{spec.index + 1}/{total}]",
             record_in_folder=record,
+            quiet=True,
         )
+        if video is not None and spec.index < videos:
+            folder = Path(metrics["folder"])
+            _write_video(res, (folder / "video.mp4", video), False, folder, quiet=True)
     except (OutputError, OSError) as exc:
         msg = str(exc) if isinstance(exc, OutputError) else f"cannot write results: {exc}"
         return {"index": spec.index, "status": "error", "error": msg, "output": True}
@@ -710,12 +1000,24 @@ def _reproduce_task(spec: Any, keep_dir: str | None, out: Path, record: bool, to
     return {"index": spec.index, "status": "ok", "metrics": metrics, "result": res}
 
 
+BAD_STATUS = ("diverged", "error")
+"""Run statuses that ``reproduce``'s progress line counts as failures."""
+
+
 def run_plan(
-    plan: list[tuple[Scenario, Any]], out: Path, record: bool = False, jobs: int | None = None
+    plan: list[tuple[Scenario, Any]],
+    out: Path,
+    record: bool = False,
+    jobs: int | None = None,
+    video: Any = None,
+    videos: int = 0,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run ``plan`` through the study engine's local pool (one worker per core by default);
-    each worker writes its runs' folders. Returns the metrics rows in plan order and the
-    results by run name. A run that fails in its worker is a SimulationError naming it."""
+    each worker writes its runs' folders (and with ``video`` a video.mp4 in those of the first
+    ``videos`` runs). On a terminal one progress line (runs done / total, failures, ETA, as
+    ``study`` shows it) replaces the line per run; otherwise nothing is printed while it runs.
+    Returns the metrics rows in plan order and the results by run name. A run that fails in its
+    worker is a SimulationError naming it."""
     import functools
 
     from quadmpc.sim.studies.engine import run_local
@@ -725,11 +1027,23 @@ def run_plan(
         RunSpec(index=i, point=i, draw=0, seed=0, factors={}, scenario=sc, settings=st)
         for i, (sc, st) in enumerate(plan)
     ]
-    task = functools.partial(_reproduce_task, out=out, record=record, total=len(plan))
+    task = functools.partial(
+        _reproduce_task, out=out, record=record, total=len(plan), video=video, videos=videos
+    )
+    from quadmpc.sim.studies.runner import Progress
+
     got: dict[int, dict[str, Any]] = {}
-    for batch in run_local(specs, jobs=jobs, task=task):
-        for row in batch:
-            got[row["index"]] = row
+    progress = Progress(len(specs), 0, sys.stderr)  # on a terminal only
+    failed = 0
+    try:
+        for batch in run_local(specs, jobs=jobs, task=task):
+            for row in batch:
+                got[row["index"]] = row
+                metrics = row.get("metrics") or {}
+                failed += row.get("status") != "ok" or metrics.get("status") in BAD_STATUS
+            progress.update(len(got), failed)
+    finally:
+        progress.close()
     bad = [(i, r) for i, r in sorted(got.items()) if r.get("status") != "ok"]
     if bad or len(got) != len(specs):
         i, r = bad[0] if bad else (min(set(range(len(specs))) - set(got)), {"error": "lost"})
@@ -800,12 +1114,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         resolved = loader.resolve_spec(spec)
         loader.make(resolved)
         specs.append(resolved)
+    video = _video_plan(args, 0, isolated=True)
     plan = reproduce_plan()
     cases = comparison_plan(tuple(specs))
     names = {_run_name(sc, st) for sc, st in plan}
     extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
     t0 = time.perf_counter()
-    rows, runs = run_plan(plan + extra, args.out, record=args.record, jobs=args.jobs)
+    rows, runs = run_plan(
+        plan + extra, args.out, record=args.record, jobs=args.jobs, video=video, videos=len(plan)
+    )
     paper_rows = rows[: len(plan)]
     by_name = {m["name"]: m for m in rows}
     # figures and report only once every run is done; each replaces its predecessor atomically
@@ -901,6 +1218,35 @@ def _quiet_rust_log() -> None:
     os.environ.setdefault("RUST_LOG", "off")
 
 
+MUJOCO_GL_VALUES = ("egl", "osmesa", "glx", "glfw", "disabled")
+"""Values of ``MUJOCO_GL`` that MuJoCo accepts on Linux (it also takes on/off spellings)."""
+
+_MUJOCO_GL_OK = (*MUJOCO_GL_VALUES, "", "enable", "enabled", "on", "true", "1", "disable")
+_MUJOCO_GL_OK += ("off", "false", "0", "wgl", "cgl")
+
+
+def _offscreen_gl() -> str | None:
+    """``MUJOCO_GL=egl`` on Linux, unless the user set ``MUJOCO_GL``; the one-line error for a
+    value MuJoCo refuses (its ``import mujoco`` would raise), else None.
+
+    MuJoCo reads it once, at its first import; ``--video`` renders offscreen, and EGL (Mesa's
+    renders on the CPU) needs no display or GPU. MuJoCo's default, GLFW, would need a display
+    and the ``glfw`` package, which ``mujoco-core`` does not install, so EGL is chosen with a
+    display too.
+    """
+    given = os.environ.get("MUJOCO_GL")
+    if given is not None:
+        if given.lower().strip() not in _MUJOCO_GL_OK:
+            return (
+                f"MUJOCO_GL={given!r} is not an OpenGL backend MuJoCo knows; use one of "
+                f"{', '.join(MUJOCO_GL_VALUES)}, or unset it"
+            )
+        return None
+    if sys.platform.startswith("linux"):
+        os.environ["MUJOCO_GL"] = "egl"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command; returns the exit code.
 
@@ -909,6 +1255,10 @@ def main(argv: list[str] | None = None) -> int:
     (:data:`BROKEN_PIPE_EXIT`) the reader of standard output went away, silently.
     """
     _quiet_rust_log()
+    bad_gl = _offscreen_gl()
+    if bad_gl is not None:
+        print(f"quadmpc: error: {bad_gl}", file=sys.stderr)
+        return 2
     stdout = sys.stdout
     sys.stdout = _Stdout(stdout)
     previous = None
@@ -943,6 +1293,8 @@ def _main(args: argparse.Namespace) -> int:
             return cmd_run(args)
         if args.command == "vehicle":
             return cmd_vehicle(args)
+        if args.command == "view":
+            return cmd_view(args)
         if args.command == "study":
             from quadmpc.sim.studies.cli import cmd_study
 

@@ -336,6 +336,7 @@ def run(
     record: bool = False,
     stream: TextIO | None = None,
     run_timeout: float | None = None,
+    video: Any = None,
 ) -> Outcome:
     """Carry out ``study`` into ``out/<name>/``; bad input raises before anything runs.
 
@@ -343,7 +344,9 @@ def run(
     into the same folder is refused. With ``keep_runs`` a run folder that cannot be written
     leaves its row (with metrics) in the table and is listed in :attr:`Outcome.unwritten`;
     resuming with ``keep_runs`` writes the missing folders again. ``run_timeout`` [s] (in
-    (0, 86400]): a run that takes longer is a ``timeout`` row (:mod:`.engine`).
+    (0, 86400]): a run that takes longer is a ``timeout`` row (:mod:`.engine`). ``video`` (a
+    :class:`quadmpc.sim.output.video.VideoOptions`, with ``record``): also a ``video.mp4`` in
+    each worst run's folder.
 
     ``resume`` runs the runs that have no row; every row already in the table is kept,
     failures (``error``, ``diverged``, ``killed``, ``timeout``) included: they are results of
@@ -401,6 +404,7 @@ def run(
                 t_start,
                 validate_s,
                 run_timeout,
+                video,
             )
     finally:
         if ray_started:
@@ -423,6 +427,7 @@ def _run(
     t_start: float,
     validate_s: float,
     run_timeout: float | None = None,
+    video: Any = None,
 ) -> Outcome:
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
 
@@ -488,7 +493,7 @@ def _run(
     write_file_atomically(folder / "summary.md", summary.markdown(study, rows, fcols))
     write_atomically(folder / "figures", lambda f: summary.figures(study, rows, fcols, f))
     if record:
-        _record_worst(study, rows, by_index, folder / "worst")
+        _record_worst(study, rows, by_index, folder / "worst", video)
     return Outcome(
         folder=folder,
         total=study.total,
@@ -505,9 +510,14 @@ def _run(
 
 
 def _record_worst(
-    study: Study, rows: list[dict[str, Any]], by_index: dict[int, RunSpec], out: Path
+    study: Study,
+    rows: list[dict[str, Any]],
+    by_index: dict[int, RunSpec],
+    out: Path,
+    video: Any = None,
 ) -> None:
-    """Rerun the worst runs in full: time series, figures and recording.rrd per run folder."""
+    """Rerun the worst runs in full: time series, figures and recording.rrd per run folder
+    (and video.mp4 with ``video``, a :class:`quadmpc.sim.output.video.VideoOptions`)."""
     import warnings
 
     from quadmpc.sim.output.figures import run_figures
@@ -525,6 +535,10 @@ def _record_worst(
         def extras(folder: Path, res: Any = res) -> None:
             run_figures(res, folder / "figures")
             record(res, folder / "recording.rrd")
+            if video is not None:
+                from quadmpc.sim.output.video import write_video
+
+                write_video(res, folder / "video.mp4", video)
 
         try:
             write_run(res, out, name=engines.run_folder_name(spec.index), extras=extras)
