@@ -6,8 +6,14 @@ import os
 import pytest
 
 from quadmpc.sim.cli import main
-from quadmpc.sim.studies import engine, runner, spec
-from quadmpc.sim.studies.store import Table
+from quadmpc.sim.studies import engine, runner, spec, store
+
+
+def _rows(folder):
+    """runs.parquet of a study folder as index -> row."""
+    import pyarrow.parquet as pq
+
+    return {r["index"]: r for r in pq.read_table(folder / "runs.parquet").to_pylist()}
 
 NAMES = set(runner.metric_names())
 
@@ -231,10 +237,10 @@ def test_unwritable_out_is_one_line_exit_1(tmp_path, capsys):
 
 
 def test_full_disk_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
-    def full(self):
+    def full(*_):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Table, "write", full)
+    monkeypatch.setattr(store, "_write_atomically", full)  # every part and runs.parquet
     p = _file(tmp_path)
     rc = main(["study", str(p), "--out", str(tmp_path / "o"), "--engine", "serial"])
     err = capsys.readouterr().err
@@ -252,9 +258,7 @@ def test_record_reruns_the_worst_in_full(tmp_path, capsys):
         f.name for f in w.iterdir()
     }
     assert sorted(f.name for f in (folder / "runs").iterdir()) == ["run-000000", "run-000001"]
-    t = Table(folder / "runs.parquet", "", [])
-    t.load()
-    worst = max(t.rows.values(), key=lambda r: r["max_error_m"])
+    worst = max(_rows(folder).values(), key=lambda r: r["max_error_m"])
     assert w.name == f"run-{worst['index']:06d}"
     assert f"| {worst['index']} |" in (folder / "summary.md").read_text().split("## Worst")[1]
 
@@ -288,10 +292,9 @@ def test_readme_study_example_runs(tmp_path, capsys):
     p.write_text(text)
     rc, _, _ = _run_small(tmp_path, capsys, path=p)
     assert rc == 0
-    t = Table(tmp_path / "out" / "robust-pulse" / "runs.parquet", "", [])
-    t.load()
-    assert sorted(t.rows) == list(range(8))
-    assert {r["status"] for r in t.rows.values()} == {"ok"}
+    rows = _rows(tmp_path / "out" / "robust-pulse")
+    assert sorted(rows) == list(range(8))
+    assert {r["status"] for r in rows.values()} == {"ok"}
 
 
 def test_unreachable_ray_address_is_one_line_before_anything_is_written(capsys, tmp_path, no_runs):
@@ -335,16 +338,16 @@ def test_a_study_that_stopped_before_its_first_row_simply_starts_again(
     tmp_path, capsys, monkeypatch
 ):
     """Audit item 4: a folder holding only study.json (nothing computed) refused a rerun."""
-    real = Table.write
+    real = store._write_atomically
 
-    def full(self):
+    def full(*_):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Table, "write", full)
+    monkeypatch.setattr(store, "_write_atomically", full)
     rc, cap, folder = _run_small(tmp_path, capsys)
     assert rc == 1 and "No space left on device" in cap.err
     assert (folder / "study.json").exists() and not (folder / "runs.parquet").exists()
-    monkeypatch.setattr(Table, "write", real)
+    monkeypatch.setattr(store, "_write_atomically", real)
     p = _file(tmp_path, extra="seed = 11")  # even a changed study: nothing was computed
     rc, cap, _ = _run_small(tmp_path, capsys, path=p)
     assert rc == 0, cap.err
@@ -410,15 +413,15 @@ def test_keep_runs_into_a_runs_path_that_is_a_file_stops_before_the_first_run(
     tmp_path, capsys, monkeypatch
 ):
     """Audit item 7: `runs` a file gave 80 error rows with their metrics dropped, exit 0."""
-    real = Table.write
+    real = store._write_atomically
 
-    def full(self):
+    def full(*_):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Table, "write", full)  # a study that stopped before its first row
+    monkeypatch.setattr(store, "_write_atomically", full)  # a study that stopped before its first row
     rc, _, folder = _run_small(tmp_path, capsys)
     assert rc == 1 and (folder / "study.json").exists()
-    monkeypatch.setattr(Table, "write", real)
+    monkeypatch.setattr(store, "_write_atomically", real)
     (folder / "runs").write_text("not a folder")
     simulated = []
     monkeypatch.setattr(engine, "simulate", simulated.append)
@@ -459,9 +462,7 @@ def test_keep_runs_write_failure_keeps_the_row_exits_1_and_resume_writes_it(
         f"quadmpc: error: --keep-runs: 1 run folder could not be written into {folder / 'runs'} "
         "(run-000001: [Errno 28] No space left on device)"
     ), cap.err
-    t = Table(folder / "runs.parquet", "", [])
-    t.load()
-    rows = dict(t.rows)
+    rows = _rows(folder)
     assert [rows[i]["status"] for i in (0, 1)] == ["ok", "ok"]
     assert rows[1]["rms_error_settled_m"] is not None  # the metrics were kept
     assert sorted(f.name for f in (folder / "runs").iterdir()) == ["run-000000"]
@@ -477,9 +478,7 @@ def test_keep_runs_write_failure_keeps_the_row_exits_1_and_resume_writes_it(
         ]
         == rows[1]["rms_error_settled_m"]
     )
-    t = Table(folder / "runs.parquet", "", [])
-    t.load()
-    assert t.rows == rows  # the stored rows stay as they were (wall times included)
+    assert _rows(folder) == rows  # the stored rows stay as they were (wall times included)
 
 
 def test_resume_record_sweeps_what_a_killed_record_left(tmp_path, capsys):

@@ -31,12 +31,13 @@ S s") and the study goes on.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +88,8 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
 
     t0 = time.perf_counter()
     row: Row = {"index": spec.index, "status": "ok", "error": ""}
+    if getattr(spec, "invalid", ""):  # a configuration found bad during the study
+        return {"index": spec.index, "status": "invalid", "error": spec.invalid, "run_wall_s": 0.0}
     try:
         res = simulate(spec)
         m = None
@@ -165,16 +168,53 @@ def timeout_row(spec: RunSpec, seconds: float, wall_s: float) -> Row:
     }
 
 
-def chunks(specs: list[RunSpec], workers: int, max_size: int = 8) -> list[list[RunSpec]]:
+def chunks(specs: Sequence[RunSpec], workers: int, max_size: int = 8) -> Iterator[list[RunSpec]]:
     """Split the runs into chunks that shrink towards the end (guided scheduling): each takes
     a quarter of the remaining runs per worker, at most ``max_size`` (a crash loses few runs) and
-    at least one, so that the workers finish together. Results do not depend on the split."""
-    out, i, n = [], 0, len(specs)
+    at least one, so that the workers finish together. Results do not depend on the split.
+
+    ``specs`` needs only a length and an iteration order (a lazy sequence of runs, built as
+    the chunks are taken: :class:`quadmpc.sim.studies.spec.Runs`)."""
+    n, i = len(specs), 0
+    it = iter(specs)
     while i < n:
         size = max(1, min(max_size, (n - i) // (4 * max(1, workers))))
-        out.append(specs[i : i + size])
-        i += size
-    return out
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield chunk
+        i += len(chunk)
+
+
+class ChunkQueue:
+    """The chunks still to hand out: taken lazily from :func:`chunks`, with chunks put back
+    at the front (a dead worker's rest) served first."""
+
+    def __init__(self, source: Iterator[list[RunSpec]]) -> None:
+        self.front: deque[list[RunSpec]] = deque()
+        self.source = source
+        self._peek: list[RunSpec] | None = None
+
+    def __bool__(self) -> bool:
+        if self.front or self._peek is not None:
+            return True
+        self._peek = next(self.source, None)
+        return self._peek is not None
+
+    def popleft(self) -> list[RunSpec]:
+        if self.front:
+            return self.front.popleft()
+        if not self:
+            raise IndexError("no chunk left")
+        chunk, self._peek = self._peek, None
+        assert chunk is not None
+        return chunk
+
+    def appendleft(self, chunk: list[RunSpec]) -> None:
+        self.front.appendleft(chunk)
+
+    def extendleft(self, chunks: Iterable[list[RunSpec]]) -> None:
+        self.front.extendleft(chunks)
 
 
 # --------------------------------------------------------------------------- serial
@@ -298,7 +338,7 @@ def run_local(
 
     jobs = max(1, min(jobs or default_jobs(), len(specs)))  # no idle worker processes
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    queue = deque(chunks(specs, jobs))
+    queue = ChunkQueue(chunks(specs, jobs))
     # conn -> {proc, chunk, got, since}: ``since`` is when the worker was handed its current
     # run (the chunk sent, or the previous run's row received), time.monotonic()
     workers: dict[Any, dict[str, Any]] = {}
@@ -364,7 +404,7 @@ def run_local(
         return max(0.0, min(busy) + run_timeout - time.monotonic())
 
     try:
-        for _ in range(min(jobs, len(queue))):
+        for _ in range(min(jobs, len(specs))):
             start()
         for conn in list(workers):
             feed(conn)
@@ -457,10 +497,10 @@ def run_ray(
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_chunk)
         slots = max(1, jobs or cpus)
         if run_timeout is None:
-            queue = deque(chunks(specs, jobs or cpus))
-            limit = 2 * slots
+            queue = ChunkQueue(chunks(specs, slots, max_size=RAY_CHUNK_MAX))
+            limit = 2 * slots  # one task running and one queued per CPU: no CPU waits
         else:  # a deadline per run: one run per task, each started when submitted
-            queue = deque([s] for s in specs)
+            queue = ChunkQueue([s] for s in specs)
             limit = slots
         pending: dict[Any, list[RunSpec]] = {}
         submitted: dict[Any, float] = {}  # ref -> time.monotonic() of its submission
@@ -474,6 +514,9 @@ def run_ray(
                 first = min(submitted[r] for r in pending)
                 wait_s = max(0.0, first + run_timeout - time.monotonic())
             done, _ = ray.wait(list(pending), num_returns=1, timeout=wait_s)
+            if done:  # every other task already finished too, without waiting
+                more, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
+                done = list(dict.fromkeys([*done, *more]))
             if run_timeout is not None and not done:
                 now = time.monotonic()
                 for ref in [r for r in pending if now - submitted[r] >= run_timeout]:
@@ -498,6 +541,11 @@ def run_ray(
         if started:
             ray.shutdown()
 
+
+RAY_CHUNK_MAX = 64
+"""Runs per Ray task at most (guided: fewer towards the end). A task costs Ray a few ms of
+scheduling and a round trip to the driver; 64 runs of a second make that negligible, and a
+task whose worker dies is split into single runs, so a big task loses nothing."""
 
 RAY_JOIN_TIMEOUT_S = 60.0
 """How long joining a running Ray cluster may take [s] (env QUADMPC_RAY_JOIN_TIMEOUT)."""

@@ -30,26 +30,63 @@ except ImportError:  # not on a POSIX system: no study folder lock
 from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
-from quadmpc.sim.studies import summary
+from quadmpc.sim.studies import store, summary
 from quadmpc.sim.studies.builtin import BUILTIN
 from quadmpc.sim.studies.spec import RunSpec, Study, StudyError
 from quadmpc.sim.studies.store import Table
 
 
 @functools.cache
-def metric_names() -> tuple[str, ...]:
-    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
-
-    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
-    without a list kept here.
-    """
+def _probe() -> dict[str, Any]:
     from quadmpc.sim.run import scenarios
     from quadmpc.sim.run.cascade import RunSettings, run
     from quadmpc.sim.run.metrics import compute
 
     sc = scenarios.pulse()
     sc = replace(sc, duration=sc.mpc.ts, settle_time=0.0)
-    return tuple(engines.flatten(compute(run(sc, RunSettings(mode="ideal")))))
+    return engines.flatten(compute(run(sc, RunSettings(mode="ideal"))))
+
+
+def metric_names() -> tuple[str, ...]:
+    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
+
+    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
+    without a list kept here.
+    """
+    return tuple(_probe())
+
+
+def metric_types() -> dict[str, Any]:
+    """The Arrow type of each metric column, from the same probe run as :func:`metric_names`
+    (every part of a study's table gets the same schema, whatever its first rows hold)."""
+    import pyarrow as pa
+
+    out = {}
+    for k, v in _probe().items():
+        if k in ("status", "error", "diverged_cause"):
+            continue
+        out[k] = store.factor_types({k: [v]}).get(k, pa.null())
+    return out
+
+
+def table_types(study: Study) -> dict[str, Any]:
+    """The Arrow types of a study's columns: identity, factors (from every value each can
+    take), status/error, metrics."""
+    import pyarrow as pa
+
+    candidates: dict[str, list[Any]] = {k: list(v) for k, v in study.grid.items()}
+    drawn = study.draw_values(0)
+    for k, d in study.random.items():
+        candidates[k] = list(d.args) if d.kind == "choice" else [drawn[k]]
+    types = {k: pa.int64() for k in store.ID_COLUMNS}
+    types.update(store.factor_types(candidates))
+    for k, d in study.random.items():  # a continuous draw is a float even if its bounds are ints
+        if d.kind != "choice":
+            for c in store.factor_columns({k: drawn[k]}):
+                types[c] = pa.float64()
+    types.update(status=pa.string(), error=pa.string(), run_wall_s=pa.float64())
+    types.update(metric_types())
+    return types
 
 
 def load(arg: str) -> Study:
@@ -65,22 +102,48 @@ def load(arg: str) -> Study:
     )
 
 
+PROGRESS_PERIOD_S = 0.5
+"""The progress line is written every this many seconds (and at the end), whatever the
+batches do."""
+
+
 class Progress:
-    """Runs done / total, failures, runs per second and ETA on a terminal; else nothing."""
+    """Runs done / total, failures, runs per second and ETA on a terminal; else nothing.
+
+    :meth:`update` only records the counts; a daemon thread writes the line every
+    :data:`PROGRESS_PERIOD_S` (a fixed rate, not one write per batch: a thousand batches a
+    second cost nothing, and a slow batch does not freeze the line)."""
 
     def __init__(self, total: int, done: int, stream: TextIO | None = None) -> None:
+        import threading
+
         self.stream = stream if stream is not None else sys.stderr
         self.live = _isatty(self.stream)
         self.total, self.done0, self.done, self.failed = total, done, done, 0
         self.t0 = time.perf_counter()
-        self._last = 0.0
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = None
+        if self.live:
+            self._thread = threading.Thread(target=self._tick, daemon=True)
+            self._thread.start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(PROGRESS_PERIOD_S):
+            self.show()
 
     def update(self, done: int, failed: int) -> None:
         self.done, self.failed = done, failed
-        now = time.perf_counter()
-        if not self.live or (now - self._last < 0.2 and done < self.total):
+
+    def show(self) -> None:
+        """Write the line now (on a terminal)."""
+        if not self.live:
             return
-        self._last = now
+        with self._lock:
+            self._show()
+
+    def _show(self) -> None:
+        done, failed = self.done, self.failed
         rate = self.rate
         left = self.total - done
         eta = f"{left / rate:.0f} s" if rate > 0 else "-"
@@ -95,7 +158,11 @@ class Progress:
         return (self.done - self.done0) / dt if dt > 0 else 0.0
 
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
         if self.live:
+            self._show()
             self.stream.write("\n")
             self.stream.flush()
 
@@ -133,6 +200,11 @@ def _computed(folder: Path) -> bool:
     """Whether ``folder`` holds anything a study computed: the table or a run folder."""
     if (folder / "runs.parquet").exists():
         return True
+    try:
+        if any(e.name.endswith(".parquet") for e in (folder / store.PARTS_DIR).iterdir()):
+            return True
+    except OSError:
+        pass
     for sub in ("runs", "worst"):
         try:
             if any(e.name.startswith("run-") for e in (folder / sub).iterdir()):
@@ -163,7 +235,7 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     whose rows are this study's (:meth:`Table.load`); one that holds only ``study.json`` (a
     study that stopped before its first row: nothing was computed) simply starts again.
     """
-    table = Table(folder / "runs.parquet", study.digest, list(metric_names()))
+    table = Table(folder / "runs.parquet", study.digest, list(metric_names()), table_types(study))
     if not folder.exists():
         return table
     if not folder.is_dir():
@@ -271,24 +343,23 @@ def _sweep(folder: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _has_result(row: dict[str, Any]) -> bool:
-    """Whether the run behind ``row`` finished with a result (its metrics are in the row)."""
-    return row.get("scenario") is not None
+def _todo(total: int, table: Table, keep_dir: Path | None) -> tuple[Any, set[int]]:
+    """The indices of the runs to do (a numpy array, in order): those without a row, and with
+    ``keep_dir`` (--keep-runs) those with a result but no run folder (a write that failed
+    earlier; their rows are kept as they are)."""
+    import numpy as np
 
-
-def _todo(
-    runs: list[RunSpec], table: Table, keep_dir: Path | None
-) -> tuple[list[RunSpec], set[int]]:
-    """The runs to do: those without a row, and with ``keep_dir`` (--keep-runs) those with a
-    result but no run folder (a write that failed earlier; their rows are kept as they are)."""
-    rewrite = set()
+    rewrite: set[int] = set()
     if keep_dir is not None:
         rewrite = {
-            i
-            for i, r in table.rows.items()
-            if _has_result(r) and not (keep_dir / engines.run_folder_name(i)).is_dir()
+            i for i in table.with_result if not (keep_dir / engines.run_folder_name(i)).is_dir()
         }
-    return [s for s in runs if s.index not in table.rows or s.index in rewrite], rewrite
+    mask = np.ones(total, dtype=bool)
+    if table.done:
+        mask[np.fromiter(table.done, dtype=np.int64, count=len(table.done))] = False
+    if rewrite:
+        mask[np.fromiter(rewrite, dtype=np.int64, count=len(rewrite))] = True
+    return np.flatnonzero(mask), rewrite
 
 
 def _workers(jobs: int | None, engine: str, address: str | None, n: int) -> int | None:
@@ -371,10 +442,12 @@ def run(
     folder = out / study.name
     _check_unlocked(folder)
     table = _prepare(folder, study, resume)
-    # every run validated: a StudyError (exit 2) stops it here; progress on a terminal
-    runs = specs_mod.expand(study, stream=stream if stream is not None else sys.stderr)
+    # the first runs (all of a study of up to EAGER_RUNS) and one per grid level validated: a
+    # StudyError (exit 2) stops it here; progress on a terminal. The rest are built lazily.
+    checker = specs_mod.check_first(study, stream=stream if stream is not None else sys.stderr)
+    runs = specs_mod.Runs(study, range(study.total), checker)
     validate_s = time.perf_counter() - t_start
-    todo, _ = _todo(runs, table, folder / "runs" if keep_runs else None)
+    todo, _ = _todo(study.total, table, folder / "runs" if keep_runs else None)
     jobs = _workers(jobs, engine, address, len(todo))
     ray_started = False
     if engine == "ray":  # join or start the cluster before anything is written
@@ -411,7 +484,7 @@ def run(
 
 def _run(
     study: Study,
-    runs: list[RunSpec],
+    runs: specs_mod.Runs,
     table: Table,
     folder: Path,
     engine: str,
@@ -441,54 +514,71 @@ def _run(
             "scenario_file": study.source or None,
         }
         write_file_atomically(folder / "study.json", json.dumps(meta, indent=2, default=str) + "\n")
-    todo, rewrite = _todo(runs, table, keep_dir)
-    by_index: dict[int, RunSpec] = {s.index: s for s in runs}
-    if runs:  # factor column order of the study, also for rows read back
-        table.add_factor_names(runs[0].factors)
-    progress = Progress(study.total, len(table.rows) - len(rewrite), stream)
-
-    def failures() -> int:
-        return sum(r["status"] not in summary.FINISHED for r in table.rows.values())
-
-    failed = failures()
+    table.start()  # leftover parts compacted; the parts folder holds every row from here
+    todo, rewrite = _todo(study.total, table, keep_dir)
+    if study.total:  # factor column order of the study, also for rows read back
+        table.add_factor_names(study.factors(0))
+    progress = Progress(study.total, len(table.done) - len(rewrite), stream)
+    failed = table.failed
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
+    inflight: dict[int, RunSpec] = {}  # the runs handed to the engine, until their row is back
+
+    def handed() -> Iterator[RunSpec]:
+        for spec in specs_mod.Runs(study, todo, runs.checker):
+            inflight[spec.index] = spec
+            yield spec
+
+    class _Todo:  # a length and the lazy runs, for the engine
+        def __len__(self) -> int:
+            return len(todo)
+
+        def __iter__(self) -> Iterator[RunSpec]:
+            return handed()
+
     batches = engines.engine(engine)(
-        todo,
+        _Todo(),
         keep_dir=None if keep_dir is None else str(keep_dir),
         jobs=jobs,
         address=address,
         run_timeout=run_timeout,
     )
     try:
-        if not todo and not table.path.exists():
-            table.write()
         for batch in batches:
             t0 = time.perf_counter()
+            new, specs = [], []
             for row in batch:
                 i = row["index"]
+                spec = inflight.pop(i)
                 if i in rewrite:  # run again for its folder only: the stored row stays
                     rewrite.discard(i)
                 else:
-                    table.add(row, by_index[i])
+                    new.append(row)
+                    specs.append(spec)
                 if row.get("write_error"):
                     unwritten[i] = row["write_error"]
                 w = row.get("run_wall_s", math.nan)
                 run_s += 0.0 if math.isnan(w) else w
-            table.write()
-            failed = failures()
+            table.add(new, specs)
+            table.maybe_flush()
+            failed = table.failed
             write_s += time.perf_counter() - t0
-            progress.update(len(table.rows) - len(rewrite), failed)
+            progress.update(len(table.done) - len(rewrite), failed)
     finally:
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
+        t0 = time.perf_counter()
+        table.flush()  # the rows done so far are on disk, also after Ctrl-C or SIGTERM
+        write_s += time.perf_counter() - t0
     t0 = time.perf_counter()
-    rows = [table.rows[i] for i in sorted(table.rows)]
-    fcols = table.factor_names
+    table.compact()  # runs.parquet: every row, sorted by index; the parts removed
+    write_s += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rows, fcols = _summary_rows(study, table)
     write_file_atomically(folder / "summary.md", summary.markdown(study, rows, fcols))
     write_atomically(folder / "figures", lambda f: summary.figures(study, rows, fcols, f))
     if record:
-        _record_worst(study, rows, by_index, folder / "worst")
+        _record_worst(study, rows, runs, folder / "worst")
     return Outcome(
         folder=folder,
         total=study.total,
@@ -504,8 +594,29 @@ def _run(
     )
 
 
+def _summary_rows(study: Study, table: Table) -> tuple[list[dict[str, Any]], list[str]]:
+    """The rows of ``runs.parquet`` that summary.md and the figures read, as dicts: only the
+    columns they use (identity, factors, status, error, the study's metrics and the violation
+    count), so that a 10^6-run table does not become 10^6 dicts of every metric."""
+    import pyarrow.parquet as pq
+
+    fcols = table.factor_names
+    want = [
+        *store.ID_COLUMNS,
+        *fcols,
+        "status",
+        "error",
+        *study.metrics,
+        study.worst_by,
+        specs_mod.VIOLATION_METRIC,
+    ]
+    have = set(pq.read_schema(table.path).names)
+    cols = [c for c in dict.fromkeys(want) if c in have]
+    return pq.read_table(table.path, columns=cols).to_pylist(), fcols
+
+
 def _record_worst(
-    study: Study, rows: list[dict[str, Any]], by_index: dict[int, RunSpec], out: Path
+    study: Study, rows: list[dict[str, Any]], runs: specs_mod.Runs, out: Path
 ) -> None:
     """Rerun the worst runs in full: time series, figures and recording.rrd per run folder."""
     import warnings
@@ -515,7 +626,7 @@ def _record_worst(
     from quadmpc.sim.output.recorder import record
 
     for r in summary.worst(study, rows):
-        spec = by_index[r["index"]]
+        spec = runs.spec(r["index"])
         try:
             res = engines.simulate(spec)
         except QuadmpcError as exc:

@@ -241,6 +241,9 @@ class RunSpec:
     factors: dict[str, Any]
     scenario: Any
     settings: Any
+    invalid: str = ""
+    """Why the run's configuration is not valid (found when the run was expanded during the
+    study, past :data:`EAGER_RUNS`); "": valid. Such a run is an ``invalid`` row."""
 
 
 @dataclass(frozen=True)
@@ -706,6 +709,15 @@ class _Checker:
         self.memo: dict[str, tuple[Any, Any]] = {}
         self.checked = 0
 
+    def run_or_invalid(self, i: int) -> RunSpec:
+        """:meth:`run`, or a RunSpec that says why run ``i`` is not valid (``invalid``)."""
+        try:
+            return self.run(i)
+        except StudyError as exc:
+            point, draw = divmod(i, self.study.runs)
+            seed = self.study.run_seed(draw)
+            return RunSpec(i, point, draw, seed, self.study.factors(i), None, None, str(exc))
+
     def run(self, i: int) -> RunSpec:
         study = self.study
         point, draw = divmod(i, study.runs)
@@ -759,3 +771,52 @@ def expand(
     finally:
         progress.close()
     return out
+
+
+EAGER_RUNS = 10_000
+"""A study checks this many of its first runs (and one run per grid level) before any starts;
+a bigger study checks the rest as they are handed to the engine (:class:`Runs`), so that its
+first run starts within seconds: a bad configuration found then is an ``invalid`` row."""
+
+
+class Runs:
+    """The runs of ``indices`` as a lazy sequence: a length, and each RunSpec built (and its
+    configuration checked, once per distinct one) only when iteration reaches it, so that a
+    10^6-run study neither waits for nor holds a list of every run. The values are those of
+    :func:`expand` (the same draws): both call :meth:`_Checker.run`."""
+
+    def __init__(self, study: Study, indices: Any, checker: _Checker | None = None) -> None:
+        self.study = study
+        self.indices = indices
+        self.checker = checker or _Checker(study, _Reader(study.folder))
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __iter__(self) -> Any:
+        run = self.checker.run_or_invalid
+        for i in self.indices:
+            yield run(int(i))
+
+    def spec(self, index: int) -> RunSpec:
+        """Run ``index``'s RunSpec (built again: none is kept)."""
+        return self.checker.run_or_invalid(index)
+
+
+def check_first(study: Study, stream: TextIO | None = None, limit: int = EAGER_RUNS) -> _Checker:
+    """Check one run per grid level, then the first ``limit`` runs (with progress on a
+    terminal); a StudyError (nothing has run). The checker returned remembers what it read."""
+    n = min(study.total, limit)
+    progress = _Progress(n, stream)
+    check = _Checker(study, _Reader(study.folder))
+    try:
+        for i in first_runs_of_each_level(study):
+            check.run(i)
+        for i in range(n):
+            check.run(i)
+            if i % 64 == 0:
+                progress.update(i + 1, check.checked)
+        progress.update(n, check.checked)
+    finally:
+        progress.close()
+    return check

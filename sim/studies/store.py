@@ -1,13 +1,39 @@
-"""The results table of a study: ``runs.parquet``, rewritten through a rename after every batch.
+"""The results table of a study: append-only part files while it runs, ``runs.parquet`` after.
 
 One row per run: ``index``, ``point`` (grid point), ``draw``, ``seed``, each factor value as its
 own column (named by its path; a list of numbers gets one column per entry, ``path[i]``),
 ``status``, ``error``, every metric of :func:`quadmpc.sim.run.metrics.compute` (nested ones with
 dotted names, ``violations_act.count``) and ``run_wall_s`` (the whole run, set-up included).
 
-The file is replaced atomically (a temporary sibling, fsync, ``os.replace``), so a reader, and a
-study resumed after a crash, always sees a complete table: a crash loses only the runs of batches
-not yet written. The study file's digest is kept in ``study.json`` and in the parquet metadata.
+Why part files (a Parquet dataset folder, ``runs.parts/``) and not one file rewritten per
+batch: a batch then costs time in proportion to its own rows, not to the rows so far (a study
+used to cost time quadratic in its runs), and pyarrow, DuckDB and polars all read a folder of
+Parquet files as one table without any server or extra dependency (SQLite or DuckDB as the
+store would add a dependency, a single writer process and a format the other readers do not
+open directly). How it works:
+
+- Rows arrive from the engine as small dicts and are turned into Arrow record batches at once
+  (:meth:`Table.add`); nothing keeps a dict per row. The pending batches are written as one
+  part file when :data:`FLUSH_INTERVAL_S` has passed since the last write (or
+  :data:`FLUSH_ROWS` rows are pending), and always at the end and when the study stops on an
+  exception (Ctrl-C, SIGTERM, a write error).
+- A part is written atomically: a temporary sibling ``.runs.part-*.parquet.tmp`` in the study
+  folder (outside ``runs.parts/``, so that no glob of that folder sees it), fsync, then
+  ``os.replace`` into ``runs.parts/``. A reader sees whole parts only, hence whole rows.
+- Parts are merged as they accumulate (:data:`MERGE_FANIN` parts of one tier into one of the
+  next, so a row is rewritten O(log n) times and the folder holds a few dozen files). A merged
+  part names the parts it replaces in its metadata; they are removed right after it is in
+  place, and a loader ignores any that a crash left.
+- While ``runs.parts/`` holds parts it holds ALL the rows of the study: when a study is
+  resumed, the existing ``runs.parquet`` is hard-linked (or copied) into it as the first part.
+- At the end (and at the start of ``--resume``) the parts are compacted: read, sorted by
+  ``index``, written atomically as ``runs.parquet``, then removed. A crash at any point leaves
+  either the parts (the rows in them are the table) or ``runs.parquet`` alone.
+- SIGKILL loses the runs in flight and the rows still pending (at most the last
+  :data:`FLUSH_INTERVAL_S` of results).
+
+Every file carries the study's digest in its Parquet metadata (:data:`DIGEST_KEY`): ``--resume``
+refuses a table, or a part, that is another study's.
 """
 
 from __future__ import annotations
@@ -15,11 +41,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
+import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from quadmpc.mpc.errors import QuadmpcError
@@ -40,6 +71,23 @@ ID_COLUMNS = ("index", "point", "draw", "seed")
 DIGEST_KEY = b"quadmpc.study_digest"
 """The parquet metadata key that holds the digest of the study that wrote the table."""
 
+REPLACES_KEY = b"quadmpc.replaces"
+"""The metadata key of a merged part: a JSON list of the part file names it replaces."""
+
+PARTS_DIR = "runs.parts"
+"""The study folder's dataset folder of part files while a study runs."""
+
+FLUSH_INTERVAL_S = 1.0
+"""Pending rows are written as a part at most this long after the previous part [s]."""
+
+FLUSH_ROWS = 50_000
+"""... or as soon as this many rows are pending."""
+
+MERGE_FANIN = 8
+"""This many parts of one tier are merged into one part of the next tier."""
+
+_PART = re.compile(r"part-(\d{8})-t(\d+)\.parquet")
+
 
 class TableError(QuadmpcError):
     """``runs.parquet`` cannot be read, or its rows are not this study's (``--resume``)."""
@@ -58,122 +106,39 @@ def factor_columns(factors: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _column(values: list[Any]) -> pa.Array:
+def _json(values: list[Any]) -> pa.Array:
+    return pa.array([None if v is None else json.dumps(v) for v in values], pa.string())
+
+
+def _column(values: list[Any], kind: pa.DataType | None = None) -> pa.Array:
+    """``values`` as an Arrow array of type ``kind`` (None: inferred); values of mixed types
+    (e.g. a choice of str and numbers) as JSON text."""
+    if kind is not None and kind != pa.null():
+        if kind == pa.string() and any(v is not None and not isinstance(v, str) for v in values):
+            return _json(values)
+        try:
+            return pa.array(values, kind)
+        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):
+            pass
     try:
         return pa.array(values)
-    except (pa.ArrowInvalid, pa.ArrowTypeError):  # mixed types, e.g. a choice of str and numbers
-        return pa.array([None if v is None else json.dumps(v) for v in values])
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return _json(values)
 
 
-class Table:
-    """All rows of a study in memory (small: metrics only), written as one parquet file."""
-
-    def __init__(self, path: Path, digest: str, metric_names: list[str]) -> None:
-        self.path = Path(path)
-        self.digest = digest
-        self.metric_names = metric_names
-        self.rows: dict[int, dict[str, Any]] = {}
-        self.factor_names: list[str] = []
-
-    def load(self, total: int | None = None) -> None:
-        """Read the rows already on disk (for --resume).
-
-        With ``total`` (the study's number of runs) the table must belong to this study: the
-        digest in its metadata is :attr:`digest`, and every ``index`` is in ``0..total-1`` and
-        appears once. A file that cannot be read, or fails these checks, is a :class:`TableError`
-        (one line naming the file and what to do); nothing is loaded then.
-        """
-        if not self.path.exists():
-            return
-        what = "move it away (or restore it) to run the study again, or give another --out"
-        try:
-            t = pq.read_table(self.path)
-            cols = t.column_names
-            missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
-            if missing:
-                raise ValueError(f"no column {missing[0]!r}")
-            indices = t.column("index").to_pylist()
-        except (pa.ArrowException, OSError, ValueError) as exc:
-            why = " ".join(str(exc).split())[:200] or type(exc).__name__
-            raise TableError(
-                f"--resume: cannot read {self.path} ({why}): it is damaged or not a study "
-                f"table; {what}"
-            ) from None
-        if total is not None:
-            digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
-            if digest != self.digest:
-                raise TableError(
-                    f"--resume: {self.path} holds the rows of another study (its digest is not "
-                    f"this study's, which study.json names); {what}"
-                )
-            seen: set[int] = set()
-            for i in indices:
-                if not isinstance(i, int) or not 0 <= i < total:
-                    raise TableError(
-                        f"--resume: {self.path} has a row with index {i!r}, outside this "
-                        f"study's 0..{total - 1}; {what}"
-                    )
-                if i in seen:
-                    raise TableError(f"--resume: {self.path} has two rows with index {i}; {what}")
-                seen.add(i)
-        for r in t.to_pylist():
-            self.rows[int(r["index"])] = r
-        first = cols.index("seed") + 1
-        self.factor_names = list(cols[first : cols.index("status")])
-
-    def add_factor_names(self, factors: dict[str, Any]) -> None:
-        """Register factor columns (in the study's order) before any row arrives."""
-        for k in factor_columns(factors):
-            if k not in self.factor_names:
-                self.factor_names.append(k)
-
-    def add(self, row: dict[str, Any], spec: Any) -> None:
-        """A row from the engine, with the identity and factor columns of its RunSpec."""
-        fc = factor_columns(spec.factors)
-        for k in fc:
-            if k not in self.factor_names:
-                self.factor_names.append(k)
-        metrics = {k[len("metric.") :]: v for k, v in row.items() if k.startswith("metric.")}
-        self.rows[row["index"]] = {
-            **{k: getattr(spec, k) for k in ID_COLUMNS},
-            **fc,
-            "status": row["status"],
-            "error": row.get("error", ""),
-            **metrics,
-            "run_wall_s": row.get("run_wall_s", math.nan),
-        }
-
-    def columns(self) -> list[str]:
-        names = [*ID_COLUMNS, *self.factor_names, "status", "error", *self.metric_names]
-        seen = set(names)
-        for r in self.rows.values():  # metrics that the probe run did not have
-            for k in r:
-                if k not in seen and k != "run_wall_s":
-                    names.append(k)
-                    seen.add(k)
-        return [*names, "run_wall_s"]
-
-    def arrow(self) -> pa.Table:
-        rows = [self.rows[i] for i in sorted(self.rows)]
-        cols = self.columns()
-        data = {c: _column([r.get(c) for r in rows]) for c in cols}
-        t = pa.table(data) if rows else pa.table({c: pa.array([], pa.null()) for c in cols})
-        return t.replace_schema_metadata({DIGEST_KEY: self.digest})
-
-    def write(self) -> None:
-        """Replace runs.parquet with the current rows (atomically)."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=self.path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                pq.write_table(self.arrow(), fh)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+def factor_types(candidates: dict[str, list[Any]]) -> dict[str, pa.DataType]:
+    """The Arrow type of each factor column, from every value each factor can take
+    (``candidates``: path -> values; a continuous random factor: one drawn value), so that
+    every part of a study has the same schema."""
+    out: dict[str, pa.DataType] = {}
+    for path, values in candidates.items():
+        cols: dict[str, list[Any]] = {}
+        for v in values:
+            for k, x in factor_columns({path: v}).items():
+                cols.setdefault(k, []).append(x)
+        for k, xs in cols.items():
+            out[k] = _column(xs).type
+    return out
 
 
 def _umask() -> int:
@@ -182,6 +147,342 @@ def _umask() -> int:
     return mask
 
 
+def _write_atomically(table: pa.Table, path: Path, tmp_dir: Path) -> None:
+    """Write ``table`` to ``path`` through a temporary file in ``tmp_dir``, fsync, rename."""
+    fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=tmp_dir)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pq.write_table(table, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _concat(tables: list[pa.Table]) -> pa.Table:
+    return pa.concat_tables(tables, promote_options="permissive")
+
+
+class Table:
+    """The rows of a study: part files while it runs (:mod:`this module's docstring <.store>`),
+    ``runs.parquet`` once compacted. Only the set of indices done is kept in memory."""
+
+    def __init__(
+        self,
+        path: Path,
+        digest: str,
+        metric_names: list[str],
+        types: dict[str, pa.DataType] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.parts = self.path.parent / PARTS_DIR
+        self.digest = digest
+        self.metric_names = list(metric_names)
+        self.types: dict[str, pa.DataType] = dict(types or {})
+        self.factor_names: list[str] = []
+        self.done: set[int] = set()
+        """Indices with a row (a set of ints: about 60 bytes per run)."""
+        self.with_result: set[int] = set()
+        """Indices of the rows loaded whose run finished with a result (``scenario`` set)."""
+        self.failed = 0
+        self.pending: list[pa.RecordBatch] = []
+        self.pending_rows = 0
+        self._last_flush = time.monotonic()
+        self._seq = 0
+
+    # ------------------------------------------------------------------ reading
+    def _files(self) -> tuple[list[Path], set[str]]:
+        """The part files to read (in order) and those that a merged part replaces."""
+        try:
+            names = sorted(e.name for e in self.parts.iterdir() if _PART.fullmatch(e.name))
+        except OSError:
+            return [], set()
+        replaced: set[str] = set()
+        for n in names:
+            meta = pq.read_schema(self.parts / n).metadata or {}
+            replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+        return [self.parts / n for n in names if n not in replaced], replaced
+
+    def read(self, check_digest: bool = False) -> pa.Table:
+        """Every row: the parts when there are any, else ``runs.parquet`` (empty if none)."""
+        files, _ = self._files()
+        if not files:
+            files = [self.path] if self.path.exists() else []
+        tables = []
+        for f in files:
+            t = pq.read_table(f)
+            if check_digest:
+                digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
+                if digest != self.digest:
+                    raise _ForeignError(f)
+            tables.append(t)
+        if not tables:
+            return self.empty()
+        return _concat(tables)
+
+    def load(self, total: int | None = None) -> None:
+        """Read which rows are done (for --resume).
+
+        With ``total`` (the study's number of runs) the table must belong to this study: the
+        digest in every file's metadata is :attr:`digest`, and every ``index`` is in
+        ``0..total-1`` and appears once. A file that cannot be read, or fails these checks, is
+        a :class:`TableError` (one line naming the file and what to do); nothing is loaded then.
+        """
+        what = "move it away (or restore it) to run the study again, or give another --out"
+        where = self.path
+        try:
+            if not self.path.exists() and not self._files()[0]:
+                return
+            where = self.parts if self._files()[0] else self.path
+            t = self.read(check_digest=total is not None)
+            cols = t.column_names
+            missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
+            if missing:
+                raise ValueError(f"no column {missing[0]!r}")
+            indices = t.column("index")
+        except _ForeignError as exc:
+            raise TableError(
+                f"--resume: {exc.file} holds the rows of another study (its digest is not "
+                f"this study's, which study.json names); {what}"
+            ) from None
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            why = " ".join(str(exc).split())[:200] or type(exc).__name__
+            raise TableError(
+                f"--resume: cannot read {where} ({why}): it is damaged or not a study table; {what}"
+            ) from None
+        idx = np.asarray(indices.fill_null(-1).to_numpy(zero_copy_only=False))
+        if total is not None and len(idx):
+            bad = idx[(idx < 0) | (idx >= total)]
+            if len(bad):
+                raise TableError(
+                    f"--resume: {where} has a row with index {int(bad[0])!r}, outside this "
+                    f"study's 0..{total - 1}; {what}"
+                )
+            u, counts = np.unique(idx, return_counts=True)
+            if np.any(counts > 1):
+                raise TableError(
+                    f"--resume: {where} has two rows with index {int(u[counts > 1][0])}; {what}"
+                )
+        self.done = set(idx.tolist())
+        if "scenario" in cols:
+            has = pc.is_valid(t.column("scenario")).to_numpy(zero_copy_only=False)
+            self.with_result = set(idx[has].tolist())
+        from quadmpc.sim.studies.summary import FINISHED
+
+        fin = pc.is_in(t.column("status"), pa.array(FINISHED)).to_numpy(zero_copy_only=False)
+        self.failed = int(len(fin) - np.count_nonzero(fin))
+        first = cols.index("seed") + 1
+        self.factor_names = list(cols[first : cols.index("status")])
+        for name in cols:
+            if t.schema.field(name).type != pa.null():
+                self.types.setdefault(name, t.schema.field(name).type)
+
+    # ------------------------------------------------------------------ writing
+    def add_factor_names(self, factors: dict[str, Any]) -> None:
+        """Register factor columns (in the study's order) before any row arrives."""
+        for k in factor_columns(factors):
+            if k not in self.factor_names:
+                self.factor_names.append(k)
+
+    def columns(self, extra: Iterable[str] = ()) -> list[str]:
+        names = [*ID_COLUMNS, *self.factor_names, "status", "error", *self.metric_names]
+        names = [n for n in dict.fromkeys(names) if n != "run_wall_s"]
+        seen = set(names)
+        for k in extra:  # metrics that the probe run did not have
+            if k not in seen and k != "run_wall_s":
+                names.append(k)
+                seen.add(k)
+        return [*names, "run_wall_s"]
+
+    def empty(self) -> pa.Table:
+        cols = self.columns()
+        t = pa.table({c: pa.array([], self.types.get(c, pa.null())) for c in cols})
+        return t.replace_schema_metadata({DIGEST_KEY: self.digest})
+
+    def add(self, rows: list[dict[str, Any]], specs: list[Any]) -> None:
+        """Rows from the engine with the identity and factor columns of their RunSpecs, as
+        one record batch (column by column); written by :meth:`maybe_flush`."""
+        if not rows:
+            return
+        from quadmpc.sim.studies.summary import FINISHED
+
+        data: dict[str, list[Any]] = {k: [getattr(s, k) for s in specs] for k in ID_COLUMNS}
+        fcs = [factor_columns(s.factors) for s in specs]
+        for fc in fcs:
+            for k in fc:
+                if k not in self.factor_names:
+                    self.factor_names.append(k)
+        for k in self.factor_names:
+            data[k] = [fc.get(k) for fc in fcs]
+        data["status"] = [r["status"] for r in rows]
+        data["error"] = [r.get("error", "") for r in rows]
+        extra = [k[7:] for r in rows for k in r if k.startswith("metric.")]
+        cols = self.columns(dict.fromkeys(extra))
+        for k in cols:
+            if k not in data and k != "run_wall_s":
+                data[k] = [r.get("metric." + k) for r in rows]
+        data["run_wall_s"] = [r.get("run_wall_s", math.nan) for r in rows]
+        arrays = []
+        for c in cols:
+            a = _column(data[c], self.types.get(c))
+            known = self.types.get(c)
+            if known is None or known == pa.null():
+                if a.type != pa.null():
+                    self.types[c] = a.type
+            elif a.type != known:  # a wider type than seen before (int -> float)
+                self.types[c] = a.type
+            arrays.append(a)
+        self.pending.append(pa.RecordBatch.from_arrays(arrays, names=cols))
+        self.pending_rows += len(rows)
+        for r in rows:
+            self.done.add(r["index"])
+        self.failed += sum(r["status"] not in FINISHED for r in rows)
+
+    def maybe_flush(self) -> bool:
+        """Write the pending rows if :data:`FLUSH_INTERVAL_S` has passed or
+        :data:`FLUSH_ROWS` are pending; whether a part was written."""
+        due = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
+        if self.pending and (due or self.pending_rows >= FLUSH_ROWS):
+            self.flush()
+            return True
+        return False
+
+    def _pending_table(self) -> pa.Table:
+        cols = self.columns(c for b in self.pending for c in b.schema.names)
+        tables = []
+        for b in self.pending:
+            t = pa.Table.from_batches([b])
+            for c in cols:
+                if c not in t.column_names:
+                    t = t.append_column(c, pa.nulls(len(t), self.types.get(c, pa.null())))
+            tables.append(t.select(cols))
+        t = _concat(tables)
+        # one type per column in every part (a column all null so far gets its known type)
+        schema = pa.schema([(c, self.types.get(c, t.schema.field(c).type)) for c in cols])
+        try:
+            t = t.cast(schema)
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            pass
+        return t.replace_schema_metadata({DIGEST_KEY: self.digest})
+
+    def _next_name(self, tier: int) -> str:
+        if self._seq == 0:
+            try:
+                found = (_PART.fullmatch(e.name) for e in self.parts.iterdir())
+                seqs = [int(m.group(1)) for m in found if m]
+            except OSError:
+                seqs = []
+            self._seq = max(seqs, default=0)
+        self._seq += 1
+        return f"part-{self._seq:08d}-t{tier}.parquet"
+
+    def flush(self) -> None:
+        """Write the pending rows as one part file (atomically), then merge parts if due."""
+        self._last_flush = time.monotonic()
+        if not self.pending:
+            return
+        t = self._pending_table()
+        self.parts.mkdir(parents=True, exist_ok=True)
+        _write_atomically(t, self.parts / self._next_name(0), self.path.parent)
+        self.pending, self.pending_rows = [], 0
+        self._merge()
+
+    def _merge(self) -> None:
+        """Merge :data:`MERGE_FANIN` parts of the lowest full tier into one of the next tier."""
+        files, replaced = self._files()
+        for n in replaced:  # what a crash between a merge and its clean-up left
+            (self.parts / n).unlink(missing_ok=True)
+        by_tier: dict[int, list[Path]] = {}
+        for f in files:
+            m = _PART.fullmatch(f.name)
+            if m and int(m.group(1)) > 0:  # part 0 (a resumed study's table) stays
+                by_tier.setdefault(int(m.group(2)), []).append(f)
+        for tier in sorted(by_tier):
+            group = by_tier[tier]
+            if len(group) < MERGE_FANIN:
+                continue
+            t = _concat([pq.read_table(f) for f in group])
+            meta = {DIGEST_KEY: self.digest, REPLACES_KEY: json.dumps([f.name for f in group])}
+            _write_atomically(
+                t.replace_schema_metadata(meta),
+                self.parts / self._next_name(tier + 1),
+                self.path.parent,
+            )
+            for f in group:
+                f.unlink(missing_ok=True)
+            return self._merge()
+        return None
+
+    def start(self) -> None:
+        """Before the first new row: compact leftover parts into ``runs.parquet``, then (when
+        it exists) link it into the parts folder as part 0, so that the parts hold every row
+        while the study runs."""
+        self.compact()
+        if self.path.exists():
+            self.parts.mkdir(parents=True, exist_ok=True)
+            first = self.parts / "part-00000000-t0.parquet"
+            try:
+                os.link(self.path, first)
+            except OSError:  # no hard links here: a copy, atomically
+                _write_atomically(pq.read_table(self.path), first, self.path.parent)
+        self._last_flush = time.monotonic()
+
+    def compact(self) -> None:
+        """The parts (if any) as ``runs.parquet``, sorted by ``index``; the parts removed.
+        Without parts and without ``runs.parquet``: an empty table is written."""
+        self.flush()
+        files, replaced = self._files()
+        if not files and self.path.exists():
+            for n in replaced:
+                (self.parts / n).unlink(missing_ok=True)
+            _remove_folder(self.parts)
+            return
+        t = self.read()
+        if t.num_rows:
+            t = t.sort_by("index")
+        t = t.replace_schema_metadata({DIGEST_KEY: self.digest})
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomically(t, self.path, self.path.parent)
+        for f in [*files, *(self.parts / n for n in replaced)]:
+            f.unlink(missing_ok=True)
+        _remove_folder(self.parts)
+
+    def write(self) -> None:
+        """Flush and compact: ``runs.parquet`` holds every row."""
+        self.compact()
+
+
+def _remove_folder(folder: Path) -> None:
+    try:
+        folder.rmdir()
+    except OSError:  # absent, or holds something else
+        pass
+
+
+class _ForeignError(Exception):
+    def __init__(self, file: Path) -> None:
+        self.file = file
+
+
 def read_table(folder: Path) -> pa.Table:
     """``runs.parquet`` of a study folder."""
     return pq.read_table(Path(folder) / "runs.parquet")
+
+
+def read_partial(folder: Path) -> pa.Table:
+    """Every row a study has written so far, while it runs or after (the parts, or
+    ``runs.parquet``), as a reader outside the study would read them."""
+    import pyarrow.dataset as ds
+
+    folder = Path(folder)
+    parts = folder / PARTS_DIR
+    try:
+        files = sorted(str(e) for e in parts.iterdir() if _PART.fullmatch(e.name))
+    except OSError:
+        files = []
+    if not files:
+        return pq.read_table(folder / "runs.parquet")
+    return ds.dataset(files, format="parquet").to_table()
