@@ -9,13 +9,14 @@ import sys
 import time
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.run.scenarios import ForceStep
 from quadmpc.sim.studies import engine
-from quadmpc.sim.studies.store import TIMING_COLUMNS
+from quadmpc.sim.studies.store import TIMING_COLUMNS, read_partial
 
 # 2 x 2 grid, 3 random draws: 12 runs of 2 s
 STUDY = """
@@ -250,13 +251,15 @@ def test_sigkill_then_resume_completes_without_rerunning(tmp_path):
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline:
-            if table.exists() and pq.read_table(table).num_rows >= 4:
-                break
+            with contextlib.suppress(OSError, pa.ArrowException):  # no part yet
+                if read_partial(table.parent).num_rows >= 4:  # the parts, as a reader sees them
+                    break
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the study and its workers
         proc.wait()
-    before = pq.read_table(table).to_pylist()
+    assert not table.exists()  # the rows are in runs.parts/ until the study ends
+    before = read_partial(table.parent).to_pylist()
     assert 4 <= len(before) < 24, "kill the study while it runs"
     stale = table.parent / ".runs.k1ll3d.parquet.tmp"  # as a kill during a table write leaves
     stale.write_bytes(b"half a table")
@@ -325,8 +328,8 @@ def test_sigterm_ends_a_serial_study_like_ctrl_c(tmp_path):
     )
     table = out / "twelve" / "runs.parquet"
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not table.exists():
-        time.sleep(0.05)
+    while time.monotonic() < deadline and not (table.parent / "runs.parts").exists():
+        time.sleep(0.05)  # the first rows are written
     proc.send_signal(signal.SIGTERM)
     try:
         _, err = proc.communicate(timeout=20)

@@ -15,6 +15,7 @@ def _rows(folder):
 
     return {r["index"]: r for r in pq.read_table(folder / "runs.parquet").to_pylist()}
 
+
 NAMES = set(runner.metric_names())
 
 STUDY = """
@@ -418,7 +419,7 @@ def test_keep_runs_into_a_runs_path_that_is_a_file_stops_before_the_first_run(
     def full(*_):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(store, "_write_atomically", full)  # a study that stopped before its first row
+    monkeypatch.setattr(store, "_write_atomically", full)  # stopped before its first row
     rc, _, folder = _run_small(tmp_path, capsys)
     assert rc == 1 and (folder / "study.json").exists()
     monkeypatch.setattr(store, "_write_atomically", real)

@@ -51,6 +51,7 @@ def _rows(st, status=lambda i: "ok", metric=lambda i, m: float(i % 7) + 0.5, vio
     """The study's rows as the results table holds them: written to runs.parquet and read
     back (a resumed study's rows: vectors spread over path[i], tables as JSON)."""
     t = Table(Path("unused"), "", list(st.metrics))
+    rows, specs = [], []
     for i in range(st.total):
         point, draw = divmod(i, st.runs)
         rs = SimpleNamespace(
@@ -61,7 +62,9 @@ def _rows(st, status=lambda i: "ok", metric=lambda i, m: float(i % 7) + 0.5, vio
         if ok:
             row.update({f"metric.{m}": metric(i, m) for m in st.metrics})
             row[f"metric.{spec.VIOLATION_METRIC}"] = viol(i)
-        t.add(row, rs)
+        rows.append(row)
+        specs.append(rs)
+    t.add(rows, specs)
     return t
 
 
@@ -70,7 +73,7 @@ def _round_trip(t, tmp_path):
     t.write()
     back = Table(t.path, "", [])
     back.load()
-    return [back.rows[i] for i in sorted(back.rows)], back.factor_names
+    return pq.read_table(t.path).to_pylist(), back.factor_names
 
 
 def _level_rows(md):

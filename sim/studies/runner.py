@@ -564,12 +564,14 @@ def _run(
             failed = table.failed
             write_s += time.perf_counter() - t0
             progress.update(len(table.done) - len(rewrite), failed)
-    finally:
+    except BaseException:  # Ctrl-C, SIGTERM, a write error: keep what is done, then stop
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
-        t0 = time.perf_counter()
-        table.flush()  # the rows done so far are on disk, also after Ctrl-C or SIGTERM
-        write_s += time.perf_counter() - t0
+        with contextlib.suppress(OSError):  # a full disk: the parts written stay the table
+            table.compact()  # the rows done so far, as runs.parquet
+        raise
+    batches.close()
+    progress.close()
     t0 = time.perf_counter()
     table.compact()  # runs.parquet: every row, sorted by index; the parts removed
     write_s += time.perf_counter() - t0

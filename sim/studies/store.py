@@ -178,7 +178,6 @@ class Table:
         types: dict[str, pa.DataType] | None = None,
     ) -> None:
         self.path = Path(path)
-        self.parts = self.path.parent / PARTS_DIR
         self.digest = digest
         self.metric_names = list(metric_names)
         self.types: dict[str, pa.DataType] = dict(types or {})
@@ -192,6 +191,11 @@ class Table:
         self.pending_rows = 0
         self._last_flush = time.monotonic()
         self._seq = 0
+
+    @property
+    def parts(self) -> Path:
+        """The parts folder, beside ``runs.parquet``."""
+        return self.path.parent / PARTS_DIR
 
     # ------------------------------------------------------------------ reading
     def _files(self) -> tuple[list[Path], set[str]]:
@@ -419,8 +423,9 @@ class Table:
     def start(self) -> None:
         """Before the first new row: compact leftover parts into ``runs.parquet``, then (when
         it exists) link it into the parts folder as part 0, so that the parts hold every row
-        while the study runs."""
-        self.compact()
+        while the study runs. A fresh study writes nothing here."""
+        if self._files()[0]:
+            self.compact()
         if self.path.exists():
             self.parts.mkdir(parents=True, exist_ok=True)
             first = self.parts / "part-00000000-t0.parquet"
