@@ -42,13 +42,14 @@ from pathlib import Path
 from typing import Any
 
 from quadmpc.mpc.errors import SimulationError
-from quadmpc.sim.studies.spec import RunSpec
+from quadmpc.sim.studies.spec import RunRef, RunSpec
 
 ENGINES = ("local", "serial", "ray")
 
 Row = dict[str, Any]
 """What a run gives back: index, status, error, run_wall_s and ``metric.<name>`` values (and
-``write_error`` when its folder could not be written)."""
+``write_error`` when its folder could not be written); from :func:`execute` also the run's
+``point``, ``draw``, ``seed`` and ``factors`` (so that the driver need not draw them)."""
 
 
 def flatten(metrics: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -78,8 +79,11 @@ def run_folder_name(index: int) -> str:
     return f"run-{index:06d}"
 
 
-def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
+def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
     """Run ``spec`` and return its row; never raises for a failing run (only for Ctrl-C).
+
+    A :class:`RunRef` is built first (its draws and checks, here); a run whose configuration
+    is not valid is an ``invalid`` row.
 
     With ``keep_dir`` the run's folder is written there; if that write fails, the row keeps
     the run's status and metrics and says why in ``write_error`` (the study reports it).
@@ -87,9 +91,13 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
     from quadmpc.sim.run.metrics import compute
 
     t0 = time.perf_counter()
+    if isinstance(spec, RunRef):  # named by index only: built (and checked) here, in the worker
+        spec = spec.build()
     row: Row = {"index": spec.index, "status": "ok", "error": ""}
-    if getattr(spec, "invalid", ""):  # a configuration found bad during the study
-        return {"index": spec.index, "status": "invalid", "error": spec.invalid, "run_wall_s": 0.0}
+    row.update(point=spec.point, draw=spec.draw, seed=spec.seed, factors=spec.factors)
+    if spec.invalid:  # a configuration found bad during the study
+        row.update(status="invalid", error=spec.invalid, run_wall_s=0.0)
+        return row
     try:
         res = simulate(spec)
         m = None

@@ -32,7 +32,7 @@ from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies import store, summary
 from quadmpc.sim.studies.builtin import BUILTIN
-from quadmpc.sim.studies.spec import RunSpec, Study, StudyError
+from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
 
@@ -522,22 +522,8 @@ def _run(
     failed = table.failed
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
-    inflight: dict[int, RunSpec] = {}  # the runs handed to the engine, until their row is back
-
-    def handed() -> Iterator[RunSpec]:
-        for spec in specs_mod.Runs(study, todo, runs.checker):
-            inflight[spec.index] = spec
-            yield spec
-
-    class _Todo:  # a length and the lazy runs, for the engine
-        def __len__(self) -> int:
-            return len(todo)
-
-        def __iter__(self) -> Iterator[RunSpec]:
-            return handed()
-
     batches = engines.engine(engine)(
-        _Todo(),
+        specs_mod.Runs(study, todo, runs.checker),
         keep_dir=None if keep_dir is None else str(keep_dir),
         jobs=jobs,
         address=address,
@@ -546,20 +532,22 @@ def _run(
     try:
         for batch in batches:
             t0 = time.perf_counter()
-            new, specs = [], []
+            new = []
             for row in batch:
                 i = row["index"]
-                spec = inflight.pop(i)
                 if i in rewrite:  # run again for its folder only: the stored row stays
                     rewrite.discard(i)
                 else:
+                    if "factors" not in row:  # made by the engine (killed, timeout): no draws
+                        point, draw = divmod(i, study.runs)
+                        row.update(point=point, draw=draw, seed=study.run_seed(draw))
+                        row["factors"] = study.factors(i)
                     new.append(row)
-                    specs.append(spec)
                 if row.get("write_error"):
                     unwritten[i] = row["write_error"]
                 w = row.get("run_wall_s", math.nan)
                 run_s += 0.0 if math.isnan(w) else w
-            table.add(new, specs)
+            table.add(new)
             table.maybe_flush()
             failed = table.failed
             write_s += time.perf_counter() - t0
@@ -629,6 +617,8 @@ def _record_worst(
 
     for r in summary.worst(study, rows):
         spec = runs.spec(r["index"])
+        if spec.invalid:
+            continue
         try:
             res = engines.simulate(spec)
         except QuadmpcError as exc:

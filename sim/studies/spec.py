@@ -773,40 +773,76 @@ def expand(
     return out
 
 
-EAGER_RUNS = 10_000
+EAGER_RUNS = 1_000
 """A study checks this many of its first runs (and one run per grid level) before any starts;
 a bigger study checks the rest as they are handed to the engine (:class:`Runs`), so that its
 first run starts within seconds: a bad configuration found then is an ``invalid`` row."""
+
+
+@dataclass(frozen=True)
+class RunRef:
+    """Run ``index`` of ``study``, named only: what the engines hand to the workers, so that
+    the driver neither draws nor checks each run; the worker builds its RunSpec
+    (:meth:`build`: the same draws and checks as :func:`expand`). A chunk of them pickles the
+    study once."""
+
+    index: int
+    study: Study = field(repr=False)
+
+    def build(self) -> RunSpec:
+        """The RunSpec, or one that says why the run is not valid (``invalid``)."""
+        return checker_for(self.study).run_or_invalid(self.index)
+
+
+_CHECKERS: dict[str, _Checker] = {}
+"""Per process, the checker of each study seen (by digest): each distinct configuration is read
+once per worker, and a forked worker inherits the driver's."""
+
+
+def checker_for(study: Study, checker: _Checker | None = None) -> _Checker:
+    """The process's checker of ``study`` (``checker``: register this one)."""
+    if checker is not None:
+        _CHECKERS[study.digest] = checker
+        return checker
+    found = _CHECKERS.get(study.digest)
+    if found is None:
+        if len(_CHECKERS) >= 8:
+            _CHECKERS.clear()
+        found = _CHECKERS[study.digest] = _Checker(study, _Reader(study.folder))
+    return found
 
 
 class Runs:
     """The runs of ``indices`` as a lazy sequence: a length, and each RunSpec built (and its
     configuration checked, once per distinct one) only when iteration reaches it, so that a
     10^6-run study neither waits for nor holds a list of every run. The values are those of
-    :func:`expand` (the same draws): both call :meth:`_Checker.run`."""
+    :func:`expand` (the same draws): both call :meth:`_Checker.run`. Iteration gives
+    :class:`RunRef` items: the engines' workers build each run."""
 
     def __init__(self, study: Study, indices: Any, checker: _Checker | None = None) -> None:
         self.study = study
         self.indices = indices
-        self.checker = checker or _Checker(study, _Reader(study.folder))
+        self.checker = checker_for(study, checker)
 
     def __len__(self) -> int:
         return len(self.indices)
 
     def __iter__(self) -> Any:
-        run = self.checker.run_or_invalid
+        """RunRefs, in order (each built where it runs)."""
+        study = self.study
         for i in self.indices:
-            yield run(int(i))
+            yield RunRef(int(i), study)
 
     def spec(self, index: int) -> RunSpec:
         """Run ``index``'s RunSpec (built again: none is kept)."""
         return self.checker.run_or_invalid(index)
 
 
-def check_first(study: Study, stream: TextIO | None = None, limit: int = EAGER_RUNS) -> _Checker:
-    """Check one run per grid level, then the first ``limit`` runs (with progress on a
-    terminal); a StudyError (nothing has run). The checker returned remembers what it read."""
-    n = min(study.total, limit)
+def check_first(study: Study, stream: TextIO | None = None, limit: int | None = None) -> _Checker:
+    """Check one run per grid level, then the first ``limit`` runs (default
+    :data:`EAGER_RUNS`; with progress on a terminal); a StudyError (nothing has run). The
+    checker returned remembers what it read."""
+    n = min(study.total, EAGER_RUNS if limit is None else limit)
     progress = _Progress(n, stream)
     check = _Checker(study, _Reader(study.folder))
     try:

@@ -83,8 +83,14 @@ FLUSH_INTERVAL_S = 1.0
 FLUSH_ROWS = 50_000
 """... or as soon as this many rows are pending."""
 
+BATCH_ROWS = 512
+"""Rows from the engine become one Arrow record batch per this many (or at a flush)."""
+
 MERGE_FANIN = 8
 """This many parts of one tier are merged into one part of the next tier."""
+
+MAX_WRITES_QUEUED = 2
+"""Parts handed to the writer thread and not yet written, at most (then the driver waits)."""
 
 _PART = re.compile(r"part-(\d{8})-t(\d+)\.parquet")
 
@@ -188,9 +194,12 @@ class Table:
         """Indices of the rows loaded whose run finished with a result (``scenario`` set)."""
         self.failed = 0
         self.pending: list[pa.RecordBatch] = []
+        self._rows: list[dict[str, Any]] = []  # at most BATCH_ROWS, then a record batch
         self.pending_rows = 0
         self._last_flush = time.monotonic()
         self._seq = 0
+        self._writes: list[Any] = []  # futures of the writer thread, oldest first
+        self._writer: Any = None
 
     @property
     def parts(self) -> Path:
@@ -306,15 +315,37 @@ class Table:
         t = pa.table({c: pa.array([], self.types.get(c, pa.null())) for c in cols})
         return t.replace_schema_metadata({DIGEST_KEY: self.digest})
 
-    def add(self, rows: list[dict[str, Any]], specs: list[Any]) -> None:
-        """Rows from the engine with the identity and factor columns of their RunSpecs, as
-        one record batch (column by column); written by :meth:`maybe_flush`."""
+    def add(self, rows: list[dict[str, Any]], specs: list[Any] | None = None) -> None:
+        """Rows from the engine, written by :meth:`maybe_flush`. They are turned into one
+        record batch (column by column) per :data:`BATCH_ROWS` rows: until then at most that
+        many small dicts wait (one Arrow array per column per batch of 8 rows cost 60 % of the
+        driver's time). The identity and factor columns come from ``specs`` (objects with
+        ``index, point, draw, seed, factors``), or without them from each row's own ``point``,
+        ``draw``, ``seed`` and ``factors`` (what :func:`.engine.execute` returns)."""
         if not rows:
             return
         from quadmpc.sim.studies.summary import FINISHED
 
-        data: dict[str, list[Any]] = {k: [getattr(s, k) for s in specs] for k in ID_COLUMNS}
-        fcs = [factor_columns(s.factors) for s in specs]
+        if specs is not None:
+            rows = [
+                {**r, **{k: getattr(s, k) for k in ID_COLUMNS}, "factors": s.factors}
+                for r, s in zip(rows, specs, strict=True)
+            ]
+        self._rows.extend(rows)
+        self.pending_rows += len(rows)
+        for r in rows:
+            self.done.add(r["index"])
+        self.failed += sum(r["status"] not in FINISHED for r in rows)
+        if len(self._rows) >= BATCH_ROWS:
+            self._batch()
+
+    def _batch(self) -> None:
+        """The waiting rows as one record batch in :attr:`pending`."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        data: dict[str, list[Any]] = {k: [r[k] for r in rows] for k in ID_COLUMNS}
+        fcs = [factor_columns(r["factors"]) for r in rows]
         for fc in fcs:
             for k in fc:
                 if k not in self.factor_names:
@@ -323,8 +354,10 @@ class Table:
             data[k] = [fc.get(k) for fc in fcs]
         data["status"] = [r["status"] for r in rows]
         data["error"] = [r.get("error", "") for r in rows]
-        extra = [k[7:] for r in rows for k in r if k.startswith("metric.")]
-        cols = self.columns(dict.fromkeys(extra))
+        keys: dict[str, None] = {}
+        for r in rows:
+            keys.update(dict.fromkeys(r))
+        cols = self.columns(k[7:] for k in keys if k.startswith("metric."))
         for k in cols:
             if k not in data and k != "run_wall_s":
                 data[k] = [r.get("metric." + k) for r in rows]
@@ -340,16 +373,12 @@ class Table:
                 self.types[c] = a.type
             arrays.append(a)
         self.pending.append(pa.RecordBatch.from_arrays(arrays, names=cols))
-        self.pending_rows += len(rows)
-        for r in rows:
-            self.done.add(r["index"])
-        self.failed += sum(r["status"] not in FINISHED for r in rows)
 
     def maybe_flush(self) -> bool:
         """Write the pending rows if :data:`FLUSH_INTERVAL_S` has passed or
         :data:`FLUSH_ROWS` are pending; whether a part was written."""
         due = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
-        if self.pending and (due or self.pending_rows >= FLUSH_ROWS):
+        if self.pending_rows and (due or self.pending_rows >= FLUSH_ROWS):
             self.flush()
             return True
         return False
@@ -359,17 +388,21 @@ class Table:
         tables = []
         for b in self.pending:
             t = pa.Table.from_batches([b])
-            for c in cols:
-                if c not in t.column_names:
-                    t = t.append_column(c, pa.nulls(len(t), self.types.get(c, pa.null())))
-            tables.append(t.select(cols))
+            if b.schema.names != cols:  # a column that came later (a new metric): nulls here
+                have = set(b.schema.names)
+                for c in cols:
+                    if c not in have:
+                        t = t.append_column(c, pa.nulls(len(t), self.types.get(c, pa.null())))
+                t = t.select(cols)
+            tables.append(t)
         t = _concat(tables)
         # one type per column in every part (a column all null so far gets its known type)
         schema = pa.schema([(c, self.types.get(c, t.schema.field(c).type)) for c in cols])
-        try:
-            t = t.cast(schema)
-        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-            pass
+        if schema != t.schema:
+            try:
+                t = t.cast(schema)
+            except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+                pass
         return t.replace_schema_metadata({DIGEST_KEY: self.digest})
 
     def _next_name(self, tier: int) -> str:
@@ -383,16 +416,46 @@ class Table:
         self._seq += 1
         return f"part-{self._seq:08d}-t{tier}.parquet"
 
-    def flush(self) -> None:
-        """Write the pending rows as one part file (atomically), then merge parts if due."""
+    def flush(self, wait: bool = False) -> None:
+        """Hand the pending rows to the writer thread, which writes them as one part file
+        (atomically) and merges parts if due; ``wait``: until every write is done.
+
+        The writes (Parquet encoding, fsync, rename) run on one thread of their own, so that
+        the driver goes on collecting rows while the disk syncs (an fsync took 0.3-0.8 s on a
+        busy disk here); at most :data:`MAX_WRITES_QUEUED` parts wait, then the driver waits.
+        A write error is raised here, at the next flush."""
         self._last_flush = time.monotonic()
-        if not self.pending:
-            return
-        t = self._pending_table()
+        self._raise_failed()
+        self._batch()
+        if self.pending:
+            t = self._pending_table()
+            self.pending, self.pending_rows = [], 0
+            if self._writer is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._writer = ThreadPoolExecutor(1, thread_name_prefix="quadmpc-parts")
+            self._writes.append(self._writer.submit(self._write_part, t))
+        while self._writes and (wait or len(self._writes) > MAX_WRITES_QUEUED):
+            self._writes.pop(0).result()  # raises the write's error
+        self._raise_failed()
+
+    def _raise_failed(self) -> None:
+        while self._writes and self._writes[0].done():
+            self._writes.pop(0).result()
+
+    def _write_part(self, t: pa.Table) -> None:
         self.parts.mkdir(parents=True, exist_ok=True)
         _write_atomically(t, self.parts / self._next_name(0), self.path.parent)
-        self.pending, self.pending_rows = [], 0
         self._merge()
+
+    def close(self) -> None:
+        """Wait for the writes in progress (their errors are not raised) and end the thread."""
+        for f in self._writes:
+            f.exception()
+        self._writes = []
+        if self._writer is not None:
+            self._writer.shutdown(wait=True)
+            self._writer = None
 
     def _merge(self) -> None:
         """Merge :data:`MERGE_FANIN` parts of the lowest full tier into one of the next tier."""
@@ -438,7 +501,10 @@ class Table:
     def compact(self) -> None:
         """The parts (if any) as ``runs.parquet``, sorted by ``index``; the parts removed.
         Without parts and without ``runs.parquet``: an empty table is written."""
-        self.flush()
+        try:
+            self.flush(wait=True)
+        finally:
+            self.close()
         files, replaced = self._files()
         if not files and self.path.exists():
             for n in replaced:

@@ -84,12 +84,43 @@ def level_groups(
         if path in skip:
             continue
         at: dict[int, list[dict[str, Any]]] = {}
+        level_of = _level_of(study, path, levels)
         for r in rows:
-            at.setdefault(study.level(path, int(r["index"])), []).append(r)
+            at.setdefault(level_of(r), []).append(r)
         for value, positions in levels:
             grp = sorted((r for pos in positions for r in at.get(pos, [])), key=_index)
             out.append((f"{path} = {_level_text(value)}", grp))
     return out
+
+
+def _level_of(
+    study: Study, path: str, levels: list[tuple[Any, list[int]]]
+) -> Callable[[dict[str, Any]], int]:
+    """How to find a row's level of factor ``path``: :meth:`Study.level` from its index (a
+    choice's draw again, about 30 us), or, for a ``choice`` of plain values of one kind (all
+    strings, all numbers, all booleans) that no two levels share, from the row's own column
+    (a dict look-up), which gives the same level: the column holds the value drawn."""
+    dist = study.random.get(path)
+
+    def by_index(r: dict[str, Any]) -> int:
+        return study.level(path, int(r["index"]))
+
+    if dist is None or dist.kind != "choice":
+        return by_index
+    values = [v for v, _ in levels]
+    kinds = {bool if isinstance(v, bool) else str if isinstance(v, str) else float for v in values}
+    plain = all(isinstance(v, bool | str | int | float) for v in values)
+    if not plain or len(kinds) != 1 or len(set(values)) != len(values):
+        return by_index
+    first = {v: positions[0] for v, positions in levels}
+
+    def by_value(r: dict[str, Any]) -> int:
+        v = r.get(path)
+        if v is None or isinstance(v, bool) != (kinds == {bool}) or v not in first:
+            return by_index(r)
+        return first[v]
+
+    return by_value
 
 
 def _index(r: dict[str, Any]) -> int:
