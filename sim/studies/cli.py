@@ -53,7 +53,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     skipped = f", {res.skipped} already done" if res.skipped else ""
     print(
         f"study {study.name}: {res.total} runs ({res.ran} run now{skipped}), {res.failed} failed, "
-        f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {args.engine} -> {res.folder}/summary.md"
+        f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {args.engine} ({res.workers} "
+        f"worker{'s' * (res.workers > 1)}) -> {res.folder}/summary.md"
     )
     if res.unwritten:  # --keep-runs: the runs are in the table, some of their folders are not
         n = len(res.unwritten)

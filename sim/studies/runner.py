@@ -188,6 +188,8 @@ class Outcome:
     write_s: float
     run_s: float  # sum of the runs' own wall times (run_wall_s) of this invocation
     summary_s: float
+    workers: int = 1
+    """Runs at a time: 1 on serial, the worker processes on local, the CPUs used on Ray."""
     unwritten: dict[int, str] = field(default_factory=dict)
     """--keep-runs: runs whose folder could not be written (index -> why); their rows are kept."""
 
@@ -456,6 +458,8 @@ def run(
         if not ray.is_initialized():
             engines.start_ray(jobs, address)
             ray_started = True
+        if jobs is None:  # a cluster joined: one worker per CPU of all its nodes
+            jobs = max(1, int(ray.cluster_resources().get("CPU", 1)))
     try:
         with _locked(folder):
             table = _prepare(folder, study, resume)  # what holds now, under the lock
@@ -580,6 +584,9 @@ def _run(
         write_s=write_s,
         run_s=run_s,
         summary_s=time.perf_counter() - t0,
+        workers=1
+        if engine == "serial"
+        else max(1, min(jobs or engines.default_jobs(), len(todo) or 1)),
         unwritten=dict(sorted(unwritten.items())),
     )
 
