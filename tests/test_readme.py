@@ -193,3 +193,32 @@ def test_readme_controller_example_is_the_example_file():
     root = Path(__file__).resolve().parent.parent
     code = _python_block("class PD:")
     assert code == (root / "examples" / "pd_controller.py").read_text()
+
+
+def test_readme_reads_partial_results_with_pyarrow_dataset(tmp_path, monkeypatch, capsys):
+    """The runs.parts snippet, on parts as a running study leaves them: two parts (one row in
+    both, as right after a merge), a part being written outside the folder."""
+    from quadmpc.sim.studies.store import Table
+
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "results" / "robust-pulse"
+    t = Table(folder / "runs.parquet", "d", ["rms_error_settled_m"])
+    for rows in ([0, 1, 2], [2, 3]):
+        t.add(
+            [
+                {
+                    "index": i,
+                    "point": 0,
+                    "draw": i,
+                    "seed": i,
+                    "factors": {"mpc.N": 20},
+                    "status": "error" if i == 3 else "ok",
+                    "metric.rms_error_settled_m": 0.1,
+                }
+                for i in rows
+            ]
+        )
+        t.flush(wait=True)
+    (folder / ".runs.x.parquet.tmp").write_bytes(b"a part being written")
+    exec(compile(_python_block("import pyarrow.dataset as ds"), "README.md", "exec"), {})
+    assert capsys.readouterr().out == "4 runs done, 1 failed\n"
