@@ -8,13 +8,13 @@ writing the part files, merging them, the progress line, the final compaction in
 ``runs.parquet``. Each size runs in a fresh process (``--child``), which reports its peak
 resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``, the driver process only: with
 the serial engine the stub runs in it). ``overhead_ms_per_run`` = (wall - validation -
-summary) / runs, in wall time; summary.md and the figures are timed apart (``summary_s``).
-``cpu_ms_per_run_all``: the driver process's CPU time (all its threads, validation and summary
-included) per run, which a machine shared with other work does not inflate.
+summary) / runs, in wall time; summary.md and the figures are timed apart (``summary_s``);
+``first_run_after_s``: from the call to the first run. ``cpu_ms_per_run_all``: the driver
+process's CPU time (all its threads, validation and summary included) per run, which a machine
+shared with other work does not inflate.
 
 Real runs: 1-step ideal-mode runs (``duration = 0.05``) of the pulse on ``local --jobs 2``,
-3,000 then 30,000; runs/s over the whole study and over its first and second half (from the
-table's run wall times is not possible: the rate is taken from the progress of the parts).
+3,000 then 30,000, each a fresh ``quadmpc study`` process; runs/s over the whole study.
 
     .venv/bin/python bench/bench_study_scale.py            # all (several minutes)
     .venv/bin/python bench/bench_study_scale.py --quick    # stub runs up to 10^5 only
@@ -70,7 +70,11 @@ def child(total: int, engine_name: str, jobs: int | None) -> dict:
         row0 = real(next(iter(runner.specs_mod.Runs(study, range(1)))).build())
         per = study.runs
 
+        first: list[float] = []
+
         def stub(ref, keep_dir=None):
+            if not first:
+                first.append(time.perf_counter())
             point, draw = divmod(ref.index, per)
             return {**row0, "index": ref.index, "point": point, "draw": draw}
 
@@ -92,6 +96,7 @@ def child(total: int, engine_name: str, jobs: int | None) -> dict:
         "engine": engine_name,
         "wall_s": round(wall, 3),
         "validate_s": round(res.validate_s, 3),
+        "first_run_after_s": round(first[0] - t0, 3),
         "write_s": round(res.write_s, 3),
         "summary_s": round(res.summary_s, 3),
         "overhead_ms_per_run": round(1e3 * loop / res.total, 4),
