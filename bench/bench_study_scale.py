@@ -96,7 +96,7 @@ def child(total: int, engine_name: str, jobs: int | None) -> dict:
         "engine": engine_name,
         "wall_s": round(wall, 3),
         "validate_s": round(res.validate_s, 3),
-        "first_run_after_s": round(first[0] - t0, 3),
+        "first_run_after_s": round(first[0] - t0, 3) if first else None,  # None: in workers
         "write_s": round(res.write_s, 3),
         "summary_s": round(res.summary_s, 3),
         "overhead_ms_per_run": round(1e3 * loop / res.total, 4),

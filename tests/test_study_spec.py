@@ -238,7 +238,7 @@ def test_unwritable_out_is_one_line_exit_1(tmp_path, capsys):
 
 
 def test_full_disk_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
-    def full(*_):
+    def full(*_, **__):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(store, "_write_atomically", full)  # every part and runs.parquet
@@ -341,7 +341,7 @@ def test_a_study_that_stopped_before_its_first_row_simply_starts_again(
     """Audit item 4: a folder holding only study.json (nothing computed) refused a rerun."""
     real = store._write_atomically
 
-    def full(*_):
+    def full(*_, **__):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(store, "_write_atomically", full)
@@ -416,7 +416,7 @@ def test_keep_runs_into_a_runs_path_that_is_a_file_stops_before_the_first_run(
     """Audit item 7: `runs` a file gave 80 error rows with their metrics dropped, exit 0."""
     real = store._write_atomically
 
-    def full(*_):
+    def full(*_, **__):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(store, "_write_atomically", full)  # stopped before its first row

@@ -126,9 +126,9 @@ def test_a_batch_costs_its_own_rows_not_the_table_so_far(tmp_path, monkeypatch):
     written = []
     real = store._write_atomically
 
-    def counting(t, path, tmp_dir):
+    def counting(t, path, tmp_dir, **kw):
         written.append(t.num_rows)
-        real(t, path, tmp_dir)
+        real(t, path, tmp_dir, **kw)
 
     monkeypatch.setattr(store, "_write_atomically", counting)
     t = _table(tmp_path)

@@ -591,7 +591,7 @@ def _run(
     )
 
 
-def _summary_rows(study: Study, table: Table) -> tuple[list[dict[str, Any]], list[str]]:
+def _summary_rows(study: Study, table: Table) -> tuple[list[Any], list[str]]:
     """The rows of ``runs.parquet`` that summary.md and the figures read, as dicts: only the
     columns they use (identity, factors, status, error, the study's metrics and the violation
     count), so that a 10^6-run table does not become 10^6 dicts of every metric."""
@@ -609,7 +609,53 @@ def _summary_rows(study: Study, table: Table) -> tuple[list[dict[str, Any]], lis
     ]
     have = set(pq.read_schema(table.path).names)
     cols = [c for c in dict.fromkeys(want) if c in have]
-    return pq.read_table(table.path, columns=cols).to_pylist(), fcols
+    t = pq.read_table(table.path, columns=cols)
+    data = {c: _pylist(t.column(c)) for c in cols}
+    del t
+    return [_Row(data, i) for i in range(len(data["index"]))], fcols
+
+
+def _pylist(col: Any) -> list[Any]:
+    """A column as a Python list; text as one shared str per distinct value (a status column
+    of 10^6 rows holds a few strings, not 10^6)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
+        enc = pc.dictionary_encode(col).combine_chunks()
+        words = enc.dictionary.to_pylist()
+        return [None if j is None else words[j] for j in enc.indices.to_pylist()]
+    return col.to_pylist()
+
+
+class _Row:
+    """Row ``i`` of columns ``data``, read like the dict :meth:`pyarrow.Table.to_pylist` gives
+    (``r[k]``, ``r.get(k)``, ``k in r``) at the memory of two references: 10^6 dicts of a
+    dozen values took about 1 GB."""
+
+    __slots__ = ("_data", "_i")
+
+    def __init__(self, data: dict[str, list[Any]], i: int) -> None:
+        self._data, self._i = data, i
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key][self._i]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        col = self._data.get(key)
+        return default if col is None else col[self._i]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._data
+
+    def keys(self) -> Any:
+        return self._data.keys()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
 
 
 def _record_worst(

@@ -153,12 +153,26 @@ def _umask() -> int:
     return mask
 
 
-def _write_atomically(table: pa.Table, path: Path, tmp_dir: Path) -> None:
-    """Write ``table`` to ``path`` through a temporary file in ``tmp_dir``, fsync, rename."""
+SORT_CHUNK_ROWS = 65_536
+"""A table is written sorted this many rows at a time (one row group each): the sorted copy
+is never whole in memory."""
+
+
+def _write_atomically(
+    table: pa.Table, path: Path, tmp_dir: Path, sort_by: str | None = None
+) -> None:
+    """Write ``table`` to ``path`` through a temporary file in ``tmp_dir``, fsync, rename;
+    with ``sort_by`` its rows in the order of that column."""
     fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=tmp_dir)
     try:
         with os.fdopen(fd, "wb") as fh:
-            pq.write_table(table, fh)
+            if sort_by is None or table.num_rows == 0:
+                pq.write_table(table, fh)
+            else:
+                order = pc.sort_indices(table[sort_by])
+                with pq.ParquetWriter(fh, table.schema) as w:
+                    for k in range(0, table.num_rows, SORT_CHUNK_ROWS):
+                        w.write_table(table.take(order[k : k + SORT_CHUNK_ROWS]))
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
@@ -511,12 +525,9 @@ class Table:
                 (self.parts / n).unlink(missing_ok=True)
             _remove_folder(self.parts)
             return
-        t = self.read()
-        if t.num_rows:
-            t = t.sort_by("index")
-        t = t.replace_schema_metadata({DIGEST_KEY: self.digest})
+        t = self.read().replace_schema_metadata({DIGEST_KEY: self.digest})
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _write_atomically(t, self.path, self.path.parent)
+        _write_atomically(t, self.path, self.path.parent, sort_by="index")
         for f in [*files, *(self.parts / n for n in replaced)]:
             f.unlink(missing_ok=True)
         _remove_folder(self.parts)

@@ -288,9 +288,10 @@ def figures(
         elif seen:
             constant.append(f"{c} = {_fmt(next(iter(seen)))}")
     note = f"\n(one value, no panel: {', '.join(constant)})" if constant else ""
-    at = {
-        path: {int(r["index"]): study.level(path, int(r["index"])) for r in fin} for path, _ in cats
-    }
+    at = {}
+    for path, levels in cats:
+        level_of = _level_of(study, path, levels)
+        at[path] = {int(r["index"]): level_of(r) for r in fin}
 
     for m in study.metrics:
         values = [float(r[m]) for r in fin if _is_number(r.get(m))]
