@@ -1,9 +1,10 @@
-"""Carry out a study: validate every run, schedule them on an engine, write the results.
+"""Carry out a study: validate its runs, schedule them on an engine, write the results.
 
-``<out>/<study>/``: ``study.json`` (the study file and its digest), ``runs.parquet`` (rewritten
-after every batch), ``summary.md``, ``figures/``, ``worst/<run>/`` (with ``record``) and
-``runs/<run>/`` (with ``keep_runs``). An existing study folder is never overwritten: it is
-continued with ``resume`` (same study file only) or refused.
+``<out>/<study>/``: ``study.json`` (the study file and its digest), ``runs.parts/`` while it
+runs and ``runs.parquet`` when it ends (:mod:`.store`), ``summary.md``, ``figures/``,
+``worst/<run>/`` (with ``record``) and ``runs/<run>/`` (with ``keep_runs``). An existing
+study folder is never overwritten: it is continued with ``resume`` (same study file only) or
+refused.
 """
 
 from __future__ import annotations
@@ -615,17 +616,37 @@ def _summary_rows(study: Study, table: Table) -> tuple[list[Any], list[str]]:
     return [_Row(data, i) for i in range(len(data["index"]))], fcols
 
 
-def _pylist(col: Any) -> list[Any]:
-    """A column as a Python list; text as one shared str per distinct value (a status column
-    of 10^6 rows holds a few strings, not 10^6)."""
+def _pylist(col: Any) -> Any:
+    """A column as a sequence of Python values: text as one shared str per distinct value (a
+    status column of 10^6 rows holds a few strings, not 10^6), numbers without nulls as a
+    numpy array read back as Python numbers (:class:`_Numbers`: 8 bytes a row, not 32)."""
     import pyarrow as pa
     import pyarrow.compute as pc
 
+    if col.null_count == 0 and pa.types.is_float64(col.type):
+        return col.to_numpy()  # its items are numpy.float64, a subclass of float
+    if col.null_count == 0 and pa.types.is_integer(col.type):
+        return _Numbers(col.to_numpy())
     if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
         enc = pc.dictionary_encode(col).combine_chunks()
         words = enc.dictionary.to_pylist()
         return [None if j is None else words[j] for j in enc.indices.to_pylist()]
     return col.to_pylist()
+
+
+class _Numbers:
+    """A numpy array of integers whose items are Python ints (as ``to_pylist`` gives them)."""
+
+    __slots__ = ("_a",)
+
+    def __init__(self, a: Any) -> None:
+        self._a = a
+
+    def __getitem__(self, i: int) -> Any:
+        return self._a[i].item()
+
+    def __len__(self) -> int:
+        return len(self._a)
 
 
 class _Row:

@@ -531,6 +531,8 @@ class Table:
         for f in [*files, *(self.parts / n for n in replaced)]:
             f.unlink(missing_ok=True)
         _remove_folder(self.parts)
+        del t
+        pa.default_memory_pool().release_unused()  # the table's memory back to the system
 
     def write(self) -> None:
         """Flush and compact: ``runs.parquet`` holds every row."""
