@@ -1,7 +1,10 @@
 """Engines that carry out a study's runs: ``serial``, ``local`` (a process pool) and ``ray``.
 
 Every engine calls the same :func:`execute` on each :class:`~quadmpc.sim.studies.spec.RunSpec`
-and yields the results in batches (one batch per chunk of runs as it finishes). A run depends only
+(or :class:`~quadmpc.sim.studies.spec.RunRef`: a study's run named by its index, built and
+checked in the worker, so that the driver draws nothing) and yields the results in batches (one
+batch per chunk of runs as it finishes). The runs may be a lazy sequence (a length and an
+order): chunks are taken from it as workers need them. A run depends only
 on its RunSpec, so the results are the same on every engine and any number of workers.
 
 What a worker sends back is one small row per run: status, error and the run's metrics (no time

@@ -233,14 +233,19 @@ class Table:
             replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
         return [self.parts / n for n in names if n not in replaced], replaced
 
-    def read(self, check_digest: bool = False) -> pa.Table:
-        """Every row: the parts when there are any, else ``runs.parquet`` (empty if none)."""
+    def read(self, check_digest: bool = False, columns: list[str] | None = None) -> pa.Table:
+        """Every row (of ``columns`` that exist; None: all): the parts when there are any, else
+        ``runs.parquet`` (empty if none)."""
         files, _ = self._files()
         if not files:
             files = [self.path] if self.path.exists() else []
         tables = []
         for f in files:
-            t = pq.read_table(f)
+            if columns is None:
+                t = pq.read_table(f)
+            else:
+                have = pq.read_schema(f).names
+                t = pq.read_table(f, columns=[c for c in columns if c in have])
             if check_digest:
                 digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
                 if digest != self.digest:
@@ -263,9 +268,11 @@ class Table:
         try:
             if not self.path.exists() and not self._files()[0]:
                 return
-            where = self.parts if self._files()[0] else self.path
-            t = self.read(check_digest=total is not None)
-            cols = t.column_names
+            files = self._files()[0]
+            where = self.parts if files else self.path
+            cols = pq.read_schema(files[0] if files else self.path).names
+            wanted = [*ID_COLUMNS, "status", "scenario"]  # not every metric of 10^6 rows
+            t = self.read(check_digest=total is not None, columns=wanted)
             missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
             if missing:
                 raise ValueError(f"no column {missing[0]!r}")
@@ -303,9 +310,10 @@ class Table:
         self.failed = int(len(fin) - np.count_nonzero(fin))
         first = cols.index("seed") + 1
         self.factor_names = list(cols[first : cols.index("status")])
+        schema = pq.read_schema(files[0] if files else self.path)
         for name in cols:
-            if t.schema.field(name).type != pa.null():
-                self.types.setdefault(name, t.schema.field(name).type)
+            if schema.field(name).type != pa.null():
+                self.types.setdefault(name, schema.field(name).type)
 
     # ------------------------------------------------------------------ writing
     def add_factor_names(self, factors: dict[str, Any]) -> None:
