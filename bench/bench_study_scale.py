@@ -137,7 +137,7 @@ def real(total: int) -> dict:
         "engine": "local --jobs 2",
         "wall_s": round(wall, 2),
         "runs_per_s": round(total / wall, 1),
-        "final_line": r.stdout.strip().splitlines()[-1],
+        "final_line": r.stdout.strip().splitlines()[-1].replace(tmp, "<tmp>"),
     }
 
 
