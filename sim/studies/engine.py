@@ -1,7 +1,10 @@
 """Engines that carry out a study's runs: ``serial``, ``local`` (a process pool) and ``ray``.
 
 Every engine calls the same :func:`execute` on each :class:`~quadmpc.sim.studies.spec.RunSpec`
-and yields the results in batches (one batch per chunk of runs as it finishes). A run depends only
+(or :class:`~quadmpc.sim.studies.spec.RunRef`: a study's run named by its index, built and
+checked in the worker, so that the driver draws nothing) and yields the results in batches (one
+batch per chunk of runs as it finishes). The runs may be a lazy sequence (a length and an
+order): chunks are taken from it as workers need them. A run depends only
 on its RunSpec, so the results are the same on every engine and any number of workers.
 
 What a worker sends back is one small row per run: status, error and the run's metrics (no time
@@ -31,23 +34,25 @@ S s") and the study goes on.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from quadmpc.mpc.errors import SimulationError
-from quadmpc.sim.studies.spec import RunSpec
+from quadmpc.sim.studies.spec import RunRef, RunSpec
 
 ENGINES = ("local", "serial", "ray")
 
 Row = dict[str, Any]
 """What a run gives back: index, status, error, run_wall_s and ``metric.<name>`` values (and
-``write_error`` when its folder could not be written)."""
+``write_error`` when its folder could not be written); from :func:`execute` also the run's
+``point``, ``draw``, ``seed`` and ``factors`` (so that the driver need not draw them)."""
 
 
 def flatten(metrics: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -77,8 +82,11 @@ def run_folder_name(index: int) -> str:
     return f"run-{index:06d}"
 
 
-def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
+def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
     """Run ``spec`` and return its row; never raises for a failing run (only for Ctrl-C).
+
+    A :class:`RunRef` is built first (its draws and checks, here); a run whose configuration
+    is not valid is an ``invalid`` row.
 
     With ``keep_dir`` the run's folder is written there; if that write fails, the row keeps
     the run's status and metrics and says why in ``write_error`` (the study reports it).
@@ -86,7 +94,13 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> Row:
     from quadmpc.sim.run.metrics import compute
 
     t0 = time.perf_counter()
+    if isinstance(spec, RunRef):  # named by index only: built (and checked) here, in the worker
+        spec = spec.build()
     row: Row = {"index": spec.index, "status": "ok", "error": ""}
+    row.update(point=spec.point, draw=spec.draw, seed=spec.seed, factors=spec.factors)
+    if spec.invalid:  # a configuration found bad during the study
+        row.update(status="invalid", error=spec.invalid, run_wall_s=0.0)
+        return row
     try:
         res = simulate(spec)
         m = None
@@ -165,16 +179,53 @@ def timeout_row(spec: RunSpec, seconds: float, wall_s: float) -> Row:
     }
 
 
-def chunks(specs: list[RunSpec], workers: int, max_size: int = 8) -> list[list[RunSpec]]:
+def chunks(specs: Sequence[RunSpec], workers: int, max_size: int = 8) -> Iterator[list[RunSpec]]:
     """Split the runs into chunks that shrink towards the end (guided scheduling): each takes
     a quarter of the remaining runs per worker, at most ``max_size`` (a crash loses few runs) and
-    at least one, so that the workers finish together. Results do not depend on the split."""
-    out, i, n = [], 0, len(specs)
+    at least one, so that the workers finish together. Results do not depend on the split.
+
+    ``specs`` needs only a length and an iteration order (a lazy sequence of runs, built as
+    the chunks are taken: :class:`quadmpc.sim.studies.spec.Runs`)."""
+    n, i = len(specs), 0
+    it = iter(specs)
     while i < n:
         size = max(1, min(max_size, (n - i) // (4 * max(1, workers))))
-        out.append(specs[i : i + size])
-        i += size
-    return out
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield chunk
+        i += len(chunk)
+
+
+class ChunkQueue:
+    """The chunks still to hand out: taken lazily from :func:`chunks`, with chunks put back
+    at the front (a dead worker's rest) served first."""
+
+    def __init__(self, source: Iterator[list[RunSpec]]) -> None:
+        self.front: deque[list[RunSpec]] = deque()
+        self.source = source
+        self._peek: list[RunSpec] | None = None
+
+    def __bool__(self) -> bool:
+        if self.front or self._peek is not None:
+            return True
+        self._peek = next(self.source, None)
+        return self._peek is not None
+
+    def popleft(self) -> list[RunSpec]:
+        if self.front:
+            return self.front.popleft()
+        if not self:
+            raise IndexError("no chunk left")
+        chunk, self._peek = self._peek, None
+        assert chunk is not None
+        return chunk
+
+    def appendleft(self, chunk: list[RunSpec]) -> None:
+        self.front.appendleft(chunk)
+
+    def extendleft(self, chunks: Iterable[list[RunSpec]]) -> None:
+        self.front.extendleft(chunks)
 
 
 # --------------------------------------------------------------------------- serial
@@ -298,7 +349,7 @@ def run_local(
 
     jobs = max(1, min(jobs or default_jobs(), len(specs)))  # no idle worker processes
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    queue = deque(chunks(specs, jobs))
+    queue = ChunkQueue(chunks(specs, jobs))
     # conn -> {proc, chunk, got, since}: ``since`` is when the worker was handed its current
     # run (the chunk sent, or the previous run's row received), time.monotonic()
     workers: dict[Any, dict[str, Any]] = {}
@@ -364,7 +415,7 @@ def run_local(
         return max(0.0, min(busy) + run_timeout - time.monotonic())
 
     try:
-        for _ in range(min(jobs, len(queue))):
+        for _ in range(min(jobs, len(specs))):
             start()
         for conn in list(workers):
             feed(conn)
@@ -457,10 +508,10 @@ def run_ray(
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_chunk)
         slots = max(1, jobs or cpus)
         if run_timeout is None:
-            queue = deque(chunks(specs, jobs or cpus))
-            limit = 2 * slots
+            queue = ChunkQueue(chunks(specs, slots, max_size=RAY_CHUNK_MAX))
+            limit = 2 * slots  # one task running and one queued per CPU: no CPU waits
         else:  # a deadline per run: one run per task, each started when submitted
-            queue = deque([s] for s in specs)
+            queue = ChunkQueue([s] for s in specs)
             limit = slots
         pending: dict[Any, list[RunSpec]] = {}
         submitted: dict[Any, float] = {}  # ref -> time.monotonic() of its submission
@@ -474,6 +525,9 @@ def run_ray(
                 first = min(submitted[r] for r in pending)
                 wait_s = max(0.0, first + run_timeout - time.monotonic())
             done, _ = ray.wait(list(pending), num_returns=1, timeout=wait_s)
+            if done:  # every other task already finished too, without waiting
+                more, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
+                done = list(dict.fromkeys([*done, *more]))
             if run_timeout is not None and not done:
                 now = time.monotonic()
                 for ref in [r for r in pending if now - submitted[r] >= run_timeout]:
@@ -498,6 +552,11 @@ def run_ray(
         if started:
             ray.shutdown()
 
+
+RAY_CHUNK_MAX = 64
+"""Runs per Ray task at most (guided: fewer towards the end). A task costs Ray a few ms of
+scheduling and a round trip to the driver; 64 runs of a second make that negligible, and a
+task whose worker dies is split into single runs, so a big task loses nothing."""
 
 RAY_JOIN_TIMEOUT_S = 60.0
 """How long joining a running Ray cluster may take [s] (env QUADMPC_RAY_JOIN_TIMEOUT)."""

@@ -1,9 +1,10 @@
-"""Carry out a study: validate every run, schedule them on an engine, write the results.
+"""Carry out a study: validate its runs, schedule them on an engine, write the results.
 
-``<out>/<study>/``: ``study.json`` (the study file and its digest), ``runs.parquet`` (rewritten
-after every batch), ``summary.md``, ``figures/``, ``worst/<run>/`` (with ``record``) and
-``runs/<run>/`` (with ``keep_runs``). An existing study folder is never overwritten: it is
-continued with ``resume`` (same study file only) or refused.
+``<out>/<study>/``: ``study.json`` (the study file and its digest), ``runs.parts/`` while it
+runs and ``runs.parquet`` when it ends (:mod:`.store`), ``summary.md``, ``figures/``,
+``worst/<run>/`` (with ``record``) and ``runs/<run>/`` (with ``keep_runs``). An existing
+study folder is never overwritten: it is continued with ``resume`` (same study file only) or
+refused.
 """
 
 from __future__ import annotations
@@ -30,26 +31,63 @@ except ImportError:  # not on a POSIX system: no study folder lock
 from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
-from quadmpc.sim.studies import summary
+from quadmpc.sim.studies import store, summary
 from quadmpc.sim.studies.builtin import BUILTIN
-from quadmpc.sim.studies.spec import RunSpec, Study, StudyError
+from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
 
 @functools.cache
-def metric_names() -> tuple[str, ...]:
-    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
-
-    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
-    without a list kept here.
-    """
+def _probe() -> dict[str, Any]:
     from quadmpc.sim.run import scenarios
     from quadmpc.sim.run.cascade import RunSettings, run
     from quadmpc.sim.run.metrics import compute
 
     sc = scenarios.pulse()
     sc = replace(sc, duration=sc.mpc.ts, settle_time=0.0)
-    return tuple(engines.flatten(compute(run(sc, RunSettings(mode="ideal")))))
+    return engines.flatten(compute(run(sc, RunSettings(mode="ideal"))))
+
+
+def metric_names() -> tuple[str, ...]:
+    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
+
+    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
+    without a list kept here.
+    """
+    return tuple(_probe())
+
+
+def metric_types() -> dict[str, Any]:
+    """The Arrow type of each metric column, from the same probe run as :func:`metric_names`
+    (every part of a study's table gets the same schema, whatever its first rows hold)."""
+    import pyarrow as pa
+
+    out = {}
+    for k, v in _probe().items():
+        if k in ("status", "error", "diverged_cause"):
+            continue
+        out[k] = store.factor_types({k: [v]}).get(k, pa.null())
+    return out
+
+
+def table_types(study: Study) -> dict[str, Any]:
+    """The Arrow types of a study's columns: identity, factors (from every value each can
+    take), status/error, metrics."""
+    import pyarrow as pa
+
+    candidates: dict[str, list[Any]] = {k: list(v) for k, v in study.grid.items()}
+    drawn = study.draw_values(0)
+    for k, d in study.random.items():
+        candidates[k] = list(d.args) if d.kind == "choice" else [drawn[k]]
+    types = {k: pa.int64() for k in store.ID_COLUMNS}
+    types.update(store.factor_types(candidates))
+    for k, d in study.random.items():  # a continuous draw is a float even if its bounds are ints
+        if d.kind != "choice":
+            for c in store.factor_columns({k: drawn[k]}):
+                types[c] = pa.float64()
+    types.update(status=pa.string(), error=pa.string(), run_wall_s=pa.float64())
+    types.update(metric_types())
+    return types
 
 
 def load(arg: str) -> Study:
@@ -65,22 +103,48 @@ def load(arg: str) -> Study:
     )
 
 
+PROGRESS_PERIOD_S = 0.5
+"""The progress line is written every this many seconds (and at the end), whatever the
+batches do."""
+
+
 class Progress:
-    """Runs done / total, failures, runs per second and ETA on a terminal; else nothing."""
+    """Runs done / total, failures, runs per second and ETA on a terminal; else nothing.
+
+    :meth:`update` only records the counts; a daemon thread writes the line every
+    :data:`PROGRESS_PERIOD_S` (a fixed rate, not one write per batch: a thousand batches a
+    second cost nothing, and a slow batch does not freeze the line)."""
 
     def __init__(self, total: int, done: int, stream: TextIO | None = None) -> None:
+        import threading
+
         self.stream = stream if stream is not None else sys.stderr
         self.live = _isatty(self.stream)
         self.total, self.done0, self.done, self.failed = total, done, done, 0
         self.t0 = time.perf_counter()
-        self._last = 0.0
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = None
+        if self.live:
+            self._thread = threading.Thread(target=self._tick, daemon=True)
+            self._thread.start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(PROGRESS_PERIOD_S):
+            self.show()
 
     def update(self, done: int, failed: int) -> None:
         self.done, self.failed = done, failed
-        now = time.perf_counter()
-        if not self.live or (now - self._last < 0.2 and done < self.total):
+
+    def show(self) -> None:
+        """Write the line now (on a terminal)."""
+        if not self.live:
             return
-        self._last = now
+        with self._lock:
+            self._show()
+
+    def _show(self) -> None:
+        done, failed = self.done, self.failed
         rate = self.rate
         left = self.total - done
         eta = f"{left / rate:.0f} s" if rate > 0 else "-"
@@ -95,7 +159,11 @@ class Progress:
         return (self.done - self.done0) / dt if dt > 0 else 0.0
 
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
         if self.live:
+            self._show()
             self.stream.write("\n")
             self.stream.flush()
 
@@ -121,6 +189,8 @@ class Outcome:
     write_s: float
     run_s: float  # sum of the runs' own wall times (run_wall_s) of this invocation
     summary_s: float
+    workers: int = 1
+    """Runs at a time: 1 on serial, the worker processes on local, the CPUs used on Ray."""
     unwritten: dict[int, str] = field(default_factory=dict)
     """--keep-runs: runs whose folder could not be written (index -> why); their rows are kept."""
 
@@ -133,6 +203,11 @@ def _computed(folder: Path) -> bool:
     """Whether ``folder`` holds anything a study computed: the table or a run folder."""
     if (folder / "runs.parquet").exists():
         return True
+    try:
+        if any(e.name.endswith(".parquet") for e in (folder / store.PARTS_DIR).iterdir()):
+            return True
+    except OSError:
+        pass
     for sub in ("runs", "worst"):
         try:
             if any(e.name.startswith("run-") for e in (folder / sub).iterdir()):
@@ -163,7 +238,7 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     whose rows are this study's (:meth:`Table.load`); one that holds only ``study.json`` (a
     study that stopped before its first row: nothing was computed) simply starts again.
     """
-    table = Table(folder / "runs.parquet", study.digest, list(metric_names()))
+    table = Table(folder / "runs.parquet", study.digest, list(metric_names()), table_types(study))
     if not folder.exists():
         return table
     if not folder.is_dir():
@@ -271,24 +346,23 @@ def _sweep(folder: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _has_result(row: dict[str, Any]) -> bool:
-    """Whether the run behind ``row`` finished with a result (its metrics are in the row)."""
-    return row.get("scenario") is not None
+def _todo(total: int, table: Table, keep_dir: Path | None) -> tuple[Any, set[int]]:
+    """The indices of the runs to do (a numpy array, in order): those without a row, and with
+    ``keep_dir`` (--keep-runs) those with a result but no run folder (a write that failed
+    earlier; their rows are kept as they are)."""
+    import numpy as np
 
-
-def _todo(
-    runs: list[RunSpec], table: Table, keep_dir: Path | None
-) -> tuple[list[RunSpec], set[int]]:
-    """The runs to do: those without a row, and with ``keep_dir`` (--keep-runs) those with a
-    result but no run folder (a write that failed earlier; their rows are kept as they are)."""
-    rewrite = set()
+    rewrite: set[int] = set()
     if keep_dir is not None:
         rewrite = {
-            i
-            for i, r in table.rows.items()
-            if _has_result(r) and not (keep_dir / engines.run_folder_name(i)).is_dir()
+            i for i in table.with_result if not (keep_dir / engines.run_folder_name(i)).is_dir()
         }
-    return [s for s in runs if s.index not in table.rows or s.index in rewrite], rewrite
+    mask = np.ones(total, dtype=bool)
+    if table.done:
+        mask[np.fromiter(table.done, dtype=np.int64, count=len(table.done))] = False
+    if rewrite:
+        mask[np.fromiter(rewrite, dtype=np.int64, count=len(rewrite))] = True
+    return np.flatnonzero(mask), rewrite
 
 
 def _workers(jobs: int | None, engine: str, address: str | None, n: int) -> int | None:
@@ -374,10 +448,12 @@ def run(
     folder = out / study.name
     _check_unlocked(folder)
     table = _prepare(folder, study, resume)
-    # every run validated: a StudyError (exit 2) stops it here; progress on a terminal
-    runs = specs_mod.expand(study, stream=stream if stream is not None else sys.stderr)
+    # the first runs (all of a study of up to EAGER_RUNS) and one per grid level validated: a
+    # StudyError (exit 2) stops it here; progress on a terminal. The rest are built lazily.
+    checker = specs_mod.check_first(study, stream=stream if stream is not None else sys.stderr)
+    runs = specs_mod.Runs(study, range(study.total), checker)
     validate_s = time.perf_counter() - t_start
-    todo, _ = _todo(runs, table, folder / "runs" if keep_runs else None)
+    todo, _ = _todo(study.total, table, folder / "runs" if keep_runs else None)
     jobs = _workers(jobs, engine, address, len(todo))
     ray_started = False
     if engine == "ray":  # join or start the cluster before anything is written
@@ -386,6 +462,8 @@ def run(
         if not ray.is_initialized():
             engines.start_ray(jobs, address)
             ray_started = True
+        if jobs is None:  # a cluster joined: one worker per CPU of all its nodes
+            jobs = max(1, int(ray.cluster_resources().get("CPU", 1)))
     try:
         with _locked(folder):
             table = _prepare(folder, study, resume)  # what holds now, under the lock
@@ -415,7 +493,7 @@ def run(
 
 def _run(
     study: Study,
-    runs: list[RunSpec],
+    runs: specs_mod.Runs,
     table: Table,
     folder: Path,
     engine: str,
@@ -446,54 +524,61 @@ def _run(
             "scenario_file": study.source or None,
         }
         write_file_atomically(folder / "study.json", json.dumps(meta, indent=2, default=str) + "\n")
-    todo, rewrite = _todo(runs, table, keep_dir)
-    by_index: dict[int, RunSpec] = {s.index: s for s in runs}
-    if runs:  # factor column order of the study, also for rows read back
-        table.add_factor_names(runs[0].factors)
-    progress = Progress(study.total, len(table.rows) - len(rewrite), stream)
-
-    def failures() -> int:
-        return sum(r["status"] not in summary.FINISHED for r in table.rows.values())
-
-    failed = failures()
+    table.start()  # leftover parts compacted; the parts folder holds every row from here
+    todo, rewrite = _todo(study.total, table, keep_dir)
+    if study.total:  # factor column order of the study, also for rows read back
+        table.add_factor_names(study.factors(0))
+    progress = Progress(study.total, len(table.done) - len(rewrite), stream)
+    failed = table.failed
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
     batches = engines.engine(engine)(
-        todo,
+        specs_mod.Runs(study, todo, runs.checker),
         keep_dir=None if keep_dir is None else str(keep_dir),
         jobs=jobs,
         address=address,
         run_timeout=run_timeout,
     )
     try:
-        if not todo and not table.path.exists():
-            table.write()
         for batch in batches:
             t0 = time.perf_counter()
+            new = []
             for row in batch:
                 i = row["index"]
                 if i in rewrite:  # run again for its folder only: the stored row stays
                     rewrite.discard(i)
                 else:
-                    table.add(row, by_index[i])
+                    if "factors" not in row:  # made by the engine (killed, timeout): no draws
+                        point, draw = divmod(i, study.runs)
+                        row.update(point=point, draw=draw, seed=study.run_seed(draw))
+                        row["factors"] = study.factors(i)
+                    new.append(row)
                 if row.get("write_error"):
                     unwritten[i] = row["write_error"]
                 w = row.get("run_wall_s", math.nan)
                 run_s += 0.0 if math.isnan(w) else w
-            table.write()
-            failed = failures()
+            table.add(new)
+            table.maybe_flush()
+            failed = table.failed
             write_s += time.perf_counter() - t0
-            progress.update(len(table.rows) - len(rewrite), failed)
-    finally:
+            progress.update(len(table.done) - len(rewrite), failed)
+    except BaseException:  # Ctrl-C, SIGTERM, a write error: keep what is done, then stop
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
+        with contextlib.suppress(OSError):  # a full disk: the parts written stay the table
+            table.compact()  # the rows done so far, as runs.parquet
+        raise
+    batches.close()
+    progress.close()
     t0 = time.perf_counter()
-    rows = [table.rows[i] for i in sorted(table.rows)]
-    fcols = table.factor_names
+    table.compact()  # runs.parquet: every row, sorted by index; the parts removed
+    write_s += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rows, fcols = _summary_rows(study, table)
     write_file_atomically(folder / "summary.md", summary.markdown(study, rows, fcols))
     write_atomically(folder / "figures", lambda f: summary.figures(study, rows, fcols, f))
     if record:
-        _record_worst(study, rows, by_index, folder / "worst", video)
+        _record_worst(study, rows, runs, folder / "worst", video)
     return Outcome(
         folder=folder,
         total=study.total,
@@ -505,14 +590,104 @@ def _run(
         write_s=write_s,
         run_s=run_s,
         summary_s=time.perf_counter() - t0,
+        workers=1
+        if engine == "serial"
+        else max(1, min(jobs or engines.default_jobs(), len(todo) or 1)),
         unwritten=dict(sorted(unwritten.items())),
     )
 
 
+def _summary_rows(study: Study, table: Table) -> tuple[list[Any], list[str]]:
+    """The rows of ``runs.parquet`` that summary.md and the figures read, as dicts: only the
+    columns they use (identity, factors, status, error, the study's metrics and the violation
+    count), so that a 10^6-run table does not become 10^6 dicts of every metric."""
+    import pyarrow.parquet as pq
+
+    fcols = table.factor_names
+    want = [
+        *store.ID_COLUMNS,
+        *fcols,
+        "status",
+        "error",
+        *study.metrics,
+        study.worst_by,
+        specs_mod.VIOLATION_METRIC,
+    ]
+    have = set(pq.read_schema(table.path).names)
+    cols = [c for c in dict.fromkeys(want) if c in have]
+    t = pq.read_table(table.path, columns=cols)
+    data = {c: _pylist(t.column(c)) for c in cols}
+    del t
+    return [_Row(data, i) for i in range(len(data["index"]))], fcols
+
+
+def _pylist(col: Any) -> Any:
+    """A column as a sequence of Python values: text as one shared str per distinct value (a
+    status column of 10^6 rows holds a few strings, not 10^6), numbers without nulls as a
+    numpy array read back as Python numbers (:class:`_Numbers`: 8 bytes a row, not 32)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if col.null_count == 0 and pa.types.is_float64(col.type):
+        return col.to_numpy()  # its items are numpy.float64, a subclass of float
+    if col.null_count == 0 and pa.types.is_integer(col.type):
+        return _Numbers(col.to_numpy())
+    if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
+        enc = pc.dictionary_encode(col).combine_chunks()
+        words = enc.dictionary.to_pylist()
+        return [None if j is None else words[j] for j in enc.indices.to_pylist()]
+    return col.to_pylist()
+
+
+class _Numbers:
+    """A numpy array of integers whose items are Python ints (as ``to_pylist`` gives them)."""
+
+    __slots__ = ("_a",)
+
+    def __init__(self, a: Any) -> None:
+        self._a = a
+
+    def __getitem__(self, i: int) -> Any:
+        return self._a[i].item()
+
+    def __len__(self) -> int:
+        return len(self._a)
+
+
+class _Row:
+    """Row ``i`` of columns ``data``, read like the dict :meth:`pyarrow.Table.to_pylist` gives
+    (``r[k]``, ``r.get(k)``, ``k in r``) at the memory of two references: 10^6 dicts of a
+    dozen values took about 1 GB."""
+
+    __slots__ = ("_data", "_i")
+
+    def __init__(self, data: dict[str, list[Any]], i: int) -> None:
+        self._data, self._i = data, i
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key][self._i]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        col = self._data.get(key)
+        return default if col is None else col[self._i]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._data
+
+    def keys(self) -> Any:
+        return self._data.keys()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+
 def _record_worst(
     study: Study,
-    rows: list[dict[str, Any]],
-    by_index: dict[int, RunSpec],
+    rows: list[Any],
+    runs: specs_mod.Runs,
     out: Path,
     video: Any = None,
 ) -> None:
@@ -525,7 +700,9 @@ def _record_worst(
     from quadmpc.sim.output.recorder import record
 
     for r in summary.worst(study, rows):
-        spec = by_index[r["index"]]
+        spec = runs.spec(r["index"])
+        if spec.invalid:
+            continue
         try:
             res = engines.simulate(spec)
         except QuadmpcError as exc:
