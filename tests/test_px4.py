@@ -673,3 +673,29 @@ def test_bad_px4_settings_in_toml_name_the_key(tmp_path, capsys, run_table, mess
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_commands_csv_holds_every_px4_command_at_its_own_rate(tmp_path):
+    """``commands.csv`` keeps every command of PX4 at 50 Hz (t_j = 20 ms j), which
+    timeseries.csv cannot (one row per 50 ms MPC step): each timeseries row's command is the
+    one in force at t_k, the latest t_j <= t_k; the MPC's commands.csv is its timeseries."""
+    import csv
+
+    def read(path):
+        rows = list(csv.DictReader(path.open()))
+        return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k != "qp_status"}
+
+    cfg = tmp_path / "short.toml"
+    cfg.write_text('base = "pulse"\nduration = 3.0\nsettle_time = 1.0\n')
+    for flags, name in ((["--controller", "px4"], "short-full-px4"), ([], "short-full")):
+        p = _quadmpc("run", "--config", str(cfg), *flags, "--out", str(tmp_path))
+        assert p.returncode == 0, p.stderr
+        ts = read(tmp_path / name / "timeseries.csv")
+        cm = read(tmp_path / name / "commands.csv")
+        period = 0.02 if flags else 0.05
+        assert cm["t"].size == round(3.0 / period)
+        np.testing.assert_allclose(cm["t"], period * np.arange(cm["t"].size), atol=1e-12)
+        j = np.floor(ts["t"] / period + 1e-9).astype(int)
+        for c in ("fx_cmd", "fy_cmd", "fz_cmd", "f_cmd", "tilt_cmd_deg"):
+            np.testing.assert_array_equal(cm[c][j], ts[c])
+        assert np.all(cm["ctrl_us"] > 0)

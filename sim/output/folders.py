@@ -1,4 +1,5 @@
-"""Write a run to ``<out>/<run-name>/``: timeseries.csv, metrics.json, config.toml.
+"""Write a run to ``<out>/<run-name>/``: timeseries.csv, metrics.json, config.toml,
+commands.csv.
 
 A run folder is written under a temporary name and renamed into place only when every file is
 complete, so a failed or interrupted run never overwrites an earlier run's results.
@@ -125,11 +126,35 @@ def mpc_rate_table(run: RunResult) -> dict[str, np.ndarray]:
     }
 
 
-def _write_csv(path: Path, table: dict[str, np.ndarray]) -> None:
-    cols = [table[c] for c in CSV_COLUMNS]
+COMMAND_COLUMNS = ("t", "fx_cmd", "fy_cmd", "fz_cmd", "f_cmd", "tilt_cmd_deg", "ctrl_us")
+"""Columns of ``commands.csv``: every command of the run's controller, one row per ``update``
+at its own period (PX4's 50 Hz, or Ts), where ``timeseries.csv`` holds the one in force at each
+MPC step t_k."""
+
+
+def command_table(run: RunResult) -> dict[str, np.ndarray]:
+    """The columns of ``commands.csv`` (empty when the run kept no controller commands)."""
+    f = run.f_cmd_ctrl if run.f_cmd_ctrl is not None else np.zeros((0, 3))
+    t = run.t_ctrl if run.t_ctrl is not None else np.zeros(0)
+    wall = run.ctrl_time if run.ctrl_time is not None else np.full(len(f), np.nan)
+    return {
+        "t": t,
+        "fx_cmd": f[:, 0],
+        "fy_cmd": f[:, 1],
+        "fz_cmd": f[:, 2],
+        "f_cmd": np.linalg.norm(f, axis=1),
+        "tilt_cmd_deg": tilt_deg(f) if len(f) else np.zeros(0),
+        "ctrl_us": wall * 1e6,
+    }
+
+
+def _write_csv(
+    path: Path, table: dict[str, np.ndarray], columns: tuple[str, ...] = CSV_COLUMNS
+) -> None:
+    cols = [table[c] for c in columns]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
+        w.writerow(columns)
         for row in zip(*cols, strict=True):
             w.writerow(
                 [
@@ -288,6 +313,7 @@ def write_run(
 
     def fill(folder: Path) -> None:
         _write_csv(folder / "timeseries.csv", table)
+        _write_csv(folder / "commands.csv", command_table(run), COMMAND_COLUMNS)
         (folder / "metrics.json").write_text(metrics_json(metrics))
         (folder / "config.toml").write_text(toml_text, encoding="utf-8")
         if extras is not None:

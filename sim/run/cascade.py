@@ -239,7 +239,8 @@ class RunResult:
 
     ``f_cmd_ctrl`` (n_c, 3) [N]: every command of the controller, one row per ``update`` (at
     t_j = j times its period: PX4's 50 Hz, or Ts), of which ``f_cmd`` holds the one in force at
-    each t_k (for a controller at the MPC rate the two are the same). ``ctrl_time`` (n_c,)
+    each t_k (for a controller at the MPC rate the two are the same); ``t_ctrl`` (n_c,) [s]
+    their times t_j (written with them to ``commands.csv``). ``ctrl_time`` (n_c,)
     [s]: the wall time of every ``update`` call; ``ctrl_time_row`` (K,) that of the update in
     force at each t_k.
 
@@ -278,6 +279,7 @@ class RunResult:
     divergence: Divergence | None = None
     x_cov: np.ndarray | None = None
     f_cmd_ctrl: np.ndarray | None = None
+    t_ctrl: np.ndarray | None = None
     ctrl_time: np.ndarray | None = None
     ctrl_time_row: np.ndarray | None = None
     error: str | None = None
@@ -1350,4 +1352,5 @@ class _Loop:
             ctrl_time_row=self.row_ctrl_time[:kk],
             ctrl_time=np.asarray(self.ctrl_time[: -(-nk // self.cpp)] if nk else [], dtype=float),
             f_cmd_ctrl=np.array(self.ctrl_f[: -(-nk // self.cpp)], dtype=float).reshape(-1, 3),
+            t_ctrl=np.asarray(self.tick_t[: len(self.ctrl_f[: -(-nk // self.cpp)])], dtype=float),
         )
