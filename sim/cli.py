@@ -206,17 +206,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="URL",
         help="stream to a running Rerun viewer (default: Rerun's default address)",
     )
-    live.add_argument(
-        "--serve",
-        nargs="?",
-        const=DEFAULT_WEB_PORT,
-        default=None,
-        type=_int_in("--serve", 1, 65535),
-        metavar="PORT",
-        help="serve Rerun's web viewer on PORT (default: 9090), stream the run to it and keep "
+    _serve_options(
+        run,
+        "serve Rerun's web viewer on PORT (default: 9090), stream the run to it and keep "
         "serving the finished recording until Ctrl-C (or --serve-for); prints the URL to open",
+        live,
     )
-    _serve_options(run)
     _video_options(run)
 
     rep = sub.add_parser(
@@ -256,21 +251,22 @@ def _parser() -> argparse.ArgumentParser:
         "viewer for it until Ctrl-C (or --serve-for) and print the URL to open.",
     )
     view.add_argument("file", type=Path, metavar="FILE.rrd", help="a Rerun recording")
-    view.add_argument(
+    _serve_options(view, "serve the web viewer on PORT (default: 9090) instead of opening a window")
+    return ap
+
+
+def _serve_options(p: argparse.ArgumentParser, serve_help: str, group: Any = None) -> None:
+    """--serve [PORT] (its help ``serve_help``, in ``group`` if given: run's live-viewer
+    options, which exclude each other) and --grpc-port, --bind, --serve-for (run, view, study)."""
+    (group if group is not None else p).add_argument(
         "--serve",
         nargs="?",
         const=DEFAULT_WEB_PORT,
         default=None,
         type=_int_in("--serve", 1, 65535),
         metavar="PORT",
-        help="serve the web viewer on PORT (default: 9090) instead of opening a window",
+        help=serve_help,
     )
-    _serve_options(view)
-    return ap
-
-
-def _serve_options(p: argparse.ArgumentParser) -> None:
-    """--grpc-port, --bind, --serve-for (of run and view)."""
     p.add_argument(
         "--grpc-port",
         type=_int_in("--grpc-port", 1, 65535),
@@ -357,17 +353,11 @@ def _study_parser(sub: Any) -> None:
     st.add_argument(
         "--record", action="store_true", help="rerun the worst runs in full into worst/"
     )
-    st.add_argument(
-        "--serve",
-        nargs="?",
-        const=DEFAULT_WEB_PORT,
-        default=None,
-        type=_int_in("--serve", 1, 65535),
-        metavar="PORT",
-        help="with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
+    _serve_options(
+        st,
+        "with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
         "(default: 9090) once the study is done, until Ctrl-C (or --serve-for)",
     )
-    _serve_options(st)
     _video_options(st, "with --record: also a video.mp4 in each worst run's folder")
     from quadmpc.sim.studies.cli import run_timeout_arg
 
