@@ -87,12 +87,7 @@ class VehicleConfig:
         if isinstance(scale, int | float) and not isinstance(scale, bool):
             scale = (scale, scale, scale)
         scale = vec3("vehicle.inertia_scale", scale)
-        lo, hi = INERTIA_SCALE_RANGE
-        for i, v in enumerate(scale):
-            if not lo <= v <= hi:
-                raise ConfigError(
-                    f"vehicle.inertia_scale[{i}] must be in [{lo:g}, {hi:g}], got {v!r}"
-                )
+        _each_in("vehicle.inertia_scale", scale, INERTIA_SCALE_RANGE)
         s(self, "inertia_scale", scale)
         com = vec3("vehicle.com_offset_m", self.com_offset_m, "m")
         if max(abs(c) for c in com) > COM_OFFSET_MAX_M:
@@ -110,12 +105,7 @@ class VehicleConfig:
             rs = tuple(
                 finite_number(f"vehicle.rotor_thrust_scale[{i}]", v) for i, v in enumerate(r)
             )
-            lo, hi = ROTOR_SCALE_RANGE
-            for i, v in enumerate(rs):
-                if not lo <= v <= hi:
-                    raise ConfigError(
-                        f"vehicle.rotor_thrust_scale[{i}] must be in [{lo:g}, {hi:g}], got {v!r}"
-                    )
+            _each_in("vehicle.rotor_thrust_scale", rs, ROTOR_SCALE_RANGE)
             s(self, "rotor_thrust_scale", rs)
         if self.model is not None:
             s(self, "model", _resolve_model(self.model))
@@ -169,3 +159,11 @@ def _resolve_model(model: object) -> str | None:
         return model
     vehicle_files(model)  # exists, .xml
     return str(Path(model).resolve())
+
+
+def _each_in(name: str, values: tuple[float, ...], bounds: tuple[float, float]) -> None:
+    """Every entry of ``values`` in ``bounds``; else a ConfigError naming ``name[i]``."""
+    lo, hi = bounds
+    for i, v in enumerate(values):
+        if not lo <= v <= hi:
+            raise ConfigError(f"{name}[{i}] must be in [{lo:g}, {hi:g}], got {v!r}")
