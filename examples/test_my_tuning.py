@@ -50,4 +50,4 @@ def test_the_95th_percentile_holds(quadmpc_study):
 @pytest.mark.xfail(reason="a deliberately failing example: see what it prints", strict=True)
 def test_what_a_failure_prints(quadmpc_run):
     r = quadmpc_run("pulse", **TUNED)  # the same configuration: not run again
-    assert_settles(r, within=1.0)  # it takes about 2.9 s
+    assert_settles(r, within=1.0)  # it takes about 2.5 s
