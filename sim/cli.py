@@ -344,7 +344,7 @@ def _study_parser(sub: Any) -> None:
     st.add_argument("--jobs", type=_positive_int("--jobs"), help="workers (default: cores)")
     st.add_argument(
         "--address",
-        help="Ray cluster to join, auto or ray://host:port (default: start a local one)",
+        help="Ray cluster to join: auto, host:port or ray://host:port (default: start a local one)",
     )
     st.add_argument("--resume", action="store_true", help="continue a study; skip runs done")
     st.add_argument(
