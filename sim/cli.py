@@ -508,7 +508,10 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
     from quadmpc.sim.conditions.vehicle import VehicleConfig
     from quadmpc.sim.run.model import nominal_params
 
-    model = VehicleConfig(model=args.vehicle).model
+    try:
+        model = VehicleConfig(model=args.vehicle).model
+    except QuadmpcError as exc:  # name the command's argument, not the scenario key
+        raise QuadmpcError(str(exc).replace("vehicle.model", "the vehicle", 1)) from None
     vp = nominal_params(model=model)
     for line in vp.notices:
         warnings.warn(line, stacklevel=1)

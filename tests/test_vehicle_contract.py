@@ -176,7 +176,7 @@ def test_broken_contract_cli_exit_2_before_anything_runs(tmp_path) -> None:
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["vehicle", "octo"], r"vehicle.model must be one of quadrotor, x2, cf2, hexa"),
+        (["vehicle", "octo"], r"^quadmpc: error: the vehicle must be one of quadrotor, x2, cf2"),
         (["vehicle", "missing.xml"], r"no such MJCF file 'missing.xml'"),
         (["run", "pulse", "--vehicle", "nope"], r"--vehicle must be one of quadrotor"),
     ],
