@@ -597,10 +597,10 @@ def _run(
     )
 
 
-def _summary_rows(study: Study, table: Table) -> tuple[list[Any], list[str]]:
-    """The rows of ``runs.parquet`` that summary.md and the figures read, as dicts: only the
-    columns they use (identity, factors, status, error, the study's metrics and the violation
-    count), so that a 10^6-run table does not become 10^6 dicts of every metric."""
+def _summary_rows(study: Study, table: Table) -> tuple[Any, list[str]]:
+    """The columns of ``runs.parquet`` that summary.md and the figures read, as one Arrow
+    table (identity, factors, status, error, the study's metrics and the violation count):
+    :mod:`.summary` computes over these columns, without a Python object per row."""
     import pyarrow.parquet as pq
 
     fcols = table.factor_names
@@ -615,78 +615,12 @@ def _summary_rows(study: Study, table: Table) -> tuple[list[Any], list[str]]:
     ]
     have = set(pq.read_schema(table.path).names)
     cols = [c for c in dict.fromkeys(want) if c in have]
-    t = pq.read_table(table.path, columns=cols)
-    data = {c: _pylist(t.column(c)) for c in cols}
-    del t
-    return [_Row(data, i) for i in range(len(data["index"]))], fcols
-
-
-def _pylist(col: Any) -> Any:
-    """A column as a sequence of Python values: text as one shared str per distinct value (a
-    status column of 10^6 rows holds a few strings, not 10^6), numbers without nulls as a
-    numpy array read back as Python numbers (:class:`_Numbers`: 8 bytes a row, not 32)."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    if col.null_count == 0 and pa.types.is_float64(col.type):
-        return col.to_numpy()  # its items are numpy.float64, a subclass of float
-    if col.null_count == 0 and pa.types.is_integer(col.type):
-        return _Numbers(col.to_numpy())
-    if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
-        enc = pc.dictionary_encode(col).combine_chunks()
-        words = enc.dictionary.to_pylist()
-        return [None if j is None else words[j] for j in enc.indices.to_pylist()]
-    return col.to_pylist()
-
-
-class _Numbers:
-    """A numpy array of integers whose items are Python ints (as ``to_pylist`` gives them)."""
-
-    __slots__ = ("_a",)
-
-    def __init__(self, a: Any) -> None:
-        self._a = a
-
-    def __getitem__(self, i: int) -> Any:
-        return self._a[i].item()
-
-    def __len__(self) -> int:
-        return len(self._a)
-
-
-class _Row:
-    """Row ``i`` of columns ``data``, read like the dict :meth:`pyarrow.Table.to_pylist` gives
-    (``r[k]``, ``r.get(k)``, ``k in r``) at the memory of two references: 10^6 dicts of a
-    dozen values took about 1 GB."""
-
-    __slots__ = ("_data", "_i")
-
-    def __init__(self, data: dict[str, list[Any]], i: int) -> None:
-        self._data, self._i = data, i
-
-    def __getitem__(self, key: str) -> Any:
-        return self._data[key][self._i]
-
-    def get(self, key: str, default: Any = None) -> Any:
-        col = self._data.get(key)
-        return default if col is None else col[self._i]
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._data
-
-    def keys(self) -> Any:
-        return self._data.keys()
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._data)
-
-    def __len__(self) -> int:
-        return len(self._data)
+    return pq.read_table(table.path, columns=cols), fcols
 
 
 def _record_worst(
     study: Study,
-    rows: list[Any],
+    rows: Any,
     runs: specs_mod.Runs,
     out: Path,
     video: Any = None,

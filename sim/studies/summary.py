@@ -1,4 +1,5 @@
-"""A study's ``summary.md`` and ``figures/`` from its table (rows as dicts; no pandas).
+"""A study's ``summary.md`` and ``figures/`` from its table, over its Arrow columns (no row
+by row loop, no pandas).
 
 Per grid point (all runs without a grid), then per level of each grid and ``choice`` factor
 (whatever the value: a number, a vector, a table; a run's level comes from its index): the
@@ -33,8 +34,75 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def stats(values: list[float]) -> dict[str, float]:
-    a = np.asarray([v for v in values if v is not None], dtype=float)
+Rows = Any
+"""The rows the summary reads: a :class:`pyarrow.Table` (what the driver hands it), or a list
+of dicts as :meth:`pyarrow.Table.to_pylist` gives them (turned into a table first)."""
+
+
+class _Columns:
+    """The columns of the results table that the summary reads, as numpy arrays (no Python
+    object per row): run index, grid point, finished mask, real-limit violations, metrics."""
+
+    def __init__(self, study: Study, rows: Rows) -> None:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        t = rows if isinstance(rows, pa.Table) else pa.Table.from_pylist(list(rows))
+        self.table = t
+        self.n = t.num_rows
+        self.names = set(t.column_names)
+        self._metrics: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.index = self._ints("index")
+        self.point = self._ints("point")
+        if "status" in self.names:
+            fin = pc.is_in(t.column("status"), value_set=pa.array(FINISHED))
+            self.finished = fin.fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
+        else:
+            self.finished = np.zeros(self.n, dtype=bool)
+        # a run violated a real limit when its count is there and not 0 (NaN counts too)
+        count, there = self.metric(VIOLATION_METRIC)
+        self.violated = there & (count != 0)
+        self.violations = np.where(there & ~np.isnan(count), count, 0.0)
+        self.by_index = np.argsort(self.index, kind="stable")
+        """Row numbers in the order of the run index (a level's runs are listed so)."""
+
+    def _ints(self, name: str) -> np.ndarray:
+        if name not in self.names:
+            return np.zeros(self.n, dtype=np.int64)
+        col = self.table.column(name).fill_null(-1)
+        return col.to_numpy().astype(np.int64, copy=False)
+
+    def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Column ``name`` as floats (NaN where missing) and where it has a value."""
+        if name not in self._metrics:
+            import pyarrow as pa
+
+            if name not in self.names or pa.types.is_null(self.table.column(name).type):
+                vals, there = np.full(self.n, math.nan), np.zeros(self.n, dtype=bool)
+            else:
+                col = self.table.column(name)
+                there = col.is_valid().to_numpy(zero_copy_only=False).astype(bool)
+                vals = col.cast(pa.float64()).fill_null(math.nan).to_numpy()
+            self._metrics[name] = (vals, there)
+        return self._metrics[name]
+
+    def numbers(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Column ``name`` as floats and where it holds a finite number (not a boolean)."""
+        import pyarrow as pa
+
+        vals, there = self.metric(name)
+        if name in self.names and pa.types.is_boolean(self.table.column(name).type):
+            return vals, np.zeros(self.n, dtype=bool)
+        return vals, there & np.isfinite(vals)
+
+    def rows(self, at: np.ndarray) -> list[dict[str, Any]]:
+        """Rows ``at`` (row numbers) as dicts, for the few that are printed."""
+        return self.table.take(np.asarray(at, dtype=np.int64)).to_pylist()
+
+
+def stats_of(a: np.ndarray) -> dict[str, float]:
+    """Count, mean, median, p95 and max of the values ``a`` (NaN stays in: a NaN metric makes
+    them NaN)."""
     if a.size == 0:
         return {"n": 0, "mean": math.nan, "median": math.nan, "p95": math.nan, "max": math.nan}
     return {
@@ -46,8 +114,9 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def _violated(r: dict[str, Any]) -> bool:
-    return bool(r.get(VIOLATION_METRIC) or 0)
+def stats(values: list[float]) -> dict[str, float]:
+    """:func:`stats_of` the values that are not None."""
+    return stats_of(np.asarray([v for v in values if v is not None], dtype=float))
 
 
 def factor_levels(study: Study) -> list[tuple[str, list[tuple[Any, list[int]]]]]:
@@ -69,11 +138,80 @@ def _level_text(v: Any) -> str:
     return value_text(v) if isinstance(v, bool | list | dict) else _fmt(v)
 
 
-def level_groups(
-    study: Study, rows: list[dict[str, Any]], skip: tuple[str, ...] = ()
-) -> list[tuple[str, list[dict[str, Any]]]]:
-    """(``path = value``, rows) for every level of every grid and ``choice`` factor (but those
-    in ``skip``).
+def _positions(
+    study: Study, cols: _Columns, path: str, levels: list[tuple[Any, list[int]]]
+) -> np.ndarray:
+    """Per row, the position in factor ``path``'s list of the run's value (:meth:`Study.level`).
+
+    A grid factor's position follows from the grid point (``index // runs``), by integer
+    arithmetic on the whole column. A ``choice`` of plain values of one kind (all strings, all
+    numbers, all booleans) that no two levels share is read from the row's own column, which
+    holds the value drawn (one comparison per level); any other choice, and any row whose
+    column does not hold one of the values, from its draw: :meth:`Study.level` once per
+    distinct draw (about 30 us each), not once per row."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if path in study.grid:
+        point = cols.index // study.runs
+        stride = 1
+        for k in reversed(study.grid):
+            if k == path:
+                return (point // stride) % len(study.grid[k])
+            stride *= len(study.grid[k])
+    out = np.full(cols.n, -1, dtype=np.int64)
+    dist = study.random.get(path)
+    values = [v for v, _ in levels]
+    kinds = {bool if isinstance(v, bool) else str if isinstance(v, str) else float for v in values}
+    plain = all(isinstance(v, bool | str | int | float) for v in values)
+    if (
+        dist is not None
+        and dist.kind == "choice"
+        and plain
+        and len(kinds) == 1
+        and len(set(values)) == len(values)
+        and path in cols.names
+    ):
+        col = cols.table.column(path)
+        typ = col.type
+        same = {
+            str: pa.types.is_string(typ) or pa.types.is_large_string(typ),
+            bool: pa.types.is_boolean(typ),
+            float: pa.types.is_integer(typ) or pa.types.is_floating(typ),
+        }[next(iter(kinds))]
+        if same:
+            if kinds == {float}:
+                col = col.cast(pa.float64())
+            for v, positions in levels:
+                hit = pc.equal(col, pa.scalar(float(v) if kinds == {float} else v, col.type))
+                hit = hit.fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
+                out[hit & (out < 0)] = positions[0]
+    rest = np.flatnonzero(out < 0)
+    if rest.size:
+        draws, inverse = np.unique(cols.index[rest] % study.runs, return_inverse=True)
+        level = np.array([study.level(path, int(d)) for d in draws], dtype=np.int64)
+        out[rest] = level[inverse]
+    return out
+
+
+def _point_groups(study: Study, cols: _Columns) -> list[tuple[str, np.ndarray]]:
+    """(label, row numbers in the table's order) per grid point; ``all runs`` without a grid."""
+    if not study.grid:
+        return [("all runs", np.arange(cols.n))]
+    order = np.argsort(cols.point, kind="stable")
+    bounds = np.searchsorted(cols.point[order], np.arange(study.npoints + 1))
+    out = []
+    for p in range(study.npoints):
+        label = ", ".join(f"{k} = {_level_text(v)}" for k, v in study.point(p).items())
+        out.append((label, order[bounds[p] : bounds[p + 1]]))
+    return out
+
+
+def _level_groups(
+    study: Study, cols: _Columns, skip: tuple[str, ...] = ()
+) -> list[tuple[str, np.ndarray]]:
+    """(``path = value``, row numbers in the order of the run index) for every level of every
+    grid and ``choice`` factor (but those in ``skip``).
 
     A row's level comes from its run index (:meth:`Study.level`), not from its factor
     columns: a vector spreads over ``path[i]`` columns and a table is stored as JSON, and
@@ -83,84 +221,41 @@ def level_groups(
     for path, levels in factor_levels(study):
         if path in skip:
             continue
-        at: dict[int, list[dict[str, Any]]] = {}
-        level_of = _level_of(study, path, levels)
-        for r in rows:
-            at.setdefault(level_of(r), []).append(r)
+        at = _positions(study, cols, path, levels)[cols.by_index]
         for value, positions in levels:
-            grp = sorted((r for pos in positions for r in at.get(pos, [])), key=_index)
-            out.append((f"{path} = {_level_text(value)}", grp))
+            rows = cols.by_index[np.isin(at, positions)]
+            out.append((f"{path} = {_level_text(value)}", rows))
     return out
 
 
-def _level_of(
-    study: Study, path: str, levels: list[tuple[Any, list[int]]]
-) -> Callable[[dict[str, Any]], int]:
-    """How to find a row's level of factor ``path``: :meth:`Study.level` from its index (a
-    choice's draw again, about 30 us), or, for a ``choice`` of plain values of one kind (all
-    strings, all numbers, all booleans) that no two levels share, from the row's own column
-    (a dict look-up), which gives the same level: the column holds the value drawn."""
-    dist = study.random.get(path)
-
-    def by_index(r: dict[str, Any]) -> int:
-        return study.level(path, int(r["index"]))
-
-    if dist is None or dist.kind != "choice":
-        return by_index
-    values = [v for v, _ in levels]
-    kinds = {bool if isinstance(v, bool) else str if isinstance(v, str) else float for v in values}
-    plain = all(isinstance(v, bool | str | int | float) for v in values)
-    if not plain or len(kinds) != 1 or len(set(values)) != len(values):
-        return by_index
-    first = {v: positions[0] for v, positions in levels}
-
-    def by_value(r: dict[str, Any]) -> int:
-        v = r.get(path)
-        if v is None or isinstance(v, bool) != (kinds == {bool}) or v not in first:
-            return by_index(r)
-        return first[v]
-
-    return by_value
-
-
-def _index(r: dict[str, Any]) -> int:
-    return int(r["index"])
-
-
-def point_groups(
-    study: Study, rows: list[dict[str, Any]]
-) -> list[tuple[str, list[dict[str, Any]]]]:
-    """(label, rows) per grid point; ``all runs`` without a grid."""
-    if not study.grid:
-        return [("all runs", rows)]
-    by_point: dict[int, list[dict[str, Any]]] = {}
-    for r in rows:
-        by_point.setdefault(int(r["point"]), []).append(r)
-    out = []
-    for p in range(study.npoints):
-        label = ", ".join(f"{k} = {_level_text(v)}" for k, v in study.point(p).items())
-        out.append((label, by_point.get(p, [])))
-    return out
-
-
-def groups(study: Study, rows: list[dict[str, Any]]) -> list[tuple[str, list[dict[str, Any]]]]:
-    """:func:`point_groups`, then :func:`level_groups` (a grid of one factor has its levels
+def _groups(study: Study, cols: _Columns) -> list[tuple[str, np.ndarray]]:
+    """:func:`_point_groups`, then :func:`_level_groups` (a grid of one factor has its levels
     as its points already)."""
     single = tuple(study.grid) if len(study.grid) == 1 else ()
-    return point_groups(study, rows) + level_groups(study, rows, skip=single)
+    return _point_groups(study, cols) + _level_groups(study, cols, skip=single)
 
 
-def _overview(
-    study: Study, what: str, grouped: list[tuple[str, list[dict[str, Any]]]]
-) -> list[str]:
+def _group_stats(
+    study: Study, cols: _Columns, grp: np.ndarray
+) -> tuple[int, int, str, list[dict[str, float]]]:
+    """Runs, failed runs, the share of finished runs with a real violation, and per metric
+    :func:`stats_of` over the finished runs of group ``grp`` (row numbers)."""
+    fin = grp[cols.finished[grp]]
+    share = f"{np.count_nonzero(cols.violated[fin]) / fin.size:.0%}" if fin.size else "-"
+    per = []
+    for m in study.metrics:
+        vals, there = cols.metric(m)
+        per.append(stats_of(vals[fin][there[fin]]))
+    return grp.size, grp.size - fin.size, share, per
+
+
+def _overview(study: Study, what: str, table: list[tuple[str, tuple[Any, ...]]]) -> list[str]:
     head = " | ".join(f"{m} (median)" for m in study.metrics)
     lines = [f"| {what} | runs | failed | real viol. | {head} |"]
     lines.append("|---" * (4 + len(study.metrics)) + "|")
-    for label, grp in grouped:
-        fin = [r for r in grp if r["status"] in FINISHED]
-        share = f"{sum(_violated(r) for r in fin) / len(fin):.0%}" if fin else "-"
-        meds = " | ".join(_fmt(stats([r.get(m) for r in fin])["median"]) for m in study.metrics)
-        lines.append(f"| {_cell(label)} | {len(grp)} | {len(grp) - len(fin)} | {share} | {meds} |")
+    for label, (n, nfail, share, per) in table:
+        meds = " | ".join(_fmt(s["median"]) for s in per)
+        lines.append(f"| {_cell(label)} | {n} | {nfail} | {share} | {meds} |")
     return [*lines, ""]
 
 
@@ -168,59 +263,64 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def worst(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The ``count`` finished runs with the largest ``by`` metric (ties by index)."""
-    ok = [r for r in rows if r["status"] in FINISHED and r.get(study.worst_by) is not None]
-    ok.sort(key=lambda r: (-r[study.worst_by], r["index"]))
-    return ok[: study.worst_count]
+def _worst_rows(study: Study, cols: _Columns) -> np.ndarray:
+    """Row numbers of the ``count`` finished runs with the largest ``by`` metric (ties by
+    index; a NaN value last)."""
+    vals, there = cols.metric(study.worst_by)
+    ok = np.flatnonzero(cols.finished & there)
+    order = np.lexsort((cols.index[ok], -vals[ok]))
+    return ok[order[: study.worst_count]]
 
 
-def markdown(study: Study, rows: list[dict[str, Any]], factor_cols: list[str]) -> str:
-    total = len(rows)
-    failed = [r for r in rows if r["status"] not in FINISHED]
+def worst(study: Study, rows: Rows) -> list[dict[str, Any]]:
+    """The ``count`` finished runs with the largest ``by`` metric (ties by index), as dicts."""
+    cols = _Columns(study, rows)
+    return cols.rows(_worst_rows(study, cols))
+
+
+def markdown(study: Study, rows: Rows, factor_cols: list[str]) -> str:
+    """``summary.md``: the overview per grid point and per factor level, a section per group,
+    the failures (the first 200) and the worst runs, from the table's columns."""
+    cols = _Columns(study, rows)
+    failed = np.flatnonzero(~cols.finished)
     lines = [f"# Study {study.name}", ""]
     if study.description:
         lines += [study.description, ""]
     lines += [
-        f"{total} of {study.total} runs in the table, {len(failed)} failed; seed {study.seed}, "
+        f"{cols.n} of {study.total} runs in the table, {failed.size} failed; seed {study.seed}, "
         f"{study.runs} draw(s) per grid point. Statistics over the runs that finished; "
         "'real viol.' = share of runs whose real thrust left the true limits (tilt, f_min, "
         "f_max) at least once.",
         "",
     ]
-    grouped = groups(study, rows)
+    grouped = [(label, _group_stats(study, cols, g)) for label, g in _groups(study, cols)]
     npoints = study.npoints if study.grid else 1
     points, levels = grouped[:npoints], grouped[npoints:]
     lines += ["## Overview", "", *_overview(study, "group", points)]
     if levels:
         lines += ["## By factor level", "", *_overview(study, "level", levels)]
-    for label, grp in grouped:
-        fin = [r for r in grp if r["status"] in FINISHED]
-        nviol = sum(_violated(r) for r in fin)
-        nfail = len(grp) - len(fin)
-        share = f"{nviol / len(fin):.0%}" if fin else "-"
-        lines += [f"## {label}", "", f"{len(grp)} runs, {nfail} failed, real viol. {share}", ""]
+    for label, (n, nfail, share, per) in grouped:
+        lines += [f"## {label}", "", f"{n} runs, {nfail} failed, real viol. {share}", ""]
         lines += ["| metric | n | mean | median | p95 | max |", "|---|---|---|---|---|---|"]
-        for m in study.metrics:
-            s = stats([r.get(m) for r in fin])
+        for m, s in zip(study.metrics, per, strict=True):
             lines.append(
                 f"| {m} | {s['n']} | {_fmt(s['mean'])} | {_fmt(s['median'])} | "
                 f"{_fmt(s['p95'])} | {_fmt(s['max'])} |"
             )
         lines.append("")
     lines += ["## Failures", ""]
-    if failed:
+    if failed.size:
         lines += ["| run | status | error | factors |", "|---|---|---|---|"]
-        for r in failed[:200]:
+        for r in cols.rows(failed[:200]):
             fac = ", ".join(f"{c} = {_fmt(r.get(c))}" for c in factor_cols)
             err = str(r.get("error", "")).replace("|", "\\|")
             lines.append(f"| {r['index']} | {r['status']} | {err} | {fac} |")
-        if len(failed) > 200:
-            lines.append(f"| ... | {len(failed) - 200} more in runs.parquet | | |")
+        if failed.size > 200:
+            lines.append(f"| ... | {failed.size - 200} more in runs.parquet | | |")
     else:
         lines.append("none")
     lines += ["", f"## Worst {study.worst_count} by {study.worst_by}", ""]
-    w = worst(study, rows)
+    w = cols.rows(_worst_rows(study, cols))
     if w:
         lines += [f"| run | {study.worst_by} | seed | factors |", "|---|---|---|---|"]
         for r in w:
@@ -243,9 +343,7 @@ CONSTANT_RTOL = 1e-4
 prints) is one sentence, not its round-off magnified to fill the axes."""
 
 
-def figures(
-    study: Study, rows: list[dict[str, Any]], factor_cols: list[str], folder: Path
-) -> list[Path]:
+def figures(study: Study, rows: Rows, factor_cols: list[str], folder: Path) -> list[Path]:
     """Per metric: box plots per level of each grid and ``choice`` factor (``box-<metric>.png``)
     and scatter plots against each continuous random factor (``scatter-<metric>.png``); a
     histogram of real-limit violations (``violations.png``).
@@ -260,7 +358,9 @@ def figures(
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    fin = [r for r in rows if r["status"] in FINISHED]
+    cols = _Columns(study, rows)
+    nrows, fin = cols.n, cols.finished
+    nfin = int(np.count_nonzero(fin))
     written: list[Path] = []
 
     def save(fig: Any, name: str) -> None:
@@ -280,28 +380,28 @@ def figures(
     conts: list[str] = []
     for c in factor_cols:
         dist = study.random.get(_base(c))
-        if dist is None or dist.kind == "choice" or not _numeric(rows, c):
+        if dist is None or dist.kind == "choice" or not _numeric(cols, c):
             continue
-        seen = {r[c] for r in rows if r.get(c) is not None}
-        if len(seen) > 1:
+        seen = _distinct(cols, c)
+        if seen > 1:
             conts.append(c)
         elif seen:
-            constant.append(f"{c} = {_fmt(next(iter(seen)))}")
+            first = cols.table.column(c).drop_null()[0].as_py()
+            constant.append(f"{c} = {_fmt(first)}")
     note = f"\n(one value, no panel: {', '.join(constant)})" if constant else ""
-    at = {}
-    for path, levels in cats:
-        level_of = _level_of(study, path, levels)
-        at[path] = {int(r["index"]): level_of(r) for r in fin}
+    at = {path: _positions(study, cols, path, levels) for path, levels in cats}
 
     for m in study.metrics:
-        values = [float(r[m]) for r in fin if _is_number(r.get(m))]
-        title = f"{m}: {len(values)} values from {len(rows)} runs{note}"
+        vals, number = cols.numbers(m)
+        use = fin & number  # the finished runs with a number, in the table's order
+        values = vals[use]
+        title = f"{m}: {values.size} values from {nrows} runs{note}"
         kinds = [k for k, panels in (("box", cats), ("scatter", conts)) if panels]
-        if not values or _constant(values):  # one panel that says so, not a grid of them
+        if not values.size or _constant(values):  # one panel that says so, not a grid of them
             what = (
-                _nothing(m, rows, fin)
-                if not values
-                else f"{m} is the same in all {len(values)} values (to 4 digits): "
+                _nothing(m, nrows, nfin)
+                if not values.size
+                else f"{m} is the same in all {values.size} values (to 4 digits): "
                 f"{_fmt(values[0])}, whatever the factors"
             )
             for kind in kinds:
@@ -314,14 +414,7 @@ def figures(
             width = max(_box_width([_tick(v) for v, _ in lv]) for _, lv in cats)
             fig, axes = _panels(plt, len(cats), width)
             for ax, (path, levels) in zip(axes, cats, strict=True):
-                data = [
-                    [
-                        float(r[m])
-                        for r in fin
-                        if at[path][int(r["index"])] in positions and _is_number(r.get(m))
-                    ]
-                    for _, positions in levels
-                ]
+                data = [vals[use & np.isin(at[path], positions)] for _, positions in levels]
                 _box(ax, data, [_tick(v) for v, _ in levels])
                 _tidy_y(ax, values)
                 ax.set_xlabel(path)
@@ -331,43 +424,42 @@ def figures(
         if conts:
             fig, axes = _panels(plt, len(conts), PANEL_IN[0])
             for ax, c in zip(axes, conts, strict=True):
-                pts = [(r[c], float(r[m])) for r in fin if _is_number(r.get(m))]
-                x, y = zip(*pts, strict=True)
-                ax.scatter(x, y, s=10, alpha=0.7)
+                x, _ = cols.metric(c)
+                ax.scatter(x[use], values, s=10, alpha=0.7)
                 _tidy_y(ax, values)
                 ax.set_xlabel(c)
                 ax.set_ylabel(m)
             fig.suptitle(title, fontsize=9)
             save(fig, f"scatter-{_safe(m)}.png")
 
-    hit_runs = [(int(r["index"]), int(r.get(VIOLATION_METRIC) or 0)) for r in fin]
-    hit_runs = [(i, c) for i, c in hit_runs if c > 0]
-    hit = [c for _, c in hit_runs]
-    few = len(hit) <= FEW_RUNS
-    fig, (ax,) = _panels(plt, 1, 5.0 if not few else max(5.0, 1.0 + 0.45 * len(hit)))
-    if not fin:
-        _say(ax, _nothing(VIOLATION_METRIC, rows, fin))
-    elif not hit:
+    counts = cols.violations.astype(np.int64)
+    runs_hit = np.flatnonzero(fin & (counts > 0))  # in the table's order
+    hit_index, hit = cols.index[runs_hit], counts[runs_hit]
+    few = hit.size <= FEW_RUNS
+    fig, (ax,) = _panels(plt, 1, 5.0 if not few else max(5.0, 1.0 + 0.45 * hit.size))
+    if not nfin:
+        _say(ax, _nothing(VIOLATION_METRIC, nrows, nfin))
+    elif not hit.size:
         _say(
             ax,
-            f"no run violated a real limit: in all {len(fin)} finished runs the real thrust "
+            f"no run violated a real limit: in all {nfin} finished runs the real thrust "
             "stayed within the tilt limit, f_min and f_max at every physics step",
         )
     elif few:  # a bar per run: a histogram of a few counts is one or two blocks
-        ax.bar(range(len(hit)), hit)
-        ax.set_xticks(range(len(hit)), [f"run {i}" for i, _ in hit_runs])
-        ax.tick_params(axis="x", labelsize=8, labelrotation=30 if len(hit) > 6 else 0)
+        ax.bar(range(hit.size), hit)
+        ax.set_xticks(range(hit.size), [f"run {i}" for i in hit_index.tolist()])
+        ax.tick_params(axis="x", labelsize=8, labelrotation=30 if hit.size > 6 else 0)
         ax.set_ylabel("samples outside the true limits")
         ax.set_xlabel("violating runs (real thrust)")
     else:
         from matplotlib.ticker import MaxNLocator
 
-        ax.hist(hit, bins=min(30, len(set(hit))), edgecolor="white")
+        ax.hist(hit, bins=min(30, np.unique(hit).size), edgecolor="white")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("samples outside the true limits (real thrust), per violating run")
         ax.set_ylabel("runs")
-    if fin:
-        ax.set_title(f"{len(hit)} of {len(fin)} finished runs violated a real limit", fontsize=9)
+    if nfin:
+        ax.set_title(f"{hit.size} of {nfin} finished runs violated a real limit", fontsize=9)
     save(fig, "violations.png")
     return written
 
@@ -395,20 +487,20 @@ def _say(ax: Any, text: str) -> None:
     ax.set_yticks([])
 
 
-def _nothing(m: str, rows: list[dict[str, Any]], fin: list[dict[str, Any]]) -> str:
-    if not fin:
-        return f"no run finished ({len(rows)} of {len(rows)} failed, see summary.md): no values"
-    return f"no value of {m} in the {len(fin)} finished runs"
+def _nothing(m: str, nrows: int, nfin: int) -> str:
+    if not nfin:
+        return f"no run finished ({nrows} of {nrows} failed, see summary.md): no values"
+    return f"no value of {m} in the {nfin} finished runs"
 
 
-def _box(ax: Any, data: list[list[float]], labels: list[str]) -> None:
+def _box(ax: Any, data: list[np.ndarray], labels: list[str]) -> None:
     """Boxes per level, the number of values under each label; a level without values says so."""
     pos = list(range(1, len(data) + 1))
-    filled = [(p, d) for p, d in zip(pos, data, strict=True) if d]
+    filled = [(p, d) for p, d in zip(pos, data, strict=True) if len(d)]
     if filled:
         ax.boxplot([d for _, d in filled], positions=[p for p, _ in filled])
     for p, d in zip(pos, data, strict=True):
-        if not d:
+        if not len(d):
             ax.text(
                 p,
                 0.5,
@@ -444,13 +536,13 @@ def _box_width(labels: list[str]) -> float:
     return min(FIGURE_MAX_COLS * PANEL_IN[0], max(PANEL_IN[0], 1.0 + per * len(labels)))
 
 
-def _constant(values: list[float]) -> bool:
+def _constant(values: np.ndarray) -> bool:
     """All values agree to :data:`CONSTANT_RTOL` of their size (or are all equal)."""
-    lo, hi = min(values), max(values)
+    lo, hi = float(values.min()), float(values.max())
     return hi == lo or hi - lo <= CONSTANT_RTOL * max(abs(lo), abs(hi))
 
 
-def _tidy_y(ax: Any, values: list[float]) -> None:
+def _tidy_y(ax: Any, values: np.ndarray) -> None:
     """Plain tick values, no offset (a small spread about a large value stays readable)."""
     ax.ticklabel_format(axis="y", useOffset=False, style="plain")
 
@@ -462,17 +554,26 @@ def _tick(v: Any) -> str:
     return _level_text(v)
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def _base(col: str) -> str:
     return col.split("[", 1)[0]
 
 
-def _numeric(rows: list[dict[str, Any]], col: str) -> bool:
-    vals = [r.get(col) for r in rows if r.get(col) is not None]
-    return bool(vals) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals)
+def _numeric(cols: _Columns, col: str) -> bool:
+    """Column ``col`` holds numbers (not booleans), at least one."""
+    import pyarrow as pa
+
+    if col not in cols.names:
+        return False
+    c = cols.table.column(col)
+    typ = c.type
+    return (pa.types.is_integer(typ) or pa.types.is_floating(typ)) and c.null_count < len(c)
+
+
+def _distinct(cols: _Columns, col: str) -> int:
+    """How many distinct values column ``col`` holds (nulls not counted)."""
+    import pyarrow.compute as pc
+
+    return int(pc.count_distinct(cols.table.column(col), mode="only_valid").as_py())
 
 
 def _safe(name: str) -> str:
