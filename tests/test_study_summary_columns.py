@@ -66,3 +66,58 @@ def test_worst_runs_are_the_largest_by_metric_ties_by_index(name):
     got = summary.worst(st, rows)
     assert [r["index"] for r in got] == [r["index"] for r in want]
     assert [r[st.worst_by] for r in got] == [r[st.worst_by] for r in want]
+
+
+def test_rows_in_any_order_give_the_same_summary(tmp_path):
+    """Rows out of index order change no statistic: per-point and per-level groups hold the
+    same runs, the worst runs tie by index; only the failures are listed in the table's
+    order (as the row-by-row summary listed them)."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    st, t = _case("mixed")
+    tab = pq.read_table(t.path)
+    tab = tab.take(np.random.default_rng(5).permutation(tab.num_rows))
+    pq.write_table(tab, tmp_path / "runs.parquet")
+    shuffled = Table(tmp_path / "runs.parquet", "", [])
+    shuffled.load()
+    rows, fcols = runner._summary_rows(st, shuffled)
+    assert rows.column("index").to_pylist() != sorted(rows.column("index").to_pylist())
+    got = summary.markdown(st, rows, fcols).split("## Failures")
+    want = (DATA / "mixed" / "summary.md").read_text().split("## Failures")
+    assert got[0] == want[0]  # every table of statistics
+    (got_fail, got_worst), (want_fail, want_worst) = (
+        p.split("## Worst") for p in got[1:] + want[1:]
+    )
+    assert got_worst == want_worst
+    assert got_fail != want_fail  # listed in the table's order
+    assert sorted(got_fail.splitlines()) == sorted(want_fail.splitlines())
+
+
+def test_an_empty_table_is_a_summary_of_no_runs():
+    st, t = _case("mixed")
+    rows, fcols = runner._summary_rows(st, t)
+    md = summary.markdown(st, rows.slice(0, 0), fcols)
+    assert md.startswith(f"# Study mixed\n\n0 of {st.total} runs in the table, 0 failed;")
+    assert "| mpc.N = 20, run.preview = false | 0 | 0 | - | nan | nan | nan |" in md
+    assert "## Failures\n\nnone\n" in md and md.endswith("by max_tilt_act_deg\n\nnone\n")
+    assert summary.worst(st, rows.slice(0, 0)) == []
+
+
+def test_a_choice_level_is_drawn_once_per_draw_not_once_per_row(monkeypatch):
+    """A choice of vectors or tables has no plain column to read its level from: its level is
+    drawn again from the run's draw, once per distinct draw (the same at every grid point),
+    not once per row (about 30 us a call: 30 s at 10^6 rows)."""
+    st, t = _case("mixed")  # 4 grid points x 15 draws; wind and initial_position by draw
+    rows, fcols = runner._summary_rows(st, t)
+    calls = []
+    real = type(st).level
+
+    def level(self, path, index):
+        calls.append((path, index))
+        return real(self, path, index)
+
+    monkeypatch.setattr(type(st), "level", level)
+    summary.markdown(st, rows, fcols)
+    per_path = {p: sum(1 for q, _ in calls if q == p) for p, _ in calls}
+    assert per_path == {"wind": st.runs, "initial_position": st.runs}  # 15 each, not 60
