@@ -68,7 +68,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default: bench/results/)")
     args = ap.parse_args()
     if args.rows < 1:
-        raise SystemExit("--rows must be >= 1")
+        ap.error(f"--rows must be an integer >= 1, got {args.rows}")
     import matplotlib
 
     matplotlib.use("Agg")

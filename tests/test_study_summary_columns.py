@@ -121,3 +121,39 @@ def test_a_choice_level_is_drawn_once_per_draw_not_once_per_row(monkeypatch):
     summary.markdown(st, rows, fcols)
     per_path = {p: sum(1 for q, _ in calls if q == p) for p, _ in calls}
     assert per_path == {"wind": st.runs, "initial_position": st.runs}  # 15 each, not 60
+
+
+def test_rows_as_dicts_of_different_keys_keep_every_column():
+    """Rows as the engine returns them (a failed run's row has no metric keys) lose nothing
+    when the summary turns them into columns, even when the first row has the fewest keys."""
+    import pyarrow.parquet as pq
+
+    st, t = _case("mixed")
+    rows, fcols = runner._summary_rows(st, t)
+    dicts = [{k: v for k, v in r.items() if v is not None} for r in rows.to_pylist()]
+    first_failed = next(i for i, r in enumerate(dicts) if r["status"] not in summary.FINISHED)
+    dicts.insert(0, dicts.pop(first_failed))
+    assert st.worst_by not in dicts[0]
+    got = summary.markdown(st, dicts, fcols).split("## Failures")[0]
+    want = (DATA / "mixed" / "summary.md").read_text().split("## Failures")[0]
+    assert got == want
+    assert pq.read_metadata(t.path).num_rows == len(dicts)
+
+
+def test_summary_bench_runs(tmp_path):
+    """bench/bench_study_summary.py, as the README gives it, on a small table; bad --rows is
+    one line and exit 2."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parent.parent / "bench" / "bench_study_summary.py"
+    out = tmp_path / "s.json"
+    cmd = [sys.executable, str(script), "--rows", "3000", "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    got = json.loads(out.read_text())
+    assert got["rows"] == 3000 and got["figures"] == 5 and got["worst_runs"] == 3
+    assert got["summary_and_figures_s"] > 0
+    bad = subprocess.run([*cmd[:2], "--rows", "0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--rows must be an integer >= 1, got 0" in bad.stderr
+    assert "Traceback" not in bad.stderr

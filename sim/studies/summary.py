@@ -47,7 +47,12 @@ class _Columns:
         import pyarrow as pa
         import pyarrow.compute as pc
 
-        t = rows if isinstance(rows, pa.Table) else pa.Table.from_pylist(list(rows))
+        if isinstance(rows, pa.Table):
+            t = rows
+        else:  # every key of any row a column (a failed run's row has no metrics)
+            rows = list(rows)
+            keys = dict.fromkeys(k for r in rows for k in r)
+            t = pa.table({k: [r.get(k) for r in rows] for k in keys})
         self.table = t
         self.n = t.num_rows
         self.names = set(t.column_names)
