@@ -43,7 +43,7 @@ class _Columns:
     """The columns of the results table that the summary reads, as numpy arrays (no Python
     object per row): run index, grid point, finished mask, real-limit violations, metrics."""
 
-    def __init__(self, study: Study, rows: Rows) -> None:
+    def __init__(self, rows: Rows) -> None:
         import pyarrow as pa
         import pyarrow.compute as pc
 
@@ -279,14 +279,14 @@ def _worst_rows(study: Study, cols: _Columns) -> np.ndarray:
 
 def worst(study: Study, rows: Rows) -> list[dict[str, Any]]:
     """The ``count`` finished runs with the largest ``by`` metric (ties by index), as dicts."""
-    cols = _Columns(study, rows)
+    cols = _Columns(rows)
     return cols.rows(_worst_rows(study, cols))
 
 
 def markdown(study: Study, rows: Rows, factor_cols: list[str]) -> str:
     """``summary.md``: the overview per grid point and per factor level, a section per group,
     the failures (the first 200) and the worst runs, from the table's columns."""
-    cols = _Columns(study, rows)
+    cols = _Columns(rows)
     failed = np.flatnonzero(~cols.finished)
     lines = [f"# Study {study.name}", ""]
     if study.description:
@@ -363,7 +363,7 @@ def figures(study: Study, rows: Rows, factor_cols: list[str], folder: Path) -> l
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    cols = _Columns(study, rows)
+    cols = _Columns(rows)
     nrows, fin = cols.n, cols.finished
     nfin = int(np.count_nonzero(fin))
     written: list[Path] = []
