@@ -104,23 +104,28 @@ def test_an_empty_table_is_a_summary_of_no_runs():
     assert summary.worst(st, rows.slice(0, 0)) == []
 
 
-def test_a_choice_level_is_drawn_once_per_draw_not_once_per_row(monkeypatch):
-    """A choice of vectors or tables has no plain column to read its level from: its level is
-    drawn again from the run's draw, once per distinct draw (the same at every grid point),
+def test_a_choice_level_is_read_from_its_columns_or_drawn_once_per_draw(monkeypatch):
+    """A choice's level is read from the columns that hold the value drawn (a vector over
+    path[i], a table as JSON text): no draw at all. Without such a column (here: removed) it
+    is drawn again from the run's draw, once per distinct draw (the same at every grid point),
     not once per row (about 30 us a call: 30 s at 10^6 rows)."""
-    st, t = _case("mixed")  # 4 grid points x 15 draws; wind and initial_position by draw
+    st, t = _case("mixed")  # 4 grid points x 15 draws
     rows, fcols = runner._summary_rows(st, t)
     calls = []
     real = type(st).level
 
     def level(self, path, index):
-        calls.append((path, index))
+        calls.append(path)
         return real(self, path, index)
 
     monkeypatch.setattr(type(st), "level", level)
-    summary.markdown(st, rows, fcols)
-    per_path = {p: sum(1 for q, _ in calls if q == p) for p, _ in calls}
-    assert per_path == {"wind": st.runs, "initial_position": st.runs}  # 15 each, not 60
+    want = (DATA / "mixed" / "summary.md").read_text()
+    assert summary.markdown(st, rows, fcols) == want
+    assert calls == []
+    no_wind = rows.drop_columns(["wind", "initial_position[2]"])
+    md = summary.markdown(st, no_wind, fcols)
+    assert {p: calls.count(p) for p in calls} == {"wind": st.runs, "initial_position": st.runs}
+    assert md.split("## Failures")[0] == want.split("## Failures")[0]  # the same levels
 
 
 def test_rows_as_dicts_of_different_keys_keep_every_column():

@@ -149,13 +149,10 @@ def _positions(
     """Per row, the position in factor ``path``'s list of the run's value (:meth:`Study.level`).
 
     A grid factor's position follows from the grid point (``index // runs``), by integer
-    arithmetic on the whole column. A ``choice`` of plain values of one kind (all strings, all
-    numbers, all booleans) that no two levels share is read from the row's own column, which
-    holds the value drawn (one comparison per level); any other choice, and any row whose
-    column does not hold one of the values, from its draw: :meth:`Study.level` once per
-    distinct draw (about 30 us each), not once per row."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
+    arithmetic on the whole column. A ``choice`` is read from the row's own columns, which hold
+    the value drawn (:func:`_matches`: one comparison per level); a choice whose levels its
+    columns cannot tell apart, and any row whose columns hold none of the values, from its
+    draw: :meth:`Study.level` once per distinct draw (about 30 us each), not once per row."""
 
     if path in study.grid:
         point = cols.index // study.runs
@@ -166,37 +163,87 @@ def _positions(
             stride *= len(study.grid[k])
     out = np.full(cols.n, -1, dtype=np.int64)
     dist = study.random.get(path)
-    values = [v for v, _ in levels]
-    kinds = {bool if isinstance(v, bool) else str if isinstance(v, str) else float for v in values}
-    plain = all(isinstance(v, bool | str | int | float) for v in values)
-    if (
-        dist is not None
-        and dist.kind == "choice"
-        and plain
-        and len(kinds) == 1
-        and len(set(values)) == len(values)
-        and path in cols.names
-    ):
-        col = cols.table.column(path)
-        typ = col.type
-        same = {
-            str: pa.types.is_string(typ) or pa.types.is_large_string(typ),
-            bool: pa.types.is_boolean(typ),
-            float: pa.types.is_integer(typ) or pa.types.is_floating(typ),
-        }[next(iter(kinds))]
-        if same:
-            if kinds == {float}:
-                col = col.cast(pa.float64())
-            for v, positions in levels:
-                hit = pc.equal(col, pa.scalar(float(v) if kinds == {float} else v, col.type))
-                hit = hit.fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
-                out[hit & (out < 0)] = positions[0]
+    if dist is not None and dist.kind == "choice":
+        listed = study.level_factors()[path]
+        for hit, pos in _matches(cols, path, levels, listed):
+            out[hit & (out < 0)] = pos
     rest = np.flatnonzero(out < 0)
     if rest.size:
         draws, inverse = np.unique(cols.index[rest] % study.runs, return_inverse=True)
         level = np.array([study.level(path, int(d)) for d in draws], dtype=np.int64)
         out[rest] = level[inverse]
     return out
+
+
+def _matches(
+    cols: _Columns, path: str, levels: list[tuple[Any, list[int]]], listed: list[Any]
+) -> list[tuple[np.ndarray, int]]:
+    """(rows whose columns hold the value, its position) per level of choice ``path``, as the
+    store lays a value out (:func:`.store.factor_columns`): a plain value in column ``path``,
+    a vector of numbers over ``path[i]``, any other list or a table as its JSON text in
+    ``path``. Only when every level has the same layout (plain values of one kind, or vectors
+    of one length) and no two levels look alike in it (1 and 1.0, [1, 0] and [1.0, 0]);
+    otherwise none (the caller draws the levels again)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    def mask(hit: Any) -> np.ndarray:
+        return hit.fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
+
+    def number(x: Any) -> bool:
+        return isinstance(x, int | float)
+
+    values = [v for v, _ in levels]
+    if all(isinstance(v, list) and v and all(map(number, v)) for v in values):
+        size = len(values[0])
+        names = [f"{path}[{i}]" for i in range(size)]
+        keys = {tuple(float(x) for x in v) for v in values}
+        if any(len(v) != size for v in values) or len(keys) != len(values):
+            return []
+        if not all(n in cols.names for n in names) or f"{path}[{size}]" in cols.names:
+            return []
+        typ = [cols.table.column(n).type for n in names]
+        if not all(pa.types.is_integer(t) or pa.types.is_floating(t) for t in typ):
+            return []
+        comp = [cols.table.column(n).cast(pa.float64()) for n in names]
+        return [
+            (
+                np.logical_and.reduce(
+                    [mask(pc.equal(c, float(x))) for c, x in zip(comp, v, strict=True)]
+                ),
+                pos[0],
+            )
+            for v, pos in levels
+        ]
+    if path not in cols.names:
+        return []
+    col = cols.table.column(path)
+    typ = col.type
+    text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
+    if all(isinstance(v, list | dict) for v in values):  # JSON text, per listed position
+        if not text:
+            return []
+        return [
+            (mask(pc.equal(col, json.dumps(listed[p]))), pos[0]) for _, pos in levels for p in pos
+        ]
+    kinds = {bool if isinstance(v, bool) else str if isinstance(v, str) else float for v in values}
+    plain = all(isinstance(v, bool | str | int | float) for v in values)
+    if not plain or len(kinds) != 1 or len(set(values)) != len(values):
+        return []
+    kind = next(iter(kinds))
+    same = {
+        str: text,
+        bool: pa.types.is_boolean(typ),
+        float: pa.types.is_integer(typ) or pa.types.is_floating(typ),
+    }[kind]
+    if not same:
+        return []
+    if kind is float:
+        col = col.cast(pa.float64())
+    return [
+        (mask(pc.equal(col, pa.scalar(float(v) if kind is float else v, col.type))), pos[0])
+        for v, pos in levels
+    ]
 
 
 def _point_groups(study: Study, cols: _Columns) -> list[tuple[str, np.ndarray]]:
