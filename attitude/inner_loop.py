@@ -18,10 +18,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from quadmpc.attitude.control import AttitudeController
-from quadmpc.attitude.mixer import Mixer
+from quadmpc.attitude.mixer import Mixer, mix4
 from quadmpc.attitude.mrp import quat_from_mrp
 
-__all__ = ["InnerLoop"]
+__all__ = ["InnerLoop", "pd_torque", "quad_thrusts"]
 
 
 class InnerLoop:
@@ -36,20 +36,15 @@ class InnerLoop:
     """
 
     __slots__ = (
-        "_c",
         "_f",
         "_gyro",
         "_jd",
+        "_k",
         "_kd",
         "_kp",
         "_mix",
         "_q",
         "_quad",
-        "_rx",
-        "_ry",
-        "_rz",
-        "_t_max",
-        "_t_min",
         "controller",
         "mixer",
     )
@@ -58,10 +53,9 @@ class InnerLoop:
         self.controller = controller
         self.mixer = mixer
         self._kp, self._kd, self._jd, self._gyro = controller.coefficients
-        self._c, self._rx, self._ry, self._rz = mixer.coefficients
-        self._t_min, self._t_max = mixer.limits
+        self._k = mixer.kernel_args
         self._mix = mixer.mix
-        self._quad = len(self._c) == 4  # the unrolled four-rotor path below
+        self._quad = len(self._k[0]) == 4  # the unrolled four-rotor path (quad_thrusts)
         self._q = (1.0, 0.0, 0.0, 0.0)
         self._f = 0.0
 
@@ -83,38 +77,75 @@ class InnerLoop:
             Body angular velocity [rad/s], body frame.
         """
         rw, rx, ry, rz = self._q
-        # q_e = q_r^* (x) q  (Hamilton product)
-        ew = rw * qw + rx * qx + ry * qy + rz * qz
-        ex = rw * qx - qw * rx - (ry * qz - rz * qy)
-        ey = rw * qy - qw * ry - (rz * qx - rx * qz)
-        ez = rw * qz - qw * rz - (rx * qy - ry * qx)
-        if ew >= 0.0:
-            s = 1.0 / (1.0 + ew)
-        else:
-            s = -1.0 / (1.0 - ew)
-        kp1, kp2, kp3 = self._kp
-        kd1, kd2, kd3 = self._kd
-        t1 = -kp1 * ex * s - kd1 * wx
-        t2 = -kp2 * ey * s - kd2 * wy
-        t3 = -kp3 * ez * s - kd3 * wz
-        if self._gyro:
-            d1, d2, d3 = self._jd
-            t1 += d1 * wy * wz
-            t2 += d2 * wz * wx
-            t3 += d3 * wx * wy
-        f = self._f
+        t1, t2, t3 = pd_torque(
+            rw, rx, ry, rz, qw, qx, qy, qz, wx, wy, wz, self._kp, self._kd, self._jd, self._gyro
+        )
         if not self._quad:
-            return self._mix(f, t1, t2, t3)
-        c0, c1, c2, c3 = self._c
-        x0, x1, x2, x3 = self._rx
-        y0, y1, y2, y3 = self._ry
-        z0, z1, z2, z3 = self._rz
-        r0 = f * c0 + t1 * x0 + t2 * y0 + t3 * z0
-        r1 = f * c1 + t1 * x1 + t2 * y1 + t3 * z1
-        r2 = f * c2 + t1 * x2 + t2 * y2 + t3 * z2
-        r3 = f * c3 + t1 * x3 + t2 * y3 + t3 * z3
-        lo = self._t_min
-        hi = self._t_max
-        if lo <= r0 <= hi and lo <= r1 <= hi and lo <= r2 <= hi and lo <= r3 <= hi:
-            return (r0, r1, r2, r3, False)
-        return self._mix(f, t1, t2, t3)
+            return self._mix(self._f, t1, t2, t3)
+        return quad_thrusts(self._f, t1, t2, t3, self._k)
+
+
+# The per-step functions: plain floats and tuples, module-level, so that quadmpc.sim.run.jit
+# compiles these same functions with numba (one implementation for both paths).
+
+
+def pd_torque(
+    rw: float,
+    rx: float,
+    ry: float,
+    rz: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    kp: tuple,
+    kd: tuple,
+    jd: tuple,
+    gyro: bool,
+) -> tuple[float, float, float]:
+    """Body torque [N m] of the MRP PD law for set-point q_r = (rw, rx, ry, rz), attitude q and
+    body rates w [rad/s] (``AttitudeController.coefficients``: ``kp``, ``kd``, ``jd``, ``gyro``).
+
+    q_e = q_r^* (x) q (Hamilton product), its MRP on the short set, then eq. (49)'s PD law with
+    the gyroscopic term when ``gyro``.
+    """
+    ew = rw * qw + rx * qx + ry * qy + rz * qz
+    ex = rw * qx - qw * rx - (ry * qz - rz * qy)
+    ey = rw * qy - qw * ry - (rz * qx - rx * qz)
+    ez = rw * qz - qw * rz - (rx * qy - ry * qx)
+    if ew >= 0.0:
+        s = 1.0 / (1.0 + ew)
+    else:
+        s = -1.0 / (1.0 - ew)
+    kp1, kp2, kp3 = kp
+    kd1, kd2, kd3 = kd
+    t1 = -kp1 * ex * s - kd1 * wx
+    t2 = -kp2 * ey * s - kd2 * wy
+    t3 = -kp3 * ez * s - kd3 * wz
+    if gyro:
+        d1, d2, d3 = jd
+        t1 += d1 * wy * wz
+        t2 += d2 * wz * wx
+        t3 += d3 * wx * wy
+    return t1, t2, t3
+
+
+def quad_thrusts(f: float, t1: float, t2: float, t3: float, k: tuple) -> tuple:
+    """Four rotor thrusts and the saturation flag for collective ``f`` [N] and torque [N m]:
+    the unsaturated mix directly, else :func:`quadmpc.attitude.mixer.mix4` (``k``:
+    ``Mixer.kernel_args``)."""
+    c, rx_, ry_, rz_, _, _, lo, hi, _ = k
+    c0, c1, c2, c3 = c
+    x0, x1, x2, x3 = rx_
+    y0, y1, y2, y3 = ry_
+    z0, z1, z2, z3 = rz_
+    r0 = f * c0 + t1 * x0 + t2 * y0 + t3 * z0
+    r1 = f * c1 + t1 * x1 + t2 * y1 + t3 * z1
+    r2 = f * c2 + t1 * x2 + t2 * y2 + t3 * z2
+    r3 = f * c3 + t1 * x3 + t2 * y3 + t3 * z3
+    if lo <= r0 <= hi and lo <= r1 <= hi and lo <= r2 <= hi and lo <= r3 <= hi:
+        return (r0, r1, r2, r3, False)
+    return mix4(f, t1, t2, t3, k)

@@ -56,10 +56,9 @@ import numpy as np
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number as _finite
 
-__all__ = ["Mixer", "MixerGeometry"]
+__all__ = ["Mixer", "MixerGeometry", "desaturate4", "mix4", "mix_into", "yaw_interval"]
 
 _COND_MAX = 1e8
-_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 N_ROTORS_MAX = 64
 """Most rotors a geometry may have (a bound against typos, not a physical limit)."""
 
@@ -179,24 +178,22 @@ class MixerGeometry:
         )
 
 
-def _clip(v: float, lo: float, hi: float) -> float:
+def clip(v: float, lo: float, hi: float) -> float:
     """``v`` clipped to ``[lo, hi]`` (guards the last ulp of round-off at a rotor limit)."""
     return lo if v < lo else (hi if v > hi else v)
 
 
-def _yaw_interval(
-    b: tuple[float, ...] | list[float],
-    z: tuple[float, ...] | list[float],
-    t_min: float,
-    t_max: float,
-) -> tuple[float, float]:
+def yaw_interval(b: Any, z: Any, t_min: float, t_max: float) -> tuple[float, float]:
     """Interval of yaw factors y in [0, 1] with ``t_min <= b_i + y z_i <= t_max`` for all i.
 
-    Empty when the returned lower end exceeds the upper end.
+    ``b``, ``z``: sequences of n floats (tuples, lists or arrays). Empty when the returned
+    lower end exceeds the upper end.
     """
     y_lo = 0.0
     y_hi = 1.0
-    for bi, zi in zip(b, z, strict=True):
+    for i in range(len(b)):
+        bi = b[i]
+        zi = z[i]
         if zi > 0.0:
             up = (t_max - bi) / zi
             low = (t_min - bi) / zi
@@ -212,6 +209,187 @@ def _yaw_interval(
         if low > y_lo:
             y_lo = low
     return (y_lo, y_hi)
+
+
+# The per-step functions below are module-level functions of plain floats and tuples (no
+# objects): the Python path calls them through Mixer, and quadmpc.sim.run.jit compiles these
+# same functions with numba for the compiled 1 kHz loop (one implementation of the math).
+# Argument ``k`` is Mixer.kernel_args: (c, rx, ry, rz, lo, hi, t_min, t_max, uniform).
+
+
+def mix4(f: float, tau_x: float, tau_y: float, tau_z: float, k: tuple) -> tuple:
+    """:meth:`Mixer.mix` for four rotors (unrolled): ``(t1, t2, t3, t4, saturated)``."""
+    c, rx, ry, rz, _, _, lo, hi, _ = k
+    c0, c1, c2, c3 = c
+    x0, x1, x2, x3 = rx
+    y0, y1, y2, y3 = ry
+    z0, z1, z2, z3 = rz
+    r0 = tau_x * x0 + tau_y * y0
+    r1 = tau_x * x1 + tau_y * y1
+    r2 = tau_x * x2 + tau_y * y2
+    r3 = tau_x * x3 + tau_y * y3
+    t0 = f * c0 + r0 + tau_z * z0
+    t1 = f * c1 + r1 + tau_z * z1
+    t2 = f * c2 + r2 + tau_z * z2
+    t3 = f * c3 + r3 + tau_z * z3
+    if lo <= t0 <= hi and lo <= t1 <= hi and lo <= t2 <= hi and lo <= t3 <= hi:
+        return (t0, t1, t2, t3, False)
+    return desaturate4(f, (r0, r1, r2, r3), (tau_z * z0, tau_z * z1, tau_z * z2, tau_z * z3), k)
+
+
+def desaturate4(f: float, r: tuple, z: tuple, k: tuple) -> tuple:
+    """Steps 2-5 of the saturation policy for four rotors; ``r``, ``z``: roll/pitch and yaw
+    rotor patterns. Raises ValueError for a non-finite demand."""
+    c, _, _, _, lo_, hi_, t_min, t_max, uniform = k
+    c0, c1, c2, c3 = c
+    lo0, lo1, lo2, lo3 = lo_
+    hi0, hi1, hi2, hi3 = hi_
+    r0, r1, r2, r3 = r
+    if not (math.isfinite(f) and math.isfinite(r0 + r1 + r2 + r3 + z[0] + z[1] + z[2] + z[3])):
+        raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
+    # Step 2: full roll/pitch and collective with a reduced yaw y in [0, 1], if one fits.
+    y_lo, y_hi = yaw_interval((f * c0 + r0, f * c1 + r1, f * c2 + r2, f * c3 + r3), z, t_min, t_max)
+    if y_lo <= y_hi:
+        return (
+            clip(f * c0 + r0 + y_hi * z[0], t_min, t_max),
+            clip(f * c1 + r1 + y_hi * z[1], t_min, t_max),
+            clip(f * c2 + r2 + y_hi * z[2], t_min, t_max),
+            clip(f * c3 + r3 + y_hi * z[3], t_min, t_max),
+            True,
+        )
+    # Step 3: largest s in [0, 1] with max_i(lo_i - s rho_i) <= min_j(hi_j - s rho_j),
+    # rho_i = r_i / c_i; s = 1 when the full roll/pitch torque fits.
+    p0, p1, p2, p3 = r0 / c0, r1 / c1, r2 / c2, r3 / c3
+    F_lo = max(lo0 - p0, lo1 - p1, lo2 - p2, lo3 - p3)
+    F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3)
+    s = 1.0
+    if F_lo > F_hi:
+        # Pairwise: s (rho_j - rho_i) <= hi_j - lo_i whenever rho_j > rho_i
+        # (hi_j - lo_i > 0 for every pair, checked by MixerGeometry).
+        if uniform:  # equal shares: the binding pair is (min rho, max rho)
+            s = (hi0 - lo0) / (max(p0, p1, p2, p3) - min(p0, p1, p2, p3))
+        else:
+            rho = (p0, p1, p2, p3)
+            lo = (lo0, lo1, lo2, lo3)
+            hi = (hi0, hi1, hi2, hi3)
+            for i in range(3):
+                for j in range(i + 1, 4):
+                    d = rho[j] - rho[i]
+                    if d > 0.0:
+                        cand = (hi[j] - lo[i]) / d
+                    elif d < 0.0:
+                        cand = (lo[j] - hi[i]) / d
+                    else:
+                        continue
+                    if cand < s:
+                        s = cand
+        p0, p1, p2, p3 = s * p0, s * p1, s * p2, s * p3
+        r0, r1, r2, r3 = s * r0, s * r1, s * r2, s * r3
+        F_lo = max(lo0 - p0, lo1 - p1, lo2 - p2, lo3 - p3)
+        F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3)
+        if F_lo > F_hi:  # only by round-off, at the extreme s
+            F_lo = F_hi = 0.5 * (F_lo + F_hi)
+    # Step 4: collective clipped to the range that fits s r.
+    F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
+    b0 = F * c0 + r0
+    b1 = F * c1 + r1
+    b2 = F * c2 + r2
+    b3 = F * c3 + r3
+    # Step 5: largest yaw factor in [0, 1] that the remaining room allows (0 always fits).
+    y = yaw_interval((b0, b1, b2, b3), z, t_min, t_max)[1]
+    if y < 0.0:  # round-off only: a rotor already at a limit
+        y = 0.0
+    return (
+        clip(b0 + y * z[0], t_min, t_max),
+        clip(b1 + y * z[1], t_min, t_max),
+        clip(b2 + y * z[2], t_min, t_max),
+        clip(b3 + y * z[3], t_min, t_max),
+        True,
+    )
+
+
+def mix_into(out: Any, f: float, tau_x: float, tau_y: float, tau_z: float, k: tuple) -> bool:
+    """:meth:`Mixer.mix_n` for any n: the n rotor thrusts go to ``out`` (a list or array of n
+    floats, written in place); returns the saturation flag. Raises ValueError for a non-finite
+    demand."""
+    c, rx, ry, rz, lo_, hi_, t_min, t_max, uniform = k
+    n = len(c)
+    lo = t_min
+    hi = t_max
+    inside = True
+    for i in range(n):
+        ti = f * c[i] + (tau_x * rx[i] + tau_y * ry[i]) + tau_z * rz[i]
+        out[i] = ti
+        if not lo <= ti <= hi:
+            inside = False
+    if inside:
+        return False
+    r = [tau_x * rx[i] + tau_y * ry[i] for i in range(n)]
+    z = [tau_z * rz[i] for i in range(n)]
+    total = 0.0
+    for i in range(n):
+        total += r[i]
+    for i in range(n):
+        total += z[i]
+    if not (math.isfinite(f) and math.isfinite(total)):
+        raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
+    # Step 2: full roll/pitch and collective with a reduced yaw y in [0, 1], if one fits.
+    b = [f * c[i] + r[i] for i in range(n)]
+    y_lo, y_hi = yaw_interval(b, z, t_min, t_max)
+    if y_lo <= y_hi:
+        for i in range(n):
+            out[i] = clip(b[i] + y_hi * z[i], t_min, t_max)
+        return True
+    # Step 3: largest s in [0, 1] with max_i(lo_i - s rho_i) <= min_j(hi_j - s rho_j).
+    p = [r[i] / c[i] for i in range(n)]
+    F_lo, F_hi = _collective_range(lo_, hi_, p)
+    s = 1.0
+    if F_lo > F_hi:
+        if uniform:  # equal shares: the binding pair is (min rho, max rho)
+            p_max = p[0]
+            p_min = p[0]
+            for i in range(1, n):
+                p_max = max(p_max, p[i])
+                p_min = min(p_min, p[i])
+            s = (hi_[0] - lo_[0]) / (p_max - p_min)
+        else:
+            for i in range(n - 1):
+                for j in range(i + 1, n):
+                    d = p[j] - p[i]
+                    if d > 0.0:
+                        cand = (hi_[j] - lo_[i]) / d
+                    elif d < 0.0:
+                        cand = (lo_[j] - hi_[i]) / d
+                    else:
+                        continue
+                    if cand < s:
+                        s = cand
+        for i in range(n):
+            p[i] = s * p[i]
+            r[i] = s * r[i]
+        F_lo, F_hi = _collective_range(lo_, hi_, p)
+        if F_lo > F_hi:  # only by round-off, at the extreme s
+            F_lo = F_hi = 0.5 * (F_lo + F_hi)
+    # Step 4: collective clipped to the range that fits s r.
+    F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
+    b = [F * c[i] + r[i] for i in range(n)]
+    # Step 5: largest yaw factor in [0, 1] that the remaining room allows (0 always fits).
+    y = yaw_interval(b, z, t_min, t_max)[1]
+    if y < 0.0:  # round-off only: a rotor already at a limit
+        y = 0.0
+    for i in range(n):
+        out[i] = clip(b[i] + y * z[i], t_min, t_max)
+    return True
+
+
+def _collective_range(lo: Any, hi: Any, p: Any) -> tuple[float, float]:
+    """``(max_i(lo_i - p_i), min_i(hi_i - p_i))``: the collectives that fit ``p``."""
+    F_lo = lo[0] - p[0]
+    F_hi = hi[0] - p[0]
+    for i in range(1, len(p)):
+        F_lo = max(F_lo, lo[i] - p[i])
+        F_hi = min(F_hi, hi[i] - p[i])
+    return F_lo, F_hi
 
 
 class Mixer:
@@ -232,9 +410,9 @@ class Mixer:
         "_A",
         "_c",
         "_hi",
+        "_k",
         "_lo",
         "_n",
-        "_pairs",
         "_rx",
         "_ry",
         "_rz",
@@ -251,7 +429,6 @@ class Mixer:
         A = geometry.allocation_matrix()
         inv = geometry.inverse()
         self._n = A.shape[1]
-        self._pairs = tuple((i, j) for i in range(self._n) for j in range(i + 1, self._n))
         self._A = tuple(tuple(float(v) for v in row) for row in A)
         # Columns of A^-1: rotor thrust per unit collective / tau_x / tau_y / tau_z.
         self._c = tuple(float(v) for v in inv[:, 0])
@@ -265,6 +442,17 @@ class Mixer:
         self._hi = tuple(geometry.t_max / c for c in self._c)
         # Equal collective shares (a symmetric layout): a shortcut in step 3.
         self._uniform = max(self._c) - min(self._c) <= 1e-12 * max(self._c)
+        self._k = (
+            self._c,
+            self._rx,
+            self._ry,
+            self._rz,
+            self._lo,
+            self._hi,
+            self._t_min,
+            self._t_max,
+            self._uniform,
+        )
 
     @property
     def coefficients(
@@ -278,6 +466,14 @@ class Mixer:
     def limits(self) -> tuple[float, float]:
         """Rotor thrust limits ``(t_min, t_max)`` [N]."""
         return self._t_min, self._t_max
+
+    @property
+    def kernel_args(self) -> tuple:
+        """The coefficients the module-level per-step functions take (:func:`mix4`,
+        :func:`mix_into`): ``(c, rx, ry, rz, lo, hi, t_min, t_max, uniform)``, with ``c, rx,
+        ry, rz`` the columns of A^-1 (A^+), ``lo_i = t_min / c_i``, ``hi_i = t_max / c_i`` and
+        ``uniform`` True for equal collective shares."""
+        return self._k
 
     def mix(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:
         """Rotor thrusts for a collective thrust and body torques (see the module's policy).
@@ -302,159 +498,14 @@ class Mixer:
         """
         if self._n != 4:
             return self.mix_n(f, tau_x, tau_y, tau_z)
-        c0, c1, c2, c3 = self._c
-        x0, x1, x2, x3 = self._rx
-        y0, y1, y2, y3 = self._ry
-        z0, z1, z2, z3 = self._rz
-        r0 = tau_x * x0 + tau_y * y0
-        r1 = tau_x * x1 + tau_y * y1
-        r2 = tau_x * x2 + tau_y * y2
-        r3 = tau_x * x3 + tau_y * y3
-        t0 = f * c0 + r0 + tau_z * z0
-        t1 = f * c1 + r1 + tau_z * z1
-        t2 = f * c2 + r2 + tau_z * z2
-        t3 = f * c3 + r3 + tau_z * z3
-        lo = self._t_min
-        hi = self._t_max
-        if lo <= t0 <= hi and lo <= t1 <= hi and lo <= t2 <= hi and lo <= t3 <= hi:
-            return (t0, t1, t2, t3, False)
-        return self._desaturate(
-            f, (r0, r1, r2, r3), (tau_z * z0, tau_z * z1, tau_z * z2, tau_z * z3)
-        )
-
-    def _desaturate(
-        self, f: float, r: tuple[float, float, float, float], z: tuple[float, float, float, float]
-    ) -> tuple[float, float, float, float, bool]:
-        """Steps 2-5 of the saturation policy; ``r``, ``z``: roll/pitch and yaw rotor patterns."""
-        c0, c1, c2, c3 = self._c
-        lo0, lo1, lo2, lo3 = self._lo
-        hi0, hi1, hi2, hi3 = self._hi
-        t_min = self._t_min
-        t_max = self._t_max
-        r0, r1, r2, r3 = r
-        if not (math.isfinite(f) and math.isfinite(r0 + r1 + r2 + r3 + z[0] + z[1] + z[2] + z[3])):
-            raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
-        # Step 2: full roll/pitch and collective with a reduced yaw y in [0, 1], if one fits.
-        y_lo, y_hi = _yaw_interval(
-            (f * c0 + r0, f * c1 + r1, f * c2 + r2, f * c3 + r3), z, t_min, t_max
-        )
-        if y_lo <= y_hi:
-            return (
-                _clip(f * c0 + r0 + y_hi * z[0], t_min, t_max),
-                _clip(f * c1 + r1 + y_hi * z[1], t_min, t_max),
-                _clip(f * c2 + r2 + y_hi * z[2], t_min, t_max),
-                _clip(f * c3 + r3 + y_hi * z[3], t_min, t_max),
-                True,
-            )
-        # Step 3: largest s in [0, 1] with max_i(lo_i - s rho_i) <= min_j(hi_j - s rho_j),
-        # rho_i = r_i / c_i; s = 1 when the full roll/pitch torque fits.
-        p0, p1, p2, p3 = r0 / c0, r1 / c1, r2 / c2, r3 / c3
-        F_lo = max(lo0 - p0, lo1 - p1, lo2 - p2, lo3 - p3)
-        F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3)
-        s = 1.0
-        if F_lo > F_hi:
-            # Pairwise: s (rho_j - rho_i) <= hi_j - lo_i whenever rho_j > rho_i
-            # (hi_j - lo_i > 0 for every pair, checked by MixerGeometry).
-            if self._uniform:  # equal shares: the binding pair is (min rho, max rho)
-                s = (hi0 - lo0) / (max(p0, p1, p2, p3) - min(p0, p1, p2, p3))
-            else:
-                rho = (p0, p1, p2, p3)
-                lo = (lo0, lo1, lo2, lo3)
-                hi = (hi0, hi1, hi2, hi3)
-                for i, j in _PAIRS:
-                    d = rho[j] - rho[i]
-                    if d > 0.0:
-                        cand = (hi[j] - lo[i]) / d
-                    elif d < 0.0:
-                        cand = (lo[j] - hi[i]) / d
-                    else:
-                        continue
-                    if cand < s:
-                        s = cand
-            p0, p1, p2, p3 = s * p0, s * p1, s * p2, s * p3
-            r0, r1, r2, r3 = s * r0, s * r1, s * r2, s * r3
-            F_lo = max(lo0 - p0, lo1 - p1, lo2 - p2, lo3 - p3)
-            F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3)
-            if F_lo > F_hi:  # only by round-off, at the extreme s
-                F_lo = F_hi = 0.5 * (F_lo + F_hi)
-        # Step 4: collective clipped to the range that fits s r.
-        F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
-        b0 = F * c0 + r0
-        b1 = F * c1 + r1
-        b2 = F * c2 + r2
-        b3 = F * c3 + r3
-        # Step 5: largest yaw factor in [0, 1] that the remaining room allows (0 always fits).
-        y = _yaw_interval((b0, b1, b2, b3), z, t_min, t_max)[1]
-        if y < 0.0:  # round-off only: a rotor already at a limit
-            y = 0.0
-        return (
-            _clip(b0 + y * z[0], t_min, t_max),
-            _clip(b1 + y * z[1], t_min, t_max),
-            _clip(b2 + y * z[2], t_min, t_max),
-            _clip(b3 + y * z[3], t_min, t_max),
-            True,
-        )
+        return mix4(f, tau_x, tau_y, tau_z, self._k)
 
     def mix_n(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:
         """:meth:`mix` for any n, in loops over the rotors (what :meth:`mix` runs for n > 4;
         for n = 4 the same policy, unrolled, agrees with it to round-off)."""
-        c, rx, ry, rz = self._c, self._rx, self._ry, self._rz
-        lo = self._t_min
-        hi = self._t_max
-        r = [tau_x * rx[i] + tau_y * ry[i] for i in range(self._n)]
-        z = [tau_z * zi for zi in rz]
-        t = [f * ci + ri + zi for ci, ri, zi in zip(c, r, z, strict=True)]
-        for ti in t:
-            if not lo <= ti <= hi:
-                return self._desaturate_n(f, r, z)
-        return (*t, False)
-
-    def _desaturate_n(self, f: float, r: list[float], z: list[float]) -> tuple[Any, ...]:
-        """Steps 2-5 of the saturation policy for n rotors (as :meth:`_desaturate`)."""
-        c, lo, hi = self._c, self._lo, self._hi
-        t_min = self._t_min
-        t_max = self._t_max
-        n = self._n
-        if not (math.isfinite(f) and math.isfinite(sum(r) + sum(z))):
-            raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
-        # Step 2: full roll/pitch and collective with a reduced yaw y in [0, 1], if one fits.
-        b = [f * c[i] + r[i] for i in range(n)]
-        y_lo, y_hi = _yaw_interval(b, z, t_min, t_max)
-        if y_lo <= y_hi:
-            return (*(_clip(b[i] + y_hi * z[i], t_min, t_max) for i in range(n)), True)
-        # Step 3: largest s in [0, 1] with max_i(lo_i - s rho_i) <= min_j(hi_j - s rho_j).
-        p = [r[i] / c[i] for i in range(n)]
-        F_lo = max(lo[i] - p[i] for i in range(n))
-        F_hi = min(hi[i] - p[i] for i in range(n))
-        s = 1.0
-        if F_lo > F_hi:
-            if self._uniform:  # equal shares: the binding pair is (min rho, max rho)
-                s = (hi[0] - lo[0]) / (max(p) - min(p))
-            else:
-                for i, j in self._pairs:
-                    d = p[j] - p[i]
-                    if d > 0.0:
-                        cand = (hi[j] - lo[i]) / d
-                    elif d < 0.0:
-                        cand = (lo[j] - hi[i]) / d
-                    else:
-                        continue
-                    if cand < s:
-                        s = cand
-            p = [s * v for v in p]
-            r = [s * v for v in r]
-            F_lo = max(lo[i] - p[i] for i in range(n))
-            F_hi = min(hi[i] - p[i] for i in range(n))
-            if F_lo > F_hi:  # only by round-off, at the extreme s
-                F_lo = F_hi = 0.5 * (F_lo + F_hi)
-        # Step 4: collective clipped to the range that fits s r.
-        F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
-        b = [F * c[i] + r[i] for i in range(n)]
-        # Step 5: largest yaw factor in [0, 1] that the remaining room allows (0 always fits).
-        y = _yaw_interval(b, z, t_min, t_max)[1]
-        if y < 0.0:  # round-off only: a rotor already at a limit
-            y = 0.0
-        return (*(_clip(b[i] + y * z[i], t_min, t_max) for i in range(n)), True)
+        out = [0.0] * self._n
+        sat = mix_into(out, f, tau_x, tau_y, tau_z, self._k)
+        return (*out, sat)
 
     def unmix(self, *t: float) -> tuple[float, float, float, float]:
         """Collective thrust and body torques produced by n rotor thrusts (``A t``).
