@@ -64,6 +64,19 @@ class InnerLoop:
         self._f = float(f)
         self._q = quat_from_mrp(m_ref)
 
+    @property
+    def reference(self) -> tuple[float, float, float, float, float]:
+        """The held set-point ``(q_r,w, q_r,x, q_r,y, q_r,z, f)``: attitude quaternion and
+        collective thrust [N] (what :meth:`set_reference` stored)."""
+        rw, rx, ry, rz = self._q
+        return (rw, rx, ry, rz, self._f)
+
+    @property
+    def kernel_args(self) -> tuple[tuple, tuple]:
+        """``((kp, kd, jd, gyro), mixer.kernel_args)``: the coefficients :func:`pd_torque` and
+        :func:`quad_thrusts` (or :func:`quadmpc.attitude.mixer.mix_into`) take."""
+        return (self._kp, self._kd, self._jd, self._gyro), self._k
+
     def rotor_thrusts(
         self, qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float
     ) -> tuple:

@@ -62,6 +62,7 @@ from quadmpc.sim.control.interface import (
 )
 from quadmpc.sim.control.loader import controller_label, resolve_spec
 from quadmpc.sim.control.loader import where as _where
+from quadmpc.sim.run import jit
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.scenarios import Scenario
@@ -1215,6 +1216,10 @@ class _Loop:
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
+        kern = None if (air or sensed or onboard or ticks) else jit.kernels()
+        if kern is not None:  # the compiled loop (quadmpc.sim.run.jit): same logs, same order
+            yield from self._run_compiled(kern, inner, ipp)
+            return
         ex = ey = ez = 0.0  # scenario force [N], world frame
         wx = wy = wz = 0.0
         n = 0
@@ -1281,6 +1286,72 @@ class _Loop:
                 if lagged:
                     lappend(read_f())  # what the lagged rotors really produced
                 n += 1
+        self._diverged(n)
+
+    def _run_compiled(
+        self, kern: Any, inner: InnerLoop, ipp: int
+    ) -> Generator[Observation, Any, None]:
+        """:meth:`run_full` with each controller period's physics steps in compiled code
+        (:func:`quadmpc.sim.run._jit_kernels.period`): the nominal air and true state, with
+        scenario forces and rotor lag. The MPC-rate rows, the controller and the divergence test
+        stay here; the compiled step also ends a period at the step the vehicle flips or leaves
+        the box (the Python loop sees that at the period's end)."""
+        plant, spm = self.plant, self.spm
+        m, d = plant.model, plant.data
+        nr = plant.params.n_rotors
+        a0 = plant.params.actuator_ids[0]
+        q0, v0 = plant.params.qpos_adr, plant.params.dof_adr
+        pose = d.qpos[q0 : q0 + 7]
+        rates = d.qvel[v0 + 3 : v0 + 6]
+        ctrl = d.ctrl[a0 : a0 + nr]
+        actf = d.actuator_force[a0 : a0 + nr]
+        xfrc = plant.xfrc
+        lagged = m.na > 0
+        total = self.K * spm
+        qbuf = np.zeros(total * 7)
+        fbuf = np.zeros(total * (nr + 1))
+        lbuf = np.zeros(total * nr if lagged else 1)
+        steps = sorted(s for s in self.forces if 0 <= s < total)
+        fstep = np.array(steps, dtype=np.int64)
+        fval = np.array([self.forces[s] for s in steps], dtype=float).reshape(-1, 3)
+        st = np.zeros(2, dtype=np.int64)  # next physics step, next scenario force
+        rbuf = np.zeros(nr + 1)  # the commands in force and the saturation flag
+        rout = np.zeros(nr)
+        ref = np.zeros(5)
+        gains, mk = inner.kernel_args
+        mp, dp = m._address, d._address
+        period = kern.period
+        n = 0
+
+        def keep(n: int) -> None:
+            self.qlog = qbuf[: n * 7]  # type: ignore[assignment]
+            self.flog = fbuf[: n * (nr + 1)]  # type: ignore[assignment]
+            if lagged:
+                self.laglog = lbuf[: n * nr]  # type: ignore[assignment]
+
+        for k in range(self.K):
+            if k and self._diverged(n):
+                return
+            held = yield from self._mpc_step(k, n)
+            if held is None:  # the controller failed: the run ends here
+                return
+            inner.set_reference(held.f, held.m_ref)
+            ref[:] = inner.reference
+            center = self.r_now[k]
+            try:
+                code = period(
+                    mp, dp, pose, rates, ctrl, actf, xfrc, qbuf, fbuf, lbuf, st, spm, ipp,
+                    lagged, fstep, fval, ref, gains, mk, rbuf, rout, center,
+                )  # fmt: skip
+            except ValueError as exc:  # non-finite demand: the vehicle diverged
+                n = int(st[0])
+                keep(n)
+                self._diverged(n, f"non-finite rotor demand ({exc})")
+                return
+            n = int(st[0])
+            keep(n)
+            if code and self._diverged(n):
+                return
         self._diverged(n)
 
     def result(self, sc: Scenario, settings: RunSettings, cfg: MPCConfig, wall: float) -> RunResult:

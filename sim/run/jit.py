@@ -1,0 +1,116 @@
+"""The 1 kHz loop of a full-mode run in compiled code (issue 18), with the Python loop as the
+reference and the fallback.
+
+What is compiled: one controller period of :meth:`quadmpc.sim.run.cascade._Loop.run_full`, i.e.
+per physics step the scenario force, the MRP PD law (:func:`quadmpc.attitude.inner_loop.pd_torque`),
+the mixer (:func:`~quadmpc.attitude.inner_loop.quad_thrusts`, :func:`~quadmpc.attitude.mixer.mix4`,
+:func:`~quadmpc.attitude.mixer.mix_into`), the rotor commands, ``mj_step`` and the 1 kHz logs. The
+attitude functions are the same Python functions the Python path calls: numba compiles them
+(``register_jitable``), there is no second copy of the math. The MPC, the observation and the
+MPC-rate rows stay in Python, at their period.
+
+MuJoCo's ``mj_step`` is called from the compiled loop through the C library the Python bindings
+load (``libmujoco.so`` next to the ``mujoco`` package), with the model and data addresses of the
+bindings' objects. No physics callback is installed (nothing process-global is changed), so there
+is no RK4 stage to count and no field offset of ``mjData`` to trust: the loop reads and writes the
+bindings' own numpy views (``qpos``, ``qvel``, ``ctrl``, ``actuator_force``, ``xfrc_applied``).
+A start-up self-check steps a scratch model both ways and requires bit-identical states; if it
+fails (or numba is missing, or ``QUADMPC_JIT=0``), runs take the Python path, with one warning
+when the JIT was wanted but could not be used.
+
+The compiled code is cached (numba ``cache=True``) in a folder named after the MuJoCo and numba
+versions and a hash of the compiled sources: ``$QUADMPC_JIT_CACHE``, else
+``$XDG_CACHE_HOME/quadmpc`` (``~/.cache/quadmpc``). The first use in a fresh environment prints
+one line to stderr while it compiles (about 2 s).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+import mujoco
+
+__all__ = ["cache_dir", "kernels", "wanted"]
+
+_STATE: dict[str, object] = {}
+
+
+def wanted() -> bool:
+    """False when ``QUADMPC_JIT=0`` (read at every run, so a test or a user can switch it)."""
+    return os.environ.get("QUADMPC_JIT", "1").strip() != "0"
+
+
+def _sources_hash() -> str:
+    """A hash of the files whose code is compiled (the loop and the attitude functions): numba's
+    cache checks only the calling file's time stamp, so the folder name carries the rest."""
+    from quadmpc.attitude import inner_loop, mixer
+
+    h = hashlib.sha256()
+    here = Path(__file__).with_name("_jit_kernels.py")
+    for p in (here, Path(inner_loop.__file__), Path(mixer.__file__)):
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def cache_dir() -> Path:
+    """Where the compiled code is cached (see the module docstring)."""
+    import numba
+
+    base = os.environ.get("QUADMPC_JIT_CACHE")
+    if base:
+        root = Path(base)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = (Path(xdg) if xdg else Path.home() / ".cache") / "quadmpc"
+    name = f"jit-mujoco{mujoco.__version__}-numba{numba.__version__}-{_sources_hash()}"
+    return root / name
+
+
+def _warn_once(why: str) -> None:
+    if not _STATE.get("warned"):
+        _STATE["warned"] = True
+        warnings.warn(
+            f"quadmpc: the compiled 1 kHz loop is off ({why}); runs take the Python path",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+
+
+def kernels() -> ModuleType | None:
+    """The compiled kernels, or None when runs take the Python path (``QUADMPC_JIT=0``, numba
+    missing, or the start-up check failed: one warning then)."""
+    if not wanted():
+        return None
+    if "kernels" in _STATE:
+        return _STATE["kernels"]  # type: ignore[return-value]
+    _STATE["kernels"] = None
+    try:
+        import numba
+    except ImportError:
+        _warn_once("numba is not installed")
+        return None
+    try:
+        where = cache_dir()
+        cold = not where.is_dir() or not any(where.rglob("*.nbi"))
+        where.mkdir(parents=True, exist_ok=True)
+        numba.config.CACHE_DIR = str(where)
+        if cold:
+            print(
+                "quadmpc: compiling the 1 kHz loop with numba "
+                f"(once, about 2 s; cached in {where})",
+                file=sys.stderr,
+                flush=True,
+            )
+        from quadmpc.sim.run import _jit_kernels as k
+
+        k.self_check()
+    except Exception as exc:
+        _warn_once(f"{type(exc).__name__}: {exc}")
+        return None
+    _STATE["kernels"] = k
+    return k
