@@ -251,17 +251,37 @@ class SensorModel:
     def attitude(self, i: int, qw: float, qx: float, qy: float, qz: float) -> Quat:
         """Measured attitude at step ``i``: ``q ⊗ dq_i`` (w, x, y, z), body-frame error."""
         dw, dx, dy, dz = self._att[i]
-        return (
-            qw * dw - qx * dx - qy * dy - qz * dz,
-            qw * dx + qx * dw + qy * dz - qz * dy,
-            qw * dy - qx * dz + qy * dw + qz * dx,
-            qw * dz + qx * dy - qy * dx + qz * dw,
-        )
+        return measured_attitude(qw, qx, qy, qz, dw, dx, dy, dz)
 
     def gyro(self, i: int, wx: float, wy: float, wz: float) -> Vec3:
         """Measured body rates at step ``i`` [rad/s]: true rates + bias + white noise."""
         o = self._gyro[i]
-        return (wx + o[0], wy + o[1], wz + o[2])
+        return measured_rates(wx, wy, wz, o[0], o[1], o[2])
+
+    def onboard_draws(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pre-drawn attitude errors ``dq_i`` (n, 4) and gyro offsets (bias + noise) (n, 3)
+        as arrays (the compiled loop's copy of the same numbers)."""
+        att = np.array(self._att, dtype=float).reshape(-1, 4)
+        gyro = np.array(self._gyro, dtype=float).reshape(-1, 3)
+        return att, gyro
+
+
+def measured_attitude(
+    qw: float, qx: float, qy: float, qz: float, dw: float, dx: float, dy: float, dz: float
+) -> Quat:
+    """``q ⊗ dq`` (w, x, y, z): the attitude ``q`` with the body-frame error ``dq``. Plain floats
+    (the Python loop and the compiled one call this function)."""
+    return (
+        qw * dw - qx * dx - qy * dy - qz * dz,
+        qw * dx + qx * dw + qy * dz - qz * dy,
+        qw * dy - qx * dz + qy * dw + qz * dx,
+        qw * dz + qx * dy - qy * dx + qz * dw,
+    )
+
+
+def measured_rates(wx: float, wy: float, wz: float, ox: float, oy: float, oz: float) -> Vec3:
+    """Body rates ``w + o`` [rad/s]: the true rates plus the offset (bias + noise) ``o``."""
+    return (wx + ox, wy + oy, wz + oz)
 
 
 class DelayLine:

@@ -20,6 +20,8 @@ from numba.extending import overload, register_jitable
 
 from quadmpc.attitude import inner_loop as _il
 from quadmpc.attitude import mixer as _mx
+from quadmpc.sim.conditions import aero as _aero
+from quadmpc.sim.conditions import sensors as _sensors
 
 for _f in (
     _mx.clip,
@@ -30,6 +32,9 @@ for _f in (
     _mx.mix_into,
     _il.pd_torque,
     _il.quad_thrusts,
+    _aero.drag_force_quat,
+    _sensors.measured_attitude,
+    _sensors.measured_rates,
 ):
     register_jitable(_f)
 
@@ -90,20 +95,15 @@ def step_n(mp: int, dp: int, n: int) -> None:
 def period(
     mp,
     dp,
-    pose,
-    rates,
-    ctrl,
-    actf,
-    xfrc,
-    qlog,
-    flog,
-    llog,
+    io,
+    logs,
     st,
-    steps,
-    ipp,
-    lagged,
+    fst,
+    opts,
     fstep,
     fval,
+    air,
+    onboard,
     ref,
     gains,
     k,
@@ -111,16 +111,27 @@ def period(
     rout,
     center,
 ):
-    """One controller period of ``_Loop.run_full`` (nominal conditions, scenario forces, rotor
-    lag): ``steps`` physics steps from step ``st[0]``; ``st[1]`` is the next scenario force.
+    """One controller period of ``_Loop.run_full``: ``opts = (steps, ipp, lagged, log_v)``
+    physics steps from step ``st[0]``; ``st[1]`` is the next scenario force, ``fst`` the
+    scenario force in force [N] (world frame).
 
-    Per step, as the Python loop: the scenario force from this step on, the PD law and the mixer
-    every ``ipp`` steps (the held ``rbuf`` otherwise), the rotor commands, ``mj_step``, and the
-    logs (pose before the step, the commands and saturation flag, the lagged rotors' forces).
-    Returns 0, or 1 when the vehicle flipped, left the box around ``center`` or is not finite
-    after step ``st[0] - 1`` (the period ends there). A non-finite demand raises the mixer's
-    ValueError with ``st[0]`` at the step it happened.
+    ``io = (pose, rates, vel, ctrl, actf, xfrc)``: the views into MjData; ``logs = (qlog, flog,
+    llog, vlog, fdrag)``: the flat 1 kHz logs and the MPC row's drag force; ``air = (on,
+    wind_on, W, kx, ky, kz)``: drag from the air velocity with the wind series ``W`` (n, 3);
+    ``onboard = (on, att, gyro)``: the pre-drawn attitude errors and gyro offsets.
+
+    Per step, in the Python loop's order: the scenario force from this step on, the drag, the PD
+    law and the mixer every ``ipp`` steps (on the onboard sensors' attitude and rates), the
+    rotor commands, ``mj_step``, and the logs (pose and velocity before the step, the commands
+    and saturation flag, the lagged rotors' forces). Returns 0, or 1 when the vehicle flipped,
+    left the box around ``center`` or is not finite after step ``st[0] - 1`` (the period ends
+    there). A non-finite demand raises the mixer's ValueError, ``st[0]`` at that step.
     """
+    pose, rates, vel, ctrl, actf, xfrc = io
+    qlog, flog, llog, vlog, fdrag = logs
+    steps, ipp, lagged, log_v = opts
+    air_on, wind_on, W, kx, ky, kz = air
+    ob_on, att, gyr = onboard
     n = st[0]
     fi = st[1]
     nr = rout.shape[0]
@@ -131,36 +142,67 @@ def period(
     rz = ref[3]
     f = ref[4]
     nf = fstep.shape[0]
+    wx = 0.0
+    wy = 0.0
+    wz = 0.0
     for i in range(steps):
         if fi < nf and fstep[fi] == n:
-            xfrc[0] = fval[fi, 0]
-            xfrc[1] = fval[fi, 1]
-            xfrc[2] = fval[fi, 2]
-            xfrc[3] = 0.0
-            xfrc[4] = 0.0
-            xfrc[5] = 0.0
+            fst[0] = fval[fi, 0]
+            fst[1] = fval[fi, 1]
+            fst[2] = fval[fi, 2]
+            if not air_on:
+                xfrc[0] = fst[0]
+                xfrc[1] = fst[1]
+                xfrc[2] = fst[2]
+                xfrc[3] = 0.0
+                xfrc[4] = 0.0
+                xfrc[5] = 0.0
             fi += 1
             st[1] = fi
         for j in range(7):
             qlog[n * 7 + j] = pose[j]
-        if ipp == 1 or i % ipp == 0:
-            t1, t2, t3 = _il.pd_torque(
-                rw,
-                rx,
-                ry,
-                rz,
+        if log_v:
+            vlog[n * 3] = vel[0]
+            vlog[n * 3 + 1] = vel[1]
+            vlog[n * 3 + 2] = vel[2]
+        if air_on:
+            if wind_on:
+                wx = W[n, 0]
+                wy = W[n, 1]
+                wz = W[n, 2]
+            ax, ay, az = _aero.drag_force_quat(
+                kx,
+                ky,
+                kz,
                 pose[3],
                 pose[4],
                 pose[5],
                 pose[6],
-                rates[0],
-                rates[1],
-                rates[2],
-                kp,
-                kd,
-                jd,
-                gyro,
+                vel[0] - wx,
+                vel[1] - wy,
+                vel[2] - wz,
             )
+            xfrc[0] = fst[0] + ax
+            xfrc[1] = fst[1] + ay
+            xfrc[2] = fst[2] + az
+            if i == 0:
+                fdrag[0] = ax
+                fdrag[1] = ay
+                fdrag[2] = az
+        if ipp == 1 or i % ipp == 0:
+            qw = pose[3]
+            qx = pose[4]
+            qy = pose[5]
+            qz = pose[6]
+            bx = rates[0]
+            by = rates[1]
+            bz = rates[2]
+            if ob_on:
+                qw, qx, qy, qz = _sensors.measured_attitude(
+                    qw, qx, qy, qz, att[n, 0], att[n, 1], att[n, 2], att[n, 3]
+                )
+                bx, by, bz = _sensors.measured_rates(bx, by, bz, gyr[n, 0], gyr[n, 1], gyr[n, 2])
+            t1, t2, t3 = _il.pd_torque(rw, rx, ry, rz, qw, qx, qy, qz, bx, by, bz, kp, kd, jd, gyro)
             sat = _mix_step(f, t1, t2, t3, k, rout)
             for j in range(nr):
                 rbuf[j] = rout[j]

@@ -1216,7 +1216,8 @@ class _Loop:
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
-        kern = None if (air or sensed or onboard or ticks) else jit.kernels()
+        # the controller on its own schedule (e.g. PX4's rate) steps inside a period: Python path
+        kern = None if ticks else jit.kernels()
         if kern is not None:  # the compiled loop (quadmpc.sim.run.jit): same logs, same order
             yield from self._run_compiled(kern, inner, ipp)
             return
@@ -1292,35 +1293,52 @@ class _Loop:
         self, kern: Any, inner: InnerLoop, ipp: int
     ) -> Generator[Observation, Any, None]:
         """:meth:`run_full` with each controller period's physics steps in compiled code
-        (:func:`quadmpc.sim.run._jit_kernels.period`): the nominal air and true state, with
-        scenario forces and rotor lag. The MPC-rate rows, the controller and the divergence test
-        stay here; the compiled step also ends a period at the step the vehicle flips or leaves
-        the box (the Python loop sees that at the period's end)."""
-        plant, spm = self.plant, self.spm
+        (:func:`quadmpc.sim.run._jit_kernels.period`): scenario forces, drag with the wind
+        series, the onboard attitude and gyro errors and rotor lag act in the compiled step; the
+        position / velocity measurements and the filter are fed, after each period, from the
+        logged states of its steps (the MPC reads them only at its period); the MPC-rate rows,
+        the controller and the divergence test stay here. The compiled step also ends a period
+        at the step the vehicle flips or leaves the box (the Python loop sees that at the
+        period's end)."""
+        plant, spm, env = self.plant, self.spm, self.env
         m, d = plant.model, plant.data
         nr = plant.params.n_rotors
         a0 = plant.params.actuator_ids[0]
         q0, v0 = plant.params.qpos_adr, plant.params.dof_adr
-        pose = d.qpos[q0 : q0 + 7]
-        rates = d.qvel[v0 + 3 : v0 + 6]
-        ctrl = d.ctrl[a0 : a0 + nr]
-        actf = d.actuator_force[a0 : a0 + nr]
-        xfrc = plant.xfrc
+        io = (
+            d.qpos[q0 : q0 + 7],
+            d.qvel[v0 + 3 : v0 + 6],
+            d.qvel[v0 : v0 + 3],
+            d.ctrl[a0 : a0 + nr],
+            d.actuator_force[a0 : a0 + nr],
+            plant.xfrc,
+        )
         lagged = m.na > 0
+        sensed = env.sensed
         total = self.K * spm
         qbuf = np.zeros(total * 7)
         fbuf = np.zeros(total * (nr + 1))
         lbuf = np.zeros(total * nr if lagged else 1)
+        vbuf = np.zeros(total * 3 if sensed else 1)
+        opts = (spm, ipp, lagged, sensed)
         steps = sorted(s for s in self.forces if 0 <= s < total)
         fstep = np.array(steps, dtype=np.int64)
         fval = np.array([self.forces[s] for s in steps], dtype=float).reshape(-1, 3)
+        kx, ky, kz = env.drag.args if env.drag is not None else (0.0, 0.0, 0.0)
+        W = np.array(env.W, dtype=float).reshape(-1, 3)
+        air = (env.air, env.wind_on, W, float(kx), float(ky), float(kz))
+        att, gyr = env.sm.onboard_draws() if env.onboard else (np.zeros((1, 4)), np.zeros((1, 3)))
+        onboard = (env.onboard, att, gyr)
         st = np.zeros(2, dtype=np.int64)  # next physics step, next scenario force
+        fst = np.zeros(3)  # the scenario force in force [N]
         rbuf = np.zeros(nr + 1)  # the commands in force and the saturation flag
         rout = np.zeros(nr)
         ref = np.zeros(5)
         gains, mk = inner.kernel_args
         mp, dp = m._address, d._address
         period = kern.period
+        sense = self._sense
+        read_q, read_v = plant.fast_io()[0], plant.fast_velocity()
         n = 0
 
         def keep(n: int) -> None:
@@ -1329,27 +1347,39 @@ class _Loop:
             if lagged:
                 self.laglog = lbuf[: n * nr]  # type: ignore[assignment]
 
+        def replay(a: int, b: int) -> None:
+            """The measurements of steps a .. b-1 (and the filter's updates), from the logs."""
+            for j in range(a, b):
+                sense(j, qbuf[7 * j : 7 * j + 7].tolist(), vbuf[3 * j : 3 * j + 3].tolist())
+
         for k in range(self.K):
             if k and self._diverged(n):
                 return
+            if sensed:
+                sense(n, read_q(), read_v())
             held = yield from self._mpc_step(k, n)
             if held is None:  # the controller failed: the run ends here
                 return
             inner.set_reference(held.f, held.m_ref)
             ref[:] = inner.reference
-            center = self.r_now[k]
+            logs = (qbuf, fbuf, lbuf, vbuf, self.f_drag[k])
+            n0 = n
             try:
                 code = period(
-                    mp, dp, pose, rates, ctrl, actf, xfrc, qbuf, fbuf, lbuf, st, spm, ipp,
-                    lagged, fstep, fval, ref, gains, mk, rbuf, rout, center,
+                    mp, dp, io, logs, st, fst, opts, fstep, fval, air, onboard, ref, gains, mk,
+                    rbuf, rout, self.r_now[k],
                 )  # fmt: skip
             except ValueError as exc:  # non-finite demand: the vehicle diverged
                 n = int(st[0])
                 keep(n)
+                if sensed:
+                    replay(n0 + 1, n + 1)
                 self._diverged(n, f"non-finite rotor demand ({exc})")
                 return
             n = int(st[0])
             keep(n)
+            if sensed:
+                replay(n0 + 1, n)
             if code and self._diverged(n):
                 return
         self._diverged(n)

@@ -49,11 +49,13 @@ def _sources_hash() -> str:
     """A hash of the files whose code is compiled (the loop and the attitude functions): numba's
     cache checks only the calling file's time stamp, so the folder name carries the rest."""
     from quadmpc.attitude import inner_loop, mixer
+    from quadmpc.sim.conditions import aero, sensors
 
     h = hashlib.sha256()
     here = Path(__file__).with_name("_jit_kernels.py")
-    for p in (here, Path(inner_loop.__file__), Path(mixer.__file__)):
-        h.update(p.read_bytes())
+    for mod in (inner_loop, mixer, aero, sensors):
+        h.update(Path(mod.__file__).read_bytes())
+    h.update(here.read_bytes())
     return h.hexdigest()[:12]
 
 
