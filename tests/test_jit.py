@@ -1,0 +1,325 @@
+"""The compiled 1 kHz loop (issue 18) against the Python loop, its reference.
+
+The Python loop is the reference: every paper scenario, every built-in vehicle and every
+condition is run through both and the 1 kHz logs must be bit-identical (the compiled step runs
+the same functions of attitude/ and conditions/ in the same order, without fast-math, so no
+operation differs). Then the fall-backs (QUADMPC_JIT=0, numba missing, an unusable cache
+folder), the exact step of a divergence, the cache and the one line printed while compiling.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmpc._api import _with_vehicle
+from quadmpc.sim.conditions.aero import AeroConfig
+from quadmpc.sim.conditions.bundle import Conditions
+from quadmpc.sim.conditions.estimator import KalmanConfig
+from quadmpc.sim.conditions.sensors import SensorConfig
+from quadmpc.sim.conditions.vehicle import VehicleConfig
+from quadmpc.sim.conditions.wind import WindConfig
+from quadmpc.sim.run import cascade, jit, scenarios
+from quadmpc.sim.run.scenarios import ForceStep
+
+BIN = Path(sys.executable).parent
+LOGS = ("pos", "quat", "rotor", "saturated", "f_act", "x", "x_est", "f_cmd", "mrp_ref")
+LOGS_CONDITIONS = (*LOGS, "f_drag", "wind")
+
+
+def _short(sc: scenarios.Scenario, **changes: object) -> scenarios.Scenario:
+    return replace(sc, duration=3.0, settle_time=1.0, **changes)
+
+
+class _Spy:
+    """Counts the compiled periods a run takes (so a test knows which loop ran)."""
+
+    def __init__(self, period):
+        self.period, self.calls = period, 0
+
+    def __call__(self, *args):
+        self.calls += 1
+        return self.period(*args)
+
+
+def _both(sc: scenarios.Scenario, settings: cascade.RunSettings | None = None):
+    """The run through the Python loop and through the compiled one (asserted compiled)."""
+    settings = settings or cascade.RunSettings()
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setenv("QUADMPC_JIT", "0")
+        a = cascade.run(sc, settings)
+        mp.setenv("QUADMPC_JIT", "1")
+        kern = jit.kernels()
+        assert kern is not None, "the compiled loop is not available here"
+        spy = _Spy(kern.period)
+        mp.setattr(kern, "period", spy)
+        b = cascade.run(sc, settings)
+    finally:
+        mp.undo()
+    assert spy.calls == len(b.t), "the compiled run did not take the compiled loop"
+    return a, b
+
+
+def _assert_same(a, b, fields=LOGS) -> None:
+    for f in fields:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.shape == y.shape, f
+        assert x.tobytes() == y.tobytes(), f"{f} differs between the Python and compiled loops"
+    assert a.status == b.status
+    assert a.divergence == b.divergence
+
+
+PAPER = {
+    "pulse": scenarios.pulse(),
+    "sweep-N20": scenarios.pulse(N=20),
+    "spiral": scenarios.spiral(),
+    "spiral-printed": scenarios.spiral_printed(),
+    "abrupt": scenarios.abrupt(),
+}
+
+
+@pytest.mark.parametrize("vehicle", ["quadrotor", "x2", "cf2", "hexa"])
+@pytest.mark.parametrize("name", list(PAPER))
+def test_paper_scenarios_and_vehicles_bit_identical(name, vehicle):
+    """Every paper scenario on every built-in vehicle: identical 1 kHz logs and MPC rows."""
+    sc = _with_vehicle(_short(PAPER[name]), vehicle, "vehicle")
+    a, b = _both(sc)
+    _assert_same(a, b)
+    assert np.all(np.isfinite(b.pos)) and b.pos.shape[0] == 3000
+
+
+def test_saturated_runs_are_identical_too():
+    """The desaturation branches (pulse on the hexa and the x2 saturate) take the same path."""
+    a, b = _both(_with_vehicle(_short(PAPER["spiral"]), "hexa", "vehicle"))
+    _assert_same(a, b)
+    assert b.saturated.sum() > 10  # the mixer's desaturation ran in the compiled loop
+
+
+SENSORS = SensorConfig(
+    position_noise_m=0.01,
+    velocity_noise_mps=0.02,
+    attitude_noise_deg=0.5,
+    gyro_noise_radps=0.01,
+    gyro_bias_radps=(0.01, 0.0, -0.01),
+    latency_s=0.005,
+    rate_hz=100.0,
+    seed=4,
+)
+CONDITIONS = {
+    "wind": Conditions(wind=WindConfig(mean=(2.0, 1.0, 0.0), turbulence="moderate", seed=3)),
+    "aero": Conditions(aero=AeroConfig(drag=(0.3, 0.3, 0.1))),
+    "sensors": Conditions(sensors=SENSORS),
+    "estimator": Conditions(
+        sensors=SensorConfig(position_noise_m=0.01, rate_hz=100.0, latency_s=0.003, seed=5),
+        estimator=KalmanConfig(enabled=True),
+    ),
+    "vehicle": Conditions(
+        vehicle=VehicleConfig(
+            mass_kg=1.1,
+            inertia_scale=1.2,
+            com_offset_m=(0.01, 0.0, 0.0),
+            rotor_thrust_scale=(1.0, 0.9, 1.0, 1.0),
+        )
+    ),
+    "all": Conditions(
+        wind=WindConfig(mean=(1.0, -1.0, 0.0), turbulence="light", seed=7),
+        sensors=SENSORS,
+        estimator=KalmanConfig(enabled=True),
+        vehicle=VehicleConfig(mass_kg=1.05, rotor_thrust_scale=(1.0, 0.95, 1.0, 1.0)),
+    ),
+}
+
+
+@pytest.mark.parametrize("lag", [None, 0.02])
+@pytest.mark.parametrize("name", list(CONDITIONS))
+def test_every_condition_bit_identical(name, lag):
+    """Each condition (and all at once), with and without rotor lag, and with scenario forces
+    switching in the middle of an MPC period: identical logs, drag and wind rows included."""
+    forces = (ForceStep(0.5037, (0.5, -0.3, 2.0), t_end=2.2011), ForceStep(1.0, (0.0, 0.2, 0.0)))
+    sc = _short(PAPER["abrupt"], conditions=CONDITIONS[name], disturbances=forces)
+    settings = cascade.RunSettings(rotor_lag_tau=lag) if lag else cascade.RunSettings()
+    a, b = _both(sc, settings)
+    _assert_same(a, b, LOGS_CONDITIONS)
+    if name in ("wind", "aero", "all"):
+        assert np.any(b.f_drag != 0.0)
+
+
+def test_inner_loop_at_a_lower_rate_and_daqp():
+    """An inner loop every 2nd physics step (the held commands) and the DAQP backend."""
+    settings = cascade.RunSettings(inner_dt=0.002, solver="daqp")
+    a, b = _both(_short(PAPER["spiral"]), settings)
+    _assert_same(a, b)
+
+
+def test_controller_on_its_own_schedule_takes_the_python_path(monkeypatch):
+    """PX4 at its own rate steps between the rows: that run stays on the Python loop."""
+    monkeypatch.setenv("QUADMPC_JIT", "1")
+    kern = jit.kernels()
+    spy = _Spy(kern.period)
+    monkeypatch.setattr(kern, "period", spy)
+    settings = cascade.RunSettings(controller="px4", px4_rate_hz=250.0)
+    r = cascade.run(_short(PAPER["spiral"]), settings)
+    assert r.status == "ok" and spy.calls == 0
+
+
+def test_flip_is_found_at_the_exact_physics_step():
+    """A vehicle that flips: the compiled loop ends at the first step whose state is upside
+    down (the Python loop sees it only at its period's end); before it, the logs agree."""
+    c = Conditions(vehicle=VehicleConfig(com_offset_m=(0.2, 0.0, 0.0), mass_kg=0.5))
+    sc = _short(PAPER["pulse"], conditions=c)
+    a, b = _both(sc)
+    assert a.status == b.status == "diverged"
+    assert "flipped" in b.divergence.cause and "flipped" in a.divergence.cause
+    n = b.pos.shape[0]
+    assert n < a.pos.shape[0]  # earlier than the period's end
+    assert a.pos.shape[0] - n < 50  # within the period
+    for f in ("pos", "quat", "rotor", "saturated"):
+        assert getattr(a, f)[:n].tobytes() == getattr(b, f).tobytes()
+    up = 1.0 - 2.0 * (a.quat[:, 1] ** 2 + a.quat[:, 2] ** 2)  # z of the body z axis
+    assert np.all(up[:n] >= 0.0)  # every logged state of the compiled run is upright
+    assert up[n] < 0.0  # the state after its last step is the first flipped one
+    assert b.divergence.t == pytest.approx(n * b.dt)
+
+
+def _fresh_state(monkeypatch):
+    monkeypatch.setattr(jit, "_STATE", {})
+
+
+def test_quadmpc_jit_0_is_the_python_path(monkeypatch):
+    monkeypatch.setenv("QUADMPC_JIT", "0")
+    _fresh_state(monkeypatch)
+    assert jit.kernels() is None
+
+
+def test_unusable_cache_folder_falls_back_with_one_warning(monkeypatch, tmp_path):
+    """A cache location that cannot be a folder (a file is there): one warning, Python path."""
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("QUADMPC_JIT", "1")
+    monkeypatch.setenv("QUADMPC_JIT_CACHE", str(blocker / "sub"))
+    _fresh_state(monkeypatch)
+    with pytest.warns(RuntimeWarning, match="compiled 1 kHz loop is off") as caught:
+        assert jit.kernels() is None
+        assert jit.kernels() is None
+    assert len(caught) == 1
+    r = cascade.run(_short(PAPER["spiral"]))  # the run itself is unaffected
+    assert r.status == "ok"
+
+
+def test_failed_self_check_falls_back_with_one_warning(monkeypatch):
+    """The start-up check (the compiled mj_step against the bindings') failing: Python path."""
+    from quadmpc.sim.run import _jit_kernels
+
+    def broken() -> None:
+        raise RuntimeError("the compiled mj_step differs from the bindings' in qpos")
+
+    monkeypatch.setenv("QUADMPC_JIT", "1")
+    monkeypatch.setattr(_jit_kernels, "self_check", broken)
+    _fresh_state(monkeypatch)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert jit.kernels() is None
+    assert [str(w.message) for w in caught] == [
+        "quadmpc: the compiled 1 kHz loop is off (RuntimeError: the compiled mj_step differs "
+        "from the bindings' in qpos); runs take the Python path"
+    ]
+
+
+def test_self_check_passes_and_would_see_a_wrong_library(monkeypatch):
+    """The real check passes; with the C step replaced by a no-op it fails (it can fail)."""
+    from quadmpc.sim.run import _jit_kernels
+
+    _jit_kernels.self_check()
+    monkeypatch.setattr(_jit_kernels, "step_n", lambda mp, dp, n: None)
+    with pytest.raises(RuntimeError, match="differs from the bindings'"):
+        _jit_kernels.self_check()
+
+
+def _cli(args, cache, env_extra=None, cwd=None):
+    env = {**os.environ, "QUADMPC_JIT_CACHE": str(cache), "QUADMPC_JIT": "1"}
+    env.update(env_extra or {})
+    return subprocess.run(
+        [str(BIN / "quadmpc"), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+SHORT = """
+name = "short"
+duration = 1.0
+initial_position = [0, 0, 1]
+
+[reference]
+shape = "waypoints"
+waypoints = [{ t = 0.0, position = [0, 0, 1] }, { t = 0.8, position = [0.3, 0.2, 1.2] }]
+
+[mpc]
+N = 30
+
+[run]
+mode = "full"
+"""
+
+
+def test_cli_compiles_once_prints_one_line_then_uses_the_cache(tmp_path):
+    """The user's path: `quadmpc run --config` in fresh processes with an empty cache folder.
+    The first prints one line while it compiles; the second finds the cache (no line); both
+    write the same 1 kHz series as QUADMPC_JIT=0."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SHORT)
+    cache = tmp_path / "cache"
+    outs = {}
+    for tag, extra in (("cold", None), ("warm", None), ("python", {"QUADMPC_JIT": "0"})):
+        out = tmp_path / tag
+        p = _cli(["run", "--config", str(cfg), "--out", str(out)], cache, extra, cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        lines = [x for x in p.stderr.splitlines() if "compiling the 1 kHz loop" in x]
+        assert len(lines) == (1 if tag == "cold" else 0), p.stderr
+        outs[tag] = out
+    assert next(iter(cache.iterdir())).name.startswith("jit-mujoco")
+    assert any(cache.rglob("*.nbi"))  # numba's cache index is there
+    tables = [_untimed_rows(next(o.rglob("timeseries.csv"))) for o in outs.values()]
+    assert len(tables[0]) == 20  # 1 s at the MPC's 50 ms
+    assert tables[0] == tables[1] == tables[2]
+
+
+def _untimed_rows(path: Path) -> list[dict[str, str]]:
+    """The CSV's rows without the wall-clock columns (qp_us, ctrl_us)."""
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        del r["qp_us"], r["ctrl_us"]
+    return rows
+
+
+def test_numba_missing_is_the_python_path_with_one_warning(tmp_path):
+    """Without numba (import blocked) a run takes the Python path and says so once."""
+    code = (
+        "import sys, warnings; sys.modules['numba'] = None\n"
+        "from dataclasses import replace\n"
+        "from quadmpc.sim.run import cascade, scenarios\n"
+        "sc = replace(scenarios.spiral(), duration=0.5, settle_time=0.0)\n"
+        "with warnings.catch_warnings(record=True) as w:\n"
+        "    warnings.simplefilter('always')\n"
+        "    r1 = cascade.run(sc); r2 = cascade.run(sc)\n"
+        "print(r1.status, r2.status, len(w), w[0].message if w else '')\n"
+    )
+    env = {**os.environ, "QUADMPC_JIT": "1", "QUADMPC_JIT_CACHE": str(tmp_path)}
+    p = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("ok ok 1 quadmpc: the compiled 1 kHz loop is off (numba is not")
