@@ -200,6 +200,25 @@ def test_quadmpc_jit_0_is_the_python_path(monkeypatch):
     assert jit.kernels() is None
 
 
+def test_auto_turns_the_compiled_loop_on_once_the_process_has_flown_enough(monkeypatch):
+    """QUADMPC_JIT unset (auto): short runs stay on the Python loop until the process has
+    flown AUTO_STEPS physics steps; from then on every run is compiled."""
+    from quadmpc.sim.run import _jit_kernels
+
+    monkeypatch.delenv("QUADMPC_JIT", raising=False)
+    _fresh_state(monkeypatch)
+    monkeypatch.setattr(jit, "AUTO_STEPS", 5000)
+    spy = _Spy(_jit_kernels.period)
+    monkeypatch.setattr(_jit_kernels, "period", spy)
+    sc = _short(PAPER["spiral"])  # 3000 physics steps
+    cascade.run(sc)
+    assert spy.calls == 0  # 3000 <= 5000: Python loop
+    r = cascade.run(sc)
+    assert spy.calls == len(r.t)  # 6000 > 5000: compiled
+    cascade.run(sc)
+    assert spy.calls == 2 * len(r.t)
+
+
 def test_unusable_cache_folder_falls_back_with_one_warning(monkeypatch, tmp_path):
     """A cache location that cannot be a folder (a file is there): one warning, Python path."""
     blocker = tmp_path / "file"

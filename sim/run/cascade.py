@@ -1217,7 +1217,7 @@ class _Loop:
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
         # the controller on its own schedule (e.g. PX4's rate) steps inside a period: Python path
-        kern = None if ticks else jit.kernels()
+        kern = None if ticks else jit.kernels(self.K * spm)
         if kern is not None:  # the compiled loop (quadmpc.sim.run.jit): same logs, same order
             yield from self._run_compiled(kern, inner, ipp)
             return

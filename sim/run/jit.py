@@ -15,8 +15,13 @@ bindings' objects. No physics callback is installed (nothing process-global is c
 is no RK4 stage to count and no field offset of ``mjData`` to trust: the loop reads and writes the
 bindings' own numpy views (``qpos``, ``qvel``, ``ctrl``, ``actuator_force``, ``xfrc_applied``).
 A start-up self-check steps a scratch model both ways and requires bit-identical states; if it
-fails (or numba is missing, or ``QUADMPC_JIT=0``), runs take the Python path, with one warning
-when the JIT was wanted but could not be used.
+fails (or numba is missing), runs take the Python path, with one warning.
+
+When: ``QUADMPC_JIT=1`` always, ``QUADMPC_JIT=0`` never, and by default (``auto``) once a
+process has flown :data:`AUTO_STEPS` physics steps (a study's worker, ``make run``, a long
+run): the start-up (about 1 s) is then paid back. A single short run stays on the Python loop,
+which is faster for it overall. Controllers on their own schedule (PX4 at its rate) and ideal
+mode always take the Python loop.
 
 The compiled code is cached (numba ``cache=True``) in a folder named after the MuJoCo and numba
 versions and a hash of the compiled sources: ``$QUADMPC_JIT_CACHE``, else
@@ -35,14 +40,37 @@ from types import ModuleType
 
 import mujoco
 
-__all__ = ["cache_dir", "kernels", "wanted"]
+__all__ = ["AUTO_STEPS", "cache_dir", "kernels", "mode", "wanted"]
 
 _STATE: dict[str, object] = {}
 
 
-def wanted() -> bool:
-    """False when ``QUADMPC_JIT=0`` (read at every run, so a test or a user can switch it)."""
-    return os.environ.get("QUADMPC_JIT", "1").strip() != "0"
+AUTO_STEPS = 240_000
+"""Physics steps (240 s of flight at 1 kHz) a process runs on the Python loop before ``auto``
+turns the compiled loop on: numba's import, the cache's load and the self-check cost about 1 s
+per process (about 2 s more the first time, to compile), which the compiled loop wins back in
+about 4 minutes of flight (it saves about 0.25 s per 60 s spiral)."""
+
+
+def mode() -> str:
+    """``QUADMPC_JIT``: ``"0"`` (Python loop), ``"1"`` (compiled loop) or ``"auto"`` (the
+    default: compiled once the process has flown :data:`AUTO_STEPS` physics steps). Read at
+    every run, so a test or a user can switch it."""
+    v = os.environ.get("QUADMPC_JIT", "auto").strip().lower()
+    return v if v in ("0", "1") else "auto"
+
+
+def wanted(n_steps: int = 0) -> bool:
+    """Whether a run of ``n_steps`` physics steps should take the compiled loop (its start-up
+    paid already, or worth paying: see :func:`mode`). Counts the steps of ``auto``'s budget."""
+    m = mode()
+    if m != "auto":
+        return m == "1"
+    if "kernels" in _STATE:
+        return True
+    flown = int(_STATE.get("flown", 0)) + n_steps  # type: ignore[call-overload]
+    _STATE["flown"] = flown
+    return flown > AUTO_STEPS
 
 
 def _sources_hash() -> str:
@@ -83,10 +111,11 @@ def _warn_once(why: str) -> None:
         )
 
 
-def kernels() -> ModuleType | None:
-    """The compiled kernels, or None when runs take the Python path (``QUADMPC_JIT=0``, numba
-    missing, or the start-up check failed: one warning then)."""
-    if not wanted():
+def kernels(n_steps: int = 0) -> ModuleType | None:
+    """The compiled kernels for a run of ``n_steps`` physics steps, or None when it takes the
+    Python path (:func:`wanted` says no, numba is missing, or the start-up check failed: one
+    warning then)."""
+    if not wanted(n_steps):
         return None
     if "kernels" in _STATE:
         return _STATE["kernels"]  # type: ignore[return-value]
