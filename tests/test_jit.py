@@ -190,6 +190,32 @@ def test_flip_is_found_at_the_exact_physics_step():
     assert b.divergence.t == pytest.approx(n * b.dt)
 
 
+def test_non_finite_demand_ends_both_loops_at_the_same_step(monkeypatch):
+    """A NaN collective thrust from the 11th MPC step on: the mixer's ValueError, raised in
+    compiled code, ends the run at the same physics step with the same cause as in Python."""
+    from quadmpc.attitude.inner_loop import InnerLoop
+
+    real = InnerLoop.set_reference
+    calls = {"n": 0}
+
+    def poisoned(self, f, m_ref):
+        calls["n"] += 1
+        real(self, float("nan") if calls["n"] > 10 else f, m_ref)
+
+    monkeypatch.setattr(InnerLoop, "set_reference", poisoned)
+    sc = _short(PAPER["spiral"])
+    calls["n"] = 0
+    monkeypatch.setenv("QUADMPC_JIT", "0")
+    a = cascade.run(sc)
+    calls["n"] = 0
+    monkeypatch.setenv("QUADMPC_JIT", "1")
+    b = cascade.run(sc)
+    assert a.status == b.status == "diverged"
+    assert b.divergence.cause.startswith("non-finite rotor demand (Mixer.mix: the demand")
+    assert a.divergence == b.divergence and b.divergence.t == pytest.approx(10 * 0.05)
+    _assert_same(a, b)
+
+
 def _fresh_state(monkeypatch):
     monkeypatch.setattr(jit, "_STATE", {})
 
