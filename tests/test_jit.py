@@ -122,6 +122,10 @@ CONDITIONS = {
         sensors=SensorConfig(position_noise_m=0.01, rate_hz=100.0, latency_s=0.003, seed=5),
         estimator=KalmanConfig(enabled=True),
     ),
+    "mocap-every-step-filter": Conditions(
+        sensors=SensorConfig(position_noise_m=0.01, latency_s=0.002, seed=6),
+        estimator=KalmanConfig(enabled=True),
+    ),
     "vehicle": Conditions(
         vehicle=VehicleConfig(
             mass_kg=1.1,

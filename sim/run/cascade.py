@@ -1347,10 +1347,17 @@ class _Loop:
             if lagged:
                 self.laglog = lbuf[: n * nr]  # type: ignore[assignment]
 
+        sm = env.sm
+        hold = sm.hold if sm is not None else 1
+
         def replay(a: int, b: int) -> None:
-            """The measurements of steps a .. b-1 (and the filter's updates), from the logs."""
+            """The measurements of steps a .. b-1 (and the filter's updates), from the logs.
+            Only the steps that take a sample or bring one to the filter change anything: at
+            the others ``_sense`` only sets ``seen``, which the next period's first step
+            (sensed live, before the MPC reads it) overwrites, so they are skipped."""
             for j in range(a, b):
-                sense(j, qbuf[7 * j : 7 * j + 7].tolist(), vbuf[3 * j : 3 * j + 3].tolist())
+                if j % hold == 0 or sm.fresh(j):
+                    sense(j, qbuf[7 * j : 7 * j + 7].tolist(), vbuf[3 * j : 3 * j + 3].tolist())
 
         for k in range(self.K):
             if k and self._diverged(n):
