@@ -40,15 +40,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _pids_of(folder: str) -> set[int]:
-    """The processes whose command line names ``folder`` (the cluster's own temp folder, so
-    only the processes this test started), and their descendants."""
+def _pids_of(*marks: str) -> set[int]:
+    """The processes whose command line names one of ``marks`` (the cluster's own temp folder,
+    or its Ray Client server's port, so only the processes this test started), and their
+    descendants."""
     named, parent = set(), {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
         try:
-            if folder in (d / "cmdline").read_bytes().decode(errors="replace"):
+            line = (d / "cmdline").read_bytes().decode(errors="replace").replace("\0", " ")
+            if any(m in line for m in marks):
                 named.add(int(d.name))
             parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
         except (OSError, ValueError, IndexError):
@@ -78,12 +80,16 @@ def test_a_study_on_a_two_node_cluster_on_loopback_gives_the_serial_table(tmp_pa
     ray_tmp = tempfile.mkdtemp(prefix="qrc")  # short: unix socket paths are limited
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
-    port = _free_port()
+    port, client_port = _free_port(), _free_port()
     address = f"127.0.0.1:{port}"
+    marks = (ray_tmp, f"--port={client_port} ")
     common = ["--num-cpus", "1", "--node-ip-address", "127.0.0.1", "--disable-usage-stats"]
     run = dict(capture_output=True, text=True, timeout=120, env=env)
     try:
+        # the head's Ray Client server (a daemon whose command line does not name the temp
+        # folder) on a port of its own, so that it is found and ended below (it was left running)
         head = [str(ray_cli), "start", "--head", "--port", str(port), "--temp-dir", ray_tmp]
+        head += ["--ray-client-server-port", str(client_port)]
         r = subprocess.run([*head, "--include-dashboard", "false", *common], **run)
         assert r.returncode == 0, r.stderr
         r = subprocess.run([str(ray_cli), "start", "--address", address, *common], **run)
@@ -98,12 +104,13 @@ def test_a_study_on_a_two_node_cluster_on_loopback_gives_the_serial_table(tmp_pa
     finally:
         # `ray stop` would end every Ray process of the machine, other users' too: end only
         # this cluster's (they name its temp folder), by process id
-        for pid in _pids_of(ray_tmp):
+        for pid in _pids_of(*marks):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and _pids_of(ray_tmp):
+        while time.monotonic() < deadline and _pids_of(*marks):
             time.sleep(0.2)
         import shutil
 
         shutil.rmtree(ray_tmp, ignore_errors=True)
+    assert not _pids_of(*marks), "a process of the test's cluster is still running"
