@@ -150,7 +150,7 @@ def quad_thrusts(f: float, t1: float, t2: float, t3: float, k: tuple) -> tuple:
     """Four rotor thrusts and the saturation flag for collective ``f`` [N] and torque [N m]:
     the unsaturated mix directly, else :func:`quadmpc.attitude.mixer.mix4` (``k``:
     ``Mixer.kernel_args``)."""
-    c, rx_, ry_, rz_, _, _, lo, hi, _ = k
+    c, rx_, ry_, rz_, _, _, lo, hi, _, _, _ = k
     c0, c1, c2, c3 = c
     x0, x1, x2, x3 = rx_
     y0, y1, y2, y3 = ry_

@@ -22,9 +22,16 @@ rotor-thrust patterns of ``A^-1`` for the collective ``F``, the roll/pitch torqu
 3. Otherwise roll/pitch authority first: ``s`` is the largest factor in [0, 1] for which *some*
    collective ``F`` fits ``F c + s r`` into the limits. ``s < 1`` scales ``(tau_x, tau_y)``
    down, keeping its direction.
+3b. With a collective range ``(f_floor, f_ceil)`` (``Mixer(..., collective=)``; the cascade
+   gives the run's thrust limits), the collective may move only within ``[min(f, f_floor),
+   max(f, f_ceil)]``: where the collective that fits ``s r`` lies outside it, ``s`` is reduced
+   further to the largest factor for which one inside fits (the conditions
+   ``lo_i - s rho_i <= max(f, f_ceil)`` and ``min(f, f_floor) <= hi_j - s rho_j``), so that the
+   mixer never pushes the real thrust past the limits the demand respects.
 4. Collective next: ``F`` is the demanded ``f`` clipped to the interval of collectives that fit
-   ``F c + s r`` (the collective shifts to make room for roll/pitch; it may be raised as well as
-   lowered, as in PX4's roll/pitch airmode, so roll/pitch authority is kept at low thrust).
+   ``F c + s r`` (and the range of 3b; the collective shifts to make room for roll/pitch; it may
+   be raised as well as lowered, as in PX4's roll/pitch airmode, so roll/pitch authority is kept
+   at low thrust).
 5. Yaw last: ``y`` is the largest factor in [0, 1] that keeps ``F c + s r + y z`` in the limits
    (yaw gets only the room that is left, with its sign kept).
 
@@ -214,12 +221,13 @@ def yaw_interval(b: Any, z: Any, t_min: float, t_max: float) -> tuple[float, flo
 # The per-step functions below are module-level functions of plain floats and tuples (no
 # objects): the Python path calls them through Mixer, and quadmpc.sim.run.jit compiles these
 # same functions with numba for the compiled 1 kHz loop (one implementation of the math).
-# Argument ``k`` is Mixer.kernel_args: (c, rx, ry, rz, lo, hi, t_min, t_max, uniform).
+# Argument ``k`` is Mixer.kernel_args: (c, rx, ry, rz, lo, hi, t_min, t_max, uniform, f_floor,
+# f_ceil).
 
 
 def mix4(f: float, tau_x: float, tau_y: float, tau_z: float, k: tuple) -> tuple:
     """:meth:`Mixer.mix` for four rotors (unrolled): ``(t1, t2, t3, t4, saturated)``."""
-    c, rx, ry, rz, _, _, lo, hi, _ = k
+    c, rx, ry, rz, _, _, lo, hi, _, _, _ = k
     c0, c1, c2, c3 = c
     x0, x1, x2, x3 = rx
     y0, y1, y2, y3 = ry
@@ -240,7 +248,7 @@ def mix4(f: float, tau_x: float, tau_y: float, tau_z: float, k: tuple) -> tuple:
 def desaturate4(f: float, r: tuple, z: tuple, k: tuple) -> tuple:
     """Steps 2-5 of the saturation policy for four rotors; ``r``, ``z``: roll/pitch and yaw
     rotor patterns. Raises ValueError for a non-finite demand."""
-    c, _, _, _, lo_, hi_, t_min, t_max, uniform = k
+    c, _, _, _, lo_, hi_, t_min, t_max, uniform, f_floor, f_ceil = k
     c0, c1, c2, c3 = c
     lo0, lo1, lo2, lo3 = lo_
     hi0, hi1, hi2, hi3 = hi_
@@ -289,6 +297,19 @@ def desaturate4(f: float, r: tuple, z: tuple, k: tuple) -> tuple:
         F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3)
         if F_lo > F_hi:  # only by round-off, at the extreme s
             F_lo = F_hi = 0.5 * (F_lo + F_hi)
+    if f_floor > -math.inf or f_ceil < math.inf:
+        # Step 3b: the collective may move only within [min(f, f_floor), max(f, f_ceil)]
+        # (the run's thrust limits): less roll/pitch where the shift would leave them.
+        W_lo, W_hi = min(f, f_floor), max(f, f_ceil)
+        if max(F_lo, W_lo) > min(F_hi, W_hi):
+            u = window_factor((p0, p1, p2, p3), lo_, hi_, W_lo, W_hi)
+            if u >= 0.0:
+                p0, p1, p2, p3 = u * p0, u * p1, u * p2, u * p3
+                r0, r1, r2, r3 = u * r0, u * r1, u * r2, u * r3
+                F_lo = max(lo0 - p0, lo1 - p1, lo2 - p2, lo3 - p3, W_lo)
+                F_hi = min(hi0 - p0, hi1 - p1, hi2 - p2, hi3 - p3, W_hi)
+                if F_lo > F_hi:  # only by round-off, at the extreme factor
+                    F_lo = F_hi = 0.5 * (F_lo + F_hi)
     # Step 4: collective clipped to the range that fits s r.
     F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
     b0 = F * c0 + r0
@@ -312,7 +333,7 @@ def mix_into(out: Any, f: float, tau_x: float, tau_y: float, tau_z: float, k: tu
     """:meth:`Mixer.mix_n` for any n: the n rotor thrusts go to ``out`` (a list or array of n
     floats, written in place); returns the saturation flag. Raises ValueError for a non-finite
     demand."""
-    c, rx, ry, rz, lo_, hi_, t_min, t_max, uniform = k
+    c, rx, ry, rz, lo_, hi_, t_min, t_max, uniform, f_floor, f_ceil = k
     n = len(c)
     lo = t_min
     hi = t_max
@@ -370,6 +391,19 @@ def mix_into(out: Any, f: float, tau_x: float, tau_y: float, tau_z: float, k: tu
         F_lo, F_hi = _collective_range(lo_, hi_, p)
         if F_lo > F_hi:  # only by round-off, at the extreme s
             F_lo = F_hi = 0.5 * (F_lo + F_hi)
+    if f_floor > -math.inf or f_ceil < math.inf:
+        # Step 3b: the collective within [min(f, f_floor), max(f, f_ceil)] (see desaturate4)
+        W_lo, W_hi = min(f, f_floor), max(f, f_ceil)
+        if max(F_lo, W_lo) > min(F_hi, W_hi):
+            u = window_factor(p, lo_, hi_, W_lo, W_hi)
+            if u >= 0.0:
+                for i in range(n):
+                    p[i] = u * p[i]
+                    r[i] = u * r[i]
+                F_lo, F_hi = _collective_range(lo_, hi_, p)
+                F_lo, F_hi = max(F_lo, W_lo), min(F_hi, W_hi)
+                if F_lo > F_hi:  # only by round-off, at the extreme factor
+                    F_lo = F_hi = 0.5 * (F_lo + F_hi)
     # Step 4: collective clipped to the range that fits s r.
     F = F_lo if f < F_lo else (F_hi if f > F_hi else f)
     b = [F * c[i] + r[i] for i in range(n)]
@@ -380,6 +414,26 @@ def mix_into(out: Any, f: float, tau_x: float, tau_y: float, tau_z: float, k: tu
     for i in range(n):
         out[i] = clip(b[i] + y * z[i], t_min, t_max)
     return True
+
+
+def window_factor(p: Any, lo: Any, hi: Any, W_lo: float, W_hi: float) -> float:
+    """The largest factor u in [0, 1] such that some collective F in ``[W_lo, W_hi]`` fits
+    ``u p`` (step 3b): ``lo_i - u p_i <= W_hi`` and ``W_lo <= hi_i - u p_i`` for every rotor (the
+    pairwise conditions of step 3 hold for every u <= 1 already). -1 when no F in the window
+    fits even u = 0 (the window is then ignored)."""
+    u = 1.0
+    for i in range(len(p)):
+        if lo[i] > W_hi or hi[i] < W_lo:
+            return -1.0
+        if p[i] < 0.0:
+            cand = (W_hi - lo[i]) / -p[i]
+        elif p[i] > 0.0:
+            cand = (hi[i] - W_lo) / p[i]
+        else:
+            continue
+        if cand < u:
+            u = cand
+    return u
 
 
 def _collective_range(lo: Any, hi: Any, p: Any) -> tuple[float, float]:
@@ -399,11 +453,18 @@ class Mixer:
     ----------
     geometry : MixerGeometry
         Rotor layout and limits.
+    collective : (float, float), optional
+        ``(f_floor, f_ceil)`` [N]: the range the desaturation may move the collective thrust
+        into to keep roll/pitch authority (step 3b): never below ``min(f, f_floor)`` nor above
+        ``max(f, f_ceil)`` for a demand ``f`` (the demand itself is never cut). The cascade
+        passes the run's thrust limits (f_min, f_max), so that the mixer does not push the real
+        thrust past them. Default: no range (the collective moves anywhere the rotors allow).
 
     Raises
     ------
     ConfigError
-        If ``geometry`` is not a :class:`MixerGeometry`.
+        If ``geometry`` is not a :class:`MixerGeometry`, or ``collective`` is not two numbers
+        with f_floor <= f_ceil.
     """
 
     __slots__ = (
@@ -422,9 +483,24 @@ class Mixer:
         "geometry",
     )
 
-    def __init__(self, geometry: MixerGeometry) -> None:
+    def __init__(
+        self, geometry: MixerGeometry, collective: tuple[float, float] | None = None
+    ) -> None:
         if not isinstance(geometry, MixerGeometry):
             raise ConfigError(f"geometry must be a MixerGeometry, got {type(geometry).__name__}")
+        f_floor, f_ceil = -math.inf, math.inf
+        if collective is not None:
+            try:
+                f_floor, f_ceil = (float(v) for v in collective)
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"collective must be (f_floor, f_ceil) in N, got {collective!r}"
+                ) from None
+            if math.isnan(f_floor) or math.isnan(f_ceil) or f_floor > f_ceil:
+                raise ConfigError(
+                    "collective must be (f_floor, f_ceil) with f_floor <= f_ceil, got "
+                    f"{collective!r}"
+                )
         self.geometry = geometry
         A = geometry.allocation_matrix()
         inv = geometry.inverse()
@@ -452,6 +528,8 @@ class Mixer:
             self._t_min,
             self._t_max,
             self._uniform,
+            f_floor,
+            f_ceil,
         )
 
     @property
@@ -470,9 +548,10 @@ class Mixer:
     @property
     def kernel_args(self) -> tuple:
         """The coefficients the module-level per-step functions take (:func:`mix4`,
-        :func:`mix_into`): ``(c, rx, ry, rz, lo, hi, t_min, t_max, uniform)``, with ``c, rx,
-        ry, rz`` the columns of A^-1 (A^+), ``lo_i = t_min / c_i``, ``hi_i = t_max / c_i`` and
-        ``uniform`` True for equal collective shares."""
+        :func:`mix_into`): ``(c, rx, ry, rz, lo, hi, t_min, t_max, uniform, f_floor,
+        f_ceil)``, with ``c, rx, ry, rz`` the columns of A^-1 (A^+), ``lo_i = t_min / c_i``,
+        ``hi_i = t_max / c_i``, ``uniform`` True for equal collective shares and ``f_floor,
+        f_ceil`` the collective's range (``collective``; -inf, inf without one)."""
         return self._k
 
     def mix(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:

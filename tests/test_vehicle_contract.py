@@ -384,6 +384,51 @@ def test_mixer_priorities_against_linprog(builtin) -> None:
     assert min(seen.values()) > 0, seen  # every branch was exercised
 
 
+def test_mixer_collective_range_against_linprog(builtin) -> None:
+    """Step 3b on every vehicle: with the run's thrust limits as the collective's range, the
+    roll/pitch factor s is the LP optimum of "some F in [min(f, f_min), max(f, f_max)] fits
+    F c + s r in the rotor box", the collective is clipped into that range as well, and the
+    rotor sum never leaves [min(f, f_min), max(f, f_max)] while the range is feasible."""
+    _name, vp = builtin
+    W = vp.mass * vp.gravity
+    f_min, f_max = 0.2 * W, 1.02 * W  # the pulse's 2 N / 10 N for the paper's 1 kg vehicle
+    free, ranged = mixer_of(vp), Mixer(mixer_of(vp).geometry, collective=(f_min, f_max))
+    inv = ranged.geometry.inverse()
+    c = inv[:, 0]
+    lo, hi = vp.thrust_min, vp.thrust_max
+    n = vp.n_rotors
+    box = np.vstack([np.eye(n), -np.eye(n)])
+    rng = np.random.default_rng(19)
+    bound = 0
+    for _ in range(200):
+        f = rng.uniform(0.1, 1.6) * W
+        tx, ty = rng.normal(0.0, 1.5, 2) * W * np.abs(vp.rotor_pos[:, :2]).max()
+        r = inv[:, 1] * tx + inv[:, 2] * ty
+        *t, sat = ranged.mix(f, tx, ty, 0.0)
+        t = np.array(t)
+        assert np.all(t >= lo) and np.all(t <= hi)
+        A_, B_ = min(f, f_min), max(f, f_max)
+        F2, tx2, ty2, _ = ranged.unmix(*t)
+        if not sat:
+            continue
+        rows = np.hstack([box @ c[:, None], box @ r[:, None]])
+        rhs = np.hstack([hi * np.ones(n), -lo * np.ones(n)])
+        res = _lp([0.0, -1.0], rows, rhs, [(A_, B_), (0.0, 1.0)])
+        if res is None:  # no collective in the range fits even s = 0: the range is ignored
+            continue
+        s_best = -res.fun
+        np.testing.assert_allclose((tx2, ty2), (s_best * tx, s_best * ty), atol=1e-7 * W)
+        assert A_ - 1e-9 * W <= F2 <= B_ + 1e-9 * W
+        sr = s_best * r
+        ub = np.hstack([hi - sr, sr - lo])
+        F_lo = _lp([1.0], box @ c[:, None], ub, [(A_, B_)]).fun
+        F_hi = -_lp([-1.0], box @ c[:, None], ub, [(A_, B_)]).fun
+        assert F2 == pytest.approx(min(max(f, F_lo), F_hi), abs=1e-6 * W)
+        *t_free, _ = free.mix(f, tx, ty, 0.0)
+        bound += abs(sum(t_free) - F2) > 1e-6 * W  # the range changed the answer
+    assert bound > 0  # the range bound on some demands, on every vehicle
+
+
 def test_generic_n_rotor_path_equals_the_unrolled_quad_path() -> None:
     """The loop over n rotors (hexa's path) gives the four-rotor path's thrusts on a quad."""
     vp = nominal_params(model="x2")
@@ -486,7 +531,9 @@ def flights(tmp_path_factory):
 )
 def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
     """`quadmpc run spiral --vehicle ...` tracks the helix (the paper's 2 m radius, unscaled),
-    with the spiral's limits (2-13 N for 1 kg) scaled by weight in config.toml and metrics."""
+    with the spiral's limits (2-13 N for 1 kg) scaled by weight in config.toml and metrics,
+    respected by the real thrust too: the mixer shifts the collective for roll/pitch only within
+    them (the X2's rotors, 4x its weight, went 5.45 N over f_max at the start without that)."""
     tmp, out = flights
     assert out[key].returncode == 0, out[key].stderr
     metrics = json.loads((tmp / "out" / folder / "metrics.json").read_text())
@@ -495,6 +542,7 @@ def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
     assert metrics["f_min_N"] == pytest.approx(2.0 * weight)
     assert metrics["f_max_N"] == pytest.approx(13.0 * weight)
     assert metrics["violations_cmd"]["count"] == 0
+    assert metrics["violations_act"]["count"] == 0
     assert metrics["max_tilt_act_deg"] < 12.5
     config = (tmp / "out" / folder / "config.toml").read_text()
     assert f"f_max = {13.0 * weight!r}" in config

@@ -29,6 +29,7 @@ for _f in (
     _mx.desaturate4,
     _mx.mix4,
     _mx._collective_range,
+    _mx.window_factor,
     _mx.mix_into,
     _il.pd_torque,
     _il.quad_thrusts,

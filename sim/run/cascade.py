@@ -351,8 +351,12 @@ def run_info(cfg: MPCConfig, settings: RunSettings, seed: int = 0) -> RunInfo:
     )
 
 
-def inner_loop_for(vp: VehicleParams, gains: AttitudeGains) -> InnerLoop:
-    """The PD law and the mixer of the vehicle read from the MJCF (inertia, rotors, limits)."""
+def inner_loop_for(
+    vp: VehicleParams, gains: AttitudeGains, collective: tuple[float, float] | None = None
+) -> InnerLoop:
+    """The PD law and the mixer of the vehicle read from the MJCF (inertia, rotors, limits);
+    ``collective``: the run's thrust limits (f_min, f_max), the range the mixer's desaturation
+    may move the collective into (:class:`~quadmpc.attitude.mixer.Mixer`)."""
     return InnerLoop(
         AttitudeController(gains, tuple(vp.inertia.tolist())),
         Mixer(
@@ -361,7 +365,8 @@ def inner_loop_for(vp: VehicleParams, gains: AttitudeGains) -> InnerLoop:
                 yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
                 t_min=vp.thrust_min,
                 t_max=vp.thrust_max,
-            )
+            ),
+            collective=collective,
         ),
     )
 
@@ -1205,7 +1210,7 @@ class _Loop:
         """The cascade of Figure 1 at the inner-loop rate (plain floats in the hot loop)."""
         plant, spm, env = self.plant, self.spm, self.env
         vp = plant.params
-        inner = inner_loop_for(vp, settings.gains)
+        inner = inner_loop_for(vp, settings.gains, (self.cfg.f_min, self.cfg.f_max))
         m, d = plant.model, plant.data
         read_q, read_w, rotor_ctrl, read_f = plant.fast_io()
         read_v = plant.fast_velocity()
