@@ -231,3 +231,39 @@ def test_the_progress_line_is_written_at_a_fixed_rate():
     lines = s.getvalue().count("\r")
     assert 3 <= lines <= 5, s.getvalue()
     assert "99/100 runs" in s.getvalue().split("\r")[-1]
+
+
+def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monkeypatch):
+    """runs.parquet is written one range of indices at a time (the whole table is never in
+    memory): the result equals the parts concatenated and sorted by index, with parts whose
+    columns differ (one lacks a metric, one has it null-typed) and ranges that span parts."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    from quadmpc.sim.studies import store
+
+    monkeypatch.setattr(store, "SORT_CHUNK_ROWS", 7)  # many ranges over 60 rows
+    rng = np.random.default_rng(4)
+    order = rng.permutation(60)
+    parts = []
+    for k, chunk in enumerate(np.array_split(order, 4)):
+        cols = {"index": pa.array(chunk, pa.int64()), "status": ["ok"] * len(chunk)}
+        if k != 1:
+            cols["m"] = pa.array(chunk * 0.5) if k != 2 else pa.nulls(len(chunk))
+        parts.append(pa.table(cols))
+    files = []
+    for k, t in enumerate(parts):
+        f = tmp_path / f"p{k}.parquet"
+        pq.write_table(t, f, row_group_size=5)
+        files.append(f)
+    out = tmp_path / "runs.parquet"
+    store._write_sorted(files, out, tmp_path, {store.DIGEST_KEY: "d"})
+    got = pq.read_table(out)
+    want = store._concat(parts)
+    want = want.take(pc.sort_indices(want["index"]))
+    assert got.column_names == want.column_names
+    assert got.to_pylist() == want.to_pylist()
+    assert got["index"].to_pylist() == list(range(60))
+    assert (got.schema.metadata or {})[store.DIGEST_KEY] == b"d"
+    assert len(pq.ParquetFile(out).metadata.to_dict()["row_groups"]) == -(-60 // 7)

@@ -167,7 +167,9 @@ def _write_atomically(
     try:
         with os.fdopen(fd, "wb") as fh:
             if sort_by is None or table.num_rows == 0:
-                pq.write_table(table, fh)
+                # row groups of SORT_CHUNK_ROWS: their index statistics let compact() read
+                # one range of indices at a time
+                pq.write_table(table, fh, row_group_size=SORT_CHUNK_ROWS)
             else:
                 order = pc.sort_indices(table[sort_by])
                 with pq.ParquetWriter(fh, table.schema) as w:
@@ -184,6 +186,42 @@ def _write_atomically(
 
 def _concat(tables: list[pa.Table]) -> pa.Table:
     return pa.concat_tables(tables, promote_options="permissive")
+
+
+def _write_sorted(files: list[Path], path: Path, tmp_dir: Path, meta: dict[str, str]) -> None:
+    """The rows of ``files`` as one Parquet file at ``path``, sorted by ``index``, written
+    atomically (as :func:`_write_atomically`) one range of SORT_CHUNK_ROWS index values at a
+    time: each range is read from the files through their row groups' statistics, so the whole
+    table is never in memory (a 10^6-run study's table is several hundred MB)."""
+    schema = _concat([pq.read_schema(f).empty_table() for f in files]).schema
+    schema = schema.with_metadata(meta)
+    bounds = [pq.read_table(f, columns=["index"])["index"] for f in files]
+    lows = [pc.min(b).as_py() for b in bounds if len(b)]
+    highs = [pc.max(b).as_py() for b in bounds if len(b)]
+    del bounds
+    fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=tmp_dir)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            with pq.ParquetWriter(fh, schema) as w:
+                if not lows:
+                    w.write_table(schema.empty_table())
+                a, top = (min(lows), max(highs)) if lows else (0, -1)
+                while a <= top:
+                    b = a + SORT_CHUNK_ROWS
+                    window = [("index", ">=", a), ("index", "<", b)]
+                    pieces = [pq.read_table(f, filters=window) for f in files]
+                    t = _concat([schema.empty_table(), *pieces]).select(schema.names)
+                    t = t.cast(schema).take(pc.sort_indices(t["index"]))
+                    if t.num_rows:
+                        w.write_table(t)
+                    a = b
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 class Table:
@@ -533,14 +571,12 @@ class Table:
                 (self.parts / n).unlink(missing_ok=True)
             _remove_folder(self.parts)
             return
-        t = self.read().replace_schema_metadata({DIGEST_KEY: self.digest})
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _write_atomically(t, self.path, self.path.parent, sort_by="index")
+        _write_sorted(files, self.path, self.path.parent, {DIGEST_KEY: self.digest})
         for f in [*files, *(self.parts / n for n in replaced)]:
             f.unlink(missing_ok=True)
         _remove_folder(self.parts)
-        del t
-        pa.default_memory_pool().release_unused()  # the table's memory back to the system
+        pa.default_memory_pool().release_unused()  # the chunks' memory back to the system
 
     def write(self) -> None:
         """Flush and compact: ``runs.parquet`` holds every row."""
