@@ -25,6 +25,7 @@ Prints JSON and writes ``bench/results/study_scale.json``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import platform
 import resource
@@ -159,11 +160,22 @@ def main() -> None:
     for s in stub:
         print(json.dumps(s), file=sys.stderr, flush=True)
     per = [s["overhead_ms_per_run"] for s in stub]
+    # The cost of each further run: the driver's time between two sizes over the runs between
+    # them (a study's fixed cost, about 30-45 ms of compaction and thread start-up, cancels).
+    loop = [s["wall_s"] - s["validate_s"] - s["summary_s"] for s in stub]
+    marginal = [
+        round(1e3 * (loop[i + 1] - loop[i]) / (sizes[i + 1] - sizes[i]), 4)
+        for i in range(len(sizes) - 1)
+    ]
     out: dict = {
         "machine": f"{platform.machine()} {platform.python_version()}",
         "stub_serial": stub,
         "overhead_flatness": round(max(per) / min(per), 3),
         "overhead_max_ms_per_run": max(per),
+        "marginal_ms_per_run": dict(
+            zip([f"{a}-{b}" for a, b in itertools.pairwise(sizes)], marginal, strict=True)
+        ),
+        "marginal_flatness": round(max(marginal) / min(marginal), 3),
         "stub_local_jobs2_1e5": _in_child(100_000, "local", 2),
     }
     if not args.quick:
