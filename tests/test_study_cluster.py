@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from _procfs import processes_naming
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies.store import TIMING_COLUMNS
@@ -38,29 +39,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _pids_of(*marks: str) -> set[int]:
-    """The processes whose command line names one of ``marks`` (the cluster's own temp folder,
-    or its Ray Client server's port, so only the processes this test started), and their
-    descendants."""
-    named, parent = set(), {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            line = (d / "cmdline").read_bytes().decode(errors="replace").replace("\0", " ")
-            if any(m in line for m in marks):
-                named.add(int(d.name))
-            parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-    found, grew = set(named), True
-    while grew:
-        more = {p for p, pp in parent.items() if pp in found and p not in found}
-        found |= more
-        grew = bool(more)
-    return found
 
 
 def _no_timing(t):
@@ -104,13 +82,15 @@ def test_a_study_on_a_two_node_cluster_on_loopback_gives_the_serial_table(tmp_pa
     finally:
         # `ray stop` would end every Ray process of the machine, other users' too: end only
         # this cluster's (they name its temp folder), by process id
-        for pid in _pids_of(*marks):
+        for pid in processes_naming(*marks, descendants=True):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and _pids_of(*marks):
+        while time.monotonic() < deadline and processes_naming(*marks, descendants=True):
             time.sleep(0.2)
         import shutil
 
         shutil.rmtree(ray_tmp, ignore_errors=True)
-    assert not _pids_of(*marks), "a process of the test's cluster is still running"
+    assert not processes_naming(*marks, descendants=True), (
+        "a process of the test's cluster is still running"
+    )

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from _procfs import processes_naming
 
 from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.cli import main
@@ -355,18 +356,6 @@ def test_run_timeout_range_in_the_python_api(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def _processes_naming(text: str) -> list[int]:
-    found = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
-                    found.append(int(d.name))
-            except OSError:
-                continue
-    return found
-
-
 @pytest.mark.ray
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux /proc")
 def test_ray_cancels_a_run_past_the_timeout(tmp_path):
@@ -400,7 +389,7 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
         if hung is not None:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(hung, signal.SIGKILL)
-        for pid in _processes_naming(ray_tmp):
+        for pid in processes_naming(ray_tmp):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(ray_tmp, ignore_errors=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from _procfs import processes_naming
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.run.scenarios import ForceStep
@@ -93,19 +94,6 @@ def test_local_two_workers_gives_the_same_table(local_out, serial_table):
     assert {"box-rms_error_settled_m.png", "scatter-max_tilt_act_deg.png", "violations.png"} <= figs
 
 
-def _processes_naming(text: str) -> list[int]:
-    """Processes whose command line holds ``text`` (Linux /proc)."""
-    found = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
-                    found.append(int(d.name))
-            except OSError:
-                continue
-    return found
-
-
 @pytest.mark.ray
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux /proc")
 def test_ray_engine_without_address_from_a_fresh_process_gives_the_local_table(tmp_path, local_out):
@@ -135,11 +123,11 @@ def test_ray_engine_without_address_from_a_fresh_process_gives_the_local_table(t
         assert "12 runs (12 run now)" in r.stdout and "Traceback" not in r.stderr
         assert _no_timing(_table(out)).equals(_no_timing(_table(local_out)))
         deadline = time.monotonic() + 20  # the study shut its cluster down
-        while time.monotonic() < deadline and _processes_naming(ray_tmp):
+        while time.monotonic() < deadline and processes_naming(ray_tmp):
             time.sleep(0.2)
-        assert not _processes_naming(ray_tmp), "the study left its Ray cluster running"
+        assert not processes_naming(ray_tmp), "the study left its Ray cluster running"
     finally:
-        for pid in _processes_naming(ray_tmp):
+        for pid in processes_naming(ray_tmp):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(ray_tmp, ignore_errors=True)

@@ -1423,6 +1423,8 @@ class _Loop:
                 rotor = rotor * np.asarray(scale)
             f_act = body_z(quat) * rotor.sum(axis=1, keepdims=True)
         vp = self.plant.params
+        # the controller steps before the end (ceil(nk / cpp): those at physics steps < nk)
+        n_ctrl = min(len(self.ctrl_f), -(-nk // self.cpp))
         return RunResult(
             scenario=sc,
             settings=settings,
@@ -1463,7 +1465,7 @@ class _Loop:
             divergence=self.divergence,
             error=self.error,
             ctrl_time_row=self.row_ctrl_time[:kk],
-            ctrl_time=np.asarray(self.ctrl_time[: -(-nk // self.cpp)] if nk else [], dtype=float),
-            f_cmd_ctrl=np.array(self.ctrl_f[: -(-nk // self.cpp)], dtype=float).reshape(-1, 3),
-            t_ctrl=np.asarray(self.tick_t[: len(self.ctrl_f[: -(-nk // self.cpp)])], dtype=float),
+            ctrl_time=np.array(self.ctrl_time[:n_ctrl], dtype=float),
+            f_cmd_ctrl=np.array(self.ctrl_f[:n_ctrl], dtype=float).reshape(-1, 3),
+            t_ctrl=np.array(self.tick_t[:n_ctrl], dtype=float),
         )
