@@ -17,6 +17,9 @@ from quadmpc.mpc.errors import SolverError
 from quadmpc.mpc.qp import QPSolution, check_qp_data
 
 _POLISH_TRIES = 4
+SCREEN_EPS = 1e-3
+"""PIQP's residual and duality-gap tolerance for the first solve of each QP when polishing: it
+needs only to name the active set (see :class:`PiqpBackend`)."""
 # Statuses that stopped short of a certificate but whose point may be polished to the optimum.
 _CANDIDATES = frozenset({piqp.PIQP_MAX_ITER_REACHED, piqp.PIQP_NUMERICS})
 
@@ -41,18 +44,22 @@ class PiqpBackend:
     system [[P, A_a'], [A_a, 0]] [z; y] = [-c; b_a]. A wrong guess is corrected (violated rows
     added, wrong-sign multipliers dropped) a few times; the polished point is returned only
     if it is primal feasible with multipliers of the right signs, i.e. it satisfies the KKT
-    conditions, so it is the exact optimum. Otherwise PIQP's own point is returned and
-    ``polish_failures`` counts it.
+    conditions, so it is the exact optimum.
+
+    Because the polish does the last digits, PIQP's own solve only has to name the active set:
+    it runs without its Ruiz preconditioner and at :data:`SCREEN_EPS` (1e-3) for the residuals
+    and the duality gap, about 4 interior-point iterations per solve on the paper's QPs
+    (instead of 5 at 1e-5 and 8-12 at PIQP's defaults). Where that polish fails, the QP is
+    solved again by a second PIQP workspace at ``eps_abs`` / ``eps_rel`` (1e-5 / 1e-6) and
+    polished again; only if that fails too is PIQP's own point returned (``polish_failures``
+    counts it). Measured on the pulse, spiral (with and without preview) and abrupt sequences
+    (4,000 QPs): every polished answer bit-identical to the one at 1e-5, no polish failure,
+    and at 1e-5 every one within 1.3e-12 of quadprog's.
 
     A solution is what the answer is, not what PIQP calls it: an answer that stopped at the
     iteration limit or on numerics (``max_iter``, ``numerics``) is still a solution when its
     polish passes that KKT check (``ok``, status ``"solved"``, ``solver_status`` keeps PIQP's
     word); without a verified polish it is a failure, and the MPC applies Delta u = 0.
-
-    Because the polish does the last digits, PIQP runs without its Ruiz preconditioner and at
-    eps = 1e-5 for the residuals and the duality gap: about 5 interior-point iterations per
-    solve on the paper's QPs instead of 8-12 (measured on the pulse, spiral and abrupt
-    sequences: every polished answer within 1.3e-12 of quadprog's, no polish failure).
     ``polish=False`` gives plain PIQP at its default settings.
     """
 
@@ -76,27 +83,41 @@ class PiqpBackend:
         check_qp_data(P, A, h_l, h_u)
         self.n = P.shape[0]
         self.k = A.shape[0]
-        self._solver = piqp.DenseSolver()
-        s = self._solver.settings
-        if eps_abs is None:
-            eps_abs = 1e-5 if polish else s.eps_abs
-        if eps_rel is None:
-            eps_rel = 1e-6 if polish else s.eps_rel
-        s.eps_abs = eps_abs
-        s.eps_rel = eps_rel
-        if polish:
-            s.preconditioner_iter = 0
-            s.eps_duality_gap_abs = eps_abs
-            s.eps_duality_gap_rel = eps_rel
-        s.compute_timings = False
-        s.verbose = False
-        self._solver.setup(P=P, c=np.zeros(self.n), G=A, h_l=h_l, h_u=h_u)
         self.polish = polish
         self.polish_failures = 0
+        self._setup = (P, A, h_l, h_u)
+        if polish:
+            self._tight = (
+                1e-5 if eps_abs is None else eps_abs,
+                1e-6 if eps_rel is None else eps_rel,
+            )
+            self._solver = self._workspace(SCREEN_EPS, SCREEN_EPS / 10)
+        else:
+            self._solver = self._workspace(eps_abs, eps_rel)
+        self._fallback: piqp.DenseSolver | None = None  # the tight workspace, on first use
         self._A = np.ascontiguousarray(A)
         self._Pinv = np.linalg.inv(P)
         self._PinvAt = self._Pinv @ self._A.T
         self._APA = self._A @ self._PinvAt
+
+    def _workspace(self, eps_abs: float | None, eps_rel: float | None) -> piqp.DenseSolver:
+        """A PIQP workspace on (P, A) at these tolerances (None: PIQP's own); with the polish,
+        no preconditioner and the duality gap at the same tolerances."""
+        P, A, h_l, h_u = self._setup
+        solver = piqp.DenseSolver()
+        s = solver.settings
+        if eps_abs is not None:
+            s.eps_abs = eps_abs
+        if eps_rel is not None:
+            s.eps_rel = eps_rel
+        if self.polish:
+            s.preconditioner_iter = 0
+            s.eps_duality_gap_abs = s.eps_abs
+            s.eps_duality_gap_rel = s.eps_rel
+        s.compute_timings = False
+        s.verbose = False
+        solver.setup(P=P, c=np.zeros(self.n), G=A, h_l=h_l, h_u=h_u)
+        return solver
 
     def solve(self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray) -> QPSolution:
         """Solve with a new gradient c (n,) and bounds h_l, h_u (k,); never raises on failure."""
@@ -105,29 +126,59 @@ class PiqpBackend:
                 f"piqp: expected c ({self.n},), h_l/h_u ({self.k},), got "
                 f"{c.shape}, {h_l.shape}, {h_u.shape}"
             )
-        self._solver.update(c=c, h_l=h_l, h_u=h_u)
-        status = self._solver.solve()
-        res = self._solver.result
+        solver = self._solver
+        solver.update(c=c, h_l=h_l, h_u=h_u)
+        status = solver.solve()
+        res = solver.result
         z = res.x
-        raw = _STATUS.get(status, str(status))
-        iters = int(res.info.iter)
+        iters = res.info.iter
         finite = math.isfinite(z @ z)
-        if status == piqp.PIQP_SOLVED and finite:
-            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u) if self.polish else None
-            z = z if zp is None else zp
-            return QPSolution(z=z, ok=True, status="solved", iterations=iters, solver_status=raw)
-        if status in _CANDIDATES and finite and self.polish:
-            # Stopped short (iteration limit, numerics) but its point may still name the active
-            # set: a polish that passes the KKT check is the exact optimum, whatever the status.
+        if not self.polish:
+            raw = _STATUS.get(status) or str(status)
+            if status == piqp.PIQP_SOLVED and finite:
+                return QPSolution(z, True, "solved", iters, raw)
+            name = "non_finite" if status == piqp.PIQP_SOLVED else raw
+            return QPSolution(z, False, name, iters, raw)
+        if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
+            zp = self._kkt_point(z, res.z_l, res.z_u, c, h_l, h_u)
+            if zp is not None:
+                return QPSolution(zp, True, "solved", iters, _STATUS.get(status) or str(status))
+        # the screening solve did not name the active set: solve tightly, polish once more
+        if self._fallback is None:
+            self._fallback = self._workspace(*self._tight)
+        solver = self._fallback
+        solver.update(c=c, h_l=h_l, h_u=h_u)
+        status = solver.solve()
+        res = solver.result
+        z = res.x
+        iters += res.info.iter
+        raw = _STATUS.get(status) or str(status)
+        finite = math.isfinite(z @ z)
+        if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
             zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u)
             if zp is not None:
-                return QPSolution(
-                    z=zp, ok=True, status="solved", iterations=iters, solver_status=raw
-                )
+                return QPSolution(zp, True, "solved", iters, raw)
+            if status == piqp.PIQP_SOLVED:  # PIQP's own point at the tight tolerance
+                return QPSolution(z, True, "solved", iters, raw)
         name = "non_finite" if status == piqp.PIQP_SOLVED else raw
-        return QPSolution(z=z, ok=False, status=name, iterations=iters, solver_status=raw)
+        return QPSolution(z, False, name, iters, raw)
 
     def _polish(
+        self,
+        z: np.ndarray,
+        y_l: np.ndarray,
+        y_u: np.ndarray,
+        c: np.ndarray,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
+    ) -> np.ndarray | None:
+        """:meth:`_kkt_point`, with a failure counted in ``polish_failures``."""
+        zp = self._kkt_point(z, y_l, y_u, c, h_l, h_u)
+        if zp is None:
+            self.polish_failures += 1
+        return zp
+
+    def _kkt_point(
         self,
         z: np.ndarray,
         y_l: np.ndarray,
@@ -142,38 +193,48 @@ class PiqpBackend:
         (A_a P^-1 A_a') y = A_a z_0 - b_a with z_0 = -P^-1 c, and z = z_0 - P^-1 A_a' y. If the
         guess was wrong (a violated row, or a multiplier of the wrong sign) the set is corrected
         and solved again, a few times at most, as a primal-dual active-set method would; if it
-        still fails, None is returned and ``polish_failures`` counts it.
+        still fails, None is returned. A row counts as violated
+        beyond 1e-9 (1 + |bound|).
+
+        The common case, no active row (97 % of the spiral's QPs), costs a dozen numpy calls:
+        ``np.count_nonzero`` instead of ``.any()``, and the tolerance computed only when the
+        point is not strictly feasible.
         """
         A = self._A
         Az = A @ z
         act_u = y_u > (h_u - Az)  # multiplier larger than slack: the row is active
         act_l = y_l > (Az - h_l)
         z0 = self._Pinv @ -c
-        tol_u = 1e-9 * (1.0 + np.abs(h_u))
-        tol_l = 1e-9 * (1.0 + np.abs(h_l))
+        count = np.count_nonzero
         for _ in range(_POLISH_TRIES):
             act = act_u | act_l
-            if act.any():
+            if count(act):
                 idx = np.flatnonzero(act)
                 if idx.size > self.n:
-                    break
+                    return None
                 up = act_u[idx]
                 ba = np.where(up, h_u[idx], h_l[idx])
                 try:
                     y = np.linalg.solve(self._APA[np.ix_(idx, idx)], A[idx] @ z0 - ba)
                 except np.linalg.LinAlgError:
-                    break
+                    return None
                 zp = z0 - self._PinvAt[:, idx] @ y
                 # rows active at the upper bound need y >= 0, at the lower bound y <= 0
                 wrong = np.where(up, y, -y) < -1e-9
+                bad_dual = bool(count(wrong))
             else:
                 zp = z0
-                wrong = None
+                bad_dual = False
             Azp = A @ zp
-            over = Azp > h_u + tol_u
-            under = Azp < h_l - tol_l
-            bad_dual = wrong is not None and wrong.any()
-            if not bad_dual and not over.any() and not under.any():
+            over = Azp > h_u
+            under = Azp < h_l
+            if count(over) or count(under):  # beyond the bound: within the tolerance?
+                over &= Azp > h_u + 1e-9 * (1.0 + np.abs(h_u))
+                under &= Azp < h_l - 1e-9 * (1.0 + np.abs(h_l))
+                infeasible = bool(count(over) or count(under))
+            else:
+                infeasible = False
+            if not bad_dual and not infeasible:
                 return zp
             if bad_dual:
                 drop = idx[wrong]
@@ -181,5 +242,4 @@ class PiqpBackend:
                 act_l[drop] = False
             act_u |= over
             act_l |= under
-        self.polish_failures += 1
         return None

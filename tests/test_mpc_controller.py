@@ -187,11 +187,39 @@ def test_out_of_range_config_values_name_the_range():
 def test_solver_failure_applies_zero_increment():
     mpc = MPC(MPCConfig())
     first = mpc.step(np.array([0, 0, 0, 0, 10.0, 0]), np.array([1.0, 0, 10]))
-    mpc.backend._solver.settings.max_iter = 1  # force PIQP to stop early
+    be = mpc.backend
+    be._fallback = be._workspace(*be._tight)  # the tight workspace, made now to cripple it too
+    for solver in (be._solver, be._fallback):
+        solver.settings.max_iter = 1  # force PIQP to stop early, screening and fallback
     res = mpc.step(np.array([0.0, 0.1, 0, 0, 10.0, 0]), np.array([5.0, 0, 10]))
     assert not res.ok and res.status == "max_iter"
     np.testing.assert_array_equal(res.u, first.u)
     assert mpc.in_linear_set(res.thrust)
+
+
+def test_piqp_screening_that_misses_the_active_set_is_solved_again_tightly():
+    """PIQP's first solve runs at a loose tolerance (SCREEN_EPS) only to name the active set;
+    where its point does not (here: stopped after one iteration), the tight workspace solves
+    the QP again and its polished answer is quadprog's optimum, counted as no failure."""
+    rng = np.random.default_rng(5)
+    cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
+    mpc = MPC(cfg)
+    be = mpc.backend
+    be._solver.settings.max_iter = 1
+    active = again = 0
+    for _ in range(12):
+        x = rng.normal(scale=[2, 1, 2, 1, 2, 1])
+        r = rng.normal(scale=3.0, size=3)
+        Gamma, Psi, S, b = paper_qp(cfg, x, x, np.zeros(3), np.tile(r, cfg.N))
+        ref = quadprog_solve(Gamma, Psi, S, b)
+        active += int(np.any(S @ ref > b - 1e-9))
+        mpc.reset()
+        res = mpc.step(x, r)
+        assert res.ok
+        again += res.iterations > 1  # the one screening iteration, then the tight solve
+        np.testing.assert_allclose(res.u, ref[:3], atol=1e-9)
+    assert again >= 3 and be.polish_failures == 0
+    assert active >= 6  # the checks covered QPs with active constraints
 
 
 class _Relabelled:
