@@ -189,6 +189,7 @@ class MPC:
         self._K = K
         self._v = np.zeros(19)
         self._v[18] = 1.0
+        self._xi = np.zeros(9)
         self._n = n
         self._n_qp = n_qp
         self._n_side = side.size
@@ -219,6 +220,7 @@ class MPC:
         self._K = K
         self._v = np.zeros(19)
         self._v[18] = 1.0
+        self._xi = np.zeros(9)
         self._n = n
         self._bounds = self._cone_offsets
         b_init = self._cone_offsets(K @ self._v)[0]
@@ -302,7 +304,11 @@ class MPC:
         u = self.u_prev + du[:3]
         self.u_prev = u
         elapsed = time.perf_counter() - t0
-        xi = np.concatenate([self._store_x(x), self.Cd @ x])
+        xi = self._xi  # [Delta x(k); C x(k)] (eq. 30), written in place
+        np.subtract(x, v[6:12], out=xi[:6])
+        np.matmul(self.Cd, x, out=xi[6:])
+        v[6:12] = x  # the next step's x(k-1), as _store_x
+        self.x_prev = v[6:12]
         return MPCResult(
             u=u,
             thrust=self.thrust(u),

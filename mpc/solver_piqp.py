@@ -18,7 +18,7 @@ from quadmpc.mpc.qp import QPSolution, check_qp_data
 
 _POLISH_TRIES = 4
 SCREEN_EPS = 1e-3
-"""PIQP's residual and duality-gap tolerance for the first solve of each QP when polishing: it
+"""PIQP's residual tolerance for the first solve of each QP when polishing (no duality-gap test): it
 needs only to name the active set (see :class:`PiqpBackend`)."""
 # Statuses that stopped short of a certificate but whose point may be polished to the optimum.
 _CANDIDATES = frozenset({piqp.PIQP_MAX_ITER_REACHED, piqp.PIQP_NUMERICS})
@@ -47,9 +47,10 @@ class PiqpBackend:
     conditions, so it is the exact optimum.
 
     Because the polish does the last digits, PIQP's own solve only has to name the active set:
-    it runs without its Ruiz preconditioner and at :data:`SCREEN_EPS` (1e-3) for the residuals
-    and the duality gap, about 4 interior-point iterations per solve on the paper's QPs
-    (instead of 5 at 1e-5 and 8-12 at PIQP's defaults). Where that polish fails, the QP is
+    it runs without its Ruiz preconditioner, at :data:`SCREEN_EPS` (1e-3) for the residuals and
+    without the duality-gap test (the polish's KKT check is the proof of optimality): 3
+    interior-point iterations per solve on the spiral, 4 on the pulse (instead of 5 and 7.6 at
+    1e-5, 8-12 at PIQP's defaults). Where that polish fails, the QP is
     solved again by a second PIQP workspace at ``eps_abs`` / ``eps_rel`` (1e-5 / 1e-6) and
     polished again; only if that fails too is PIQP's own point returned (``polish_failures``
     counts it). Measured on the pulse, spiral (with and without preview) and abrupt sequences
@@ -91,7 +92,8 @@ class PiqpBackend:
                 1e-5 if eps_abs is None else eps_abs,
                 1e-6 if eps_rel is None else eps_rel,
             )
-            self._solver = self._workspace(SCREEN_EPS, SCREEN_EPS / 10)
+            # the polish's KKT check proves optimality: the screen needs no duality-gap test
+            self._solver = self._workspace(SCREEN_EPS, SCREEN_EPS / 10, gap=False)
         else:
             self._solver = self._workspace(eps_abs, eps_rel)
         self._fallback: piqp.DenseSolver | None = None  # the tight workspace, on first use
@@ -100,9 +102,12 @@ class PiqpBackend:
         self._PinvAt = self._Pinv @ self._A.T
         self._APA = self._A @ self._PinvAt
 
-    def _workspace(self, eps_abs: float | None, eps_rel: float | None) -> piqp.DenseSolver:
+    def _workspace(
+        self, eps_abs: float | None, eps_rel: float | None, gap: bool = True
+    ) -> piqp.DenseSolver:
         """A PIQP workspace on (P, A) at these tolerances (None: PIQP's own); with the polish,
-        no preconditioner and the duality gap at the same tolerances."""
+        no preconditioner and the duality gap at the same tolerances (``gap=False``: no
+        duality-gap test)."""
         P, A, h_l, h_u = self._setup
         solver = piqp.DenseSolver()
         s = solver.settings
@@ -114,6 +119,7 @@ class PiqpBackend:
             s.preconditioner_iter = 0
             s.eps_duality_gap_abs = s.eps_abs
             s.eps_duality_gap_rel = s.eps_rel
+        s.check_duality_gap = gap
         s.compute_timings = False
         s.verbose = False
         solver.setup(P=P, c=np.zeros(self.n), G=A, h_l=h_l, h_u=h_u)

@@ -157,14 +157,14 @@ class SensorConfig:
         return self.hold_steps(dt) * dt
 
 
-def _small_rotations(delta: np.ndarray) -> list[Quat]:
-    """Unit quaternions (w, x, y, z) ``exp(delta / 2)`` of rotation vectors ``delta`` (n, 3)."""
+def _small_rotations(delta: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) ``exp(delta / 2)`` of rotation vectors ``delta`` (n, 3),
+    shape (n, 4)."""
     angle = np.linalg.norm(delta, axis=1)
     half = 0.5 * angle
     # sin(half) / angle, with its limit 1/2 at angle = 0
     s = np.where(angle > 1e-8, np.sin(half) / np.where(angle > 0, angle, 1.0), 0.5 - angle**2 / 48)
-    q = np.column_stack([np.cos(half), s[:, None] * delta])
-    return [tuple(r) for r in q.tolist()]
+    return np.column_stack([np.cos(half), s[:, None] * delta])
 
 
 class SensorModel:
@@ -185,7 +185,18 @@ class SensorModel:
     any step. Inputs and outputs are plain floats.
     """
 
-    __slots__ = ("_att", "_gyro", "_hold", "_latency", "_pos", "_samples", "_vel", "n")
+    __slots__ = (
+        "_att",
+        "_att_array",
+        "_gyro",
+        "_gyro_array",
+        "_hold",
+        "_latency",
+        "_pos",
+        "_samples",
+        "_vel",
+        "n",
+    )
 
     def __init__(
         self, cfg: SensorConfig, dt: float, n: int, rng: np.random.Generator | None = None
@@ -206,9 +217,12 @@ class SensorModel:
             for r in (cfg.velocity_noise_mps * g_vel.standard_normal((n_samples, 3))).tolist()
         ]
         s = math.radians(cfg.attitude_noise_deg)
-        self._att = _small_rotations(s * g_att.standard_normal((self.n, 3)))
+        # each series twice: arrays for the compiled loop, tuples of floats for the Python one
+        self._att_array = _small_rotations(s * g_att.standard_normal((self.n, 3)))
+        self._att = [tuple(r) for r in self._att_array.tolist()]
         gyro = cfg.gyro_noise_radps * g_gyro.standard_normal((self.n, 3))
-        self._gyro = [tuple(r) for r in (gyro + np.asarray(cfg.gyro_bias_radps)).tolist()]
+        self._gyro_array = gyro + np.asarray(cfg.gyro_bias_radps)
+        self._gyro = [tuple(r) for r in self._gyro_array.tolist()]
         self._samples: list[Six] = []
 
     @property
@@ -261,9 +275,7 @@ class SensorModel:
     def onboard_draws(self) -> tuple[np.ndarray, np.ndarray]:
         """The pre-drawn attitude errors ``dq_i`` (n, 4) and gyro offsets (bias + noise) (n, 3)
         as arrays (the compiled loop's copy of the same numbers)."""
-        att = np.array(self._att, dtype=float).reshape(-1, 4)
-        gyro = np.array(self._gyro, dtype=float).reshape(-1, 3)
-        return att, gyro
+        return self._att_array, self._gyro_array
 
 
 def measured_attitude(

@@ -754,9 +754,13 @@ class _Env:
         self.air = drag is not None
         self.wind_on = c.wind.enabled
         # the wind at the vehicle, one row per physics step (zeros when there is none)
-        self.W: list[list[float]] = (
-            wind_series(c.wind, dt, n).tolist() if self.wind_on else [[0.0, 0.0, 0.0]]
+        # as an (n, 3) array for the compiled loop and as lists of floats for the Python loop
+        self.W_array = (
+            np.ascontiguousarray(wind_series(c.wind, dt, n), dtype=float)
+            if self.wind_on
+            else np.zeros((1, 3))
         )
+        self.W: list[list[float]] = self.W_array.tolist()
         self.drag = AeroConfig(drag=drag).force_function() if drag is not None else None
         self.sensed = c.sensed
         self.sm = SensorModel(c.sensors, dt, n) if self.sensed else None
@@ -871,7 +875,7 @@ class _Loop:
         self.n_ticks = n_ticks
         self.u_hist = [(0.0, 0.0, 0.0)] * n_ticks
         self._sp_tick: Any = None  # the reference's derivatives at the ticks, on first use
-        self._steps = np.arange(self.cfg.N + 1)
+        self._ts_steps = self.cfg.ts * np.arange(self.cfg.N + 1)  # ts i, i = 0..N
 
     def _derivatives_now(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         if self._sp_tick is None:
@@ -881,9 +885,9 @@ class _Loop:
     def _reference(self, j: int) -> Reference:
         """The Reference of controller step ``j``: now (row 0) and the window (rows 1..N)."""
         cfg, sc = self.cfg, self.sc
-        N, ts, tj = cfg.N, cfg.ts, float(self.tick_t[j])
+        N, tj = cfg.N, float(self.tick_t[j])
         # the window's times, t[1:] exactly as Scenario.window computes them (tj + ts i)
-        t = tj + ts * self._steps
+        t = tj + self._ts_steps
         ahead = t[1:]
         now = self.r_tick[j]
         if cfg.preview:
@@ -1332,7 +1336,7 @@ class _Loop:
         fstep = np.array(steps, dtype=np.int64)
         fval = np.array([self.forces[s] for s in steps], dtype=float).reshape(-1, 3)
         kx, ky, kz = env.drag.args if env.drag is not None else (0.0, 0.0, 0.0)
-        W = np.array(env.W, dtype=float).reshape(-1, 3)
+        W = env.W_array
         air = (env.air, env.wind_on, W, float(kx), float(ky), float(kz))
         att, gyr = env.sm.onboard_draws() if env.onboard else (np.zeros((1, 4)), np.zeros((1, 3)))
         onboard = (env.onboard, att, gyr)
@@ -1356,18 +1360,27 @@ class _Loop:
 
         sm = env.sm
         hold = sm.hold if sm is not None else 1
+        lat = sm.latency if sm is not None else 0
 
         def replay(a: int, b: int) -> None:
             """The measurements of steps a .. b-1 (and the filter's updates), from the logs.
             Only the steps that take a sample or bring one to the filter change anything: at
             the others ``_sense`` only sets ``seen``, which the next period's first step
             (sensed live, before the MPC reads it) overwrites, so they are skipped."""
-            for j in range(a, b):
-                if j % hold == 0 or sm.fresh(j):
-                    sense(j, qbuf[7 * j : 7 * j + 7].tolist(), vbuf[3 * j : 3 * j + 3].tolist())
+            # the steps j with j % hold == 0 (a sample is taken) or j - latency >= 0 and
+            # (j - latency) % hold == 0 (one arrives, SensorModel.fresh), in order
+            taken = range(a + (-a) % hold, b, hold)
+            a2 = max(a, lat)
+            arrive = range(a2 + (lat - a2) % hold, b, hold)
+            for j in sorted({*taken, *arrive}) if lat % hold else taken:
+                sense(j, qbuf[7 * j : 7 * j + 7].tolist(), vbuf[3 * j : 3 * j + 3].tolist())
 
+        # the compiled step tests the flip, the box and finiteness at every physics step (code
+        # 1 ends its period there); MuJoCo's instability warning is the one test left to
+        # Plant.divergence between periods, so it runs only when either has fired
+        badqacc = plant._badqacc
         for k in range(self.K):
-            if k and self._diverged(n):
+            if k and badqacc.number > 0 and self._diverged(n):
                 return
             if sensed:
                 sense(n, read_q(), read_v())
