@@ -372,3 +372,85 @@ def test_numba_missing_is_the_python_path_with_one_warning(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("ok ok 1 quadmpc: the compiled 1 kHz loop is off (numba is not")
+
+
+def test_the_compiled_loops_start_up_is_not_in_the_runs_wall_time(monkeypatch):
+    """The run's wall_s is its loop: the compiled loop's start-up (numba's import, the cache's
+    load or the compile, once per process) is paid before the clock starts."""
+    import time
+
+    calls = []
+
+    def slow_kernels(n_steps=0):
+        calls.append(n_steps)
+        time.sleep(0.6)  # a start-up as slow as a cold compile's first part
+        return None  # then the Python loop
+
+    monkeypatch.setattr(jit, "kernels", slow_kernels)
+    sc = replace(scenarios.spiral(), duration=0.5, settle_time=0.1)
+    res = cascade.run(sc, cascade.RunSettings(mode="full"))
+    assert calls == [500]  # asked once, for the run's 500 physics steps
+    assert res.wall_s < 0.5, res.wall_s
+
+
+def test_expect_turns_auto_on_from_the_first_run_and_zero_withdraws_it(monkeypatch):
+    monkeypatch.delenv("QUADMPC_JIT", raising=False)
+    _fresh_state(monkeypatch)
+    monkeypatch.setattr(jit, "AUTO_STEPS", 5000)
+    assert not jit.wanted(1000)  # flown 1000
+    jit.expect(6000)  # about to fly more than AUTO_STEPS: the start-up pays
+    assert jit.wanted(1000)
+    jit.expect(0)
+    assert not jit.wanted(1000)  # flown 3000, nothing expected
+
+
+_SHARE_STUDY = """
+name = "share"
+base = "pulse"
+seed = 2
+runs = {runs}
+[set]
+duration = 2.0
+settle_time = 1.0
+"run.mode" = "full"
+[random]
+"mpc.phi_max_deg" = {{ uniform = [8, 10] }}
+"""
+
+
+@pytest.mark.parametrize(("runs", "compiled"), [(4, True), (2, False)])
+def test_a_study_worker_whose_share_pays_the_start_up_compiles_from_its_first_run(
+    tmp_path, monkeypatch, runs, compiled
+):
+    """``auto`` in a local study: each worker is told its share of the study's physics steps
+    (runs x steps / workers); with more than AUTO_STEPS every run of it takes the compiled
+    loop, the first included (before, the first runs of every worker flew the Python loop until
+    the flown count passed AUTO_STEPS); with less, the Python loop. Runs of 2 s (2000 steps),
+    AUTO_STEPS 3000, 2 workers: 4 runs are a share of 4000 steps, 2 runs one of 2000."""
+    from quadmpc.sim.cli import main
+    from quadmpc.sim.studies import engine
+
+    monkeypatch.delenv("QUADMPC_JIT", raising=False)
+    _fresh_state(monkeypatch)  # the forked workers start with nothing loaded or flown
+    monkeypatch.setattr(jit, "AUTO_STEPS", 3000)
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    real = engine.simulate
+
+    driver = os.getpid()
+
+    def simulate(spec):  # looked up at call time, in the forked workers too
+        res = real(spec)
+        loop = "compiled" if jit._STATE.get("kernels") is not None else "python"
+        if os.getpid() != driver:  # not the worst runs' rerun in the driver, after the study
+            (marks / f"{spec.index}-{loop}").touch()
+        return res
+
+    monkeypatch.setattr(engine, "simulate", simulate)
+    p = tmp_path / "share.toml"
+    p.write_text(_SHARE_STUDY.format(runs=runs))
+    out = tmp_path / "o"
+    assert main(["study", str(p), "--out", str(out), "--engine", "local", "--jobs", "2"]) == 0
+    got = sorted(m.name for m in marks.iterdir())
+    want = sorted(f"{i}-{'compiled' if compiled else 'python'}" for i in range(runs))
+    assert got == want, got

@@ -145,7 +145,7 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
         assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
         assert _no_timing(_table(out)).equals(_no_timing(serial_table))
 
-        def chunk(specs, keep_dir):  # a closure: Ray ships it by value to its workers
+        def chunk(specs, keep_dir, expect=0):  # a closure: Ray ships it by value to its workers
             import os
             import signal
 

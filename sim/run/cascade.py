@@ -651,11 +651,14 @@ class Simulation:
         if self._gen is not None:
             raise RuntimeError("Simulation.start: already started")
         loop = self.loop
-        self._gen = (
-            loop.run_ideal()
-            if self.settings.mode == "ideal"
-            else loop.run_full(self.settings, self.ipp)
-        )
+        if self.settings.mode == "ideal":
+            self._gen = loop.run_ideal()
+        else:
+            # the compiled loop (its start-up: numba's import and the cache's load, once per
+            # process) is resolved here, outside the run's wall time; a controller on its own
+            # schedule (e.g. PX4's rate) steps inside a period and takes the Python loop
+            loop.kernels = None if loop.ticks else jit.kernels(loop.K * loop.spm)
+            self._gen = loop.run_full(self.settings, self.ipp)
         self._t0 = time.perf_counter()
         self._pause_gc()
         return self._advance(None)
@@ -847,6 +850,7 @@ class _Loop:
         # the outer controller's schedule: every MPC period, or its own (schedule)
         self.cpp = spm  # physics steps per controller step
         self.ticks = False  # True: the controller steps on its own schedule (not the rows')
+        self.kernels: Any = None  # the compiled loop's kernels (quadmpc.sim.run.jit), or None
         self.held: _Held | None = None  # the controller's command in force
         self.ctrl_f: list[tuple[float, float, float]] = []  # every command's thrust vector
         self.ctrl_time: list[float] = []  # the wall time of every update [s]
@@ -1227,8 +1231,7 @@ class _Loop:
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
-        # the controller on its own schedule (e.g. PX4's rate) steps inside a period: Python path
-        kern = None if ticks else jit.kernels(self.K * spm)
+        kern = self.kernels  # resolved by Simulation.start, before its clock starts
         if kern is not None:  # the compiled loop (quadmpc.sim.run.jit): same logs, same order
             yield from self._run_compiled(kern, inner, ipp)
             return

@@ -18,10 +18,11 @@ A start-up self-check steps a scratch model both ways and requires bit-identical
 fails (or numba is missing), runs take the Python path, with one warning.
 
 When: ``QUADMPC_JIT=1`` always, ``QUADMPC_JIT=0`` never, and by default (``auto``) once a
-process has flown :data:`AUTO_STEPS` physics steps (a study's worker, ``make run``, a long
-run): the start-up (about 1 s) is then paid back. A single short run stays on the Python loop,
-which is faster for it overall. Controllers on their own schedule (PX4 at its rate) and ideal
-mode always take the Python loop.
+process has flown :data:`AUTO_STEPS` physics steps (``make run``, a long run), or from its first
+run when it is told (:func:`expect`) that it will fly more than that (a study's worker, whose
+share of the study the engines pass on): the start-up (about 0.5 s) is then paid back. A
+single short run stays on the Python loop, which is faster for it overall. Controllers on their
+own schedule (PX4 at its rate) and ideal mode always take the Python loop.
 
 The compiled code is cached (numba ``cache=True``) in a folder named after the MuJoCo and numba
 versions and a hash of the compiled sources: ``$QUADMPC_JIT_CACHE``, else
@@ -40,7 +41,7 @@ from types import ModuleType
 
 import mujoco
 
-__all__ = ["AUTO_STEPS", "cache_dir", "kernels", "mode", "wanted"]
+__all__ = ["AUTO_STEPS", "cache_dir", "expect", "kernels", "mode", "wanted"]
 
 _STATE: dict[str, object] = {}
 
@@ -60,9 +61,18 @@ def mode() -> str:
     return v if v in ("0", "1") else "auto"
 
 
+def expect(n_steps: int) -> None:
+    """Tell ``auto`` that this process is about to fly about ``n_steps`` physics steps (a study
+    worker's share of the study): with more than :data:`AUTO_STEPS`, the compiled loop is
+    taken from the first run on (its start-up is won back within the share). A process-wide
+    hint, as the flown count it adds to; ``expect(0)`` withdraws it."""
+    _STATE["expected"] = max(0, int(n_steps))
+
+
 def wanted(n_steps: int = 0) -> bool:
     """Whether a run of ``n_steps`` physics steps should take the compiled loop (its start-up
-    paid already, or worth paying: see :func:`mode`). Counts the steps of ``auto``'s budget."""
+    paid already, or worth paying: see :func:`mode` and :func:`expect`). Counts the steps of
+    ``auto``'s budget."""
     m = mode()
     if m != "auto":
         return m == "1"
@@ -70,7 +80,7 @@ def wanted(n_steps: int = 0) -> bool:
         return True
     flown = int(_STATE.get("flown", 0)) + n_steps  # type: ignore[call-overload]
     _STATE["flown"] = flown
-    return flown > AUTO_STEPS
+    return flown > AUTO_STEPS or int(_STATE.get("expected", 0)) > AUTO_STEPS  # type: ignore[call-overload]
 
 
 def _sources_hash() -> str:

@@ -265,6 +265,7 @@ def run_serial(
     specs: list[RunSpec],
     keep_dir: str | None = None,
     run_timeout: float | None = None,
+    run_steps: int = 0,
     **_: Any,
 ) -> Iterator[list[Row]]:
     """One run after the other in this process (one batch per chunk); with ``run_timeout``
@@ -278,22 +279,38 @@ def run_serial(
             "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
             "use --engine local"
         )
-    for chunk in chunks(specs, 1):
-        if run_timeout is None:
-            yield [execute(s, keep_dir) for s in chunk]
-        else:
-            yield [_execute_within(s, keep_dir, run_timeout) for s in chunk]
+    from quadmpc.sim.run import jit
+
+    before = jit._STATE.get("expected", 0)
+    jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the whole study
+    try:
+        for chunk in chunks(specs, 1):
+            if run_timeout is None:
+                yield [execute(s, keep_dir) for s in chunk]
+            else:
+                yield [_execute_within(s, keep_dir, run_timeout) for s in chunk]
+    finally:
+        jit.expect(before)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- local pool
+def _expect(run_steps: int, runs: int, workers: int) -> int:
+    """A worker's share of the study's physics steps (for :func:`quadmpc.sim.run.jit.expect`)."""
+    return run_steps * runs // max(1, min(workers, runs)) if runs else 0
+
+
 def _worker_main(
     conn: Any,
     keep_dir: str | None,
     task: Callable[..., Row] | None = None,
     parent_pid: int | None = None,
+    expect: int = 0,
 ) -> None:
     import signal
 
+    from quadmpc.sim.run import jit
+
+    jit.expect(expect)  # this worker's share of the study: the compiled loop's start-up pays
     task = task or execute
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's SIGTERM handler is not ours
@@ -333,6 +350,7 @@ def run_local(
     jobs: int | None = None,
     task: Callable[..., Row] | None = None,
     run_timeout: float | None = None,
+    run_steps: int = 0,
     **_: Any,
 ) -> Iterator[list[Row]]:
     """Runs in ``jobs`` worker processes (fork where the platform has it), at most one per run.
@@ -340,7 +358,9 @@ def run_local(
     A worker that dies is replaced: its current run gets a ``killed`` row, the rest of its chunk
     goes back into the queue. With ``run_timeout`` [s] a worker whose current run has taken
     longer (since it was handed that run) is killed and replaced the same way, and the run gets
-    a ``timeout`` row. ``task(spec, keep_dir) -> row`` is what a worker does with each
+    a ``timeout`` row. ``run_steps``: the physics steps of one run (0: unknown), from which
+    each worker is told its share of the study (:func:`quadmpc.sim.run.jit.expect`).
+    ``task(spec, keep_dir) -> row`` is what a worker does with each
     run (default :func:`execute`; ``quadmpc reproduce`` passes one that also writes the run's
     folder and sends the whole result back for the paper's figures).
     """
@@ -348,6 +368,7 @@ def run_local(
     from multiprocessing.connection import wait
 
     jobs = max(1, min(jobs or default_jobs(), len(specs)))  # no idle worker processes
+    expect = _expect(run_steps, len(specs), jobs)
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     queue = ChunkQueue(chunks(specs, jobs))
     # conn -> {proc, chunk, got, since}: ``since`` is when the worker was handed its current
@@ -357,7 +378,7 @@ def run_local(
     def start() -> None:
         parent, child = ctx.Pipe()
         proc = ctx.Process(
-            target=_worker_main, args=(child, keep_dir, task, os.getpid()), daemon=True
+            target=_worker_main, args=(child, keep_dir, task, os.getpid(), expect), daemon=True
         )
         proc.start()
         child.close()
@@ -467,7 +488,10 @@ def default_jobs() -> int:
 
 
 # --------------------------------------------------------------------------- ray
-def _ray_chunk(specs: list[RunSpec], keep_dir: str | None) -> list[Row]:
+def _ray_chunk(specs: list[RunSpec], keep_dir: str | None, expect: int = 0) -> list[Row]:
+    from quadmpc.sim.run import jit
+
+    jit.expect(expect)  # the worker's share of the study (Ray reuses its worker processes)
     return [execute(s, keep_dir) for s in specs]
 
 
@@ -485,6 +509,7 @@ def run_ray(
     jobs: int | None = None,
     address: str | None = None,
     run_timeout: float | None = None,
+    run_steps: int = 0,
     **_: Any,
 ) -> Iterator[list[Row]]:
     """Runs as Ray tasks of a few runs each (``address``: join a cluster; None: start one here).
@@ -507,6 +532,7 @@ def run_ray(
         cpus = int(ray.cluster_resources().get("CPU", 1))
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_chunk)
         slots = max(1, jobs or cpus)
+        expect = _expect(run_steps, len(specs), slots)
         if run_timeout is None:
             queue = ChunkQueue(chunks(specs, slots, max_size=RAY_CHUNK_MAX))
             limit = 2 * slots  # one task running and one queued per CPU: no CPU waits
@@ -518,7 +544,7 @@ def run_ray(
         while queue or pending:
             while queue and len(pending) < limit:
                 chunk = queue.popleft()
-                ref = remote.remote(chunk, keep_dir)
+                ref = remote.remote(chunk, keep_dir, expect)
                 pending[ref], submitted[ref] = chunk, time.monotonic()
             wait_s = None
             if run_timeout is not None:

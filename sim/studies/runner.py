@@ -399,6 +399,21 @@ def _check_run_folders(keep_dir: Path) -> None:
         raise OutputError(f"--keep-runs: cannot write run folders into {keep_dir}: {why}") from None
 
 
+def _run_steps(todo_runs: Any, todo: Any) -> int:
+    """Physics steps of the first run to do (the study's runs share their base, so this is
+    the engines' estimate per run for the compiled loop's ``auto``); 0 if unknown."""
+    if not len(todo):
+        return 0
+    try:
+        first = todo_runs.spec(int(todo[0]))
+        if first.invalid or first.settings.mode != "full":
+            return 0
+        dt = first.settings.physics_dt or 0.001  # None: the MJCF's (1 ms on every built-in)
+        return round(first.scenario.duration / dt)
+    except Exception:  # an estimate only: a run that cannot be built is the engine's row
+        return 0
+
+
 def run(
     study: Study,
     out: Path,
@@ -532,12 +547,14 @@ def _run(
     failed = table.failed
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
+    todo_runs = specs_mod.Runs(study, todo, runs.checker)
     batches = engines.engine(engine)(
-        specs_mod.Runs(study, todo, runs.checker),
+        todo_runs,
         keep_dir=None if keep_dir is None else str(keep_dir),
         jobs=jobs,
         address=address,
         run_timeout=run_timeout,
+        run_steps=_run_steps(todo_runs, todo),
     )
     try:
         for batch in batches:
