@@ -199,12 +199,13 @@ class PiqpBackend:
         (A_a P^-1 A_a') y = A_a z_0 - b_a with z_0 = -P^-1 c, and z = z_0 - P^-1 A_a' y. If the
         guess was wrong (a violated row, or a multiplier of the wrong sign) the set is corrected
         and solved again, a few times at most, as a primal-dual active-set method would; if it
-        still fails, None is returned. A row counts as violated
-        beyond 1e-9 (1 + |bound|).
+        still fails, None is returned. A row counts as violated beyond 1e-9 (1 + |bound|).
 
-        The common case, no active row (97 % of the spiral's QPs), costs a dozen numpy calls:
-        ``np.count_nonzero`` instead of ``.any()``, and the tolerance computed only when the
-        point is not strictly feasible.
+        Written for numpy's per-call cost, which dominates at this size (30 variables, 50
+        rows): ``np.count_nonzero`` instead of ``.any()``, ``take`` instead of fancy indexing,
+        and the tolerance per row computed only when some row is beyond its bound by more than
+        5e-10, less than any row's tolerance (1e-9 (1 + |bound|), with the rounding of either
+        side far below the difference), so the rows found violated are the same.
         """
         A = self._A
         Az = A @ z
@@ -215,16 +216,18 @@ class PiqpBackend:
         for _ in range(_POLISH_TRIES):
             act = act_u | act_l
             if count(act):
-                idx = np.flatnonzero(act)
+                idx = act.nonzero()[0]
                 if idx.size > self.n:
                     return None
-                up = act_u[idx]
-                ba = np.where(up, h_u[idx], h_l[idx])
+                up = act_u.take(idx)
+                ba = np.where(up, h_u.take(idx), h_l.take(idx))
                 try:
-                    y = np.linalg.solve(self._APA[np.ix_(idx, idx)], A[idx] @ z0 - ba)
+                    y = np.linalg.solve(
+                        self._APA.take(idx, 0).take(idx, 1), A.take(idx, 0) @ z0 - ba
+                    )
                 except np.linalg.LinAlgError:
                     return None
-                zp = z0 - self._PinvAt[:, idx] @ y
+                zp = z0 - self._PinvAt[:, idx] @ y  # F-ordered (take: other bits)
                 # rows active at the upper bound need y >= 0, at the lower bound y <= 0
                 wrong = np.where(up, y, -y) < -1e-9
                 bad_dual = bool(count(wrong))
@@ -232,13 +235,12 @@ class PiqpBackend:
                 zp = z0
                 bad_dual = False
             Azp = A @ zp
-            over = Azp > h_u
-            under = Azp < h_l
-            if count(over) or count(under):  # beyond the bound: within the tolerance?
-                over &= Azp > h_u + 1e-9 * (1.0 + np.abs(h_u))
-                under &= Azp < h_l - 1e-9 * (1.0 + np.abs(h_l))
+            if (Azp - h_u).max() > 5e-10 or (h_l - Azp).max() > 5e-10:
+                over = Azp > h_u + 1e-9 * (1.0 + np.abs(h_u))
+                under = Azp < h_l - 1e-9 * (1.0 + np.abs(h_l))
                 infeasible = bool(count(over) or count(under))
-            else:
+            else:  # every row within 5e-10 of its bound: none is violated
+                over = under = None
                 infeasible = False
             if not bad_dual and not infeasible:
                 return zp
@@ -246,6 +248,7 @@ class PiqpBackend:
                 drop = idx[wrong]
                 act_u[drop] = False
                 act_l[drop] = False
-            act_u |= over
-            act_l |= under
+            if over is not None:
+                act_u |= over
+                act_l |= under
         return None
