@@ -146,7 +146,7 @@ class PiqpBackend:
             name = "non_finite" if status == piqp.PIQP_SOLVED else raw
             return QPSolution(z, False, name, iters, raw)
         if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
-            zp = self._kkt_point(z, res.z_l, res.z_u, c, h_l, h_u)
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u, count_failure=False)
             if zp is not None:
                 return QPSolution(zp, True, "solved", iters, _STATUS.get(status) or str(status))
         # the screening solve did not name the active set: solve tightly, polish once more
@@ -177,21 +177,7 @@ class PiqpBackend:
         c: np.ndarray,
         h_l: np.ndarray,
         h_u: np.ndarray,
-    ) -> np.ndarray | None:
-        """:meth:`_kkt_point`, with a failure counted in ``polish_failures``."""
-        zp = self._kkt_point(z, y_l, y_u, c, h_l, h_u)
-        if zp is None:
-            self.polish_failures += 1
-        return zp
-
-    def _kkt_point(
-        self,
-        z: np.ndarray,
-        y_l: np.ndarray,
-        y_u: np.ndarray,
-        c: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
+        count_failure: bool = True,
     ) -> np.ndarray | None:
         """Exact solution on the active set guessed from the duals; None if none is optimal.
 
@@ -199,7 +185,8 @@ class PiqpBackend:
         (A_a P^-1 A_a') y = A_a z_0 - b_a with z_0 = -P^-1 c, and z = z_0 - P^-1 A_a' y. If the
         guess was wrong (a violated row, or a multiplier of the wrong sign) the set is corrected
         and solved again, a few times at most, as a primal-dual active-set method would; if it
-        still fails, None is returned. A row counts as violated beyond 1e-9 (1 + |bound|).
+        still fails, None is returned (counted in ``polish_failures`` with
+        ``count_failure``). A row counts as violated beyond 1e-9 (1 + |bound|).
 
         Written for numpy's per-call cost, which dominates at this size (30 variables, 50
         rows): ``np.count_nonzero`` instead of ``.any()``, ``take`` instead of fancy indexing,
@@ -218,7 +205,7 @@ class PiqpBackend:
             if count(act):
                 idx = act.nonzero()[0]
                 if idx.size > self.n:
-                    return None
+                    break
                 up = act_u.take(idx)
                 ba = np.where(up, h_u.take(idx), h_l.take(idx))
                 try:
@@ -226,7 +213,7 @@ class PiqpBackend:
                         self._APA.take(idx, 0).take(idx, 1), A.take(idx, 0) @ z0 - ba
                     )
                 except np.linalg.LinAlgError:
-                    return None
+                    break
                 zp = z0 - self._PinvAt[:, idx] @ y  # F-ordered (take: other bits)
                 # rows active at the upper bound need y >= 0, at the lower bound y <= 0
                 wrong = np.where(up, y, -y) < -1e-9
@@ -251,4 +238,6 @@ class PiqpBackend:
             if over is not None:
                 act_u |= over
                 act_l |= under
+        if count_failure:
+            self.polish_failures += 1
         return None

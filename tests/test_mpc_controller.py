@@ -184,6 +184,17 @@ def test_out_of_range_config_values_name_the_range():
             MPCConfig(**kw)
 
 
+def _random_paper_qps(cfg: MPCConfig, seed: int, count: int):
+    """``count`` random states and commands with the paper's QP at each (from rest, u(-1) = 0)
+    and quadprog's optimum of it: (x, r, Gamma, Psi, S, b, optimum)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        x = rng.normal(scale=[2, 1, 2, 1, 2, 1])
+        r = rng.normal(scale=3.0, size=3)
+        Gamma, Psi, S, b = paper_qp(cfg, x, x, np.zeros(3), np.tile(r, cfg.N))
+        yield x, r, Gamma, Psi, S, b, quadprog_solve(Gamma, Psi, S, b)
+
+
 def test_solver_failure_applies_zero_increment():
     mpc = MPC(MPCConfig())
     first = mpc.step(np.array([0, 0, 0, 0, 10.0, 0]), np.array([1.0, 0, 10]))
@@ -201,17 +212,12 @@ def test_piqp_screening_that_misses_the_active_set_is_solved_again_tightly():
     """PIQP's first solve runs at a loose tolerance (SCREEN_EPS) only to name the active set;
     where its point does not (here: stopped after one iteration), the tight workspace solves
     the QP again and its polished answer is quadprog's optimum, counted as no failure."""
-    rng = np.random.default_rng(5)
     cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
     mpc = MPC(cfg)
     be = mpc.backend
     be._solver.settings.max_iter = 1
     active = again = 0
-    for _ in range(12):
-        x = rng.normal(scale=[2, 1, 2, 1, 2, 1])
-        r = rng.normal(scale=3.0, size=3)
-        Gamma, Psi, S, b = paper_qp(cfg, x, x, np.zeros(3), np.tile(r, cfg.N))
-        ref = quadprog_solve(Gamma, Psi, S, b)
+    for x, r, _, _, S, b, ref in _random_paper_qps(cfg, 5, 12):
         active += int(np.any(S @ ref > b - 1e-9))
         mpc.reset()
         res = mpc.step(x, r)
@@ -316,17 +322,12 @@ def test_piqp_polish_is_exact_and_plain_piqp_is_not():
     """The polish step makes PIQP's answer the exact QP optimum (quadprog to 1e-9)."""
     from quadmpc.mpc.solver_piqp import PiqpBackend
 
-    rng = np.random.default_rng(9)
     cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
     mpc = MPC(cfg)
     A = mpc.backend._A
     plain = PiqpBackend(mpc.Gamma, A, *mpc._split(mpc._K @ mpc._v), polish=False)
     worst_plain = worst_polished = 0.0
-    for _ in range(30):
-        x = rng.normal(scale=[2, 1, 2, 1, 2, 1])
-        r = rng.normal(scale=3.0, size=3)
-        Gamma, Psi, S, b = paper_qp(cfg, x, x, np.zeros(3), np.tile(r, cfg.N))
-        ref = quadprog_solve(Gamma, Psi, S, b)
+    for x, r, _, Psi, _, _, ref in _random_paper_qps(cfg, 9, 30):
         mpc.reset()
         worst_polished = max(worst_polished, np.abs(mpc.step(x, r).u - ref[:3]).max())
         h_l, h_u = mpc._split(mpc._K @ mpc._v)
@@ -339,16 +340,11 @@ def test_piqp_polish_is_exact_and_plain_piqp_is_not():
 def test_polish_corrects_a_wrong_active_set_guess():
     """Given PIQP's point with its duals thrown away, the active-set correction still ends at
     the exact optimum, or returns None (no verified optimum) and counts a failure."""
-    rng = np.random.default_rng(12)
     cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
     mpc = MPC(cfg)
     be = mpc.backend
     exact = 0
-    for _ in range(20):
-        x = rng.normal(scale=[2, 1, 2, 1, 2, 1])
-        r = rng.normal(scale=3.0, size=3)
-        Gamma, Psi, S, b = paper_qp(cfg, x, x, np.zeros(3), np.tile(r, cfg.N))
-        ref = quadprog_solve(Gamma, Psi, S, b)
+    for x, r, _, Psi, _, _, ref in _random_paper_qps(cfg, 12, 20):
         mpc.reset()
         mpc.step(x, r)
         h_l, h_u = (v.copy() for v in mpc._split(mpc._K @ mpc._v))
