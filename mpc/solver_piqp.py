@@ -22,6 +22,7 @@ SCREEN_EPS = 1e-3
 needs only to name the active set (see :class:`PiqpBackend`)."""
 # Statuses that stopped short of a certificate but whose point may be polished to the optimum.
 _CANDIDATES = frozenset({piqp.PIQP_MAX_ITER_REACHED, piqp.PIQP_NUMERICS})
+SOLVED = piqp.PIQP_SOLVED
 
 _STATUS = {
     piqp.PIQP_SOLVED: "solved",
@@ -50,11 +51,14 @@ class PiqpBackend:
     it runs without its Ruiz preconditioner, at :data:`SCREEN_EPS` (1e-3) for the residuals and
     without the duality-gap test (the polish's KKT check is the proof of optimality): 3
     interior-point iterations per solve on the spiral, 4 on the pulse (instead of 5 and 7.6 at
-    1e-5, 8-12 at PIQP's defaults). Where that polish fails, the QP is
-    solved again by a second PIQP workspace at ``eps_abs`` / ``eps_rel`` (1e-5 / 1e-6) and
-    polished again; only if that fails too is PIQP's own point returned (``polish_failures``
-    counts it). Measured on the pulse, spiral (with and without preview) and abrupt sequences
-    (4,000 QPs): every polished answer bit-identical to the one at 1e-5, no polish failure,
+    1e-5, 8-12 at PIQP's defaults). Where PIQP calls its point solved but the polish fails,
+    the QP is solved again by a second PIQP workspace at ``eps_abs`` / ``eps_rel`` (1e-5 /
+    1e-6; these arguments set that workspace only) and polished again; only if that fails too
+    is PIQP's own point returned (``polish_failures`` counts it), and ``iterations`` is the sum
+    of both solves'. A screening solve that is not solved (infeasible, stopped short with no
+    verified polish, not finite) is the answer, as a tight solve's would be. Measured on the
+    pulse, spiral (with and without preview) and abrupt sequences (4,000 QPs): every polished
+    answer bit-identical to the one at 1e-5, no second solve, no polish failure,
     and at 1e-5 every one within 1.3e-12 of quadprog's.
 
     A solution is what the answer is, not what PIQP calls it: an answer that stopped at the
@@ -146,10 +150,16 @@ class PiqpBackend:
             name = "non_finite" if status == piqp.PIQP_SOLVED else raw
             return QPSolution(z, False, name, iters, raw)
         if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
-            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u, count_failure=False)
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u, count_failure=status != SOLVED)
             if zp is not None:
                 return QPSolution(zp, True, "solved", iters, _STATUS.get(status) or str(status))
-        # the screening solve did not name the active set: solve tightly, polish once more
+        if not (finite and status == SOLVED):
+            # infeasible, stopped short or not finite: the screening's word stands, as a tight
+            # solve's would (a second solve would only double the worst case)
+            raw = _STATUS.get(status) or str(status)
+            name = "non_finite" if status == SOLVED else raw
+            return QPSolution(z, False, name, iters, raw)
+        # solved, but its point did not name the active set: solve tightly, polish once more
         if self._fallback is None:
             self._fallback = self._workspace(*self._tight)
         solver = self._fallback
@@ -222,11 +232,12 @@ class PiqpBackend:
                 zp = z0
                 bad_dual = False
             Azp = A @ zp
-            if (Azp - h_u).max() > 5e-10 or (h_l - Azp).max() > 5e-10:
+            if self.k and not ((Azp - h_u).max() <= 5e-10 and (h_l - Azp).max() <= 5e-10):
+                # (a NaN bound makes a max NaN: then every row is checked, as ever)
                 over = Azp > h_u + 1e-9 * (1.0 + np.abs(h_u))
                 under = Azp < h_l - 1e-9 * (1.0 + np.abs(h_l))
                 infeasible = bool(count(over) or count(under))
-            else:  # every row within 5e-10 of its bound: none is violated
+            else:  # every row within 5e-10 of its bound (or no row): none is violated
                 over = under = None
                 infeasible = False
             if not bad_dual and not infeasible:

@@ -199,30 +199,31 @@ def test_solver_failure_applies_zero_increment():
     mpc = MPC(MPCConfig())
     first = mpc.step(np.array([0, 0, 0, 0, 10.0, 0]), np.array([1.0, 0, 10]))
     be = mpc.backend
-    be._fallback = be._workspace(*be._tight)  # the tight workspace, made now to cripple it too
-    for solver in (be._solver, be._fallback):
-        solver.settings.max_iter = 1  # force PIQP to stop early, screening and fallback
+    be._solver.settings.max_iter = 1  # force PIQP to stop early
     res = mpc.step(np.array([0.0, 0.1, 0, 0, 10.0, 0]), np.array([5.0, 0, 10]))
     assert not res.ok and res.status == "max_iter"
+    assert be._fallback is None  # stopped short: the answer, with no second solve
     np.testing.assert_array_equal(res.u, first.u)
     assert mpc.in_linear_set(res.thrust)
 
 
 def test_piqp_screening_that_misses_the_active_set_is_solved_again_tightly():
     """PIQP's first solve runs at a loose tolerance (SCREEN_EPS) only to name the active set;
-    where its point does not (here: stopped after one iteration), the tight workspace solves
-    the QP again and its polished answer is quadprog's optimum, counted as no failure."""
+    where PIQP calls its point solved but it does not (here: the screen's tolerance raised to
+    10, so it stops after a step or two), the tight workspace solves the QP again and its
+    polished answer is quadprog's optimum, counted as no failure."""
     cfg = MPCConfig(phi_max=math.radians(12), f_max=13.0)
     mpc = MPC(cfg)
     be = mpc.backend
-    be._solver.settings.max_iter = 1
+    s = be._solver.settings
+    s.eps_abs = s.eps_rel = 10.0
     active = again = 0
     for x, r, _, _, S, b, ref in _random_paper_qps(cfg, 5, 12):
         active += int(np.any(S @ ref > b - 1e-9))
         mpc.reset()
         res = mpc.step(x, r)
         assert res.ok
-        again += res.iterations > 1  # the one screening iteration, then the tight solve
+        again += res.iterations > 2  # a screening step or two, then the tight solve
         np.testing.assert_allclose(res.u, ref[:3], atol=1e-9)
     assert again >= 3 and be.polish_failures == 0
     assert active >= 6  # the checks covered QPs with active constraints
@@ -358,3 +359,23 @@ def test_polish_corrects_a_wrong_active_set_guess():
         else:
             assert z is None
     assert exact >= 10
+
+
+def test_piqp_backend_without_rows_and_with_a_nan_bound():
+    """Two inputs the MPC never builds but a direct PiqpBackend user may: no constraint row
+    (the unconstrained optimum -P^-1 c, no exception), and a NaN bound, which must not switch
+    off the feasibility check of the other rows (the polish keeps checking every row)."""
+    from quadmpc.mpc.solver_piqp import PiqpBackend
+
+    be = PiqpBackend(np.eye(4), np.zeros((0, 4)), np.zeros(0), np.zeros(0))
+    sol = be.solve(np.ones(4), np.zeros(0), np.zeros(0))
+    assert sol.ok and sol.status == "solved"
+    np.testing.assert_allclose(sol.z, -np.ones(4), atol=1e-12)
+    be = PiqpBackend(np.eye(2), np.eye(2), np.full(2, -np.inf), np.array([1.0, 5.0]))
+    # duals of zero: no row guessed active; row 0 (z0 <= 1) is violated by the unconstrained
+    # point (10, 0) and row 1's bound is NaN
+    z = be._polish(
+        np.zeros(2), np.zeros(2), np.zeros(2), np.array([-10.0, 0.0]),
+        np.full(2, -np.inf), np.array([1.0, np.nan]),
+    )  # fmt: skip
+    assert z is not None and z[0] <= 1.0 + 1e-9, z
