@@ -1029,7 +1029,13 @@ def run_plan(
     progress = Progress(len(specs), 0, sys.stderr)  # on a terminal only
     failed = 0
     try:
-        for batch in run_local(specs, jobs=jobs, task=task):
+        # physics steps per run in full mode (an ideal run counts 0): each worker is told its
+        # share, so the compiled loop's auto mode starts at the first run where the share pays
+        full = [
+            round(sc.duration / (st.physics_dt or 0.001)) for sc, st in plan if st.mode == "full"
+        ]
+        run_steps = sum(full) // len(specs) if specs else 0
+        for batch in run_local(specs, jobs=jobs, task=task, run_steps=run_steps):
             for row in batch:
                 got[row["index"]] = row
                 metrics = row.get("metrics") or {}
