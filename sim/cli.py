@@ -1013,7 +1013,7 @@ def run_plan(
     worker is a SimulationError naming it."""
     import functools
 
-    from quadmpc.sim.studies.engine import run_local
+    from quadmpc.sim.studies.engine import physics_steps, run_local
     from quadmpc.sim.studies.spec import RunSpec
 
     specs = [
@@ -1029,12 +1029,9 @@ def run_plan(
     progress = Progress(len(specs), 0, sys.stderr)  # on a terminal only
     failed = 0
     try:
-        # physics steps per run in full mode (an ideal run counts 0): each worker is told its
-        # share, so the compiled loop's auto mode starts at the first run where the share pays
-        full = [
-            round(sc.duration / (st.physics_dt or 0.001)) for sc, st in plan if st.mode == "full"
-        ]
-        run_steps = sum(full) // len(specs) if specs else 0
+        # physics steps per run (an ideal run counts 0): each worker is told its share, so the
+        # compiled loop's auto mode starts at the first run where the share pays for it
+        run_steps = sum(map(physics_steps, specs)) // len(specs) if specs else 0
         for batch in run_local(specs, jobs=jobs, task=task, run_steps=run_steps):
             for row in batch:
                 got[row["index"]] = row

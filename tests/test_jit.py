@@ -400,8 +400,22 @@ def test_expect_turns_auto_on_from_the_first_run_and_zero_withdraws_it(monkeypat
     assert not jit.wanted(1000)  # flown 1000
     jit.expect(6000)  # about to fly more than AUTO_STEPS: the start-up pays
     assert jit.wanted(1000)
-    jit.expect(0)
+    assert jit.expect(0) == 6000  # the hint it replaced
     assert not jit.wanted(1000)  # flown 3000, nothing expected
+
+
+def test_the_serial_engine_restores_the_hint_it_gave(monkeypatch):
+    """A serial study runs in the calling process: its hint (the whole study's steps) is
+    withdrawn when the study ends, and the caller's own hint is back."""
+    from quadmpc.sim.studies import engine
+
+    _fresh_state(monkeypatch)
+    seen = []
+    monkeypatch.setattr(engine, "execute", lambda s, keep_dir=None: seen.append(jit.expect(-1)))
+    jit.expect(123)
+    list(engine.run_serial([object(), object()], run_steps=5000))
+    assert seen == [10000, 0]  # 2 runs x 5000 steps while it ran (then -1 was clamped to 0)
+    assert jit.expect(0) == 123
 
 
 _SHARE_STUDY = """

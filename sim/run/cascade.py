@@ -1381,9 +1381,9 @@ class _Loop:
         # the compiled step tests the flip, the box and finiteness at every physics step (code
         # 1 ends its period there); MuJoCo's instability warning is the one test left to
         # Plant.divergence between periods, so it runs only when either has fired
-        badqacc = plant._badqacc
+        unstable = plant.unstable
         for k in range(self.K):
-            if k and badqacc.number > 0 and self._diverged(n):
+            if k and unstable() and self._diverged(n):
                 return
             if sensed:
                 sense(n, read_q(), read_v())

@@ -61,12 +61,15 @@ def mode() -> str:
     return v if v in ("0", "1") else "auto"
 
 
-def expect(n_steps: int) -> None:
+def expect(n_steps: int) -> int:
     """Tell ``auto`` that this process is about to fly about ``n_steps`` physics steps (a study
     worker's share of the study): with more than :data:`AUTO_STEPS`, the compiled loop is
     taken from the first run on (its start-up is won back within the share). A process-wide
-    hint, as the flown count it adds to; ``expect(0)`` withdraws it."""
+    hint, as the flown count it adds to; ``expect(0)`` withdraws it. Returns the hint it
+    replaces (to restore it)."""
+    before = int(_STATE.get("expected", 0))  # type: ignore[call-overload]
     _STATE["expected"] = max(0, int(n_steps))
+    return before
 
 
 def wanted(n_steps: int = 0) -> bool:

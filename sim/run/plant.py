@@ -124,6 +124,11 @@ class Plant:
             self.data.act[:] = hover
         mujoco.mj_forward(self.model, self.data)
 
+    def unstable(self) -> bool:
+        """Has MuJoCo raised its instability warning (``mjWARN_BADQACC``) since the reset? The
+        one test of :meth:`divergence` that the compiled loop leaves to the MPC rate."""
+        return self._badqacc.number > 0
+
     def divergence(
         self, center: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ) -> tuple[int, str] | None:
@@ -143,7 +148,7 @@ class Plant:
         ``steps_ago`` is how many of the last physics steps already belong to the diverged run
         (0 for a flip or the box, seen now).
         """
-        if self._badqacc.number > 0:
+        if self.unstable():
             ago = round(self.data.time / self.timestep)
             return ago, "MuJoCo instability (NaN, Inf or huge acceleration; MuJoCo reset the state)"
         q = self._q

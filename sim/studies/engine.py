@@ -281,8 +281,7 @@ def run_serial(
         )
     from quadmpc.sim.run import jit
 
-    before = jit._STATE.get("expected", 0)
-    jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the whole study
+    before = jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the study
     try:
         for chunk in chunks(specs, 1):
             if run_timeout is None:
@@ -290,7 +289,16 @@ def run_serial(
             else:
                 yield [_execute_within(s, keep_dir, run_timeout) for s in chunk]
     finally:
-        jit.expect(before)  # type: ignore[arg-type]
+        jit.expect(before)
+
+
+def physics_steps(spec: RunSpec) -> int:
+    """Physics steps of a full-mode run (0 for an ideal or invalid one): the engines' measure of
+    a run for the compiled loop's ``auto`` (:func:`quadmpc.sim.run.jit.expect`). Where
+    ``physics_dt`` is unset the MJCF's step is taken as 1 ms, as on every built-in vehicle."""
+    if spec.invalid or spec.settings is None or spec.settings.mode != "full":
+        return 0
+    return round(spec.scenario.duration / (spec.settings.physics_dt or 0.001))
 
 
 # --------------------------------------------------------------------------- local pool

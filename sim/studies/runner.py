@@ -405,11 +405,7 @@ def _run_steps(todo_runs: Any, todo: Any) -> int:
     if not len(todo):
         return 0
     try:
-        first = todo_runs.spec(int(todo[0]))
-        if first.invalid or first.settings.mode != "full":
-            return 0
-        dt = first.settings.physics_dt or 0.001  # None: the MJCF's (1 ms on every built-in)
-        return round(first.scenario.duration / dt)
+        return engines.physics_steps(todo_runs.spec(int(todo[0])))
     except Exception:  # an estimate only: a run that cannot be built is the engine's row
         return 0
 
