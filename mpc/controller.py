@@ -305,10 +305,8 @@ class MPC:
         self.u_prev = u
         elapsed = time.perf_counter() - t0
         xi = self._xi  # [Delta x(k); C x(k)] (eq. 30), written in place
-        np.subtract(x, v[6:12], out=xi[:6])
+        xi[:6] = self._store_x(x)
         np.matmul(self.Cd, x, out=xi[6:])
-        v[6:12] = x  # the next step's x(k-1), as _store_x
-        self.x_prev = v[6:12]
         return MPCResult(
             u=u,
             thrust=self.thrust(u),

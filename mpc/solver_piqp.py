@@ -22,10 +22,10 @@ SCREEN_EPS = 1e-3
 needs only to name the active set (see :class:`PiqpBackend`)."""
 # Statuses that stopped short of a certificate but whose point may be polished to the optimum.
 _CANDIDATES = frozenset({piqp.PIQP_MAX_ITER_REACHED, piqp.PIQP_NUMERICS})
-SOLVED = piqp.PIQP_SOLVED
+_SOLVED = piqp.PIQP_SOLVED
 
 _STATUS = {
-    piqp.PIQP_SOLVED: "solved",
+    _SOLVED: "solved",
     piqp.PIQP_MAX_ITER_REACHED: "max_iter",
     piqp.PIQP_PRIMAL_INFEASIBLE: "primal_infeasible",
     piqp.PIQP_DUAL_INFEASIBLE: "dual_infeasible",
@@ -33,6 +33,11 @@ _STATUS = {
     piqp.PIQP_UNSOLVED: "unsolved",
     piqp.PIQP_INVALID_SETTINGS: "invalid_settings",
 }
+
+
+def _word(status: object) -> str:
+    """PIQP's status as the backends' word (``solver_status``)."""
+    return _STATUS.get(status) or str(status)
 
 
 class PiqpBackend:
@@ -144,20 +149,20 @@ class PiqpBackend:
         iters = res.info.iter
         finite = math.isfinite(z @ z)
         if not self.polish:
-            raw = _STATUS.get(status) or str(status)
-            if status == piqp.PIQP_SOLVED and finite:
+            raw = _word(status)
+            if status == _SOLVED and finite:
                 return QPSolution(z, True, "solved", iters, raw)
-            name = "non_finite" if status == piqp.PIQP_SOLVED else raw
+            name = "non_finite" if status == _SOLVED else raw
             return QPSolution(z, False, name, iters, raw)
-        if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
-            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u, count_failure=status != SOLVED)
+        if finite and (status == _SOLVED or status in _CANDIDATES):
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u, count_failure=status != _SOLVED)
             if zp is not None:
-                return QPSolution(zp, True, "solved", iters, _STATUS.get(status) or str(status))
-        if not (finite and status == SOLVED):
+                return QPSolution(zp, True, "solved", iters, _word(status))
+        if not (finite and status == _SOLVED):
             # infeasible, stopped short or not finite: the screening's word stands, as a tight
             # solve's would (a second solve would only double the worst case)
-            raw = _STATUS.get(status) or str(status)
-            name = "non_finite" if status == SOLVED else raw
+            raw = _word(status)
+            name = "non_finite" if status == _SOLVED else raw
             return QPSolution(z, False, name, iters, raw)
         # solved, but its point did not name the active set: solve tightly, polish once more
         if self._fallback is None:
@@ -168,15 +173,15 @@ class PiqpBackend:
         res = solver.result
         z = res.x
         iters += res.info.iter
-        raw = _STATUS.get(status) or str(status)
+        raw = _word(status)
         finite = math.isfinite(z @ z)
-        if finite and (status == piqp.PIQP_SOLVED or status in _CANDIDATES):
+        if finite and (status == _SOLVED or status in _CANDIDATES):
             zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u)
             if zp is not None:
                 return QPSolution(zp, True, "solved", iters, raw)
-            if status == piqp.PIQP_SOLVED:  # PIQP's own point at the tight tolerance
+            if status == _SOLVED:  # PIQP's own point at the tight tolerance
                 return QPSolution(z, True, "solved", iters, raw)
-        name = "non_finite" if status == piqp.PIQP_SOLVED else raw
+        name = "non_finite" if status == _SOLVED else raw
         return QPSolution(z, False, name, iters, raw)
 
     def _polish(
