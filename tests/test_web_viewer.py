@@ -111,7 +111,14 @@ def _path_pixels(png: Path) -> tuple[int, float]:
 
 def _shoot(browser, urls: list[str], pngs: list[Path]) -> list[int]:
     """Open every URL at once (the pages load side by side), wait until each has drawn the
-    recording (the path's colour in its 3D view), keep the screenshots; path pixels of each."""
+    recording (the path's colour in its 3D view), keep the screenshots; path pixels of each.
+
+    A screenshot waits for the page's next frame, which the software-rendered WebGL of a
+    headless Chromium can hold back for tens of seconds on a loaded machine (seen once in a
+    full xdist run: Playwright's 30 s per screenshot ran out); such a screenshot is taken again
+    at the next round, within the same overall RENDER_TIMEOUT_S."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     pages = [browser.new_page(viewport=VIEWPORT) for _ in urls]
     try:
         for page, url in zip(pages, urls, strict=True):
@@ -124,7 +131,11 @@ def _shoot(browser, urls: list[str], pngs: list[Path]) -> list[int]:
             for j, (page, png) in enumerate(zip(pages, pngs, strict=True)):
                 if settled[j]:
                     continue
-                page.screenshot(path=str(png))
+                left_ms = (deadline - time.monotonic()) * 1000.0
+                try:
+                    page.screenshot(path=str(png), timeout=max(1000.0, left_ms))
+                except PlaywrightTimeout:
+                    continue  # no frame yet: the next round (or the deadline) decides
                 n = _path_pixels(png)[0]
                 # drawn: many path pixels, and no more than a second earlier (the whole path)
                 settled[j] = n > 400 and n <= counts[j] * 1.02
