@@ -752,3 +752,53 @@ def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
     nominal = load_model(model="x2")
     b = nominal_params(model="x2").body_id
     np.testing.assert_allclose(real.body_inertia[b], 1.1 * nominal.body_inertia[b], rtol=1e-12)
+
+
+# --- issue 24 ----------------------------------------------------------------------------------
+
+
+def _xyz(res) -> np.ndarray:
+    return np.column_stack([res.timeseries[c].to_numpy() for c in ("x", "y", "z")])
+
+
+@pytest.fixture(scope="module")
+def paper_plant_pulse() -> np.ndarray:
+    """The default quadrotor's ideal-mode pulse (3 s): the paper's point-mass plant."""
+    import quadmpc
+
+    return _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+
+
+@pytest.mark.filterwarnings("ignore:vehicle 'x2'")
+@pytest.mark.parametrize("mode", ["ideal", "full"])
+def test_every_builtin_vehicle_flies_in_every_mode(builtin, mode, paper_plant_pulse) -> None:
+    """Issue 24, item 15: ideal mode on the hexa crashed (four rotor commands written to six
+    rotors). Every built-in vehicle flies a short pulse in every mode. In ideal mode the plant
+    is the paper's point mass, a = f / m + g, with the limits scaled by the weight: the path
+    does not depend on the vehicle (equal to the default's to round-off); in full mode the
+    cascade follows that path within 15 cm."""
+    import quadmpc
+    from quadmpc.sim.run.cascade import MODES
+
+    assert mode in MODES
+    res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=builtin[0])
+    assert res.status == "ok"
+    dev = np.abs(_xyz(res) - paper_plant_pulse).max()
+    assert dev < (1e-9 if mode == "ideal" else 0.15), dev
+
+
+def test_ideal_mode_rotors_do_not_act(tmp_path) -> None:
+    """In ideal mode the thrust vector is the only force (the paper's plant): a vehicle whose
+    rotor range starts above 0 N (a zero command clamped up to 1 N each) flies exactly as the
+    same vehicle with a range from 0 N."""
+    import quadmpc
+
+    runs = []
+    for lo in ("0", "1"):
+        path = tmp_path / f"lo{lo}.xml"
+        path.write_text(mjcf(motors=MOTORS.replace('ctrlrange="0 5"', f'ctrlrange="{lo} 5"')))
+        res = quadmpc.run({"base": "pulse", "duration": 2.0}, mode="ideal", vehicle=str(path))
+        assert res.status == "ok"
+        runs.append(res)
+    a, b = (np.column_stack([r.timeseries[c].to_numpy() for c in ("x", "y", "z")]) for r in runs)
+    np.testing.assert_array_equal(a, b)

@@ -1159,7 +1159,7 @@ class _Loop:
         read_v = plant.fast_velocity()
         step = mujoco.mj_step
         qlog, flog = self.qlog.extend, self.flog.extend
-        plant.set_rotor_thrusts((0.0, 0.0, 0.0, 0.0))
+        plant.rotors_off()
         forces = self.forces
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on = env.wind_on

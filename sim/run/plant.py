@@ -72,6 +72,7 @@ class Plant:
         self.model.opt.disableflags |= int(
             mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_SENSOR
         )
+        self._flags = int(self.model.opt.disableflags)  # the vehicle as compiled (reset)
         # what the controllers know: the nominal vehicle of the MJCF
         nominal = (
             load_model(
@@ -114,6 +115,7 @@ class Plant:
     def reset(self, position: tuple[float, float, float]) -> None:
         """At rest, level, at ``position`` [m]; rotors at their hover thrusts (m g / n each for a
         symmetric layout; and so their lag)."""
+        self.model.opt.disableflags = self._flags  # the rotors act (undoes rotors_off)
         mujoco.mj_resetData(self.model, self.data)
         q = self._q
         self.qpos[q : q + 3] = position
@@ -245,6 +247,14 @@ class Plant:
     def set_rotor_thrusts(self, thrusts: tuple[float, ...]) -> None:
         """Command the n rotors [N] (clamped to ctrlrange by MuJoCo)."""
         self.ctrl[self._act] = thrusts
+
+    def rotors_off(self) -> None:
+        """No actuator acts until the next :meth:`reset` (ideal mode: the thrust vector is an
+        external force, :meth:`set_world_force`): every command zeroed and MuJoCo's actuation
+        disabled, so that neither the rotor count nor a ``ctrlrange`` that starts above 0 N
+        (which would clamp a zero command up to it) leaves a force on the vehicle."""
+        self.ctrl[:] = 0.0
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
 
     def set_world_force(self, force: tuple[float, float, float]) -> None:
         """External force [N] on the CoM, world frame (``xfrc_applied``), held until changed."""
