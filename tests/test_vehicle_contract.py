@@ -802,3 +802,61 @@ def test_ideal_mode_rotors_do_not_act(tmp_path) -> None:
         runs.append(res)
     a, b = (np.column_stack([r.timeseries[c].to_numpy() for c in ("x", "y", "z")]) for r in runs)
     np.testing.assert_array_equal(a, b)
+
+
+def _cf2_with_gravity(tmp_path: Path, gravity: str) -> Path:
+    """A copy of the built-in cf2 whose ``<option>`` sets ``gravity``."""
+    text = (vehicle_files("cf2")[0]).read_text()
+    option = '<option timestep="0.001" integrator="RK4"/>'
+    assert option in text
+    path = tmp_path / "cf2g.xml"
+    path.write_text(
+        text.replace(option, f'<option timestep="0.001" integrator="RK4" gravity="{gravity}"/>')
+    )
+    return path
+
+
+@pytest.mark.parametrize("gravity", ["0 0 9.81", "9.81 0 0", "0 1 -9.81", "0 0 0", "0 0 -500"])
+def test_gravity_the_cascade_cannot_fly_is_refused(gravity, tmp_path) -> None:
+    """Issue 24, item 16: gravity pointing up (or sideways, or zero, or beyond [mpc] g's range)
+    was read as its magnitude, 9.81, and flown "ok" 15 m off. The MPC's model has gravity
+    along -z: the contract refuses anything else in one line naming <option gravity> and the
+    allowed form; the CLI exits 2 before anything runs."""
+    path = _cf2_with_gravity(tmp_path, gravity)
+    with pytest.raises(
+        ConfigError, match=r'<option gravity=.*must be "0 0 -g" \(along world -z'
+    ) as err:
+        nominal_params(model=str(path))
+    assert "\n" not in str(err.value) and "[0.1, 100] m/s^2" in str(err.value)
+    for argv in (
+        ["vehicle", str(path)],
+        ["run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", str(tmp_path / "out")],
+    ):
+        p = subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2, p.stderr
+        assert p.stderr.count("\n") == 1 and "<option gravity=" in p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_gravity_is_read_from_the_mjcf(tmp_path) -> None:
+    """The MJCF is the single source of truth for g: Mars' 3.71 m/s^2 along -z is what the
+    vehicle contract reads, what `quadmpc vehicle` prints, and what the hover thrusts hold
+    (MuJoCo's own forward dynamics: zero acceleration at the hover commands); an ideal pulse
+    the MPC's model takes the same g (its first command, at hover, is the file's m g)."""
+    import quadmpc
+
+    path = _cf2_with_gravity(tmp_path, "0 0 -3.71")
+    vp = nominal_params(model=str(path))
+    assert vp.gravity == 3.71
+    assert math.isclose(sum(vp.hover_thrusts), 0.027 * 3.71, rel_tol=1e-12)
+    m = load_model(model=str(path))
+    d = mujoco.MjData(m)
+    d.ctrl[:] = vp.hover_thrusts
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-9)
+    p = subprocess.run([QUADMPC, "vehicle", str(path)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "g = 3.71 m/s^2" in p.stdout, p.stdout + p.stderr
+    for mode in ("ideal", "full"):  # the MPC starts at hover: its thrust is the file's m g
+        res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=str(path))
+        assert res.status == "ok"
+        assert math.isclose(res.timeseries["f_cmd"][0].as_py(), 0.027 * 3.71, rel_tol=1e-9)

@@ -30,6 +30,7 @@ from typing import Final
 import mujoco
 import numpy as np
 
+from quadmpc.mpc.config import G_RANGE
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 
@@ -379,7 +380,8 @@ class VehicleParams:
         Moments of inertia of the subtree about its centre of mass, body axes [kg m^2], shape
         (3,): the diagonal of ``inertia_tensor`` (what the PD law uses).
     gravity
-        Magnitude of ``model.opt.gravity`` [m/s^2].
+        g [m/s^2] of ``model.opt.gravity = (0, 0, -g)`` (the contract refuses another
+        direction and g outside ``[mpc] g``'s range).
     rotor_pos
         Thrust points relative to the centre of mass, body frame [m], shape (n, 3). Only x and y
         enter the torques (the thrust is along body z).
@@ -547,7 +549,8 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
     bias (force = ctrl [N]) and its ``ctrlrange`` the rotor's thrust range [N] (the same for
     every rotor); optional ``dyntype="filter"`` (or ``filterexact``) is the rotor lag. The
     rotors must produce the collective thrust and the three torques (rank 4) and hold the
-    vehicle's weight with zero torque inside their range.
+    vehicle's weight with zero torque inside their range. Gravity is the file's
+    ``<option gravity="0 0 -g">``, along world -z (the MPC's model) with g in [0.1, 100] m/s^2.
 
     Parameters
     ----------
@@ -570,6 +573,7 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
     label = vehicle_label(model_name)
     what = f"vehicle {label!r}"
     notices: list[str] = []
+    gravity = _gravity(model, what)
     joint_id = _free_joint(model, what)
     body_id = int(model.jnt_bodyid[joint_id])
     if int(model.body_parentid[body_id]) != 0:
@@ -729,7 +733,7 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
     vp = VehicleParams(
         mass=mass,
         inertia=inertia,
-        gravity=float(np.linalg.norm(model.opt.gravity)),
+        gravity=gravity,
         rotor_pos=np.array(rotor_pos),
         yaw_coeff=np.array(yaw_coeff),
         thrust_min=thrust_min,
@@ -777,6 +781,22 @@ def _file_notices(model_name: str | None) -> tuple[str, ...]:
         f"vehicle {vehicle_label(model_name)!r}: the file's step {o.timestep:g} s "
         f"({integrator}) runs at {CONTRACT_TIMESTEP:g} s, RK4 (the 1 kHz inner loop)",
     )
+
+
+def _gravity(model: mujoco.MjModel, what: str) -> float:
+    """g [m/s^2] of the file's ``<option gravity>``: it must point along world -z (the MPC's
+    model, eq. 5, and the PD law's set-point assume it) with g in :data:`G_RANGE` (as
+    ``[mpc] g``); anything else (up, sideways, zero) is a ConfigError naming the allowed form."""
+    gx, gy, gz = (float(v) for v in model.opt.gravity)
+    g = -gz
+    lo, hi = G_RANGE
+    if not (gx == 0.0 and gy == 0.0 and lo <= g <= hi):
+        raise ConfigError(
+            f'{what}: <option gravity="{gx:g} {gy:g} {gz:g}"> is not flown: gravity must be '
+            f'"0 0 -g" (along world -z, the MPC\'s model) with g in [{lo:g}, {hi:g}] m/s^2 '
+            f"(MuJoCo's default 0 0 -9.81)"
+        )
+    return g
 
 
 def _in_subtree(model: mujoco.MjModel, b: int, root: int) -> bool:
