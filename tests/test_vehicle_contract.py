@@ -39,6 +39,17 @@ DATA = Path(__file__).parent / "data"
 MENAGERIE_LIKE = DATA / "menagerie_like" / "x2like.xml"
 
 
+def file_tag(path: Path) -> str:
+    """A vehicle file's tag in run names (README "Run names"): its stem and the first 8 hex
+    digits of the SHA-256 of its bytes."""
+    import hashlib
+
+    return f"{path.stem}_{hashlib.sha256(path.read_bytes()).hexdigest()[:8]}"
+
+
+X2LIKE = file_tag(MENAGERIE_LIKE)
+
+
 def mixer_of(vp) -> Mixer:
     return Mixer(
         MixerGeometry(
@@ -526,7 +537,7 @@ def flights(tmp_path_factory):
     [
         ("x2", "spiral20-x2-full-preview", 1.325),
         ("cf2", "spiral20-cf2-full-preview", 0.027),
-        ("x2like", "spiral20-x2like-full-preview", 1.1),
+        ("x2like", f"spiral20-{X2LIKE}-full-preview", 1.1),
     ],
 )
 def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
@@ -603,11 +614,11 @@ def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
     )
     p = _run(["run", "--config", "sub/s.toml", "--out", "out"], tmp_path)
     assert p.returncode == 0, p.stderr
-    config = tmp_path / "out" / "s-x2like-full" / "config.toml"
+    config = tmp_path / "out" / f"s-{X2LIKE}-full" / "config.toml"
     assert f'model = "{(sub / "x2like" / "x2like.xml").resolve()}"' in config.read_text()
     p = _run(["run", "--config", str(config), "--out", "again"], sub)
     assert p.returncode == 0, p.stderr
-    assert (sub / "again" / "s-x2like-full" / "metrics.json").exists()
+    assert (sub / "again" / f"s-{X2LIKE}-full" / "metrics.json").exists()
 
 
 def test_recording_draws_the_files_mesh(flights) -> None:
@@ -732,7 +743,7 @@ def test_vehicle_tag_in_run_names() -> None:
 
     assert tag("quadrotor") == [] and VehicleConfig(model="quadrotor").model is None
     assert tag("hexa") == ["hexa"]
-    assert tag(str(MENAGERIE_LIKE)) == ["x2like"]
+    assert tag(str(MENAGERIE_LIKE)) == [X2LIKE] and re.fullmatch(r"x2like_[0-9a-f]{8}", X2LIKE)
 
 
 def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
@@ -860,3 +871,31 @@ def test_gravity_is_read_from_the_mjcf(tmp_path) -> None:
         res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=str(path))
         assert res.status == "ok"
         assert math.isclose(res.timeseries["f_cmd"][0].as_py(), 0.027 * 3.71, rel_tol=1e-9)
+
+
+def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path) -> None:
+    """Issue 24, item 17: a vehicle file x2.xml got the built-in x2's run folder and replaced its
+    results. The built-in and a same-named file (a heavier copy of it) both run into one output
+    folder: two folders survive, each with its own vehicle's results, and the file's name is
+    its stem and the start of its SHA-256 (README "Run names"), never the built-in's."""
+    text = vehicle_files("x2")[0].read_text()
+    mass = 'mass=".325"'
+    assert text.count(mass) == 1
+    mine = tmp_path / "mine" / "x2.xml"
+    mine.parent.mkdir()
+    mine.write_text(text.replace(mass, 'mass=".4"'))
+    for vehicle in ("x2", str(mine)):
+        p = _run(
+            ["run", "pulse", "--mode", "ideal", "--vehicle", vehicle, "--out", "out"], tmp_path
+        )
+        assert p.returncode == 0, p.stderr
+    builtin_folder = tmp_path / "out" / "pulse-x2-ideal"
+    file_folder = tmp_path / "out" / f"pulse-{file_tag(mine)}-ideal"
+    assert file_folder != builtin_folder
+    masses = {
+        json.loads((f / "metrics.json").read_text())["vehicle_mass_kg"]
+        for f in (builtin_folder, file_folder)
+    }
+    assert masses == {1.325, 1.4}
+    assert 'model = "x2"' in (builtin_folder / "config.toml").read_text()
+    assert f'model = "{mine.resolve()}"' in (file_folder / "config.toml").read_text()

@@ -9,7 +9,8 @@ differs from the default (which is every paper scenario's):
 ========================  ==================  ======================================
 setting                   default             tag
 ========================  ==================  ======================================
-``vehicle.model``         ``"quadrotor"``     the vehicle's name (``x2``) or file stem
+``vehicle.model``         ``"quadrotor"``     the built-in's name (``x2``), or a file's
+                                              ``<stem>_<digest>``
 ``mpc.N``, ``mpc.M``      70, 10              ``N<N>-M<M>`` (both, as the sweeps)
 ``mpc.constraint``        ``"pyramid"``       ``circumscribed`` / ``cone``
 ``mpc.facets``            4                   ``f<facets>`` (not with the cone)
@@ -24,21 +25,31 @@ has no facets and is always solved by Clarabel (:func:`not_applicable` lists wha
 ignores, so that the command line can refuse or warn). Numbers are written exactly (the
 shortest text that reads back as the same float), so two runs whose tagged settings differ
 never share a folder. Everything else a scenario file sets (its reference, limits, conditions)
-belongs to the scenario it names: two files with the same ``name`` are one scenario.
+belongs to the scenario it names: two files with the same ``name`` are one scenario. A vehicle
+file's tag is its stem and the first :data:`DIGEST_CHARS` hex digits of the SHA-256 of its
+bytes (``x2_3f9a0c1d`` for a file ``x2.xml``): never a built-in's name, so a file named after a
+built-in vehicle (or two files of one name in different folders, or an edited file) never
+shares, and so never replaces, another vehicle's run folder.
 
 Pure Python: nothing here imports the simulator.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import re
 from dataclasses import MISSING, fields
-from pathlib import PurePath
+from pathlib import Path
 from typing import Any
 
 from quadmpc.mpc.config import MPCConfig
 
-__all__ = ["DEFAULT_MPC", "not_applicable", "run_name", "run_tags", "vehicle_tag"]
+__all__ = ["DEFAULT_MPC", "DIGEST_CHARS", "not_applicable", "run_name", "run_tags", "vehicle_tag"]
+
+DIGEST_CHARS = 8
+"""Hex digits of a vehicle file's SHA-256 in its run names (32 bits: two different files
+share them with odds of about 1 in 4e9)."""
 
 DEFAULT_MPC = MPCConfig()
 """The MPC settings the tags are taken against: the paper's (Sec. 4), every paper scenario's
@@ -108,13 +119,33 @@ def run_tags(mpc: MPCConfig, settings: Any) -> list[str]:
 
 def vehicle_tag(scenario: Any) -> list[str]:
     """``[<vehicle>]`` for a run on another vehicle than the default quadrotor: a built-in's
-    name, or a file's stem made a valid folder name; ``[]`` for the default."""
+    name, or a file's ``<stem>_<digest>`` (its stem made a valid folder name, and the start of
+    the SHA-256 of its bytes: module docstring); ``[]`` for the default."""
     conditions = getattr(scenario, "conditions", None)
     model = getattr(getattr(conditions, "vehicle", None), "model", None)
     if model is None:
         return []
-    stem = PurePath(model).stem if model.lower().endswith(".xml") else model
-    return [re.sub(r"[^A-Za-z0-9._]", "_", stem)]
+    if not model.lower().endswith(".xml"):
+        return [model]  # a built-in vehicle (VehicleConfig resolves a file to its path)
+    path = Path(model)
+    stem = re.sub(r"[^A-Za-z0-9._]", "_", path.stem)
+    try:
+        st = path.stat()
+        key: tuple[Any, ...] = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:  # not there (any more): the run itself refuses it
+        key = (str(path), None, None)
+    return [f"{stem}_{_file_digest(*key)}"]
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, mtime_ns: int | None, size: int | None) -> str:
+    """The first :data:`DIGEST_CHARS` hex digits of the file's SHA-256 (of its path when it
+    cannot be read); cached per path, modification time and size."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        data = path.encode()
+    return hashlib.sha256(data).hexdigest()[:DIGEST_CHARS]
 
 
 def run_name(scenario: Any, settings: Any) -> str:
