@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from quadmpc.attitude.control import AttitudeController
-from quadmpc.attitude.mixer import Mixer, mix4
+from quadmpc.attitude.mixer import Mixer, WrenchMixer, mix4
 from quadmpc.attitude.mrp import quat_from_mrp
 
 __all__ = ["InnerLoop", "pd_torque", "quad_thrusts"]
@@ -31,8 +31,9 @@ class InnerLoop:
     ----------
     controller : AttitudeController
         Gains and inertia of the MRP PD law.
-    mixer : Mixer
-        Rotor geometry, limits and saturation policy.
+    mixer : Mixer or WrenchMixer
+        Rotor geometry, limits and saturation policy (a :class:`WrenchMixer` for a vehicle of a
+        body thrust and three body moments: no compiled kernels, ``kernel_args`` is empty).
     """
 
     __slots__ = (
@@ -49,13 +50,14 @@ class InnerLoop:
         "mixer",
     )
 
-    def __init__(self, controller: AttitudeController, mixer: Mixer) -> None:
+    def __init__(self, controller: AttitudeController, mixer: Mixer | WrenchMixer) -> None:
         self.controller = controller
         self.mixer = mixer
         self._kp, self._kd, self._jd, self._gyro = controller.coefficients
-        self._k = mixer.kernel_args
+        self._k = mixer.kernel_args if isinstance(mixer, Mixer) else ()
         self._mix = mixer.mix
-        self._quad = len(self._k[0]) == 4  # the unrolled four-rotor path (quad_thrusts)
+        # the unrolled four-rotor path (quad_thrusts)
+        self._quad = bool(self._k) and len(self._k[0]) == 4
         self._q = (1.0, 0.0, 0.0, 0.0)
         self._f = 0.0
 

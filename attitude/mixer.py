@@ -50,6 +50,10 @@ are computed once in the constructor. The steps are unchanged for n > 4: the pat
 z`` are the columns of ``A^+`` and the pairwise conditions of step 3 run over all n (n - 1) / 2
 pairs (the rotors' null space, which could buy more authority, is not used, as in PX4's
 sequential desaturation).
+
+A vehicle without rotors whose actuators are a body thrust and three body moments (MuJoCo
+Menagerie's Crazyflie 2) takes :class:`WrenchMixer` instead: the same interface, each wrench
+component straight onto its actuator within its range.
 """
 
 from __future__ import annotations
@@ -63,7 +67,15 @@ import numpy as np
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number as _finite
 
-__all__ = ["Mixer", "MixerGeometry", "desaturate4", "mix4", "mix_into", "yaw_interval"]
+__all__ = [
+    "Mixer",
+    "MixerGeometry",
+    "WrenchMixer",
+    "desaturate4",
+    "mix4",
+    "mix_into",
+    "yaw_interval",
+]
 
 _COND_MAX = 1e8
 N_ROTORS_MAX = 64
@@ -611,3 +623,125 @@ class Mixer:
             c[0] * t1 + c[1] * t2 + c[2] * t3 + c[3] * t4,
             d[0] * t1 + d[1] * t2 + d[2] * t3 + d[3] * t4,
         )
+
+
+class WrenchMixer:
+    """Allocate collective thrust and body torques straight onto a body thrust and three body
+    moments (the body-wrench vehicle: MuJoCo Menagerie's Crazyflie 2, whose actuators are not
+    rotors), each actuator within its ``ctrlrange``.
+
+    ``allocation`` A (4 x 4) maps the actuator commands u to ``[f, tau_x, tau_y, tau_z] = A u``;
+    each column has one non-zero entry and each row one (a scaled permutation: actuator a makes
+    component r(a) alone, ``A[r(a), a] u_a``). The component ranges are ``ctrlrange x
+    A[r(a), a]``. Saturation keeps the priorities of :class:`Mixer` where they still mean
+    something: the roll/pitch torque ``(tau_x, tau_y)`` is scaled by the largest factor
+    ``s`` in [0, 1] that fits both ranges (its direction kept), the collective and the yaw torque
+    are each clipped to their range. Nothing trades between components (each actuator makes
+    one), so each is the exact optimum of its own range, and ``unmix(mix(...))`` is
+    ``(clip(f), s tau_x, s tau_y, clip(tau_z))``.
+
+    Parameters
+    ----------
+    allocation : 4 x 4 floats
+        A, as above (``VehicleParams.allocation``).
+    ctrl_range : 4 pairs of floats
+        Each actuator's ``(lo, hi)`` command range, lo < hi; the thrust's force range must be
+        >= 0 N and each moment's range must contain both signs.
+
+    Raises
+    ------
+    ConfigError
+        If A is not a finite scaled permutation of shape (4, 4) or a range is not as above.
+    """
+
+    __slots__ = ("_A", "_C", "_gain", "_hi", "_lo", "_of")
+
+    def __init__(self, allocation: Any, ctrl_range: Any) -> None:
+        try:
+            A = np.array(allocation, dtype=float)
+            C = np.array(ctrl_range, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"allocation must be 4 x 4 numbers, ctrl_range 4 (lo, hi) pairs, got "
+                f"{allocation!r}, {ctrl_range!r}"
+            ) from None
+        if A.shape != (4, 4) or not np.all(np.isfinite(A)):
+            raise ConfigError(f"allocation must be 4 x 4 finite numbers, got {allocation!r}")
+        nz = A != 0.0
+        if not (np.all(nz.sum(axis=0) == 1) and np.all(nz.sum(axis=1) == 1)):
+            raise ConfigError(
+                "allocation must have one non-zero entry per row and per column (each actuator "
+                f"makes one of thrust, tau_x, tau_y, tau_z), got {A.tolist()}"
+            )
+        if C.shape != (4, 2) or not np.all(np.isfinite(C)) or not np.all(C[:, 0] < C[:, 1]):
+            raise ConfigError(
+                f"ctrl_range must be 4 finite (lo, hi) pairs with lo < hi, got {ctrl_range!r}"
+            )
+        of = [int(np.flatnonzero(nz[r])[0]) for r in range(4)]  # the actuator of component r
+        gain = [float(A[r, of[r]]) for r in range(4)]
+        lo, hi = [], []
+        for r in range(4):
+            a, b = sorted((gain[r] * C[of[r], 0], gain[r] * C[of[r], 1]))
+            lo.append(float(a))
+            hi.append(float(b))
+        if lo[0] < 0.0:
+            raise ConfigError(
+                f"ctrl_range: the thrust's range [{lo[0]:g}, {hi[0]:g}] N must be >= 0"
+            )
+        for r in (1, 2, 3):
+            if not lo[r] < 0.0 < hi[r]:
+                raise ConfigError(
+                    f"ctrl_range: the range of tau_{'xyz'[r - 1]} [{lo[r]:g}, {hi[r]:g}] N m must "
+                    f"contain both signs"
+                )
+        self._A = A
+        self._C = tuple((float(a), float(b)) for a, b in C)
+        self._of = tuple(of)
+        self._gain = tuple(gain)
+        self._lo = tuple(lo)
+        self._hi = tuple(hi)
+
+    @property
+    def wrench_range(self) -> tuple[tuple[float, float], ...]:
+        """The ranges of ``(f, tau_x, tau_y, tau_z)`` [N, N m] the actuators can make."""
+        return tuple(zip(self._lo, self._hi, strict=True))
+
+    def mix(self, f: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[Any, ...]:
+        """Actuator commands for a collective thrust [N] and body torques [N m].
+
+        Returns
+        -------
+        tuple
+            ``(u1, u2, u3, u4, saturated)``: the commands, each within its ``ctrlrange``, in
+            actuator order, and whether the demand had to be changed to fit.
+
+        Raises
+        ------
+        ValueError
+            If the demand is not finite.
+        """
+        if not (math.isfinite(f) and math.isfinite(tau_x + tau_y + tau_z)):
+            raise ValueError("Mixer.mix: the demand (f, tau_x, tau_y, tau_z) must be finite")
+        lo, hi = self._lo, self._hi
+        s = 1.0
+        for r, t in ((1, tau_x), (2, tau_y)):
+            if t > hi[r]:
+                s = min(s, hi[r] / t)
+            elif t < lo[r]:
+                s = min(s, lo[r] / t)
+        w = (clip(f, lo[0], hi[0]), s * tau_x, s * tau_y, clip(tau_z, lo[3], hi[3]))
+        saturated = s < 1.0 or w[0] != f or w[3] != tau_z
+        u = [0.0] * 4
+        for r in range(4):
+            a = self._of[r]  # clip: the last ulp of the division at a bound; + 0.0: no -0.0
+            u[a] = clip(w[r] / self._gain[r], *self._C[a]) + 0.0
+        return (*u, saturated)
+
+    mix_n = mix
+
+    def unmix(self, *u: float) -> tuple[float, float, float, float]:
+        """Collective thrust and body torques ``A u`` of four actuator commands."""
+        if len(u) != 4:
+            raise ValueError(f"Mixer.unmix: 4 actuator commands expected, got {len(u)}")
+        f, tx, ty, tz = (float(v) for v in self._A @ np.asarray(u, dtype=float))
+        return (f, tx, ty, tz)

@@ -899,3 +899,159 @@ def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path) -
     assert masses == {1.325, 1.4}
     assert 'model = "x2"' in (builtin_folder / "config.toml").read_text()
     assert f'model = "{mine.resolve()}"' in (file_folder / "config.toml").read_text()
+
+
+# --- the body-wrench form (Menagerie's Crazyflie 2) -------------------------------------------
+
+MENAGERIE_CF2 = DATA / "menagerie_cf2" / "cf2.xml"
+"""A faithful stand-in for Menagerie's bitcraze_crazyflie_2/cf2.xml: its actuators are a body
+thrust (gear 0 0 1 0 0 0, ctrlrange 0 0.35) and three body moments (gear -1e-5 about x, y, z,
+ctrlrange -1 1) at one site; primitive geoms instead of its meshes."""
+
+
+def _cf2_variant(tmp_path: Path, old: str, new: str, name: str = "v.xml") -> Path:
+    text = MENAGERIE_CF2.read_text()
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_menagerie_cf2_keeps_the_body_wrench_contract() -> None:
+    """Issue 24, item 18: Menagerie's cf2 was refused (its actuators are not site rotors). Its
+    allocation is the gears themselves (thrust 1, moments -1e-5 about x, y, z), its thrust
+    range ctrlrange x gear, and the hover commands it holds with are (m g, 0, 0, 0): MuJoCo's
+    own forward dynamics gives zero acceleration there."""
+    vp = nominal_params(model=str(MENAGERIE_CF2))
+    assert vp.body_wrench and vp.n_rotors == 4
+    assert vp.actuator_names == ("body_thrust", "x_moment", "y_moment", "z_moment")
+    np.testing.assert_array_equal(vp.effectiveness_matrix(), np.diag([1.0, -1e-5, -1e-5, -1e-5]))
+    np.testing.assert_array_equal(vp.ctrl_range, [[0, 0.35], [-1, 1], [-1, 1], [-1, 1]])
+    assert (vp.thrust_min, vp.thrust_max, vp.collective_max) == (0.0, 0.35, 0.35)
+    assert (vp.mass, vp.gravity) == (0.027, 9.81)
+    np.testing.assert_array_equal(vp.inertia, [2.3951e-5, 2.3951e-5, 3.2347e-5])
+    assert vp.hover_thrusts == pytest.approx((0.027 * 9.81, 0.0, 0.0, 0.0), abs=1e-15)
+    m = load_model(model=str(MENAGERIE_CF2))
+    d = mujoco.MjData(m)
+    d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    d.ctrl[:] = vp.hover_thrusts
+    m.opt.density = m.opt.viscosity = 0.0  # at rest they exert nothing anyway
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-9)
+    assert any("a body thrust and three body moments" in n for n in vp.notices)
+    p = subprocess.run(
+        [QUADMPC, "vehicle", str(MENAGERIE_CF2)], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 0, p.stderr
+    assert "a body thrust and three body moments" in p.stdout
+    assert "range roll     [-1e-05, 1e-05]" in p.stdout
+
+
+def test_wrench_mixer_maps_straight_onto_the_actuators() -> None:
+    """The body-wrench mixer against its definition, for random demands in and beyond the
+    ranges: every command within its ctrlrange; the collective and yaw each the demand clipped
+    to its range; roll/pitch scaled by the largest factor s in [0, 1] that fits both (direction
+    kept: s = 1 or one of them at its bound); unmix(mix) = that wrench; saturated exactly when
+    the wrench differs from the demand."""
+    from quadmpc.attitude.mixer import WrenchMixer
+
+    vp = nominal_params(model=str(MENAGERIE_CF2))
+    mixer = WrenchMixer(vp.allocation, vp.ctrl_range)
+    rng = np.random.default_rng(24)
+    lo = np.array([0.0, -1e-5, -1e-5, -1e-5])
+    hi = np.array([0.35, 1e-5, 1e-5, 1e-5])
+    for _ in range(2000):
+        demand = rng.uniform(-1.6, 1.6, 4) * hi + np.array([0.1, 0, 0, 0])
+        *u, sat = mixer.mix(*demand)
+        u = np.array(u)
+        assert np.all(vp.ctrl_range[:, 0] <= u) and np.all(u <= vp.ctrl_range[:, 1])
+        w = vp.effectiveness_matrix() @ u
+        np.testing.assert_allclose(mixer.unmix(*u), w, rtol=1e-12, atol=1e-20)
+        assert w[0] == pytest.approx(np.clip(demand[0], lo[0], hi[0]), abs=1e-15)
+        assert w[3] == pytest.approx(np.clip(demand[3], lo[3], hi[3]), abs=1e-20)
+        s = max(abs(demand[1]) / hi[1], abs(demand[2]) / hi[2], 1.0)
+        np.testing.assert_allclose(w[1:3], demand[1:3] / s, rtol=1e-12, atol=1e-20)
+        assert sat == bool(np.any(np.abs(w - demand) > 1e-18))
+    with pytest.raises(ValueError, match="must be finite"):
+        mixer.mix(math.nan, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (
+            'ctrlrange="-1 1" gear="0 0 0 -0.00001 0 0"',
+            'ctrlrange="0 1" gear="0 0 0 -0.00001 0 0"',
+            r"actuator 'x_moment': the moment's range \[-1e-05, 0\] N m .* must contain both signs",
+        ),
+        (
+            '<site name="actuation"/>',
+            '<site name="actuation" pos="0.01 0 0"/>',
+            r"actuator 'body_thrust': its wrench per unit ctrl .* torque \[0.0, -0.01, 0.0\]",
+        ),
+        (
+            'gear="0 0 0 0 0 -0.00001"',
+            'gear="0 0 0 0 -0.00001 0"',
+            r"the actuators make thrust, roll, pitch, pitch, not each of thrust, roll, pitch",
+        ),
+        (
+            'ctrlrange="0 0.35"',
+            'ctrlrange="0 0.2"',
+            r"the body thrust cannot hold the vehicle: hover needs 0.26487 N",
+        ),
+        (
+            'name="z_moment"/>',
+            'name="z_moment"/><motor ctrlrange="-1 1" gear="0 0 0 0 0 -1" site="actuation"/>',
+            r"5 actuators, not a body thrust and three moments",
+        ),
+    ],
+)
+def test_body_wrench_form_that_breaks_is_one_line(old, new, match, tmp_path) -> None:
+    """A body-wrench file that breaks the form is refused in one line naming what breaks and
+    what the form is, with the pointer to the built-in rotor model of the vehicle."""
+    path = _cf2_variant(tmp_path, old, new)
+    with pytest.raises(ConfigError, match=match) as err:
+        nominal_params(model=str(path))
+    text = str(err.value)
+    assert "\n" not in text
+    if "hold the vehicle" not in text:
+        assert "--vehicle cf2 is the built-in rotor model" in text
+
+
+def test_menagerie_cf2_flies(tmp_path) -> None:
+    """The Menagerie file flies through the CLI (exit 0, status ok): the spiral's weight-scaled
+    f_max (0.351 N) is above its body thrust's 0.35 N and becomes that limit. With the moment
+    range of real rotors (gear 1e-2 instead of 1e-5, about the built-in cf2's margin), the
+    cascade on the body wrench follows the paper's plant as every built-in does (within 15 cm
+    on the short pulse), on the Python loop also under QUADMPC_JIT=1 (the compiled loop mixes
+    onto rotors only), and the real thrust is the thrust actuator's force, not the sum of the
+    four commands."""
+    import os
+
+    import quadmpc
+
+    p = _run(
+        ["run", "spiral", "--mode", "ideal", "--vehicle", str(MENAGERIE_CF2), "--out", "out"],
+        tmp_path,
+    )
+    assert p.returncode == 0, p.stderr
+    (folder,) = (tmp_path / "out").iterdir()
+    m = json.loads((folder / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["f_max_N"] == 0.35
+    strong = _cf2_variant(tmp_path, "-0.00001", "-0.01", "strong.xml")
+    ref = _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+    before = os.environ.get("QUADMPC_JIT")
+    os.environ["QUADMPC_JIT"] = "1"
+    try:
+        res = quadmpc.run({"base": "pulse", "duration": 3.0}, vehicle=str(strong))
+    finally:
+        if before is None:
+            del os.environ["QUADMPC_JIT"]
+        else:
+            os.environ["QUADMPC_JIT"] = before
+    assert res.status == "ok"
+    assert np.abs(_xyz(res) - ref).max() < 0.15
+    # the thrust actuator makes the MPC's collective exactly (inside its range, no rotors to
+    # share it): the real thrust is its force, not a sum over the four commands
+    ts = res.timeseries
+    np.testing.assert_allclose(ts["f_act"].to_numpy(), ts["f_cmd"].to_numpy(), rtol=1e-12)

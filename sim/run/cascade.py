@@ -40,7 +40,7 @@ import numpy as np
 
 from quadmpc.attitude.control import AttitudeController, AttitudeGains
 from quadmpc.attitude.inner_loop import InnerLoop
-from quadmpc.attitude.mixer import Mixer, MixerGeometry
+from quadmpc.attitude.mixer import Mixer, MixerGeometry, WrenchMixer
 from quadmpc.attitude.mrp import mrp_from_quat
 from quadmpc.attitude.setpoint import force_setpoint
 from quadmpc.mpc.config import MPCConfig
@@ -358,16 +358,26 @@ def inner_loop_for(
     ``collective``: the run's thrust limits (f_min, f_max), the range the mixer's desaturation
     may move the collective into (:class:`~quadmpc.attitude.mixer.Mixer`)."""
     return InnerLoop(
-        AttitudeController(gains, tuple(vp.inertia.tolist())),
-        Mixer(
-            MixerGeometry(
-                rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
-                yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
-                t_min=vp.thrust_min,
-                t_max=vp.thrust_max,
-            ),
-            collective=collective,
+        AttitudeController(gains, tuple(vp.inertia.tolist())), mixer_for(vp, collective)
+    )
+
+
+def mixer_for(
+    vp: VehicleParams, collective: tuple[float, float] | None = None
+) -> Mixer | WrenchMixer:
+    """The vehicle's mixer: :class:`~quadmpc.attitude.mixer.Mixer` on its rotors (geometry and
+    thrust range from the MJCF), or, for a body thrust and three body moments
+    (``VehicleParams.body_wrench``), :class:`~quadmpc.attitude.mixer.WrenchMixer` on those."""
+    if vp.body_wrench:
+        return WrenchMixer(vp.allocation, vp.ctrl_range)
+    return Mixer(
+        MixerGeometry(
+            rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
+            yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
+            t_min=vp.thrust_min,
+            t_max=vp.thrust_max,
         ),
+        collective=collective,
     )
 
 
@@ -468,11 +478,19 @@ def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]
             f"mpc.f_min, f_max = [{f_min:.4g}, {f_max:.4g}] N cannot hold {what}: its weight "
             f"m g = {weight:.4g} N must lie between them"
         )
-    top = vp.n_rotors * vp.thrust_max
+    top = vp.collective_max
+    if f_max > top and vp.body_wrench and not scenario.mpc_limits_given:
+        # the weight-scaled paper limit above what the body thrust gives (Menagerie's cf2:
+        # 0.351 N for its 0.35 N): the vehicle's own limit
+        f_max = top
     if f_max > top:
+        gives = (
+            f"its body thrust's {top:.4g} N"
+            if vp.body_wrench
+            else f"{vp.n_rotors} x {vp.thrust_max:g} N = {top:.4g} N"
+        )
         raise ConfigError(
-            f"mpc.f_max = {f_max:.4g} N exceeds what the rotors of {what} can give "
-            f"({vp.n_rotors} x {vp.thrust_max:g} N = {top:.4g} N)"
+            f"mpc.f_max = {f_max:.4g} N exceeds what the rotors of {what} can give ({gives})"
         )
     return f_min, f_max
 
@@ -657,7 +675,9 @@ class Simulation:
             # the compiled loop (its start-up: numba's import and the cache's load, once per
             # process) is resolved here, outside the run's wall time; a controller on its own
             # schedule (e.g. PX4's rate) steps inside a period and takes the Python loop
-            loop.kernels = None if loop.ticks else jit.kernels(loop.K * loop.spm)
+            # the compiled loop mixes onto rotors only (a body-wrench vehicle: the Python loop)
+            python_only = loop.ticks or loop.plant.params.body_wrench
+            loop.kernels = None if python_only else jit.kernels(loop.K * loop.spm)
             self._gen = loop.run_full(self.settings, self.ipp)
         self._t0 = time.perf_counter()
         self._pause_gc()
@@ -1437,7 +1457,8 @@ class _Loop:
             scale = self.plant.real["rotor_thrust_scale"]
             if any(s != 1.0 for s in scale):
                 rotor = rotor * np.asarray(scale)
-            f_act = body_z(quat) * rotor.sum(axis=1, keepdims=True)
+            # the collective: the rotors' sum (a body-wrench vehicle: its thrust actuator's)
+            f_act = body_z(quat) * (rotor @ self.plant.params.effectiveness_matrix()[0])[:, None]
         vp = self.plant.params
         # the controller steps before the end (ceil(nk / cpp): those at physics steps < nk)
         n_ctrl = min(len(self.ctrl_f), -(-nk // self.cpp))

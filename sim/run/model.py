@@ -4,7 +4,8 @@ The MJCF is the source of truth for the vehicle. Nothing here repeats a number f
 :func:`vehicle_params` reads mass and inertia (of the free body's subtree, about its centre of
 mass), rotor geometry, yaw coefficients, thrust limits, the rotor lag and the drag from the
 *compiled* model, and checks the contract the rest of the project relies on (one free body,
-n >= 4 site rotors with thrust along body +z, force = ctrl in newtons, an allocation of rank 4;
+n >= 4 site rotors with thrust along body +z, force = ctrl in newtons, an allocation of rank 4,
+or a body thrust and three body moments as in Menagerie's Crazyflie 2; gravity along -z;
 ``models/README.md``). The built-in vehicles (:data:`BUILTIN_VEHICLES`) live in ``models/<name>``;
 any file that keeps the contract is flown the same way (:func:`vehicle_files`).
 
@@ -421,6 +422,15 @@ class VehicleParams:
         Names in the file (empty strings for unnamed elements).
     label
         The vehicle's name (built-in) or the file's stem.
+    allocation
+        None for rotors (the allocation is :meth:`effectiveness_matrix`'s, from ``rotor_pos``
+        and ``yaw_coeff``); for a body-wrench vehicle (Menagerie's cf2: a body thrust and three
+        body moments, ``models/README.md``) the (4, n) map from the actuators' ``ctrl`` to
+        ``(f, tau_x, tau_y, tau_z)``, a scaled permutation. ``thrust_min, thrust_max`` are then
+        the body thrust's range [N], ``rotor_pos`` the actuators' sites, ``yaw_coeff`` zeros.
+    ctrl_range
+        Each actuator's ``ctrlrange``, shape (n, 2): ``(thrust_min, thrust_max)`` for every rotor;
+        None is filled so.
     notices
         One line each: what the contract read differently from the file (drag scaled, step
         changed, products of inertia left to the loop as a disturbance).
@@ -451,6 +461,8 @@ class VehicleParams:
     actuator_names: tuple[str, ...] = ROTOR_ACTUATORS
     label: str = DEFAULT_VEHICLE
     notices: tuple[str, ...] = ()
+    allocation: np.ndarray | None = None
+    ctrl_range: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.actuator_ids)
@@ -470,6 +482,17 @@ class VehicleParams:
                 )
             value.setflags(write=False)
             object.__setattr__(self, name, value)
+        if self.ctrl_range is None:
+            object.__setattr__(self, "ctrl_range", [(self.thrust_min, self.thrust_max)] * n)
+        wrench = () if self.allocation is None else (("allocation", (4, n)),)
+        for name, shape in (("ctrl_range", (n, 2)), *wrench):
+            value = np.array(getattr(self, name), dtype=float)
+            if value.shape != shape:
+                raise ConfigError(
+                    f"VehicleParams.{name} must have shape {shape}, got {value.shape}"
+                )
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
         if self.rotor_force_adr is not None and len(self.rotor_force_adr) != n:
             raise ConfigError(f"VehicleParams.rotor_force_adr must have {n} entries")
         if not (self.mass > 0 and self.gravity > 0 and self.timestep > 0):
@@ -482,8 +505,26 @@ class VehicleParams:
 
     @property
     def n_rotors(self) -> int:
-        """Number of rotors n (>= 4)."""
+        """Number of rotors n (>= 4); of actuators (4) on a body-wrench vehicle."""
         return len(self.actuator_ids)
+
+    @property
+    def body_wrench(self) -> bool:
+        """True for the body-wrench form (a body thrust and three moments, no rotors)."""
+        return self.allocation is not None
+
+    @property
+    def thrust_actuator(self) -> int:
+        """Index (in rotor order) of the body-wrench vehicle's thrust actuator."""
+        if self.allocation is None:
+            raise ValueError("VehicleParams.thrust_actuator: a rotor vehicle has no single one")
+        return int(np.flatnonzero(self.allocation[0])[0])
+
+    @property
+    def collective_max(self) -> float:
+        """Largest collective thrust the actuators give [N]: n t_max for rotors, the body
+        thrust's t_max for a body-wrench vehicle."""
+        return self.thrust_max if self.body_wrench else self.n_rotors * self.thrust_max
 
     @property
     def rotor_xy(self) -> np.ndarray:
@@ -508,16 +549,19 @@ class VehicleParams:
 
     @property
     def thrust_to_weight(self) -> float:
-        """Maximum total thrust over weight, n t_max / (m g) [-]."""
-        return self.n_rotors * self.thrust_max / (self.mass * self.gravity)
+        """Maximum total thrust over weight, :attr:`collective_max` / (m g) [-]."""
+        return self.collective_max / (self.mass * self.gravity)
 
     def effectiveness_matrix(self) -> np.ndarray:
         """Map rotor thrusts to the body wrench: ``[f, tau_x, tau_y, tau_z] = E @ t``.
 
         ``f`` [N] is the total thrust along body +z and ``tau`` [N m] the torque about the centre
         of mass in body axes: ``tau_x = sum(y_i t_i)``, ``tau_y = -sum(x_i t_i)``,
-        ``tau_z = sum(k_i t_i)``. Shape (4, n_rotors).
+        ``tau_z = sum(k_i t_i)``. Shape (4, n_rotors). A body-wrench vehicle's
+        :attr:`allocation`.
         """
+        if self.allocation is not None:
+            return np.array(self.allocation)
         x, y = self.rotor_pos[:, 0], self.rotor_pos[:, 1]
         return np.vstack([np.ones(self.n_rotors), y, -x, self.yaw_coeff])
 
@@ -549,7 +593,9 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
     bias (force = ctrl [N]) and its ``ctrlrange`` the rotor's thrust range [N] (the same for
     every rotor); optional ``dyntype="filter"`` (or ``filterexact``) is the rotor lag. The
     rotors must produce the collective thrust and the three torques (rank 4) and hold the
-    vehicle's weight with zero torque inside their range. Gravity is the file's
+    vehicle's weight with zero torque inside their range. Or, instead of rotors, the body-wrench
+    form (:data:`WRENCH_FORM`): a body thrust and three body moments, each actuator one of
+    ``(f, tau_x, tau_y, tau_z)`` (``allocation``). Gravity is the file's
     ``<option gravity="0 0 -g">``, along world -z (the MPC's model) with g in [0.1, 100] m/s^2.
 
     Parameters
@@ -629,6 +675,134 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
         )
     actuator_ids = tuple(range(model.nu))
     names = tuple(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in actuator_ids)
+    allocation = ctrl_range = None
+    if _moment_actuators(model):  # Menagerie's cf2: a body thrust and three body moments
+        rotor_pos, allocation, ctrl_range, tau = _body_wrench(model, data, body_id, com, what)
+        yaw_coeff = [0.0] * model.nu
+        thrust_min, thrust_max = _collective_range(allocation, ctrl_range)
+    else:
+        rotor_pos, yaw_coeff, thrust_min, thrust_max, tau = _site_rotors(
+            model, data, body_id, com, names, what
+        )
+
+    imu_site_id = _optional_id(model, mujoco.mjtObj.mjOBJ_SITE, IMU_SITE)
+    if imu_site_id is not None and not _in_subtree(
+        model, int(model.site_bodyid[imu_site_id]), body_id
+    ):
+        raise ConfigError(f"{what}: site {IMU_SITE!r} must belong to the vehicle")
+    site = mujoco.mjtObj.mjOBJ_SITE
+    gyro_adr = accel_adr = quat_adr = None
+    if imu_site_id is not None:
+        gyro_adr = _optional_sensor_adr(
+            model, GYRO_SENSOR, mujoco.mjtSensor.mjSENS_GYRO, site, imu_site_id
+        )
+        accel_adr = _optional_sensor_adr(
+            model, ACCEL_SENSOR, mujoco.mjtSensor.mjSENS_ACCELEROMETER, site, imu_site_id
+        )
+        quat_adr = _optional_sensor_adr(
+            model, QUAT_SENSOR, mujoco.mjtSensor.mjSENS_FRAMEQUAT, site, imu_site_id
+        )
+    force = [
+        _optional_sensor_adr(
+            model,
+            f"{n}_force",
+            mujoco.mjtSensor.mjSENS_ACTUATORFRC,
+            mujoco.mjtObj.mjOBJ_ACTUATOR,
+            a,
+        )
+        for n, a in zip(names, actuator_ids, strict=True)
+    ]
+    rotor_force_adr = tuple(force) if all(f is not None for f in force) else None
+
+    drag_id = _optional_id(model, mujoco.mjtObj.mjOBJ_NUMERIC, ROTOR_DRAG)
+    if drag_id is not None:
+        adr, size = int(model.numeric_adr[drag_id]), int(model.numeric_size[drag_id])
+        if size != 3:
+            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must have 3 values, got {size}")
+        kx, ky, kz = (float(v) for v in model.numeric_data[adr : adr + 3])
+        if min(kx, ky, kz) < 0.0:
+            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must be >= 0, got {(kx, ky, kz)}")
+    else:
+        if model_name in (None, DEFAULT_VEHICLE):
+            raise ConfigError(f"model: no numeric named {ROTOR_DRAG!r}")
+        ref = _nominal(None)
+        kx, ky, kz = (k / ref.mass * mass for k in ref.rotor_drag)
+        notices.append(
+            f"{what}: no <numeric name={ROTOR_DRAG!r}>: rotor drag scaled from the default "
+            f"vehicle's by mass, ({kx:.3g}, {ky:.3g}, {kz:.3g}) N/(m/s)"
+        )
+    if allocation is not None:
+        reach = _moment_reach(allocation, ctrl_range)
+        notices.append(
+            f"{what}: a body thrust and three body moments (no rotors, the Python loop): the "
+            f"moments reach +-({', '.join(f'{t:.3g}' for t in reach)}) N m, at most "
+            f"({', '.join(f'{t / j:.3g}' for t, j in zip(reach, inertia, strict=True))}) "
+            f"rad/s^2 about body x, y, z; the attitude loop saturates beyond them"
+        )
+    if model.opt.density > 0.0 or model.opt.viscosity > 0.0:
+        notices.append(
+            f"{what}: the file sets density {model.opt.density:g} / viscosity "
+            f"{model.opt.viscosity:g}: MuJoCo's own fluid forces act on it too"
+        )
+    vp = VehicleParams(
+        mass=mass,
+        inertia=inertia,
+        gravity=gravity,
+        rotor_pos=np.array(rotor_pos),
+        yaw_coeff=np.array(yaw_coeff),
+        thrust_min=thrust_min,
+        thrust_max=thrust_max,
+        rotor_lag_tau=tau,
+        allocation=allocation,
+        ctrl_range=ctrl_range,
+        timestep=float(model.opt.timestep),
+        body_id=body_id,
+        qpos_adr=qadr,
+        dof_adr=int(model.jnt_dofadr[joint_id]),
+        actuator_ids=actuator_ids,
+        imu_site_id=imu_site_id,
+        gyro_adr=gyro_adr,
+        accel_adr=accel_adr,
+        quat_adr=quat_adr,
+        rotor_force_adr=rotor_force_adr,
+        rotor_drag=(kx, ky, kz),
+        com=com,
+        inertia_tensor=J,
+        body_name=_name(model, mujoco.mjtObj.mjOBJ_BODY, body_id),
+        actuator_names=names,
+        label=label,
+        notices=tuple(notices) + _file_notices(model_name),
+    )
+    hover = vp.hover_thrusts
+    if allocation is not None:
+        lo, hi = vp.ctrl_range[vp.thrust_actuator]
+        if not lo <= hover[vp.thrust_actuator] <= hi:
+            raise ConfigError(
+                f"{what}: the body thrust cannot hold the vehicle: hover needs "
+                f"{mass * vp.gravity:.6g} N, the thrust actuator's range is "
+                f"[{thrust_min:g}, {thrust_max:g}] N ({mass:g} kg)"
+            )
+    elif not all(thrust_min <= t <= thrust_max for t in hover):
+        raise ConfigError(
+            f"{what}: the rotors cannot hold the vehicle: hover needs "
+            f"{min(hover):.6g}-{max(hover):.6g} N per rotor, ctrlrange is "
+            f"[{thrust_min:g}, {thrust_max:g}] N ({mass:g} kg)"
+        )
+    return vp
+
+
+def _site_rotors(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    body_id: int,
+    com: np.ndarray,
+    names: tuple[str, ...],
+    what: str,
+) -> tuple[list[np.ndarray], list[float], float, float, float | None]:
+    """The site-rotor form of the contract: every actuator a rotor (``gear="0 0 1 0 0 k"``).
+    Returns the rotor positions about the centre of mass, the yaw coefficients, the thrust
+    range [N] and the rotor time constant; ConfigError naming what breaks."""
+    actuator_ids = tuple(range(model.nu))
     rotor_pos, yaw_coeff, ranges, taus = [], [], [], []
     for a, name in zip(actuator_ids, names, strict=True):
         who = f"{what}: actuator {name or a!r}"
@@ -678,93 +852,117 @@ def vehicle_params(compiled: mujoco.MjModel, model: str | None = None) -> Vehicl
             f"{what}: the allocation cannot produce yaw (rank 3 < 4): yaw coefficients "
             f"k = {yaw_coeff} m (gear[5]) need opposite signs on opposite spins"
         )
+    return rotor_pos, yaw_coeff, thrust_min, thrust_max, taus[0]
 
-    imu_site_id = _optional_id(model, mujoco.mjtObj.mjOBJ_SITE, IMU_SITE)
-    if imu_site_id is not None and not _in_subtree(
-        model, int(model.site_bodyid[imu_site_id]), body_id
-    ):
-        raise ConfigError(f"{what}: site {IMU_SITE!r} must belong to the vehicle")
-    site = mujoco.mjtObj.mjOBJ_SITE
-    gyro_adr = accel_adr = quat_adr = None
-    if imu_site_id is not None:
-        gyro_adr = _optional_sensor_adr(
-            model, GYRO_SENSOR, mujoco.mjtSensor.mjSENS_GYRO, site, imu_site_id
-        )
-        accel_adr = _optional_sensor_adr(
-            model, ACCEL_SENSOR, mujoco.mjtSensor.mjSENS_ACCELEROMETER, site, imu_site_id
-        )
-        quat_adr = _optional_sensor_adr(
-            model, QUAT_SENSOR, mujoco.mjtSensor.mjSENS_FRAMEQUAT, site, imu_site_id
-        )
-    force = [
-        _optional_sensor_adr(
-            model,
-            f"{n}_force",
-            mujoco.mjtSensor.mjSENS_ACTUATORFRC,
-            mujoco.mjtObj.mjOBJ_ACTUATOR,
-            a,
-        )
-        for n, a in zip(names, actuator_ids, strict=True)
-    ]
-    rotor_force_adr = tuple(force) if all(f is not None for f in force) else None
 
-    drag_id = _optional_id(model, mujoco.mjtObj.mjOBJ_NUMERIC, ROTOR_DRAG)
-    if drag_id is not None:
-        adr, size = int(model.numeric_adr[drag_id]), int(model.numeric_size[drag_id])
-        if size != 3:
-            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must have 3 values, got {size}")
-        kx, ky, kz = (float(v) for v in model.numeric_data[adr : adr + 3])
-        if min(kx, ky, kz) < 0.0:
-            raise ConfigError(f"{what}: numeric {ROTOR_DRAG!r} must be >= 0, got {(kx, ky, kz)}")
-    else:
-        if model_name in (None, DEFAULT_VEHICLE):
-            raise ConfigError(f"model: no numeric named {ROTOR_DRAG!r}")
-        ref = _nominal(None)
-        kx, ky, kz = (k / ref.mass * mass for k in ref.rotor_drag)
-        notices.append(
-            f"{what}: no <numeric name={ROTOR_DRAG!r}>: rotor drag scaled from the default "
-            f"vehicle's by mass, ({kx:.3g}, {ky:.3g}, {kz:.3g}) N/(m/s)"
+def _moment_actuators(model: mujoco.MjModel) -> bool:
+    """Does the model have an actuator whose gear is a pure moment (``gear="0 0 0 a b c"``)?
+    Then the file is of the body-wrench form (:func:`_body_wrench`)."""
+    gear = np.asarray(model.actuator_gear)
+    return bool(
+        np.any(
+            np.all(np.abs(gear[:, :3]) <= _ATOL, axis=1)
+            & np.any(np.abs(gear[:, 3:]) > _ATOL, axis=1)
         )
-    if model.opt.density > 0.0 or model.opt.viscosity > 0.0:
-        notices.append(
-            f"{what}: the file sets density {model.opt.density:g} / viscosity "
-            f"{model.opt.viscosity:g}: MuJoCo's own fluid forces act on it too"
-        )
-    vp = VehicleParams(
-        mass=mass,
-        inertia=inertia,
-        gravity=gravity,
-        rotor_pos=np.array(rotor_pos),
-        yaw_coeff=np.array(yaw_coeff),
-        thrust_min=thrust_min,
-        thrust_max=thrust_max,
-        rotor_lag_tau=taus[0],
-        timestep=float(model.opt.timestep),
-        body_id=body_id,
-        qpos_adr=qadr,
-        dof_adr=int(model.jnt_dofadr[joint_id]),
-        actuator_ids=actuator_ids,
-        imu_site_id=imu_site_id,
-        gyro_adr=gyro_adr,
-        accel_adr=accel_adr,
-        quat_adr=quat_adr,
-        rotor_force_adr=rotor_force_adr,
-        rotor_drag=(kx, ky, kz),
-        com=com,
-        inertia_tensor=J,
-        body_name=_name(model, mujoco.mjtObj.mjOBJ_BODY, body_id),
-        actuator_names=names,
-        label=label,
-        notices=tuple(notices) + _file_notices(model_name),
     )
-    hover = vp.hover_thrusts
-    if not all(thrust_min <= t <= thrust_max for t in hover):
+
+
+WRENCH_FORM: Final[str] = (
+    "the body-wrench form is four actuators at sites of the vehicle: one body thrust "
+    '(gear="0 0 g 0 0 0" along body z at the centre of mass) and one moment about each body '
+    'axis (gear="0 0 0 a 0 0", "0 0 0 0 b 0", "0 0 0 0 0 c"), force = gear x ctrl, each '
+    "ctrllimited (Menagerie's cf2; --vehicle cf2 is the built-in rotor model of that vehicle)"
+)
+"""What a body-wrench vehicle's actuators must be: appended to each refusal of that form."""
+
+
+def _body_wrench(
+    model: mujoco.MjModel, data: mujoco.MjData, body_id: int, com: np.ndarray, what: str
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, float | None]:
+    """The body-wrench form of the contract (MuJoCo Menagerie's ``bitcraze_crazyflie_2``): a
+    body thrust and three body moments instead of rotors.
+
+    Each actuator's wrench per unit ``ctrl`` in the body frame about the centre of mass (the
+    site transmission applies ``gear`` in the site's frame, at the site) must be one of the four
+    components ``(f_z, tau_x, tau_y, tau_z)`` alone, each component made by one actuator: the
+    allocation is a scaled permutation, so the mixer maps the collective thrust and the body
+    torques straight onto the actuators. Returns the actuators' site positions about the centre
+    of mass, the allocation (4, 4), the ctrl ranges (4, 2) and the time constant.
+    """
+    n = model.nu
+    names = [_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or str(a) for a in range(n)]
+    if n != 4:
         raise ConfigError(
-            f"{what}: the rotors cannot hold the vehicle: hover needs "
-            f"{min(hover):.6g}-{max(hover):.6g} N per rotor, ctrlrange is "
-            f"[{thrust_min:g}, {thrust_max:g}] N ({mass:g} kg)"
+            f"{what}: {n} actuators, not a body thrust and three moments: {WRENCH_FORM}"
         )
-    return vp
+    pos, cols, ranges, taus = [], [], [], []
+    for a in range(n):
+        who = f"{what}: actuator {names[a]!r}"
+        if int(model.actuator_trntype[a]) != mujoco.mjtTrn.mjTRN_SITE:
+            raise ConfigError(f"{who} does not act at a site: {WRENCH_FORM}")
+        s = int(model.actuator_trnid[a, 0])
+        if not _in_subtree(model, int(model.site_bodyid[s]), body_id):
+            raise ConfigError(f"{who}: its site is not on the vehicle (the free body's subtree)")
+        R = data.site_xmat[s].reshape(3, 3)
+        gear = np.asarray(model.actuator_gear[a], dtype=float)
+        r = np.array(data.site_xpos[s]) - com
+        force = R @ gear[:3]
+        torque = R @ gear[3:] + np.cross(r, force)
+        col = np.array([force[2], *torque])
+        if np.abs(force[:2]).max() > _ATOL or np.count_nonzero(np.abs(col) > _ATOL) != 1:
+            raise ConfigError(
+                f"{who}: its wrench per unit ctrl (body frame, about the centre of mass) is "
+                f"force {np.round(force, 9).tolist()}, torque {np.round(torque, 9).tolist()}: "
+                f"{WRENCH_FORM}"
+            )
+        _check_force_is_ctrl(model, names[a], a)
+        if not model.actuator_ctrllimited[a]:
+            raise ConfigError(f"{who} must be ctrllimited: {WRENCH_FORM}")
+        pos.append(r)
+        cols.append(np.where(np.abs(col) > _ATOL, col, 0.0))
+        ranges.append([float(v) for v in model.actuator_ctrlrange[a]])
+        taus.append(_rotor_tau(model, names[a], a))
+    A = np.column_stack(cols)
+    rows = [int(np.flatnonzero(A[:, a])[0]) for a in range(n)]
+    if sorted(rows) != [0, 1, 2, 3]:
+        made = ["thrust", "roll", "pitch", "yaw"]
+        raise ConfigError(
+            f"{what}: the actuators make {', '.join(made[r] for r in rows)}, not each of thrust, "
+            f"roll, pitch and yaw once: {WRENCH_FORM}"
+        )
+    if len(set(taus)) != 1:
+        raise ConfigError(f"{what}: the actuators must share one time constant, got {taus}")
+    C = np.array(ranges)
+    for a, r in enumerate(rows):
+        lo, hi = (float(v) + 0.0 for v in sorted(A[r, a] * C[a]))  # + 0.0: no -0
+        if r == 0 and lo < 0.0:
+            raise ConfigError(
+                f"{what}: actuator {names[a]!r}: the body thrust's range must be >= 0 N, got "
+                f"[{lo:g}, {hi:g}] N (ctrlrange x gear): {WRENCH_FORM}"
+            )
+        if r > 0 and not lo < 0.0 < hi:
+            raise ConfigError(
+                f"{what}: actuator {names[a]!r}: the moment's range [{lo:g}, {hi:g}] N m "
+                f"(ctrlrange x gear) must contain both signs: {WRENCH_FORM}"
+            )
+    return pos, A, C, taus[0]
+
+
+def _moment_reach(allocation: np.ndarray, ctrl_range: np.ndarray) -> list[float]:
+    """The largest torque of either sign [N m] about body x, y, z of a body-wrench vehicle."""
+    reach = []
+    for r in (1, 2, 3):
+        a = int(np.flatnonzero(allocation[r])[0])
+        lo, hi = sorted(allocation[r, a] * ctrl_range[a])
+        reach.append(float(min(-lo, hi)))
+    return reach
+
+
+def _collective_range(allocation: np.ndarray, ctrl_range: np.ndarray) -> tuple[float, float]:
+    """The body thrust's range [N] of a body-wrench allocation (ctrlrange x gear)."""
+    a = int(np.flatnonzero(allocation[0])[0])
+    lo, hi = sorted(allocation[0, a] * ctrl_range[a])
+    return float(lo), float(hi)
 
 
 @functools.lru_cache(maxsize=16)
