@@ -1055,3 +1055,27 @@ def test_menagerie_cf2_flies(tmp_path) -> None:
     # share it): the real thrust is its force, not a sum over the four commands
     ts = res.timeseries
     np.testing.assert_allclose(ts["f_act"].to_numpy(), ts["f_cmd"].to_numpy(), rtol=1e-12)
+
+
+def test_vehicle_file_named_after_the_default_is_another_vehicle(tmp_path) -> None:
+    """A file quadrotor.xml (the default vehicle at 1.5 kg) was taken for the default
+    quadrotor by its name: the paper's limits stayed those of the 1 kg vehicle and the run was
+    refused ("cannot hold"). Named quadrotor.xml or heavy.xml, the same file flies the same
+    run with the limits scaled by its weight (the pulse's 10 N for 1 kg: 15 N)."""
+    text = vehicle_files()[0].read_text()
+    mass = '<inertial pos="0 0 0" mass="1" '
+    assert text.count(mass) == 1
+    f_max = []
+    for name in ("quadrotor", "heavy"):
+        path = tmp_path / name / f"{name}.xml"
+        path.parent.mkdir()
+        path.write_text(text.replace(mass, '<inertial pos="0 0 0" mass="1.5" '))
+        p = _run(
+            ["run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", "out"], tmp_path
+        )
+        assert p.returncode == 0, p.stderr
+        m = json.loads(
+            (tmp_path / "out" / f"pulse-{file_tag(path)}-ideal" / "metrics.json").read_text()
+        )
+        f_max.append(m["f_max_N"])
+    assert f_max == [pytest.approx(15.0)] * 2

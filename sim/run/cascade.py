@@ -464,10 +464,11 @@ def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]
     ``Scenario.mpc_limits_given``). The default vehicle keeps them as they are. Raises
     ConfigError (exit 2) when the limits cannot hold the vehicle or exceed its rotors.
     """
-    from quadmpc.sim.run.model import DEFAULT_VEHICLE, nominal_params
+    from quadmpc.sim.run.model import nominal_params
 
     f_min, f_max = scenario.mpc.f_min, scenario.mpc.f_max
-    if vp.label != DEFAULT_VEHICLE and not scenario.mpc_limits_given:
+    # the default vehicle is model None (a file named quadrotor.xml is another vehicle)
+    if scenario.conditions.vehicle.model is not None and not scenario.mpc_limits_given:
         ref = nominal_params()
         w = (vp.mass * vp.gravity) / (ref.mass * ref.gravity)
         f_min, f_max = f_min * w, f_max * w
