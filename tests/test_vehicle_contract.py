@@ -798,6 +798,7 @@ def test_every_builtin_vehicle_flies_in_every_mode(builtin, mode, paper_plant_pu
     assert dev < (1e-9 if mode == "ideal" else 0.15), dev
 
 
+@pytest.mark.filterwarnings("ignore:vehicle :UserWarning")
 def test_ideal_mode_rotors_do_not_act(tmp_path) -> None:
     """In ideal mode the thrust vector is the only force (the paper's plant): a vehicle whose
     rotor range starts above 0 N (a zero command clamped up to 1 N each) flies exactly as the
@@ -1018,6 +1019,7 @@ def test_body_wrench_form_that_breaks_is_one_line(old, new, match, tmp_path) -> 
         assert "--vehicle cf2 is the built-in rotor model" in text
 
 
+@pytest.mark.filterwarnings("ignore:vehicle :UserWarning")
 def test_menagerie_cf2_flies(tmp_path) -> None:
     """The Menagerie file flies through the CLI (exit 0, status ok): the spiral's weight-scaled
     f_max (0.351 N) is above its body thrust's 0.35 N and becomes that limit. With the moment
