@@ -39,6 +39,17 @@ DATA = Path(__file__).parent / "data"
 MENAGERIE_LIKE = DATA / "menagerie_like" / "x2like.xml"
 
 
+def file_tag(path: Path) -> str:
+    """A vehicle file's tag in run names (README "Run names"): its stem and the first 8 hex
+    digits of the SHA-256 of its bytes."""
+    import hashlib
+
+    return f"{path.stem}_{hashlib.sha256(path.read_bytes()).hexdigest()[:8]}"
+
+
+X2LIKE = file_tag(MENAGERIE_LIKE)
+
+
 def mixer_of(vp) -> Mixer:
     return Mixer(
         MixerGeometry(
@@ -526,7 +537,7 @@ def flights(tmp_path_factory):
     [
         ("x2", "spiral20-x2-full-preview", 1.325),
         ("cf2", "spiral20-cf2-full-preview", 0.027),
-        ("x2like", "spiral20-x2like-full-preview", 1.1),
+        ("x2like", f"spiral20-{X2LIKE}-full-preview", 1.1),
     ],
 )
 def test_spiral_on_other_vehicles(flights, key, folder, weight) -> None:
@@ -603,11 +614,11 @@ def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
     )
     p = _run(["run", "--config", "sub/s.toml", "--out", "out"], tmp_path)
     assert p.returncode == 0, p.stderr
-    config = tmp_path / "out" / "s-x2like-full" / "config.toml"
+    config = tmp_path / "out" / f"s-{X2LIKE}-full" / "config.toml"
     assert f'model = "{(sub / "x2like" / "x2like.xml").resolve()}"' in config.read_text()
     p = _run(["run", "--config", str(config), "--out", "again"], sub)
     assert p.returncode == 0, p.stderr
-    assert (sub / "again" / "s-x2like-full" / "metrics.json").exists()
+    assert (sub / "again" / f"s-{X2LIKE}-full" / "metrics.json").exists()
 
 
 def test_recording_draws_the_files_mesh(flights) -> None:
@@ -732,7 +743,7 @@ def test_vehicle_tag_in_run_names() -> None:
 
     assert tag("quadrotor") == [] and VehicleConfig(model="quadrotor").model is None
     assert tag("hexa") == ["hexa"]
-    assert tag(str(MENAGERIE_LIKE)) == ["x2like"]
+    assert tag(str(MENAGERIE_LIKE)) == [X2LIKE] and re.fullmatch(r"x2like_[0-9a-f]{8}", X2LIKE)
 
 
 def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
@@ -752,3 +763,321 @@ def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
     nominal = load_model(model="x2")
     b = nominal_params(model="x2").body_id
     np.testing.assert_allclose(real.body_inertia[b], 1.1 * nominal.body_inertia[b], rtol=1e-12)
+
+
+# --- issue 24 ----------------------------------------------------------------------------------
+
+
+def _xyz(res) -> np.ndarray:
+    return np.column_stack([res.timeseries[c].to_numpy() for c in ("x", "y", "z")])
+
+
+@pytest.fixture(scope="module")
+def paper_plant_pulse() -> np.ndarray:
+    """The default quadrotor's ideal-mode pulse (3 s): the paper's point-mass plant."""
+    import quadmpc
+
+    return _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+
+
+@pytest.mark.filterwarnings("ignore:vehicle 'x2'")
+@pytest.mark.parametrize("mode", ["ideal", "full"])
+def test_every_builtin_vehicle_flies_in_every_mode(builtin, mode, paper_plant_pulse) -> None:
+    """Issue 24, item 15: ideal mode on the hexa crashed (four rotor commands written to six
+    rotors). Every built-in vehicle flies a short pulse in every mode. In ideal mode the plant
+    is the paper's point mass, a = f / m + g, with the limits scaled by the weight: the path
+    does not depend on the vehicle (equal to the default's to round-off); in full mode the
+    cascade follows that path within 15 cm."""
+    import quadmpc
+    from quadmpc.sim.run.cascade import MODES
+
+    assert mode in MODES
+    res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=builtin[0])
+    assert res.status == "ok"
+    dev = np.abs(_xyz(res) - paper_plant_pulse).max()
+    assert dev < (1e-9 if mode == "ideal" else 0.15), dev
+
+
+@pytest.mark.filterwarnings("ignore:vehicle :UserWarning")
+def test_ideal_mode_rotors_do_not_act(tmp_path) -> None:
+    """In ideal mode the thrust vector is the only force (the paper's plant): a vehicle whose
+    rotor range starts above 0 N (a zero command clamped up to 1 N each) flies exactly as the
+    same vehicle with a range from 0 N."""
+    import quadmpc
+
+    runs = []
+    for lo in ("0", "1"):
+        path = tmp_path / f"lo{lo}.xml"
+        path.write_text(mjcf(motors=MOTORS.replace('ctrlrange="0 5"', f'ctrlrange="{lo} 5"')))
+        res = quadmpc.run({"base": "pulse", "duration": 2.0}, mode="ideal", vehicle=str(path))
+        assert res.status == "ok"
+        runs.append(res)
+    a, b = (np.column_stack([r.timeseries[c].to_numpy() for c in ("x", "y", "z")]) for r in runs)
+    np.testing.assert_array_equal(a, b)
+
+
+def _cf2_with_gravity(tmp_path: Path, gravity: str) -> Path:
+    """A copy of the built-in cf2 whose ``<option>`` sets ``gravity``."""
+    text = (vehicle_files("cf2")[0]).read_text()
+    option = '<option timestep="0.001" integrator="RK4"/>'
+    assert option in text
+    path = tmp_path / "cf2g.xml"
+    path.write_text(
+        text.replace(option, f'<option timestep="0.001" integrator="RK4" gravity="{gravity}"/>')
+    )
+    return path
+
+
+@pytest.mark.parametrize("gravity", ["0 0 9.81", "9.81 0 0", "0 1 -9.81", "0 0 0", "0 0 -500"])
+def test_gravity_the_cascade_cannot_fly_is_refused(gravity, tmp_path) -> None:
+    """Issue 24, item 16: gravity pointing up (or sideways, or zero, or beyond [mpc] g's range)
+    was read as its magnitude, 9.81, and flown "ok" 15 m off. The MPC's model has gravity
+    along -z: the contract refuses anything else in one line naming <option gravity> and the
+    allowed form; the CLI exits 2 before anything runs."""
+    path = _cf2_with_gravity(tmp_path, gravity)
+    with pytest.raises(
+        ConfigError, match=r'<option gravity=.*must be "0 0 -g" \(along world -z'
+    ) as err:
+        nominal_params(model=str(path))
+    assert "\n" not in str(err.value) and "[0.1, 100] m/s^2" in str(err.value)
+    for argv in (
+        ["vehicle", str(path)],
+        ["run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", str(tmp_path / "out")],
+    ):
+        p = subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2, p.stderr
+        assert p.stderr.count("\n") == 1 and "<option gravity=" in p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_gravity_is_read_from_the_mjcf(tmp_path) -> None:
+    """The MJCF is the single source of truth for g: Mars' 3.71 m/s^2 along -z is what the
+    vehicle contract reads, what `quadmpc vehicle` prints, and what the hover thrusts hold
+    (MuJoCo's own forward dynamics: zero acceleration at the hover commands); an ideal pulse
+    the MPC's model takes the same g (its first command, at hover, is the file's m g)."""
+    import quadmpc
+
+    path = _cf2_with_gravity(tmp_path, "0 0 -3.71")
+    vp = nominal_params(model=str(path))
+    assert vp.gravity == 3.71
+    assert math.isclose(sum(vp.hover_thrusts), 0.027 * 3.71, rel_tol=1e-12)
+    m = load_model(model=str(path))
+    d = mujoco.MjData(m)
+    d.ctrl[:] = vp.hover_thrusts
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-9)
+    p = subprocess.run([QUADMPC, "vehicle", str(path)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "g = 3.71 m/s^2" in p.stdout, p.stdout + p.stderr
+    for mode in ("ideal", "full"):  # the MPC starts at hover: its thrust is the file's m g
+        res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=str(path))
+        assert res.status == "ok"
+        assert math.isclose(res.timeseries["f_cmd"][0].as_py(), 0.027 * 3.71, rel_tol=1e-9)
+
+
+def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path) -> None:
+    """Issue 24, item 17: a vehicle file x2.xml got the built-in x2's run folder and replaced its
+    results. The built-in and a same-named file (a heavier copy of it) both run into one output
+    folder: two folders survive, each with its own vehicle's results, and the file's name is
+    its stem and the start of its SHA-256 (README "Run names"), never the built-in's."""
+    text = vehicle_files("x2")[0].read_text()
+    mass = 'mass=".325"'
+    assert text.count(mass) == 1
+    mine = tmp_path / "mine" / "x2.xml"
+    mine.parent.mkdir()
+    mine.write_text(text.replace(mass, 'mass=".4"'))
+    for vehicle in ("x2", str(mine)):
+        p = _run(
+            ["run", "pulse", "--mode", "ideal", "--vehicle", vehicle, "--out", "out"], tmp_path
+        )
+        assert p.returncode == 0, p.stderr
+    builtin_folder = tmp_path / "out" / "pulse-x2-ideal"
+    file_folder = tmp_path / "out" / f"pulse-{file_tag(mine)}-ideal"
+    assert file_folder != builtin_folder
+    masses = {
+        json.loads((f / "metrics.json").read_text())["vehicle_mass_kg"]
+        for f in (builtin_folder, file_folder)
+    }
+    assert masses == {1.325, 1.4}
+    assert 'model = "x2"' in (builtin_folder / "config.toml").read_text()
+    assert f'model = "{mine.resolve()}"' in (file_folder / "config.toml").read_text()
+
+
+# --- the body-wrench form (Menagerie's Crazyflie 2) -------------------------------------------
+
+MENAGERIE_CF2 = DATA / "menagerie_cf2" / "cf2.xml"
+"""A faithful stand-in for Menagerie's bitcraze_crazyflie_2/cf2.xml: its actuators are a body
+thrust (gear 0 0 1 0 0 0, ctrlrange 0 0.35) and three body moments (gear -1e-5 about x, y, z,
+ctrlrange -1 1) at one site; primitive geoms instead of its meshes."""
+
+
+def _cf2_variant(tmp_path: Path, old: str, new: str, name: str = "v.xml") -> Path:
+    text = MENAGERIE_CF2.read_text()
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_menagerie_cf2_keeps_the_body_wrench_contract() -> None:
+    """Issue 24, item 18: Menagerie's cf2 was refused (its actuators are not site rotors). Its
+    allocation is the gears themselves (thrust 1, moments -1e-5 about x, y, z), its thrust
+    range ctrlrange x gear, and the hover commands it holds with are (m g, 0, 0, 0): MuJoCo's
+    own forward dynamics gives zero acceleration there."""
+    vp = nominal_params(model=str(MENAGERIE_CF2))
+    assert vp.body_wrench and vp.n_rotors == 4
+    assert vp.actuator_names == ("body_thrust", "x_moment", "y_moment", "z_moment")
+    np.testing.assert_array_equal(vp.effectiveness_matrix(), np.diag([1.0, -1e-5, -1e-5, -1e-5]))
+    np.testing.assert_array_equal(vp.ctrl_range, [[0, 0.35], [-1, 1], [-1, 1], [-1, 1]])
+    assert (vp.thrust_min, vp.thrust_max, vp.collective_max) == (0.0, 0.35, 0.35)
+    assert (vp.mass, vp.gravity) == (0.027, 9.81)
+    np.testing.assert_array_equal(vp.inertia, [2.3951e-5, 2.3951e-5, 3.2347e-5])
+    assert vp.hover_thrusts == pytest.approx((0.027 * 9.81, 0.0, 0.0, 0.0), abs=1e-15)
+    m = load_model(model=str(MENAGERIE_CF2))
+    d = mujoco.MjData(m)
+    d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    d.ctrl[:] = vp.hover_thrusts
+    m.opt.density = m.opt.viscosity = 0.0  # at rest they exert nothing anyway
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-9)
+    assert any("a body thrust and three body moments" in n for n in vp.notices)
+    p = subprocess.run(
+        [QUADMPC, "vehicle", str(MENAGERIE_CF2)], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 0, p.stderr
+    assert "a body thrust and three body moments" in p.stdout
+    assert "range roll     [-1e-05, 1e-05]" in p.stdout
+
+
+def test_wrench_mixer_maps_straight_onto_the_actuators() -> None:
+    """The body-wrench mixer against its definition, for random demands in and beyond the
+    ranges: every command within its ctrlrange; the collective and yaw each the demand clipped
+    to its range; roll/pitch scaled by the largest factor s in [0, 1] that fits both (direction
+    kept: s = 1 or one of them at its bound); unmix(mix) = that wrench; saturated exactly when
+    the wrench differs from the demand."""
+    from quadmpc.attitude.mixer import WrenchMixer
+
+    vp = nominal_params(model=str(MENAGERIE_CF2))
+    mixer = WrenchMixer(vp.allocation, vp.ctrl_range)
+    rng = np.random.default_rng(24)
+    lo = np.array([0.0, -1e-5, -1e-5, -1e-5])
+    hi = np.array([0.35, 1e-5, 1e-5, 1e-5])
+    for _ in range(2000):
+        demand = rng.uniform(-1.6, 1.6, 4) * hi + np.array([0.1, 0, 0, 0])
+        *u, sat = mixer.mix(*demand)
+        u = np.array(u)
+        assert np.all(vp.ctrl_range[:, 0] <= u) and np.all(u <= vp.ctrl_range[:, 1])
+        w = vp.effectiveness_matrix() @ u
+        np.testing.assert_allclose(mixer.unmix(*u), w, rtol=1e-12, atol=1e-20)
+        assert w[0] == pytest.approx(np.clip(demand[0], lo[0], hi[0]), abs=1e-15)
+        assert w[3] == pytest.approx(np.clip(demand[3], lo[3], hi[3]), abs=1e-20)
+        s = max(abs(demand[1]) / hi[1], abs(demand[2]) / hi[2], 1.0)
+        np.testing.assert_allclose(w[1:3], demand[1:3] / s, rtol=1e-12, atol=1e-20)
+        assert sat == bool(np.any(np.abs(w - demand) > 1e-18))
+    with pytest.raises(ValueError, match="must be finite"):
+        mixer.mix(math.nan, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (
+            'ctrlrange="-1 1" gear="0 0 0 -0.00001 0 0"',
+            'ctrlrange="0 1" gear="0 0 0 -0.00001 0 0"',
+            r"actuator 'x_moment': the moment's range \[-1e-05, 0\] N m .* must contain both signs",
+        ),
+        (
+            '<site name="actuation"/>',
+            '<site name="actuation" pos="0.01 0 0"/>',
+            r"actuator 'body_thrust': its wrench per unit ctrl .* torque \[0.0, -0.01, 0.0\]",
+        ),
+        (
+            'gear="0 0 0 0 0 -0.00001"',
+            'gear="0 0 0 0 -0.00001 0"',
+            r"the actuators make thrust, roll, pitch, pitch, not each of thrust, roll, pitch",
+        ),
+        (
+            'ctrlrange="0 0.35"',
+            'ctrlrange="0 0.2"',
+            r"the body thrust cannot hold the vehicle: hover needs 0.26487 N",
+        ),
+        (
+            'name="z_moment"/>',
+            'name="z_moment"/><motor ctrlrange="-1 1" gear="0 0 0 0 0 -1" site="actuation"/>',
+            r"5 actuators, not a body thrust and three moments",
+        ),
+    ],
+)
+def test_body_wrench_form_that_breaks_is_one_line(old, new, match, tmp_path) -> None:
+    """A body-wrench file that breaks the form is refused in one line naming what breaks and
+    what the form is, with the pointer to the built-in rotor model of the vehicle."""
+    path = _cf2_variant(tmp_path, old, new)
+    with pytest.raises(ConfigError, match=match) as err:
+        nominal_params(model=str(path))
+    text = str(err.value)
+    assert "\n" not in text
+    if "hold the vehicle" not in text:
+        assert "--vehicle cf2 is the built-in rotor model" in text
+
+
+@pytest.mark.filterwarnings("ignore:vehicle :UserWarning")
+def test_menagerie_cf2_flies(tmp_path) -> None:
+    """The Menagerie file flies through the CLI (exit 0, status ok): the spiral's weight-scaled
+    f_max (0.351 N) is above its body thrust's 0.35 N and becomes that limit. With the moment
+    range of real rotors (gear 1e-2 instead of 1e-5, about the built-in cf2's margin), the
+    cascade on the body wrench follows the paper's plant as every built-in does (within 15 cm
+    on the short pulse), on the Python loop also under QUADMPC_JIT=1 (the compiled loop mixes
+    onto rotors only), and the real thrust is the thrust actuator's force, not the sum of the
+    four commands."""
+    import os
+
+    import quadmpc
+
+    p = _run(
+        ["run", "spiral", "--mode", "ideal", "--vehicle", str(MENAGERIE_CF2), "--out", "out"],
+        tmp_path,
+    )
+    assert p.returncode == 0, p.stderr
+    (folder,) = (tmp_path / "out").iterdir()
+    m = json.loads((folder / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["f_max_N"] == 0.35
+    strong = _cf2_variant(tmp_path, "-0.00001", "-0.01", "strong.xml")
+    ref = _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+    before = os.environ.get("QUADMPC_JIT")
+    os.environ["QUADMPC_JIT"] = "1"
+    try:
+        res = quadmpc.run({"base": "pulse", "duration": 3.0}, vehicle=str(strong))
+    finally:
+        if before is None:
+            del os.environ["QUADMPC_JIT"]
+        else:
+            os.environ["QUADMPC_JIT"] = before
+    assert res.status == "ok"
+    assert np.abs(_xyz(res) - ref).max() < 0.15
+    # the thrust actuator makes the MPC's collective exactly (inside its range, no rotors to
+    # share it): the real thrust is its force, not a sum over the four commands
+    ts = res.timeseries
+    np.testing.assert_allclose(ts["f_act"].to_numpy(), ts["f_cmd"].to_numpy(), rtol=1e-12)
+
+
+def test_vehicle_file_named_after_the_default_is_another_vehicle(tmp_path) -> None:
+    """A file quadrotor.xml (the default vehicle at 1.5 kg) was taken for the default
+    quadrotor by its name: the paper's limits stayed those of the 1 kg vehicle and the run was
+    refused ("cannot hold"). Named quadrotor.xml or heavy.xml, the same file flies the same
+    run with the limits scaled by its weight (the pulse's 10 N for 1 kg: 15 N)."""
+    text = vehicle_files()[0].read_text()
+    mass = '<inertial pos="0 0 0" mass="1" '
+    assert text.count(mass) == 1
+    f_max = []
+    for name in ("quadrotor", "heavy"):
+        path = tmp_path / name / f"{name}.xml"
+        path.parent.mkdir()
+        path.write_text(text.replace(mass, '<inertial pos="0 0 0" mass="1.5" '))
+        p = _run(
+            ["run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", "out"], tmp_path
+        )
+        assert p.returncode == 0, p.stderr
+        m = json.loads(
+            (tmp_path / "out" / f"pulse-{file_tag(path)}-ideal" / "metrics.json").read_text()
+        )
+        f_max.append(m["f_max_N"])
+    assert f_max == [pytest.approx(15.0)] * 2
