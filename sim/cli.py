@@ -1078,7 +1078,7 @@ def draw_figures(
     import multiprocessing as mp
 
     from quadmpc.sim.output.figures import PAPER_FIGURES
-    from quadmpc.sim.studies.engine import default_jobs
+    from quadmpc.sim.studies.engine import default_jobs, worker_signals
 
     keys = list(PAPER_FIGURES) + (["constraint_sets"] if cases else [])
     _FIG_RUNS.clear()
@@ -1087,8 +1087,15 @@ def draw_figures(
     jobs = jobs or default_jobs()
     try:
         if jobs > 1 and "fork" in mp.get_all_start_methods():
-            with mp.get_context("fork").Pool(min(jobs, len(keys))) as pool:
+            # the workers leave the CLI's SIGTERM handler (worker_signals): the pool ends them
+            # with SIGTERM when it is left early (an error, SIGTERM or Ctrl-C in this process);
+            # done, they are told to exit (close, join) and end by themselves
+            with mp.get_context("fork").Pool(
+                min(jobs, len(keys)), initializer=worker_signals
+            ) as pool:
                 done = pool.map(_draw_figure, [(k, str(folder)) for k in keys])
+                pool.close()
+                pool.join()
         else:
             done = [_draw_figure((k, str(folder))) for k in keys]
     finally:

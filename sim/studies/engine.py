@@ -307,6 +307,17 @@ def _expect(run_steps: int, runs: int, workers: int) -> int:
     return run_steps * runs // max(1, min(workers, runs)) if runs else 0
 
 
+def worker_signals() -> None:
+    """Signal handling for a forked worker process (the study's and ``reproduce``'s pools, the
+    figure pool): Ctrl-C (SIGINT) is the parent's to handle, and SIGTERM (how a pool ends its
+    workers) ends it quietly, with the default action. A fork inherits the parent's handlers:
+    the CLI's SIGTERM handler would raise in the worker, which then prints a traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _worker_main(
     conn: Any,
     keep_dir: str | None,
@@ -314,14 +325,11 @@ def _worker_main(
     parent_pid: int | None = None,
     expect: int = 0,
 ) -> None:
-    import signal
-
     from quadmpc.sim.run import jit
 
     jit.expect(expect)  # this worker's share of the study: the compiled loop's start-up pays
     task = task or execute
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's SIGTERM handler is not ours
+    worker_signals()
     while True:
         # A forked worker also holds the parent's ends of the pipes (its own and its
         # siblings'), so a parent killed with SIGKILL never gives it EOF: it watches the
