@@ -1250,6 +1250,19 @@ def _offscreen_gl() -> str | None:
     return None
 
 
+def _jit_mode_error() -> str | None:
+    """The one-line error for a ``QUADMPC_JIT`` that is not a mode of the compiled loop
+    (:func:`quadmpc.sim.run.jit.mode`), else None: refused before any command runs, so that
+    ideal-mode runs and a study's workers never meet it one run at a time."""
+    from quadmpc.sim.run import jit
+
+    try:
+        jit.mode()
+    except QuadmpcError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command; returns the exit code.
 
@@ -1258,9 +1271,9 @@ def main(argv: list[str] | None = None) -> int:
     (:data:`BROKEN_PIPE_EXIT`) the reader of standard output went away, silently.
     """
     _quiet_rust_log()
-    bad_gl = _offscreen_gl()
-    if bad_gl is not None:
-        print(f"quadmpc: error: {bad_gl}", file=sys.stderr)
+    bad_env = _offscreen_gl() or _jit_mode_error()
+    if bad_env is not None:
+        print(f"quadmpc: error: {bad_env}", file=sys.stderr)
         return 2
     stdout = sys.stdout
     sys.stdout = _Stdout(stdout)

@@ -468,3 +468,146 @@ def test_a_study_worker_whose_share_pays_the_start_up_compiles_from_its_first_ru
     got = sorted(m.name for m in marks.iterdir())
     want = sorted(f"{i}-{'compiled' if compiled else 'python'}" for i in range(runs))
     assert got == want, got
+
+
+# ------------------------------------------- the compile before the clock, QUADMPC_JIT, the cache
+_TIMED_RUN = """
+import json, time, warnings
+from dataclasses import replace
+from quadmpc.sim.run import cascade, jit, scenarios
+sc = replace(scenarios.spiral(), duration=1.0, settle_time=0.0)
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    t0 = time.perf_counter()
+    res = cascade.run(sc, cascade.RunSettings(mode="full"))
+    outer = time.perf_counter() - t0
+print(json.dumps({
+    "status": res.status, "wall_s": res.wall_s, "outer_s": outer,
+    "compiled": jit._STATE.get("kernels") is not None,
+    "warnings": [str(w.message) for w in caught],
+}))
+"""
+
+
+def _timed_run(cache: Path) -> tuple[dict, str]:
+    """A 1 s full-mode run under QUADMPC_JIT=1 with the cache folder ``cache``, in a fresh
+    process: its status, wall_s, the time of the whole call and whether it was compiled; and
+    the process's stderr."""
+    import json
+
+    env = {**os.environ, "QUADMPC_JIT_CACHE": str(cache), "QUADMPC_JIT": "1"}
+    p = subprocess.run(
+        [sys.executable, "-c", _TIMED_RUN], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1]), p.stderr
+
+
+def test_a_cold_caches_compile_is_not_in_the_runs_wall_time(tmp_path):
+    """The README: the compiled loop's start-up (the compile too, on a cold cache) is paid
+    before the run's clock starts, so ``wall_s`` is the loop's. The same 1 s run in two fresh
+    processes, on an empty cache folder and then on the filled one: the compile is what the
+    first call takes more than the second, and it must not show in the first run's wall_s
+    (before, the main kernel compiled at its first period, inside the clock: the first
+    report.md showed pulse-full at 1x real time). Bounds of half the compile, so that a loaded
+    machine cannot turn them."""
+    cache = tmp_path / "cache"
+    cold, err = _timed_run(cache)
+    assert "compiling the 1 kHz loop" in err, err  # it was cold
+    warm, err = _timed_run(cache)
+    assert "compiling" not in err, err
+    for r in (cold, warm):
+        assert r["status"] == "ok" and r["compiled"] and not r["warnings"], r
+    compile_s = cold["outer_s"] - warm["outer_s"]
+    assert compile_s > 0.3, (cold, warm)  # a compile there was (2-20 s here)
+    assert cold["wall_s"] - warm["wall_s"] < 0.5 * compile_s, (cold, warm)
+    assert cold["wall_s"] < 0.5 * (cold["outer_s"] - cold["wall_s"]), cold
+
+
+@pytest.mark.parametrize("value", ["banana", "on", "true", "2", "yes"])
+def test_an_unknown_quadmpc_jit_is_refused_naming_it_and_its_values(monkeypatch, value):
+    """QUADMPC_JIT takes 0, 1 or auto (unset or empty: auto); anything else was silently auto.
+    Now a ConfigError naming the variable, the value given and the values it takes, raised by
+    the run that reads it."""
+    from quadmpc.mpc.errors import ConfigError
+
+    monkeypatch.setenv("QUADMPC_JIT", value)
+    _fresh_state(monkeypatch)
+    pattern = rf"QUADMPC_JIT='{value}' .*use 0 .*, 1 .* or auto"
+    with pytest.raises(ConfigError, match=pattern):
+        jit.mode()
+    with pytest.raises(ConfigError, match=pattern):
+        cascade.run(_short(PAPER["spiral"]))
+
+
+@pytest.mark.parametrize(("value", "want"), [("", "auto"), (" AUTO ", "auto"), ("1", "1")])
+def test_the_values_quadmpc_jit_takes(monkeypatch, value, want):
+    monkeypatch.setenv("QUADMPC_JIT", value)
+    assert jit.mode() == want
+
+
+def test_the_command_refuses_an_unknown_quadmpc_jit_before_any_run(tmp_path):
+    """From the command line: exit 2, one line naming QUADMPC_JIT and its values, no traceback,
+    nothing written (an ideal-mode run never reads it, so the command checks it first)."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SHORT)
+    out = tmp_path / "out"
+    args = ["run", "--config", str(cfg), "--mode", "ideal", "--out", str(out)]
+    p = _cli(args, tmp_path / "cache", {"QUADMPC_JIT": "on"}, cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.splitlines() == [
+        "quadmpc: error: QUADMPC_JIT='on' is not a mode of the compiled 1 kHz loop; use 0 "
+        "(the Python loop), 1 (the compiled loop) or auto (the default: compiled once a "
+        "process flies long enough), or unset it"
+    ], p.stderr
+    assert not out.exists()
+
+
+def _corrupt(cache: Path, how: str) -> list[Path]:
+    """Damage every cache file of numba's kind ``how`` names: an index overwritten with text,
+    a data file cut short, or an index replaced by a folder (which no rebuild can delete)."""
+    suffix = ".nbc" if how == "data cut short" else ".nbi"
+    hit = sorted(cache.rglob(f"*{suffix}"))
+    assert hit, sorted(cache.rglob("*"))
+    for f in hit:
+        if how == "index overwritten":
+            f.write_text("garbage")
+        elif how == "data cut short":
+            f.write_bytes(f.read_bytes()[:40])
+        else:
+            f.unlink()
+            f.mkdir()
+    return hit
+
+
+@pytest.mark.parametrize("how", ["index overwritten", "data cut short"])
+def test_a_corrupt_cache_is_rebuilt_and_the_compiled_loop_kept(tmp_path, how):
+    """A damaged cache file turned the compiled loop off in every later process, even under
+    QUADMPC_JIT=1 (and a damaged kernel of the main loop ended the run as "diverged"). Now
+    the run rebuilds the cache (one line naming its folder) and is compiled; the next process
+    finds a sound cache: compiled, no line, no warning."""
+    cache = tmp_path / "cache"
+    _timed_run(cache)  # fills it
+    _corrupt(cache, how)
+    (folder,) = cache.iterdir()
+    first, err = _timed_run(cache)
+    assert first["status"] == "ok" and first["compiled"] and not first["warnings"], first
+    assert f"cache in {folder} cannot be read" in err and "rebuilding it" in err, err
+    after, err = _timed_run(cache)
+    assert after["status"] == "ok" and after["compiled"] and not after["warnings"], after
+    assert "cache" not in err and "compiling" not in err, err
+
+
+def test_a_cache_that_cannot_be_rebuilt_names_its_folder(tmp_path):
+    """When the rebuild fails too (here an index file replaced by a folder), the run takes the
+    Python loop with one warning that names the folder to delete."""
+    cache = tmp_path / "cache"
+    _timed_run(cache)
+    _corrupt(cache, "index made a folder")
+    (folder,) = cache.iterdir()
+    r, err = _timed_run(cache)
+    assert r["status"] == "ok" and not r["compiled"], r
+    assert "rebuilding it" in err, err  # it was tried
+    assert len(r["warnings"]) == 1, r
+    assert "compiled 1 kHz loop is off" in r["warnings"][0], r
+    assert f"cache folder {folder} could not be rebuilt: delete it" in r["warnings"][0], r

@@ -654,9 +654,10 @@ class Simulation:
         if self.settings.mode == "ideal":
             self._gen = loop.run_ideal()
         else:
-            # the compiled loop (its start-up: numba's import and the cache's load, once per
-            # process) is resolved here, outside the run's wall time; a controller on its own
-            # schedule (e.g. PX4's rate) steps inside a period and takes the Python loop
+            # the compiled loop (its start-up: numba's import, the cache's load or the compile,
+            # once per process; its kernel for this run's argument types, in run_full) is
+            # resolved here, outside the run's wall time; a controller on its own schedule
+            # (e.g. PX4's rate) steps inside a period and takes the Python loop
             loop.kernels = None if loop.ticks else jit.kernels(loop.K * loop.spm)
             self._gen = loop.run_full(self.settings, self.ipp)
         self._t0 = time.perf_counter()
@@ -1215,10 +1216,24 @@ class _Loop:
         self._diverged(n)
 
     def run_full(self, settings: RunSettings, ipp: int) -> Generator[Observation, Any, None]:
-        """The cascade of Figure 1 at the inner-loop rate (plain floats in the hot loop)."""
+        """The cascade of Figure 1 at the inner-loop rate: the generator of the compiled loop
+        when :attr:`kernels` is set, else of the Python loop. Not itself a generator: what the
+        compiled loop needs before its first step (its kernel compiled for this run's argument
+        types, or loaded from the cache) is done here, when :meth:`Simulation.start` calls it,
+        before the run's clock starts."""
+        vp = self.plant.params
+        inner = inner_loop_for(vp, settings.gains, (self.cfg.f_min, self.cfg.f_max))
+        if self.kernels is not None:
+            compiled = self._run_compiled(self.kernels, inner, ipp)
+            if compiled is not None:
+                return compiled
+            self.kernels = None  # its kernel could not be had (jit.compile_for warned)
+        return self._run_python(inner, ipp)
+
+    def _run_python(self, inner: InnerLoop, ipp: int) -> Generator[Observation, Any, None]:
+        """The Python loop of :meth:`run_full` (plain floats in the hot loop)."""
         plant, spm, env = self.plant, self.spm, self.env
         vp = plant.params
-        inner = inner_loop_for(vp, settings.gains, (self.cfg.f_min, self.cfg.f_max))
         m, d = plant.model, plant.data
         read_q, read_w, rotor_ctrl, read_f = plant.fast_io()
         read_v = plant.fast_velocity()
@@ -1231,10 +1246,6 @@ class _Loop:
         air, sensed, W, drag = env.air, env.sensed, env.W, env.drag
         wind_on, onboard, sm = env.wind_on, env.onboard, env.sm
         ticks, cpp = self.ticks, self.cpp
-        kern = self.kernels  # resolved by Simulation.start, before its clock starts
-        if kern is not None:  # the compiled loop (quadmpc.sim.run.jit): same logs, same order
-            yield from self._run_compiled(kern, inner, ipp)
-            return
         ex = ey = ez = 0.0  # scenario force [N], world frame
         wx = wy = wz = 0.0
         n = 0
@@ -1305,7 +1316,7 @@ class _Loop:
 
     def _run_compiled(
         self, kern: Any, inner: InnerLoop, ipp: int
-    ) -> Generator[Observation, Any, None]:
+    ) -> Generator[Observation, Any, None] | None:
         """:meth:`run_full` with each controller period's physics steps in compiled code
         (:func:`quadmpc.sim.run._jit_kernels.period`): scenario forces, drag with the wind
         series, the onboard attitude and gyro errors and rotor lag act in the compiled step; the
@@ -1313,7 +1324,11 @@ class _Loop:
         logged states of its steps (the MPC reads them only at its period); the MPC-rate rows,
         the controller and the divergence test stay here. The compiled step also ends a period
         at the step the vehicle flips or leaves the box (the Python loop sees that at the
-        period's end)."""
+        period's end). Same logs, in the same order, as the Python loop.
+
+        Not itself a generator: the buffers are made and the kernel compiled (or loaded) for
+        their types now (:func:`quadmpc.sim.run.jit.compile_for`), so that the first period
+        does not compile inside the run's clock; None when that fails (the Python loop then)."""
         plant, spm, env = self.plant, self.spm, self.env
         m, d = plant.model, plant.data
         nr = plant.params.n_rotors
@@ -1353,7 +1368,11 @@ class _Loop:
         period = kern.period
         sense = self._sense
         read_q, read_v = plant.fast_io()[0], plant.fast_velocity()
-        n = 0
+        if self.K:  # compiled for the first period's arguments (every period's types)
+            logs0 = (qbuf, fbuf, lbuf, vbuf, self.f_drag[0])
+            first = (mp, dp, io, logs0, st, fst, opts, fstep, fval, air, onboard, ref, gains, mk)
+            if not jit.compile_for(period, *first, rbuf, rout, self.r_now[0]):
+                return None
 
         def keep(n: int) -> None:
             self.qlog = qbuf[: n * 7]  # type: ignore[assignment]
@@ -1382,37 +1401,42 @@ class _Loop:
         # 1 ends its period there); MuJoCo's instability warning is the one test left to
         # Plant.divergence between periods, so it runs only when either has fired
         unstable = plant.unstable
-        for k in range(self.K):
-            if k and unstable() and self._diverged(n):
-                return
-            if sensed:
-                sense(n, read_q(), read_v())
-            held = yield from self._mpc_step(k, n)
-            if held is None:  # the controller failed: the run ends here
-                return
-            inner.set_reference(held.f, held.m_ref)
-            ref[:] = inner.reference
-            logs = (qbuf, fbuf, lbuf, vbuf, self.f_drag[k])
-            n0 = n
-            try:
-                code = period(
-                    mp, dp, io, logs, st, fst, opts, fstep, fval, air, onboard, ref, gains, mk,
-                    rbuf, rout, self.r_now[k],
-                )  # fmt: skip
-            except ValueError as exc:  # non-finite demand: the vehicle diverged
+
+        def periods() -> Generator[Observation, Any, None]:
+            n = 0
+            for k in range(self.K):
+                if k and unstable() and self._diverged(n):
+                    return
+                if sensed:
+                    sense(n, read_q(), read_v())
+                held = yield from self._mpc_step(k, n)
+                if held is None:  # the controller failed: the run ends here
+                    return
+                inner.set_reference(held.f, held.m_ref)
+                ref[:] = inner.reference
+                logs = (qbuf, fbuf, lbuf, vbuf, self.f_drag[k])
+                n0 = n
+                try:
+                    code = period(
+                        mp, dp, io, logs, st, fst, opts, fstep, fval, air, onboard, ref, gains, mk,
+                        rbuf, rout, self.r_now[k],
+                    )  # fmt: skip
+                except ValueError as exc:  # non-finite demand: the vehicle diverged
+                    n = int(st[0])
+                    keep(n)
+                    if sensed:
+                        replay(n0 + 1, n + 1)
+                    self._diverged(n, f"non-finite rotor demand ({exc})")
+                    return
                 n = int(st[0])
                 keep(n)
                 if sensed:
-                    replay(n0 + 1, n + 1)
-                self._diverged(n, f"non-finite rotor demand ({exc})")
-                return
-            n = int(st[0])
-            keep(n)
-            if sensed:
-                replay(n0 + 1, n)
-            if code and self._diverged(n):
-                return
-        self._diverged(n)
+                    replay(n0 + 1, n)
+                if code and self._diverged(n):
+                    return
+            self._diverged(n)
+
+        return periods()
 
     def result(self, sc: Scenario, settings: RunSettings, cfg: MPCConfig, wall: float) -> RunResult:
         nk, kk = self.n_keep, self.k_keep

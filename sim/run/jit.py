@@ -17,7 +17,8 @@ bindings' own numpy views (``qpos``, ``qvel``, ``ctrl``, ``actuator_force``, ``x
 A start-up self-check steps a scratch model both ways and requires bit-identical states; if it
 fails (or numba is missing), runs take the Python path, with one warning.
 
-When: ``QUADMPC_JIT=1`` always, ``QUADMPC_JIT=0`` never, and by default (``auto``) once a
+When: ``QUADMPC_JIT=1`` always, ``QUADMPC_JIT=0`` never, and by default (``auto``, also
+``QUADMPC_JIT=auto``; any other value is a :class:`~quadmpc.mpc.errors.ConfigError`) once a
 process has flown :data:`AUTO_STEPS` physics steps (``make run``, a long run), or from its first
 run when it is told (:func:`expect`) that it will fly more than that (a study's worker, whose
 share of the study the engines pass on): the start-up (about 0.5 s) is then paid back. A
@@ -27,7 +28,11 @@ own schedule (PX4 at its rate) and ideal mode always take the Python loop.
 The compiled code is cached (numba ``cache=True``) in a folder named after the MuJoCo and numba
 versions and a hash of the compiled sources: ``$QUADMPC_JIT_CACHE``, else
 ``$XDG_CACHE_HOME/quadmpc`` (``~/.cache/quadmpc``). The first use in a fresh environment prints
-one line to stderr while it compiles (about 2 s).
+one line to stderr while it compiles (about 2 s). Each kernel is compiled, or loaded from the
+cache, for a run's argument types before the run's clock starts (:func:`compile_for`), so a
+run's ``wall_s`` never holds a compile. A cache that cannot be read (a file cut short or
+overwritten) is rebuilt: its files are deleted and the kernel compiled into it again, with one
+line to stderr; if that fails too, runs take the Python path with one warning naming the folder.
 """
 
 from __future__ import annotations
@@ -38,10 +43,11 @@ import sys
 import warnings
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
-import mujoco
+from quadmpc.mpc.errors import ConfigError
 
-__all__ = ["AUTO_STEPS", "cache_dir", "expect", "kernels", "mode", "wanted"]
+__all__ = ["AUTO_STEPS", "MODES", "cache_dir", "compile_for", "expect", "kernels", "mode", "wanted"]
 
 _STATE: dict[str, object] = {}
 
@@ -53,12 +59,29 @@ per process (about 2 s more the first time, to compile), which the compiled loop
 about 4 minutes of flight (it saves about 0.25 s per 60 s spiral)."""
 
 
+MODES = ("0", "1", "auto")
+"""The values of ``QUADMPC_JIT`` (case and surrounding blanks aside; unset or empty: auto)."""
+
+
 def mode() -> str:
     """``QUADMPC_JIT``: ``"0"`` (Python loop), ``"1"`` (compiled loop) or ``"auto"`` (the
     default: compiled once the process has flown :data:`AUTO_STEPS` physics steps). Read at
-    every run, so a test or a user can switch it."""
-    v = os.environ.get("QUADMPC_JIT", "auto").strip().lower()
-    return v if v in ("0", "1") else "auto"
+    every run, so a test or a user can switch it.
+
+    Raises
+    ------
+    ConfigError
+        For any other value (``on``, ``true``, ``2`` ...), naming the variable and its values.
+    """
+    given = os.environ.get("QUADMPC_JIT", "")
+    v = given.strip().lower() or "auto"
+    if v not in MODES:
+        raise ConfigError(
+            f"QUADMPC_JIT={given!r} is not a mode of the compiled 1 kHz loop; use 0 (the Python "
+            "loop), 1 (the compiled loop) or auto (the default: compiled once a process flies "
+            "long enough), or unset it"
+        )
+    return v
 
 
 def expect(n_steps: int) -> int:
@@ -102,6 +125,7 @@ def _sources_hash() -> str:
 
 def cache_dir() -> Path:
     """Where the compiled code is cached (see the module docstring)."""
+    import mujoco
     import numba
 
     base = os.environ.get("QUADMPC_JIT_CACHE")
@@ -124,10 +148,58 @@ def _warn_once(why: str) -> None:
         )
 
 
+def _clear(where: Path) -> None:
+    """Delete the files of the cache folder ``where`` (all numba's), keeping its folders (numba
+    made them when the kernels were defined, and writes into them)."""
+    for path in where.rglob("*"):
+        if not path.is_dir():
+            path.unlink(missing_ok=True)
+
+
+def compile_for(kernel: Any, *args: Any) -> bool:
+    """Have ``kernel`` (a numba dispatcher of the kernels) compiled for the types of ``args``:
+    loaded from the cache, else compiled and cached. A call with such arguments then runs the
+    compiled code at once: the compile is paid here, before a run's clock starts.
+
+    A cache that cannot be read (numba raises on a file cut short or overwritten) is rebuilt:
+    one line to stderr, the folder's files deleted, the kernel compiled into it again. If that
+    fails too, the compiled loop is off for this process: one warning naming the folder, and
+    False. Anything but a numba dispatcher (a test's wrapper around one) is taken as it is."""
+    compile_ = getattr(kernel, "compile", None)
+    typeof = getattr(kernel, "typeof_pyval", None)
+    if compile_ is None or typeof is None:
+        return True
+    sig = tuple(typeof(a) for a in args)
+    where = _STATE.get("cache")
+    try:
+        compile_(sig)
+        return True
+    except Exception as exc:
+        if not isinstance(where, Path):
+            raise
+        print(
+            f"quadmpc: the compiled 1 kHz loop's cache in {where} cannot be read "
+            f"({type(exc).__name__}: {exc}); rebuilding it (about 2 s)",
+            file=sys.stderr,
+            flush=True,
+        )
+    try:
+        _clear(where)
+        compile_(sig)
+    except Exception as exc:
+        _STATE["kernels"] = None
+        _warn_once(
+            f"{type(exc).__name__}: {exc}; its cache folder {where} could not be rebuilt: "
+            "delete it, or point QUADMPC_JIT_CACHE elsewhere"
+        )
+        return False
+    return True
+
+
 def kernels(n_steps: int = 0) -> ModuleType | None:
     """The compiled kernels for a run of ``n_steps`` physics steps, or None when it takes the
-    Python path (:func:`wanted` says no, numba is missing, or the start-up check failed: one
-    warning then)."""
+    Python path (:func:`wanted` says no, numba is missing, the cache folder is unusable or the
+    start-up check failed: one warning then)."""
     if not wanted(n_steps):
         return None
     if "kernels" in _STATE:
@@ -138,11 +210,13 @@ def kernels(n_steps: int = 0) -> ModuleType | None:
     except ImportError:
         _warn_once("numba is not installed")
         return None
+    where = None
     try:
         where = cache_dir()
         cold = not where.is_dir() or not any(where.rglob("*.nbi"))
         where.mkdir(parents=True, exist_ok=True)
         numba.config.CACHE_DIR = str(where)
+        _STATE["cache"] = where
         if cold:
             print(
                 "quadmpc: compiling the 1 kHz loop with numba "
@@ -151,7 +225,13 @@ def kernels(n_steps: int = 0) -> ModuleType | None:
                 flush=True,
             )
         from quadmpc.sim.run import _jit_kernels as k
-
+    except Exception as exc:
+        where_ = f"; cache folder {where}" if where is not None else ""
+        _warn_once(f"{type(exc).__name__}: {exc}{where_}")
+        return None
+    if not compile_for(k.step_n, 0, 0, 1):  # the self-check's kernel (cache rebuilt if need be)
+        return None
+    try:
         k.self_check()
     except Exception as exc:
         _warn_once(f"{type(exc).__name__}: {exc}")
