@@ -1,5 +1,6 @@
-# quadmpc: `make run` (the paper's scenarios) and `make test` each create .venv when needed,
-# installing the tested versions pinned in constraints.txt (the lock); `make lock` refreshes it.
+# quadmpc: `make setup` creates .venv with the tested versions pinned in constraints.txt (the
+# lock) and what the tests need from the system, and runs nothing; `make run` (the paper's
+# scenarios) and `make test` do that set-up first when needed; `make lock` refreshes the lock.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -11,13 +12,16 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: run test system-deps lint format bench docs-figures lock clean
+.PHONY: setup run test system-deps lint format bench docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet 'pip==$(PIP_VERSION)'
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# The set-up alone: the environment of `make run` and `make test`, nothing run
+setup: $(STAMP) system-deps
 
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/
@@ -34,12 +38,16 @@ system-deps:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1-mesa-dri >/dev/null) \
 	  || echo "make: could not install libegl1 libgl1-mesa-dri: the video tests need them"; }
 
-test: $(STAMP) system-deps
+test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	# -n auto: one pytest-xdist worker per core; --dist loadfile keeps a file's tests (and its
-	# module-scoped runs) on one worker
-	$(BIN)/python -m pytest -q -n auto --dist loadfile
+	# module-scoped runs) on one worker. No test of the suite takes a minute: one that hangs (a
+	# peer that never answers, a native call that never returns) fails after 600 s with the
+	# stacks of every thread instead of blocking CI (pytest-timeout; its thread method, since
+	# the signal method cannot interrupt a thread blocked in native code). Given here, not in
+	# pyproject.toml, where pytest without the plugin would warn about an unknown option.
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --timeout 600 --timeout-method thread
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

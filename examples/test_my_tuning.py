@@ -1,9 +1,10 @@
 """Guarding a tuning with pytest: run it with ``pytest examples/test_my_tuning.py``.
 
-Needs only ``pip install quadmpc`` (or this repository): the fixtures ``quadmpc_run`` and
-``quadmpc_study`` come from quadmpc's pytest plugin, found through its entry point. A
-configuration asked for twice in a session runs once. When an assertion fails, its message
-says what was asked and measured, and where the run's files and a recording were written.
+Needs only quadmpc installed (``pip install .`` in a checkout of it; it is on no package index):
+the fixtures ``quadmpc_run`` and ``quadmpc_study`` come from quadmpc's pytest plugin, found
+through its entry point. A configuration asked for twice in a session runs once. When an
+assertion fails, its message says what was asked and measured, and where the run's files and a
+recording were written.
 """
 
 import pytest

@@ -928,6 +928,19 @@ def reproduce_plan() -> list[tuple[Scenario, Any]]:
     return plan
 
 
+def reproduce_runs(
+    controllers: tuple[str, ...] = (),
+) -> tuple[list[tuple[Scenario, Any]], list[Any], list[tuple[Scenario, Any]]]:
+    """What ``quadmpc reproduce`` runs: the paper's plan (:func:`reproduce_plan`), the
+    constraint-set comparison's cases (:func:`comparison_plan`, with the users' controllers)
+    and the comparison's runs that the paper's plan does not hold already (run after it)."""
+    plan = reproduce_plan()
+    cases = comparison_plan(controllers)
+    names = {_run_name(sc, st) for sc, st in plan}
+    extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
+    return plan, cases, extra
+
+
 def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Any]:
     """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`),
     with the users' ``--controller`` specs."""
@@ -1118,10 +1131,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         loader.make(resolved)
         specs.append(resolved)
     video = _video_plan(args, 0, isolated=True)
-    plan = reproduce_plan()
-    cases = comparison_plan(tuple(specs))
-    names = {_run_name(sc, st) for sc, st in plan}
-    extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
+    plan, cases, extra = reproduce_runs(tuple(specs))
     t0 = time.perf_counter()
     rows, runs = run_plan(
         plan + extra, args.out, record=args.record, jobs=args.jobs, video=video, videos=len(plan)

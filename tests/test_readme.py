@@ -26,6 +26,15 @@ def test_readme_first_lines_give_the_two_commands():
     assert "make run" in first and "make test" in first
 
 
+def test_readme_gives_the_set_up_alone_first():
+    """The opening commands start with the set-up alone (``make setup``: the environment, no
+    run), before ``make run`` (which also runs the whole reproduction) and ``make test``."""
+    opening = _blocks("sh")[0]
+    commands = [line.split("#")[0].strip() for line in opening.splitlines()]
+    assert commands[:3] == ["make setup", "make run", "make test"], commands
+    assert "runs nothing" in opening.splitlines()[0]
+
+
 def _python_block(marker: str) -> str:
     (code,) = [b for b in _blocks("python") if marker in b]
     return code
@@ -252,3 +261,20 @@ def test_readme_reads_partial_results_with_pyarrow_dataset(tmp_path, monkeypatch
     (folder / ".runs.x.parquet.tmp").write_bytes(b"a part being written")
     exec(compile(_python_block("import pyarrow.dataset as ds"), "README.md", "exec"), {})
     assert capsys.readouterr().out == "4 runs done, 1 failed\n"
+
+
+def test_readme_counts_the_runs_reproduce_does():
+    """The README's counts of ``quadmpc reproduce``'s runs (it said 58 where the command ran
+    82) are those of the plan the command runs (cli.reproduce_runs: the paper's runs, and the
+    constraint-set comparison's runs that are not among them)."""
+    from quadmpc.sim import cli
+
+    plan, _, extra = cli.reproduce_runs()
+    text = " ".join(README.split())
+    counts = re.findall(r"`reproduce` \((\d+) runs: the paper's (\d+) and (\d+) for", text)
+    counts += re.findall(r"the paper's (\d+) runs and (\d+) more", text)
+    totals = re.findall(r"(\d+) runs, the figures and `report.md`", text)
+    assert len(counts) == 2 and len(totals) == 1, (counts, totals)
+    assert counts[0] == (str(len(plan) + len(extra)), str(len(plan)), str(len(extra)))
+    assert counts[1] == (str(len(plan)), str(len(extra)))
+    assert totals == [str(len(plan) + len(extra))]
