@@ -951,6 +951,19 @@ def reproduce_plan() -> list[tuple[Scenario, Any]]:
     return plan
 
 
+def reproduce_runs(
+    controllers: tuple[str, ...] = (),
+) -> tuple[list[tuple[Scenario, Any]], list[Any], list[tuple[Scenario, Any]]]:
+    """What ``quadmpc reproduce`` runs: the paper's plan (:func:`reproduce_plan`), the
+    constraint-set comparison's cases (:func:`comparison_plan`, with the users' controllers)
+    and the comparison's runs that the paper's plan does not hold already (run after it)."""
+    plan = reproduce_plan()
+    cases = comparison_plan(controllers)
+    names = {_run_name(sc, st) for sc, st in plan}
+    extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
+    return plan, cases, extra
+
+
 def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Any]:
     """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`),
     with the users' ``--controller`` specs."""
@@ -1101,7 +1114,7 @@ def draw_figures(
     import multiprocessing as mp
 
     from quadmpc.sim.output.figures import PAPER_FIGURES
-    from quadmpc.sim.studies.engine import default_jobs
+    from quadmpc.sim.studies.engine import default_jobs, worker_signals
 
     keys = list(PAPER_FIGURES) + (["constraint_sets"] if cases else [])
     _FIG_RUNS.clear()
@@ -1110,8 +1123,15 @@ def draw_figures(
     jobs = jobs or default_jobs()
     try:
         if jobs > 1 and "fork" in mp.get_all_start_methods():
-            with mp.get_context("fork").Pool(min(jobs, len(keys))) as pool:
+            # the workers leave the CLI's SIGTERM handler (worker_signals): the pool ends them
+            # with SIGTERM when it is left early (an error, SIGTERM or Ctrl-C in this process);
+            # done, they are told to exit (close, join) and end by themselves
+            with mp.get_context("fork").Pool(
+                min(jobs, len(keys)), initializer=worker_signals
+            ) as pool:
                 done = pool.map(_draw_figure, [(k, str(folder)) for k in keys])
+                pool.close()
+                pool.join()
         else:
             done = [_draw_figure((k, str(folder))) for k in keys]
     finally:
@@ -1134,10 +1154,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         loader.make(resolved)
         specs.append(resolved)
     video = _video_plan(args, 0, isolated=True)
-    plan = reproduce_plan()
-    cases = comparison_plan(tuple(specs))
-    names = {_run_name(sc, st) for sc, st in plan}
-    extra = [c.run for c in cases if c.run is not None and _run_name(*c.run) not in names]
+    plan, cases, extra = reproduce_runs(tuple(specs))
     t0 = time.perf_counter()
     rows, runs = run_plan(
         plan + extra, args.out, record=args.record, jobs=args.jobs, video=video, videos=len(plan)
@@ -1266,6 +1283,19 @@ def _offscreen_gl() -> str | None:
     return None
 
 
+def _jit_mode_error() -> str | None:
+    """The one-line error for a ``QUADMPC_JIT`` that is not a mode of the compiled loop
+    (:func:`quadmpc.sim.run.jit.mode`), else None: refused before any command runs, so that
+    ideal-mode runs and a study's workers never meet it one run at a time."""
+    from quadmpc.sim.run import jit
+
+    try:
+        jit.mode()
+    except QuadmpcError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command; returns the exit code.
 
@@ -1274,9 +1304,9 @@ def main(argv: list[str] | None = None) -> int:
     (:data:`BROKEN_PIPE_EXIT`) the reader of standard output went away, silently.
     """
     _quiet_rust_log()
-    bad_gl = _offscreen_gl()
-    if bad_gl is not None:
-        print(f"quadmpc: error: {bad_gl}", file=sys.stderr)
+    bad_env = _offscreen_gl() or _jit_mode_error()
+    if bad_env is not None:
+        print(f"quadmpc: error: {bad_env}", file=sys.stderr)
         return 2
     stdout = sys.stdout
     sys.stdout = _Stdout(stdout)
