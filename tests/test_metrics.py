@@ -237,3 +237,67 @@ def test_worst_step_metrics_are_the_analytic_response_or_none(base):
         "step_settling_time_max_s": None,
     }
     assert set(worst_step([]).values()) == {None}
+
+
+_CONDITIONS = {  # every condition metric defined: wind, the Kalman filter, a heading command
+    "base": "pulse",
+    "duration": 0.6,
+    "wind": {"mean": [1.0, 0, 0]},
+    "sensors": {"position_noise_m": 0.001, "seed": 4},
+    "estimator": {"kind": "kalman"},
+    "reference": {"shape": "pulse", "yaw_deg": 30},
+}
+
+
+@pytest.mark.parametrize(
+    "table",
+    [
+        {"base": "pulse", "duration": 0.3, "run": {"mode": "ideal"}},
+        {"base": "pulse", "duration": 0.3, "run": {"mode": "ideal", "controller": "px4"}},
+        _CONDITIONS,
+        {  # diverged: most metrics cover the run up to that moment, some have no value
+            "base": "pulse",
+            "duration": 1.0,
+            "disturbance": [{"t_start": 0.05, "force": [2e10, 0, 0]}],
+            "run": {"mode": "full"},
+        },
+    ],
+    ids=["ideal", "px4", "conditions", "diverged"],
+)
+def test_every_metric_is_declared_with_its_type(table):
+    """quadmpc.sim.run.metrics.Metrics declares every metric compute() gives and its type (a
+    study's table takes its schema from it): each value given is of the declared type, or None
+    where the declaration allows it, and only metrics marked NotRequired may be missing."""
+    import typing
+
+    from quadmpc.sim.run.config_file import from_dict, make_settings
+    from quadmpc.sim.run.metrics import Metrics, metric_types
+    from quadmpc.sim.studies.engine import flatten
+
+    sc, over = from_dict(table, "test", "t")
+    m = compute(run(sc, make_settings(over)))
+    declared = metric_types()
+    got = flatten(m)
+    assert list(got) == [k for k in declared if k in got], "compute's order"
+    optional = {
+        k
+        for k, v in typing.get_type_hints(Metrics, include_extras=True).items()
+        if typing.get_origin(v) is typing.NotRequired
+    }
+    assert set(declared) - set(got) <= optional
+    nullable = {
+        k for k, v in typing.get_type_hints(Metrics).items() if type(None) in typing.get_args(v)
+    }
+    for k, v in got.items():
+        kind = declared[k]
+        if v is None:
+            assert k in nullable, k
+        elif kind is float:
+            assert isinstance(v, float | int) and not isinstance(v, bool), (k, v)
+        elif typing.get_origin(kind) is list:
+            assert isinstance(v, list) and all(isinstance(s, dict) for s in v), (k, v)
+        else:
+            assert type(v) is kind, (k, v)
+    if table is _CONDITIONS:
+        assert all(v is not None for k, v in got.items() if k.startswith(("wind", "heading")))
+        assert got["estimation_nees"] is not None

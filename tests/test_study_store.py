@@ -267,3 +267,80 @@ def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monk
     assert got["index"].to_pylist() == list(range(60))
     assert (got.schema.metadata or {})[store.DIGEST_KEY] == b"d"
     assert len(pq.ParquetFile(out).metadata.to_dict()["row_groups"]) == -(-60 // 7)
+
+
+MIXED = """
+name = "mixed"
+base = "pulse"
+seed = 2
+runs = 2
+[set]
+duration = 0.1
+settle_time = 0.0
+"run.mode" = "ideal"
+[grid]
+"run.controller" = ["mpc", "px4"]
+"""
+
+
+def _parts_of(text, folder):
+    """The study's runs as a study writes them (its own Table, as ``_prepare`` makes it), one
+    part per row: an mpc run (``px4_rate_hz`` null), a px4 run (a number), then a killed run
+    (every metric null). The study's Table."""
+    from quadmpc.sim.studies import engine
+
+    p = folder / "study.toml"
+    folder.mkdir(parents=True, exist_ok=True)
+    p.write_text(text)
+    st = spec.read(p, NAMES)
+    table = runner._prepare(folder / "out" / st.name, st, resume=False)
+    table.add_factor_names(st.factors(0))
+    runs = [r.build() for r in spec.Runs(st, range(st.total))]
+    for s in runs[0], runs[2]:  # the first draw of each controller
+        table.add([engine.execute(s)])
+        table.flush(wait=True)
+    table.add([engine.killed_row(runs[3], "killed")], specs=[runs[3]])
+    table.flush(wait=True)
+    return table
+
+
+def test_every_part_and_the_table_have_one_schema_with_each_metrics_real_type(tmp_path):
+    """Audit 3 item 13: a metric null in one part was typed null there and double in the next,
+    so whole-table reads of runs.parts/ (pyarrow.dataset, DuckDB, polars) failed, also over two
+    studies; runs.parquet typed a metric null throughout as null. Now every part has the one
+    schema the metrics declare (quadmpc.sim.run.metrics.Metrics)."""
+    import duckdb
+
+    a = _parts_of(MIXED, tmp_path / "a")
+    b = _parts_of(MIXED.replace('["mpc", "px4"]', '["px4", "mpc"]'), tmp_path / "b")
+    files = sorted(a.parts.glob("*.parquet"))
+    assert len(files) == 3
+    schemas = {pq.read_schema(f).remove_metadata() for f in files}
+    assert len(schemas) == 1, "every part has the same schema"
+    got = ds.dataset(a.parts, format="parquet").to_table()
+    assert sorted(got["index"].to_pylist()) == [0, 2, 3]
+    px4 = dict(zip(got["index"].to_pylist(), got["px4_rate_hz"].to_pylist(), strict=True))
+    assert px4[0] is None and px4[2] > 0 and px4[3] is None
+    both = ds.dataset([str(f) for f in (*files, *b.parts.glob("*.parquet"))]).to_table()
+    assert both.num_rows == 6
+    con = duckdb.connect()
+    glob = str(tmp_path / "*" / "out" / "mixed" / store.PARTS_DIR / "*.parquet")
+    rows = con.execute(f"SELECT * FROM read_parquet('{glob}')").fetchall()
+    assert len(rows) == 6
+    try:
+        import polars as pl
+    except ImportError:
+        pl = None
+    if pl is not None:
+        assert pl.scan_parquet(glob).collect().height == 6
+    a.compact()
+    final = pq.read_schema(a.path).remove_metadata()
+    assert final == next(iter(schemas))
+    from quadmpc.sim.run.metrics import metric_types
+
+    declared = metric_types()
+    for name, hint in declared.items():
+        want = pa.string() if hint not in (float, int, bool, str) else store._ARROW[hint]
+        assert final.field(name).type == want, name
+    assert not [f.name for f in final if pa.types.is_null(f.type)]
+    assert pq.read_table(a.path)["heading_error_rms_deg"].type == pa.float64()  # null throughout

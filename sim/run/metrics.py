@@ -14,7 +14,8 @@ for them the maximum position error is only the size of the step.
 from __future__ import annotations
 
 import math
-from typing import Any
+import typing
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -30,6 +31,107 @@ RISE_BAND = (0.1, 0.9)
 """Rise time: from the first crossing of 10 % of the step to the first crossing of 90 %."""
 SETTLE_BAND = 0.02
 """Settling time: the response stays within +-2 % of the step about its final value."""
+
+
+class Violations(TypedDict):
+    """Samples outside the true limits (:func:`_violations`)."""
+
+    count: int
+    worst_tilt_deg: float
+    worst_thrust_N: float
+
+
+class StepMetric(TypedDict):
+    """One step of the command on one axis (:func:`step_metrics`)."""
+
+    t_s: float
+    axis: str
+    from_m: float
+    to_m: float
+    window_s: float
+    rise_time_s: float | None
+    overshoot_pct: float | None
+    settling_time_s: float | None
+
+
+class Metrics(TypedDict):
+    """Every metric of :func:`compute` with its type, in its order: the one declaration of
+    them (a study's results table takes its column names and types from it, whatever values a
+    run happens to give; ``X | None``: may have no value, ``NotRequired``: only some runs have
+    it). The units are in the names."""
+
+    scenario: str
+    mode: str
+    preview: bool
+    controller: str
+    px4_rate_hz: float | None
+    px4_feedforward: bool | None
+    status: str
+    diverged_at_s: float | None
+    diverged_cause: str | None
+    error: str | None
+    duration_s: float
+    settle_time_s: float
+    rms_error_m: float | None
+    max_error_m: float | None
+    rms_error_settled_m: float | None
+    max_error_settled_m: float | None
+    final_error_m: float | None
+    phi_max_deg: float
+    f_min_N: float
+    f_max_N: float
+    max_tilt_cmd_deg: float | None
+    max_tilt_act_deg: float | None
+    min_f_cmd_N: float | None
+    max_f_cmd_N: float | None
+    min_f_act_N: float | None
+    max_f_act_N: float | None
+    violations_cmd: Violations
+    violations_act: Violations
+    solver_failures: int
+    qp_median_us: float | None
+    controller_median_us: float | None
+    controller_p99_us: float | None
+    qp_p99_us: float | None
+    qp_iter_max: int
+    mixer_saturated_s: float
+    wall_s: float
+    real_time_factor: float | None
+    steps: list[StepMetric]
+    step_rise_time_max_s: float | None
+    step_overshoot_max_pct: float | None
+    step_settling_time_max_s: float | None
+    vehicle_mass_kg: float
+    mpc_mass_kg: float
+    vehicle_hover_thrust_N: float
+    vehicle_hover_feasible: bool
+    estimation_error_rms_m: NotRequired[float | None]
+    estimation_error_max_m: NotRequired[float | None]
+    estimation_error_rms_mps: NotRequired[float | None]
+    estimation_error_max_mps: NotRequired[float | None]
+    estimation_nees: float | None
+    heading_error_rms_deg: float | None
+    heading_error_max_deg: float | None
+    wind_mean_mps: float | None
+    wind_hold_tilt_deg: float | None
+    wind_beyond_limits: bool | None
+
+
+def metric_types(declared: Any = Metrics, prefix: str = "") -> dict[str, Any]:
+    """The metrics of :class:`Metrics` flattened as a study's table names them (a nested
+    table's keys dotted: ``violations_act.count``) -> each one's type without ``None``
+    (``float``, ``int``, ``bool``, ``str``, or ``list[StepMetric]``), in :func:`compute`'s
+    order."""
+    out: dict[str, Any] = {}
+    for name, hint in typing.get_type_hints(declared).items():
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if typing.get_origin(hint) is not list and args:  # X | None -> X
+            hint = args[0]
+        if typing.is_typeddict(hint) and typing.get_origin(hint) is None:
+            out.update(metric_types(hint, f"{prefix}{name}."))
+        else:
+            out[f"{prefix}{name}"] = hint
+    return out
 
 
 def tilt_deg(f: np.ndarray) -> np.ndarray:
@@ -146,7 +248,9 @@ def nees(run: RunResult) -> np.ndarray:
     return ((c * dp * dp - 2.0 * b * dp * dv + a * dv * dv) / det)[ok]
 
 
-def _violations(tilt: np.ndarray, mag: np.ndarray, phi_deg: float, f_min: float, f_max: float):
+def _violations(
+    tilt: np.ndarray, mag: np.ndarray, phi_deg: float, f_min: float, f_max: float
+) -> Violations:
     over_tilt = tilt - phi_deg
     under_f = f_min - mag
     over_f = mag - f_max
@@ -282,7 +386,7 @@ def step_response(
     return {"rise_time_s": rise, "overshoot_pct": overshoot, "settling_time_s": settle}
 
 
-def step_metrics(run: RunResult) -> list[dict[str, Any]]:
+def step_metrics(run: RunResult) -> list[StepMetric]:
     """Step-response metrics of every step of the command, per axis that steps.
 
     Each edge of the command (:func:`step_edges`) opens a window that ends at the next edge
@@ -323,7 +427,7 @@ def _ctrl_time(run: Any) -> np.ndarray:
     return np.zeros(0) if t is None else np.asarray(t, dtype=float)
 
 
-def compute(run: RunResult) -> dict[str, Any]:
+def compute(run: RunResult) -> Metrics:
     """All metrics of a run as a JSON-ready dict (SI units, angles in degrees).
 
     ``status`` is ``"ok"`` or ``"diverged"`` (then ``diverged_at_s`` and ``diverged_cause``

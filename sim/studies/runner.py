@@ -19,7 +19,7 @@ import sys
 import time
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -37,37 +37,26 @@ from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
 
-@functools.cache
-def _probe() -> dict[str, Any]:
-    from quadmpc.sim.run import scenarios
-    from quadmpc.sim.run.cascade import RunSettings, run
-    from quadmpc.sim.run.metrics import compute
-
-    sc = scenarios.pulse()
-    sc = replace(sc, duration=sc.mpc.ts, settle_time=0.0)
-    return engines.flatten(compute(run(sc, RunSettings(mode="ideal"))))
-
-
 def metric_names() -> tuple[str, ...]:
-    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
+    """The (flattened) names of the metrics :func:`quadmpc.sim.run.metrics.compute` gives, in
+    its order: those of its declaration, :class:`quadmpc.sim.run.metrics.Metrics` (also the
+    metrics only some runs have)."""
+    return tuple(_metric_types())
 
-    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
-    without a list kept here.
-    """
-    return tuple(_probe())
+
+@functools.cache
+def _metric_types() -> dict[str, Any]:
+    from quadmpc.sim.run.metrics import metric_types as declared
+
+    return {k: store.arrow_type(v) for k, v in declared().items()}
 
 
 def metric_types() -> dict[str, Any]:
-    """The Arrow type of each metric column, from the same probe run as :func:`metric_names`
-    (every part of a study's table gets the same schema, whatever its first rows hold)."""
-    import pyarrow as pa
-
-    out = {}
-    for k, v in _probe().items():
-        if k in ("status", "error", "diverged_cause"):
-            continue
-        out[k] = store.factor_types({k: [v]}).get(k, pa.null())
-    return out
+    """The Arrow type of each metric column, as :class:`quadmpc.sim.run.metrics.Metrics`
+    declares it: every part of a study's table and ``runs.parquet`` get the same schema,
+    whatever values their rows hold (a metric null in every row of a part is still a
+    ``double`` there)."""
+    return dict(_metric_types())
 
 
 def table_types(study: Study) -> dict[str, Any]:

@@ -4,6 +4,9 @@ One row per run: ``index``, ``point`` (grid point), ``draw``, ``seed``, each fac
 own column (named by its path; a list of numbers gets one column per entry, ``path[i]``),
 ``status``, ``error``, every metric of :func:`quadmpc.sim.run.metrics.compute` (nested ones with
 dotted names, ``violations_act.count``) and ``run_wall_s`` (the whole run, set-up included).
+Every part and ``runs.parquet`` have one schema: each column has one type whatever its rows
+hold (a metric's as :class:`quadmpc.sim.run.metrics.Metrics` declares it, a factor's from every
+value it can take), so that readers can read the parts, or several studies, as one table.
 
 Why part files (a Parquet dataset folder, ``runs.parts/``) and not one file rewritten per
 batch: a batch then costs time in proportion to its own rows, not to the rows so far (a study
@@ -132,6 +135,22 @@ def _column(values: list[Any], kind: pa.DataType | None = None) -> pa.Array:
         return _json(values)
 
 
+_ARROW = {float: pa.float64(), int: pa.int64(), bool: pa.bool_(), str: pa.string()}
+
+
+def arrow_type(hint: Any) -> pa.DataType:
+    """The Arrow type of a metric column declared with Python type ``hint``
+    (:func:`quadmpc.sim.run.metrics.metric_types`): ``float``, ``int``, ``bool``, ``str``; a
+    ``list`` (``steps``) is JSON text, as a factor's list of tables (:func:`factor_columns`)."""
+    import typing
+
+    if typing.get_origin(hint) is list:
+        return pa.string()
+    if hint not in _ARROW:
+        raise TypeError(f"no Arrow type for a metric of type {hint!r}")
+    return _ARROW[hint]
+
+
 def factor_types(candidates: dict[str, list[Any]]) -> dict[str, pa.DataType]:
     """The Arrow type of each factor column, from every value each factor can take
     (``candidates``: path -> values; a continuous random factor: one drawn value), so that
@@ -188,13 +207,28 @@ def _concat(tables: list[pa.Table]) -> pa.Table:
     return pa.concat_tables(tables, promote_options="permissive")
 
 
-def _write_sorted(files: list[Path], path: Path, tmp_dir: Path, meta: dict[str, str]) -> None:
+def _write_sorted(
+    files: list[Path],
+    path: Path,
+    tmp_dir: Path,
+    meta: dict[str, str],
+    types: dict[str, pa.DataType] | None = None,
+) -> None:
     """The rows of ``files`` as one Parquet file at ``path``, sorted by ``index``, written
     atomically (as :func:`_write_atomically`) one range of SORT_CHUNK_ROWS index values at a
     time: each range is read from the files through their row groups' statistics, so the whole
-    table is never in memory (a 10^6-run study's table is several hundred MB)."""
+    table is never in memory (a 10^6-run study's table is several hundred MB). A column that
+    is null-typed in every file (a part written before its type was declared) gets its type
+    from ``types``."""
     schema = _concat([pq.read_schema(f).empty_table() for f in files]).schema
-    schema = schema.with_metadata(meta)
+    known = types or {}
+    schema = pa.schema(
+        [
+            f.with_type(known[f.name]) if f.type == pa.null() and f.name in known else f
+            for f in schema
+        ],
+        metadata=meta,
+    )
     bounds = [pq.read_table(f, columns=["index"])["index"] for f in files]
     lows = [pc.min(b).as_py() for b in bounds if len(b)]
     highs = [pc.max(b).as_py() for b in bounds if len(b)]
@@ -572,7 +606,8 @@ class Table:
             _remove_folder(self.parts)
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _write_sorted(files, self.path, self.path.parent, {DIGEST_KEY: self.digest})
+        meta = {DIGEST_KEY: self.digest}
+        _write_sorted(files, self.path, self.path.parent, meta, self.types)
         for f in [*files, *(self.parts / n for n in replaced)]:
             f.unlink(missing_ok=True)
         _remove_folder(self.parts)
