@@ -16,7 +16,7 @@ from _procfs import processes_naming
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.run.scenarios import ForceStep
-from quadmpc.sim.studies import engine
+from quadmpc.sim.studies import engine, runner
 from quadmpc.sim.studies.store import TIMING_COLUMNS, read_partial
 
 # 2 x 2 grid, 3 random draws: 12 runs of 2 s
@@ -447,3 +447,43 @@ def test_jobs_above_the_cores_is_one_warning_and_at_most_one_worker_per_run(
     )
     assert len(set(pids.read_text().split())) <= 4
     assert _table(out).num_rows == 4
+
+
+@pytest.mark.parametrize("engine_name", ["local", "serial"])
+def test_sigterm_before_the_first_row_exits_143_and_leaves_nothing(tmp_path, engine_name):
+    """Audit 3 item 12: SIGTERM in the first seconds of a study (no row written yet) crashed in
+    the compaction (``ArrowInvalid: Must pass at least one table``, exit 1, lock file left).
+    Now it ends as SIGTERM does (143, one line, no traceback), with the lock file removed and
+    nothing half-written: the folder holds only study.json, so the study simply starts again."""
+    text = STUDY.replace("duration = 2.0", "duration = 60.0").replace('"ideal", "full"', '"full"')
+    p = _study(tmp_path, text)  # full-mode runs of 60 s: no row within the first seconds
+    out = tmp_path / "o"
+    folder = out / "twelve"
+    cmd = [sys.executable, "-m", "quadmpc.sim.cli", "study", str(p), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--engine", engine_name, "--jobs", "1"]
+        if engine_name == "local"
+        else [*cmd, "--engine", engine_name],
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (folder / "study.json").exists() and (folder / runner.LOCK_NAME).exists():
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the study must still run"
+        time.sleep(0.3)  # into the engine: the first run is under way
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith("quadmpc: terminated (SIGTERM)"), err
+    assert sorted(e.name for e in folder.iterdir()) == ["study.json"]

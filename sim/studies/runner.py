@@ -296,26 +296,41 @@ def _locked(folder: Path) -> Iterator[None]:
 
     A POSIX record lock (``lockf``) on :data:`LOCK_NAME`: the system releases it when this
     process ends, also by SIGKILL, and forked workers do not inherit it (a resume right after
-    a kill is not refused by an orphaned worker). The file stays (removing a lock file races
-    with a process that has it open); it holds the owner's process id for the message. Where
-    ``fcntl`` is missing (Windows) there is no lock.
+    a kill is not refused by an orphaned worker). The file holds the owner's process id for
+    the message; it is removed when the study ends (while still locked: a process that opened
+    it before sees, once it has the lock, that the name no longer leads to the file it locked,
+    and opens the new one). SIGKILL leaves it, unlocked. Where ``fcntl`` is missing (Windows)
+    there is no lock.
     """
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:
         yield
         return
-    fd = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
-    try:
+    path = folder / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
         try:
             fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
-            if exc.errno in (errno.EACCES, errno.EAGAIN):
-                raise _lock_error(folder, fd) from None
+            err = _lock_error(folder, fd) if exc.errno in (errno.EACCES, errno.EAGAIN) else None
+            os.close(fd)
+            if err is not None:
+                raise err from None
             raise
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # removed by the study that held it, as it ended: lock the new file
+    try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
         os.close(fd)
 
 
@@ -568,7 +583,7 @@ def _run(
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
         with contextlib.suppress(OSError):  # a full disk: the parts written stay the table
-            table.compact()  # the rows done so far, as runs.parquet
+            table.compact(write_empty=False)  # the rows done so far (if any), as runs.parquet
         raise
     batches.close()
     progress.close()

@@ -592,18 +592,23 @@ class Table:
                 _write_atomically(pq.read_table(self.path), first, self.path.parent)
         self._last_flush = time.monotonic()
 
-    def compact(self) -> None:
+    def compact(self, write_empty: bool = True) -> None:
         """The parts (if any) as ``runs.parquet``, sorted by ``index``; the parts removed.
-        Without parts and without ``runs.parquet``: an empty table is written."""
+        Without parts and without ``runs.parquet``: an empty table is written with
+        ``write_empty`` (a study that ended), nothing without (a study stopped before its first
+        row: its folder is then one that holds nothing computed)."""
         try:
             self.flush(wait=True)
         finally:
             self.close()
         files, replaced = self._files()
-        if not files and self.path.exists():
+        if not files:
             for n in replaced:
                 (self.parts / n).unlink(missing_ok=True)
             _remove_folder(self.parts)
+            if write_empty and not self.path.exists():
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                _write_atomically(self.empty(), self.path, self.path.parent)
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         meta = {DIGEST_KEY: self.digest}
