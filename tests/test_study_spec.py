@@ -680,3 +680,89 @@ def test_the_study_command_shows_validation_then_run_progress_on_a_terminal(tmp_
     # the 2 runs of the file have no factors: one configuration, read once
     assert "validating: 2/2 runs (1 distinct configuration read)" in text
     assert text.index("validating: 2/2") < text.index("\r2/2 runs, 2 failed")
+
+
+def _data_study(tmp_path):
+    """A study whose runs read a flight file (given in [set]) and a user vehicle: a copy of the
+    built-in quadrotor's scene.xml, which includes the vehicle's own file."""
+    import numpy as np
+
+    from quadmpc.sim.run.model import MODELS_ROOT
+
+    t = np.arange(0.0, 1.01, 0.05)
+    rows = "".join(f"{v!r},{v / 4!r},0.0,1.0\n" for v in t.tolist())
+    (tmp_path / "flight.csv").write_text("t,x,y,z\n" + rows)
+    veh = tmp_path / "veh"
+    veh.mkdir()
+    quad = MODELS_ROOT / "quadrotor"
+    (veh / "body.xml").write_text((quad / "quadrotor.xml").read_text())
+    scene = (quad / "scene.xml").read_text().replace('"quadrotor.xml"', '"body.xml"')
+    (veh / "myscene.xml").write_text(scene)
+    p = tmp_path / "data.toml"
+    p.write_text(
+        'name = "data"\nbase = "pulse"\n[set]\nduration = 0.3\nsettle_time = 0.0\n'
+        '"run.mode" = "ideal"\n"reference.shape" = "file"\n"reference.path" = "flight.csv"\n'
+        '"vehicle.model" = "veh/myscene.xml"\n[grid]\n"mpc.N" = [20, 30]\n'
+    )
+    return p
+
+
+@pytest.mark.parametrize("changed", ["flight.csv", "veh/myscene.xml", "veh/body.xml"])
+def test_resume_after_a_data_file_changed_is_refused_naming_it(tmp_path, capsys, changed):
+    """Audit 3 item 11: --resume after the flight file or the vehicle MJCF changed mixed rows
+    of two versions of the data. Every file a run reads (the flight file, the MJCF and the file
+    it includes) is in the digest: --resume after one changed is refused (exit 2) naming it,
+    and runs.parquet is left as it was."""
+    p = _data_study(tmp_path)
+    out = tmp_path / "out"
+    argv = ["study", str(p), "--out", str(out), "--engine", "serial"]
+    assert main(argv) == 0, capsys.readouterr().err
+    st = spec.read(p, NAMES)
+    before = (out / "data" / "runs.parquet").read_bytes()
+    assert main([*argv, "--resume"]) == 0  # the same files: nothing to run again
+    capsys.readouterr()
+    f = tmp_path / changed
+    edit = {  # a higher flight; a comment in the scene; a heavier body
+        "flight.csv": (",1.0\n", ",1.5\n"),
+        "veh/myscene.xml": ("</mujoco>", "</mujoco>\n<!-- edited -->"),
+        "veh/body.xml": ('mass="1"', 'mass="1.1"'),
+    }[changed]
+    assert edit[0] in f.read_text()
+    f.write_text(f.read_text().replace(*edit))
+    assert spec.read(p, NAMES).digest != st.digest
+    assert main([*argv, "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"--resume: {f.resolve()} changed since {out / 'data'} was started" in err
+    assert "restore that file" in err and "another --out" in err
+    assert (out / "data" / "runs.parquet").read_bytes() == before
+    assert set(st.files) == {
+        str((tmp_path / f).resolve()) for f in ("flight.csv", "veh/myscene.xml", "veh/body.xml")
+    }
+
+
+def test_vehicle_dependencies_are_the_files_mujoco_reads(tmp_path):
+    """The files of an MJCF as MuJoCo's documentation places them: an include (from the main
+    file's folder), one included by it, a mesh in the compiler's meshdir and a texture in its
+    texturedir; not a file beside them that nothing names, nor a built-in texture."""
+    from quadmpc.sim.run.model import vehicle_dependencies
+
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "m").mkdir()
+    (tmp_path / "tex").mkdir()
+    (tmp_path / "main.xml").write_text(
+        '<mujoco>\n  <compiler meshdir="m" texturedir="tex"/>\n'
+        '  <include file="parts/a.xml"/>\n'
+        '  <asset><texture name="sky" type="skybox" builtin="gradient" width="8" height="8"/>'
+        '</asset>\n  <worldbody><geom type="box" size="1 1 1"/></worldbody>\n</mujoco>\n'
+    )
+    (tmp_path / "parts" / "a.xml").write_text('<mujoco><include file="b.xml"/></mujoco>\n')
+    (tmp_path / "b.xml").write_text(
+        '<mujoco><asset><mesh name="hull" file="hull.stl"/>'
+        '<texture name="t" type="2d" file="skin.png"/></asset></mujoco>\n'
+    )
+    for f in ("m/hull.stl", "tex/skin.png", "unrelated.xml", "m/other.stl"):
+        (tmp_path / f).write_text("x")
+    got = vehicle_dependencies(tmp_path / "main.xml")
+    want = ["main.xml", "parts/a.xml", "b.xml", "m/hull.stl", "tex/skin.png"]
+    assert sorted(got) == sorted(tmp_path / f for f in want)

@@ -186,6 +186,21 @@ def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
     return {**d, "reference": {**ref, "path": str(_resolve(ref["path"], folder).resolve())}}
 
 
+def named_files(d: dict[str, Any]) -> list[Path]:
+    """The data files a scenario table names, the paths :func:`resolve_paths` resolves: its
+    ``[reference] path`` (a flight file) and a ``[vehicle] model`` that is an MJCF file
+    (``FILE.xml``; a built-in name is none). As given (relative ones: from the working
+    folder); whether they exist is not checked."""
+    out: list[Path] = []
+    ref, v = d.get("reference"), d.get("vehicle")
+    if isinstance(ref, dict) and isinstance(ref.get("path"), str) and ref["path"]:
+        out.append(Path(ref["path"]).expanduser())
+    if isinstance(v, dict) and isinstance(v.get("model"), str):
+        if v["model"].lower().endswith(".xml"):
+            out.append(Path(v["model"]).expanduser())
+    return out
+
+
 def _vehicle_path(d: dict[str, Any], folder: Path | None) -> dict[str, Any]:
     """``[vehicle] model``, when a relative ``.xml`` path, taken from ``folder`` (the scenario
     file's, as ``[reference] path``); a built-in name is left as it is."""

@@ -123,6 +123,57 @@ def vehicle_label(model: str | None) -> str:
     return model if model in BUILTIN_VEHICLES else Path(model).stem
 
 
+MAX_VEHICLE_FILES: Final[int] = 1000
+"""At most this many files are listed for one MJCF (:func:`vehicle_dependencies`)."""
+
+_INCLUDE = re.compile(rb"<include\s[^>]*?\bfile\s*=\s*[\"']([^\"']+)[\"']")
+
+
+def vehicle_dependencies(path: Path) -> list[Path]:
+    """The files MuJoCo reads to load the MJCF file ``path``: the file, the files it includes
+    (``<include file>``, recursively; taken from the main file's folder, as MuJoCo does, or
+    from the including file's), and the files of its assets (meshes, textures, height fields,
+    skins; taken from the file's folder and its compiler ``meshdir`` / ``texturedir`` /
+    ``assetdir``). Only files that exist, each once, at most :data:`MAX_VEHICLE_FILES`; a file
+    MuJoCo cannot parse gives itself and its includes (loading it says what is wrong).
+
+    For whoever must notice a changed vehicle: a study's digest (``--resume``) covers them.
+    """
+    path = Path(path)
+    out: dict[Path, None] = {}
+    todo = [path]
+    while todo and len(out) < MAX_VEHICLE_FILES:
+        f = todo.pop(0)
+        if f in out or not f.is_file():
+            continue
+        out[f] = None
+        try:
+            text = f.read_bytes()
+        except OSError:
+            continue
+        for m in _INCLUDE.finditer(text):
+            name = Path(m.group(1).decode(errors="replace")).expanduser()
+            todo += [name] if name.is_absolute() else [path.parent / name, f.parent / name]
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError:
+        return list(out)
+    home = Path(spec.modelfiledir or path.parent)
+    dirs = [home / spec.meshdir, home / spec.texturedir, home]
+    names = [m.file for m in spec.meshes] + [h.file for h in spec.hfields]
+    names += [s.file for s in spec.skins]
+    for t in spec.textures:
+        names += [t.file, *t.cubefiles]
+    for name in names:
+        if not name or len(out) >= MAX_VEHICLE_FILES:
+            continue
+        p = Path(name)
+        for f in [p] if p.is_absolute() else [d / p for d in dirs]:
+            if f.is_file():
+                out.setdefault(f, None)
+    return list(out)
+
+
 def _spec(path: Path) -> mujoco.MjSpec:
     """The file parsed into a spec; a file MuJoCo cannot read is one ConfigError line."""
     try:

@@ -251,10 +251,19 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     except (OSError, ValueError) as exc:
         raise QuadmpcError(f"--resume: cannot read {meta}: {exc}") from None
     if not isinstance(old, dict) or old.get("digest") != study.digest:
+        changed = specs_mod.changed_file(
+            old.get("files") if isinstance(old, dict) else None, study.files
+        )
+        if changed is not None:
+            raise QuadmpcError(
+                f"--resume: {changed} changed since {folder} was started (the rows there were "
+                "computed with its earlier content); restore that file to resume, or run the "
+                "study into another --out (nothing was changed)"
+            )
         raise QuadmpcError(
-            f"--resume: the study (its file, or the scenario file it names) changed "
-            f"since {folder} was started (its digest differs); resume only with the same "
-            "files, or use another --out"
+            f"--resume: the study (its file, or the scenario, controller or data files it "
+            f"names) changed since {folder} was started (its digest differs); resume only with "
+            "the same files, or use another --out (nothing was changed)"
         )
     table.load(study.total)
     return table
@@ -537,6 +546,7 @@ def _run(
             "seed": study.seed,
             "study": study.raw,
             "scenario_file": study.source or None,
+            "files": study.files,
         }
         write_file_atomically(folder / "study.json", json.dumps(meta, indent=2, default=str) + "\n")
     table.start()  # leftover parts compacted; the parts folder holds every row from here

@@ -269,6 +269,10 @@ class Study:
     """The study file's folder (absolute): relative file paths the study sets (a controller,
     ``"run.controller" = "my.py:make"``; a flight file, ``"reference.path"``) are taken against
     it, those of a ``scenario = FILE`` against that file's folder; "": the working folder."""
+    files: dict[str, str | None] = field(default_factory=dict)
+    """Every data file the runs read (:func:`data_files`: flight files, vehicle MJCFs and what
+    MuJoCo reads for them) -> the SHA-256 of its content (None: unreadable); part of
+    :attr:`digest`, so that ``--resume`` after one changed is refused, naming it."""
 
     @property
     def points(self) -> list[dict[str, Any]]:
@@ -447,6 +451,9 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
     code = controller_sources(base, fixed, grid, rnd, home, scenario_folder or home)
     if code:  # (without user controllers the digest is what it was before they existed)
         canon_items.append(code)
+    files = file_hashes(data_files(base, fixed, grid, rnd, home))
+    if files:  # (likewise without data files)
+        canon_items.append({"data_files": files})
     canon = json.dumps(canon_items, sort_keys=True, default=str)
     if scenario_folder is not None:
         _resolve_base_controller(base, scenario_folder)
@@ -467,7 +474,79 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
         source=source,
         raw=d,
         folder="" if folder is None else str(home),
+        files=files,
     )
+
+
+# --------------------------------------------------------------------------- data files
+def _tables(
+    base: dict[str, Any],
+    fixed: dict[str, Any],
+    grid: dict[str, list[Any]],
+    random: dict[str, Distribution],
+) -> list[dict[str, Any]]:
+    """The base table, then one table per value a study gives a path (``[set]``, each
+    ``[grid]`` value, each ``[random]`` choice), that value set at its path alone."""
+    out = [base]
+    values = [(k, v) for k, v in fixed.items()] + [(k, v) for k, vs in grid.items() for v in vs]
+    values += [(k, v) for k, d in random.items() if d.kind == "choice" for v in d.args]
+    for path, v in values:
+        t: dict[str, Any] = {}
+        try:
+            set_path(t, path, v)
+        except StudyError:  # a bad path: validation names it
+            continue
+        out.append(t)
+    return out
+
+
+def data_files(
+    base: dict[str, Any],
+    fixed: dict[str, Any],
+    grid: dict[str, list[Any]],
+    random: dict[str, Distribution],
+    folder: Path,
+) -> list[Path]:
+    """Every data file a study's runs may read, in a stable order: the files the tables name
+    (:func:`quadmpc.sim.run.config_file.named_files`: a flight file, a vehicle MJCF), wherever
+    the study gives them (the base scenario, whose paths are resolved already; ``[set]``,
+    ``[grid]`` and ``[random]`` choices, relative paths from ``folder``, the study file's), and
+    for an MJCF the files MuJoCo reads with it
+    (:func:`quadmpc.sim.run.model.vehicle_dependencies`: includes, meshes, textures)."""
+    from quadmpc.sim.run.config_file import named_files, resolve_paths
+    from quadmpc.sim.run.model import vehicle_dependencies
+
+    out: dict[Path, None] = {}
+    for t in _tables(base, fixed, grid, random):
+        for p in named_files(resolve_paths(t, folder)):
+            deps = vehicle_dependencies(p) if p.suffix.lower() == ".xml" else []
+            out.update(dict.fromkeys([p, *deps]))
+    return list(out)
+
+
+def file_hashes(files: list[Path]) -> dict[str, str | None]:
+    """Each file's path -> the SHA-256 of its content (None: it cannot be read: validation
+    says why)."""
+    out: dict[str, str | None] = {}
+    for f in files:
+        try:
+            out[str(f)] = hashlib.sha256(f.read_bytes()).hexdigest()
+        except OSError:
+            out[str(f)] = None
+    return out
+
+
+def changed_file(before: Any, now: dict[str, str | None]) -> str | None:
+    """The first data file of ``now`` (:attr:`Study.files`) that ``before`` (a study.json's
+    ``files``) names with another content; None when there is none, or ``before`` is not such
+    a table (a study.json of an older quadmpc). (A file named by one only: the study or the
+    scenario file changed, or an MJCF, which comes before the files it includes.)"""
+    if not isinstance(before, dict):
+        return None
+    for name, digest in now.items():
+        if name in before and before[name] != digest:
+            return name
+    return None
 
 
 # --------------------------------------------------------------------------- controllers
