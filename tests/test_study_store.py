@@ -344,3 +344,60 @@ def test_every_part_and_the_table_have_one_schema_with_each_metrics_real_type(tm
         assert final.field(name).type == want, name
     assert not [f.name for f in final if pa.types.is_null(f.type)]
     assert pq.read_table(a.path)["heading_error_rms_deg"].type == pa.float64()  # null throughout
+
+
+@pytest.mark.parametrize("with_table", [False, True])
+def test_a_garbage_part_is_named_by_resume_not_runs_parquet(tmp_path, with_table):
+    """Audit 3 item 14: a garbage file in runs.parts/ made --resume blame runs.parquet (which
+    did not exist). The message names the file that cannot be read and what to do with it;
+    nothing is changed."""
+    t = _table(tmp_path)
+    t.add(_rows(5))
+    if with_table:  # a resumed study killed: runs.parquet, and its rows linked in as part 0
+        t.compact()
+        t = _table(tmp_path)
+        t.load(total=10)
+        t.start()
+        t.add(_rows(5, 5))
+    t.flush(wait=True)
+    t.close()
+    garbage = t.parts / "part-00000007-t0.parquet"
+    garbage.write_bytes(b"PAR1 not a Parquet file at all")
+    before = {f.name: f.read_bytes() for f in tmp_path.rglob("*") if f.is_file()}
+    with pytest.raises(TableError) as err:
+        _table(tmp_path).load(total=10)
+    msg = str(err.value)
+    assert msg.startswith(f"--resume: cannot read {garbage} ("), msg
+    assert "runs.parquet" not in msg
+    assert f"move it out of {store.PARTS_DIR}/" in msg and "another --out" in msg
+    assert {f.name: f.read_bytes() for f in tmp_path.rglob("*") if f.is_file()} == before
+
+
+def test_read_partial_reads_while_parts_are_merged_away(tmp_path, monkeypatch):
+    """Audit 3 item 13: a part merged away between listing the folder and reading it gave a
+    reader FileNotFoundError. read_partial (the documented way to read a running study) lists
+    and reads again, and leaves out the parts a merged part replaces (no row twice)."""
+    monkeypatch.setattr(store, "FLUSH_INTERVAL_S", 0.0)
+    t = _table(tmp_path)
+    for k in range(store.MERGE_FANIN - 1):
+        t.add(_rows(10, 10 * k))
+        t.flush(wait=True)
+    real = ds.dataset
+    merged = []
+
+    def dataset(*args, **kw):  # the study writes its 8th part, merging all 8, right now
+        if not merged:
+            merged.append(True)
+            t.add(_rows(10, 70))
+            t.flush(wait=True)
+            assert len(list(t.parts.iterdir())) == 1
+        return real(*args, **kw)
+
+    monkeypatch.setattr(ds, "dataset", dataset)
+    got = store.read_partial(tmp_path)
+    assert merged and sorted(got["index"].to_pylist()) == list(range(80))
+    monkeypatch.setattr(ds, "dataset", real)
+    (part,) = list(t.parts.iterdir())  # as if killed between a merge and its clean-up:
+    first = json.loads(pq.read_schema(part).metadata[store.REPLACES_KEY])[0]
+    pq.write_table(pq.read_table(part).slice(0, 10), t.parts / first)
+    assert sorted(store.read_partial(tmp_path)["index"].to_pylist()) == list(range(80))

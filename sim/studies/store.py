@@ -301,8 +301,11 @@ class Table:
             return [], set()
         replaced: set[str] = set()
         for n in names:
-            meta = pq.read_schema(self.parts / n).metadata or {}
-            replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            meta = _read(pq.read_schema, self.parts / n).metadata or {}
+            try:
+                replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            except (ValueError, TypeError) as exc:
+                raise _DamagedError(self.parts / n, exc) from None
         return [self.parts / n for n in names if n not in replaced], replaced
 
     def read(self, check_digest: bool = False, columns: list[str] | None = None) -> pa.Table:
@@ -314,10 +317,10 @@ class Table:
         tables = []
         for f in files:
             if columns is None:
-                t = pq.read_table(f)
+                t = _read(pq.read_table, f)
             else:
-                have = pq.read_schema(f).names
-                t = pq.read_table(f, columns=[c for c in columns if c in have])
+                have = _read(pq.read_schema, f).names
+                t = _read(pq.read_table, f, columns=[c for c in columns if c in have])
             if check_digest:
                 digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
                 if digest != self.digest:
@@ -338,11 +341,11 @@ class Table:
         what = "move it away (or restore it) to run the study again, or give another --out"
         where = self.path
         try:
-            if not self.path.exists() and not self._files()[0]:
-                return
             files = self._files()[0]
+            if not self.path.exists() and not files:
+                return
             where = self.parts if files else self.path
-            cols = pq.read_schema(files[0] if files else self.path).names
+            cols = _read(pq.read_schema, files[0] if files else self.path).names
             wanted = [*ID_COLUMNS, "status", "scenario"]  # not every metric of 10^6 rows
             t = self.read(check_digest=total is not None, columns=wanted)
             missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
@@ -353,6 +356,19 @@ class Table:
             raise TableError(
                 f"--resume: {exc.file} holds the rows of another study (its digest is not "
                 f"this study's, which study.json names); {what}"
+            ) from None
+        except _DamagedError as exc:
+            why = " ".join(str(exc.error).split())[:200] or type(exc.error).__name__
+            if exc.file.parent == self.parts:
+                todo = (
+                    f"move it out of {PARTS_DIR}/ (--resume then runs its runs again), or give "
+                    "another --out"
+                )
+            else:
+                todo = what
+            raise TableError(
+                f"--resume: cannot read {exc.file} ({why}): it is damaged or not a part of a "
+                f"study table; {todo}"
             ) from None
         except (pa.ArrowException, OSError, ValueError) as exc:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
@@ -635,22 +651,61 @@ class _ForeignError(Exception):
         self.file = file
 
 
+class _DamagedError(OSError):
+    """A file of the table that cannot be read: which one, and the reader's error (an
+    OSError: found while the study writes, it stops it as a write error does, exit 1)."""
+
+    def __init__(self, file: Path, error: BaseException) -> None:
+        super().__init__(f"{file}: {error}")
+        self.file, self.error = file, error
+
+
+def _read(reader: Any, f: Path, **kw: Any) -> Any:
+    """``reader(f, **kw)`` (a pyarrow reader); a file it cannot read is a :class:`_DamagedError`
+    naming it."""
+    try:
+        return reader(f, **kw)
+    except (pa.ArrowException, OSError) as exc:
+        raise _DamagedError(f, exc) from None
+
+
 def read_table(folder: Path) -> pa.Table:
     """``runs.parquet`` of a study folder."""
     return pq.read_table(Path(folder) / "runs.parquet")
 
 
+READ_ATTEMPTS = 50
+""":func:`read_partial` lists and reads the parts again at most this many times."""
+
+
 def read_partial(folder: Path) -> pa.Table:
     """Every row a study has written so far, while it runs or after (the parts, or
-    ``runs.parquet``), as a reader outside the study would read them."""
+    ``runs.parquet``), read as a reader outside the study can read them safely: the parts
+    listed, those that a merged part replaces left out (so no row twice: a merge adds its part
+    before it removes the parts it replaces), all read as one dataset; listed and read again
+    when a part was merged away between the two (``FileNotFoundError``); ``runs.parquet`` when
+    there are no parts (the study ended, also meanwhile)."""
     import pyarrow.dataset as ds
 
     folder = Path(folder)
     parts = folder / PARTS_DIR
-    try:
-        files = sorted(str(e) for e in parts.iterdir() if _PART.fullmatch(e.name))
-    except OSError:
-        files = []
-    if not files:
-        return pq.read_table(folder / "runs.parquet")
-    return ds.dataset(files, format="parquet").to_table()
+    attempt = 0
+    while True:
+        try:
+            names = sorted(e.name for e in parts.iterdir() if _PART.fullmatch(e.name))
+        except FileNotFoundError:
+            names = []
+        if not names:
+            return pq.read_table(folder / "runs.parquet")
+        try:
+            replaced: set[str] = set()
+            for n in names:
+                meta = pq.read_schema(parts / n).metadata or {}
+                replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            files = [str(parts / n) for n in names if n not in replaced]
+            return ds.dataset(files, format="parquet").to_table()
+        except FileNotFoundError:
+            attempt += 1
+            if attempt >= READ_ATTEMPTS:
+                raise
+            time.sleep(0.02)
