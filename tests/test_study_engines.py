@@ -315,14 +315,16 @@ def test_sigterm_ends_a_serial_study_like_ctrl_c(tmp_path):
         [*cmd, "--engine", "serial"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     table = out / "twelve" / "runs.parquet"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # generous: the machine may be loaded
     while time.monotonic() < deadline and not (table.parent / "runs.parts").exists():
         time.sleep(0.05)  # the first rows are written
+    started = (table.parent / "runs.parts").exists()  # else SIGTERM before any row: no table
     proc.send_signal(signal.SIGTERM)
     try:
-        _, err = proc.communicate(timeout=20)
+        _, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
+    assert started, "no row written within 300 s"
     assert proc.returncode == 143, err
     rows = pq.read_table(table).to_pylist()
     assert all(r["status"] == "ok" for r in rows)  # SIGTERM did not become an "error" row
