@@ -682,9 +682,28 @@ def test_the_study_command_shows_validation_then_run_progress_on_a_terminal(tmp_
     assert text.index("validating: 2/2") < text.index("\r2/2 runs, 2 failed")
 
 
+_HOVER = """
+import numpy as np
+
+from quadmpc.sim.control.interface import ThrustCommand
+
+
+class Hover:
+    def update(self, obs):
+        p, v, r = obs.state.position, obs.state.velocity, obs.reference.position[0]
+        m, g = obs.limits.mass, obs.limits.g
+        return ThrustCommand(thrust=m * (4.0 * (r - p) - 3.0 * v + np.array([0.0, 0.0, g])))
+
+
+def make():
+    return Hover()
+"""
+
+
 def _data_study(tmp_path):
-    """A study whose runs read a flight file (given in [set]) and a user vehicle: a copy of the
-    built-in quadrotor's scene.xml, which includes the vehicle's own file."""
+    """A study of a scenario file whose runs fly a user controller (named by that file) and
+    read a flight file and a user vehicle (given in [set]): a copy of the built-in quadrotor's
+    scene.xml, which includes the vehicle's own file."""
     import numpy as np
 
     from quadmpc.sim.run.model import MODELS_ROOT
@@ -698,21 +717,29 @@ def _data_study(tmp_path):
     (veh / "body.xml").write_text((quad / "quadrotor.xml").read_text())
     scene = (quad / "scene.xml").read_text().replace('"quadrotor.xml"', '"body.xml"')
     (veh / "myscene.xml").write_text(scene)
+    (tmp_path / "hover.py").write_text(_HOVER)
+    (tmp_path / "scn.toml").write_text(
+        'base = "pulse"\nduration = 0.3\nsettle_time = 0.0\n'
+        '[run]\nmode = "ideal"\ncontroller = "hover.py:make"\n'
+    )
     p = tmp_path / "data.toml"
     p.write_text(
-        'name = "data"\nbase = "pulse"\n[set]\nduration = 0.3\nsettle_time = 0.0\n'
-        '"run.mode" = "ideal"\n"reference.shape" = "file"\n"reference.path" = "flight.csv"\n'
-        '"vehicle.model" = "veh/myscene.xml"\n[grid]\n"mpc.N" = [20, 30]\n'
+        'name = "data"\nscenario = "scn.toml"\n[set]\n"reference.shape" = "file"\n'
+        '"reference.path" = "flight.csv"\n"vehicle.model" = "veh/myscene.xml"\n'
+        '[grid]\n"initial_position" = [[0, 0, 1], [0, 0, 1.2]]\n'
     )
     return p
 
 
-@pytest.mark.parametrize("changed", ["flight.csv", "veh/myscene.xml", "veh/body.xml"])
+@pytest.mark.parametrize(
+    "changed", ["flight.csv", "veh/myscene.xml", "veh/body.xml", "scn.toml", "hover.py"]
+)
 def test_resume_after_a_data_file_changed_is_refused_naming_it(tmp_path, capsys, changed):
     """Audit 3 item 11: --resume after the flight file or the vehicle MJCF changed mixed rows
     of two versions of the data. Every file a run reads (the flight file, the MJCF and the file
-    it includes) is in the digest: --resume after one changed is refused (exit 2) naming it,
-    and runs.parquet is left as it was."""
+    it includes; the scenario file and the controller's source, already in the digest) is in
+    the digest: --resume after one changed is refused (exit 2) naming it, and runs.parquet is
+    left as it was."""
     p = _data_study(tmp_path)
     out = tmp_path / "out"
     argv = ["study", str(p), "--out", str(out), "--engine", "serial"]
@@ -722,10 +749,12 @@ def test_resume_after_a_data_file_changed_is_refused_naming_it(tmp_path, capsys,
     assert main([*argv, "--resume"]) == 0  # the same files: nothing to run again
     capsys.readouterr()
     f = tmp_path / changed
-    edit = {  # a higher flight; a comment in the scene; a heavier body
+    edit = {  # a higher flight; a comment in the scene; a heavier body; longer runs; a gain
         "flight.csv": (",1.0\n", ",1.5\n"),
         "veh/myscene.xml": ("</mujoco>", "</mujoco>\n<!-- edited -->"),
         "veh/body.xml": ('mass="1"', 'mass="1.1"'),
+        "scn.toml": ("duration = 0.3", "duration = 0.4"),
+        "hover.py": ("4.0 * (r - p)", "5.0 * (r - p)"),
     }[changed]
     assert edit[0] in f.read_text()
     f.write_text(f.read_text().replace(*edit))
@@ -736,9 +765,8 @@ def test_resume_after_a_data_file_changed_is_refused_naming_it(tmp_path, capsys,
     assert f"--resume: {f.resolve()} changed since {out / 'data'} was started" in err
     assert "restore that file" in err and "another --out" in err
     assert (out / "data" / "runs.parquet").read_bytes() == before
-    assert set(st.files) == {
-        str((tmp_path / f).resolve()) for f in ("flight.csv", "veh/myscene.xml", "veh/body.xml")
-    }
+    files = ("flight.csv", "veh/myscene.xml", "veh/body.xml", "scn.toml", "hover.py")
+    assert set(st.files) == {str((tmp_path / f).resolve()) for f in files}
 
 
 def test_vehicle_dependencies_are_the_files_mujoco_reads(tmp_path):

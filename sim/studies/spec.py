@@ -30,7 +30,8 @@ Controllers are factors like any other: ``"run.controller" = ["mpc", "px4", "se3
 "my_pd.py:make"]`` (a relative file path is taken against the study file's folder; the base
 scenario file's own ``[run] controller`` against that file's), and the ``[controller]`` table's
 keys are paths too (``"controller.kp" = [[1, 1, 1], [2, 2, 2]]``). The digest covers the source
-file of every user controller the study names (:func:`controller_sources`).
+file of every user controller the study names (:func:`controller_sources`) and every data file
+its runs read (:func:`data_files`: flight files, vehicle MJCFs and what MuJoCo reads for them).
 
 Runs are numbered grid point by grid point: ``index = point * runs + draw``. The random values
 of draw ``j`` come from ``SeedSequence([seed, j, crc32(path)])`` for each factor, so draw ``j``
@@ -270,9 +271,11 @@ class Study:
     ``"run.controller" = "my.py:make"``; a flight file, ``"reference.path"``) are taken against
     it, those of a ``scenario = FILE`` against that file's folder; "": the working folder."""
     files: dict[str, str | None] = field(default_factory=dict)
-    """Every data file the runs read (:func:`data_files`: flight files, vehicle MJCFs and what
-    MuJoCo reads for them) -> the SHA-256 of its content (None: unreadable); part of
-    :attr:`digest`, so that ``--resume`` after one changed is refused, naming it."""
+    """Every file the runs read but the study file itself: the scenario file, the user
+    controllers' sources and the data files (:func:`data_files`: flight files, vehicle MJCFs
+    and what MuJoCo reads for them) -> the SHA-256 of its content (None: unreadable). All are
+    in :attr:`digest`; ``study.json`` keeps this table, so that ``--resume`` after one changed
+    names it."""
 
     @property
     def points(self) -> list[dict[str, Any]]:
@@ -384,6 +387,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
         raise StudyError(f'{where}: give exactly one of base = "pulse" or scenario = "FILE"')
     source = ""
     scenario_folder: Path | None = None  # a scenario file's folder
+    named: list[Path] = []  # the files read, for --resume to name one that changed
     if "base" in d:
         if not isinstance(d["base"], str):
             raise StudyError(f"{where}: base must be a scenario name, got {d['base']!r}")
@@ -404,6 +408,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
 
         base = resolve_paths(base, path.parent)  # its relative paths are from its own folder
         scenario_folder = path.parent
+        named.append(path.resolve())
     seed = _int(f"{where}: seed", d.get("seed", 0), 0, 2**63 - 1)
     fixed = _table("set", d.get("set", {}))
     grid = _table("grid", d.get("grid", {}))
@@ -451,9 +456,12 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
     code = controller_sources(base, fixed, grid, rnd, home, scenario_folder or home)
     if code:  # (without user controllers the digest is what it was before they existed)
         canon_items.append(code)
-    files = file_hashes(data_files(base, fixed, grid, rnd, home))
-    if files:  # (likewise without data files)
-        canon_items.append({"data_files": files})
+    data = file_hashes(data_files(base, fixed, grid, rnd, home))
+    if data:  # (likewise without data files)
+        canon_items.append({"data_files": data})
+    ctrl = controller_files(base, fixed, grid, rnd, home, scenario_folder or home)
+    named += [f.resolve() for f in ctrl.values() if f is not None]
+    files = {**file_hashes(named), **data}
     canon = json.dumps(canon_items, sort_keys=True, default=str)
     if scenario_folder is not None:
         _resolve_base_controller(base, scenario_folder)
@@ -622,21 +630,33 @@ def controller_sources(
     file of a ``package.module:factory``. A changed controller file changes the study's
     digest, so that ``--resume`` does not mix rows of two versions of the code. None: no such
     file (validation says so). Only that one file is read: what it imports is not followed."""
+    out: dict[str, str | None] = {}
+    for key, path in controller_files(base, fixed, grid, random, folder, base_folder).items():
+        out[key] = None if path is None else file_hashes([path])[str(path)]
+    return out
+
+
+def controller_files(
+    base: dict[str, Any],
+    fixed: dict[str, Any],
+    grid: dict[str, list[Any]],
+    random: dict[str, Distribution],
+    folder: Path,
+    base_folder: Path,
+) -> dict[str, Path | None]:
+    """The source file of each user controller of :func:`controller_sources`, by the same
+    keys (None: not found)."""
     run = base.get("run")
     named: list[tuple[str, str, Path]] = []
     if isinstance(run, dict) and isinstance(run.get("controller"), str):
         named.append((f"base:{run['controller']}", run["controller"], base_folder))
     named += [(text, text, folder) for text in controller_specs(fixed, grid, random)]
-    out: dict[str, str | None] = {}
+    out: dict[str, Path | None] = {}
     for key, text, where in named:
         spec = _user_spec(text, where)
         if spec is None:
             continue  # a built-in, or not a spec at all (validation names it)
-        path = _source_file(spec)
-        try:
-            out[key] = None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
-        except OSError:
-            out[key] = None
+        out[key] = _source_file(spec)
     return out
 
 
