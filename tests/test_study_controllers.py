@@ -209,7 +209,8 @@ def test_resume_refuses_a_study_whose_controller_file_changed(tmp_path, capsys):
     capsys.readouterr()
     assert main(["study", str(p), "--out", str(out), "--engine", "serial", "--resume"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "--resume: the study" in err and "changed" in err
+    assert len(err.splitlines()) == 1, err
+    assert f"--resume: {(p.parent / 'pd.py').resolve()} changed since" in err  # named (item 11)
     assert table.read_bytes() == before
 
 
