@@ -267,3 +267,137 @@ def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monk
     assert got["index"].to_pylist() == list(range(60))
     assert (got.schema.metadata or {})[store.DIGEST_KEY] == b"d"
     assert len(pq.ParquetFile(out).metadata.to_dict()["row_groups"]) == -(-60 // 7)
+
+
+MIXED = """
+name = "mixed"
+base = "pulse"
+seed = 2
+runs = 2
+[set]
+duration = 0.1
+settle_time = 0.0
+"run.mode" = "ideal"
+[grid]
+"run.controller" = ["mpc", "px4"]
+"""
+
+
+def _parts_of(text, folder):
+    """The study's runs as a study writes them (its own Table, as ``_prepare`` makes it), one
+    part per row: an mpc run (``px4_rate_hz`` null), a px4 run (a number), then a killed run
+    (every metric null). The study's Table."""
+    from quadmpc.sim.studies import engine
+
+    p = folder / "study.toml"
+    folder.mkdir(parents=True, exist_ok=True)
+    p.write_text(text)
+    st = spec.read(p, NAMES)
+    table = runner._prepare(folder / "out" / st.name, st, resume=False)
+    table.add_factor_names(st.factors(0))
+    runs = [r.build() for r in spec.Runs(st, range(st.total))]
+    for s in runs[0], runs[2]:  # the first draw of each controller
+        table.add([engine.execute(s)])
+        table.flush(wait=True)
+    table.add([engine.killed_row(runs[3], "killed")], specs=[runs[3]])
+    table.flush(wait=True)
+    return table
+
+
+def test_every_part_and_the_table_have_one_schema_with_each_metrics_real_type(tmp_path):
+    """Audit 3 item 13: a metric null in one part was typed null there and double in the next,
+    so whole-table reads of runs.parts/ (pyarrow.dataset, DuckDB, polars) failed, also over two
+    studies; runs.parquet typed a metric null throughout as null. Now every part has the one
+    schema the metrics declare (quadmpc.sim.run.metrics.Metrics)."""
+    import duckdb
+
+    a = _parts_of(MIXED, tmp_path / "a")
+    b = _parts_of(MIXED.replace('["mpc", "px4"]', '["px4", "mpc"]'), tmp_path / "b")
+    files = sorted(a.parts.glob("*.parquet"))
+    assert len(files) == 3
+    schemas = {pq.read_schema(f).remove_metadata() for f in files}
+    assert len(schemas) == 1, "every part has the same schema"
+    got = ds.dataset(a.parts, format="parquet").to_table()
+    assert sorted(got["index"].to_pylist()) == [0, 2, 3]
+    px4 = dict(zip(got["index"].to_pylist(), got["px4_rate_hz"].to_pylist(), strict=True))
+    assert px4[0] is None and px4[2] > 0 and px4[3] is None
+    both = ds.dataset([str(f) for f in (*files, *b.parts.glob("*.parquet"))]).to_table()
+    assert both.num_rows == 6
+    con = duckdb.connect()
+    glob = str(tmp_path / "*" / "out" / "mixed" / store.PARTS_DIR / "*.parquet")
+    rows = con.execute(f"SELECT * FROM read_parquet('{glob}')").fetchall()
+    assert len(rows) == 6
+    try:
+        import polars as pl
+    except ImportError:
+        pl = None
+    if pl is not None:
+        assert pl.scan_parquet(glob).collect().height == 6
+    a.compact()
+    final = pq.read_schema(a.path).remove_metadata()
+    assert final == next(iter(schemas))
+    from quadmpc.sim.run.metrics import metric_types
+
+    declared = metric_types()
+    for name, hint in declared.items():
+        want = pa.string() if hint not in (float, int, bool, str) else store._ARROW[hint]
+        assert final.field(name).type == want, name
+    assert not [f.name for f in final if pa.types.is_null(f.type)]
+    assert pq.read_table(a.path)["heading_error_rms_deg"].type == pa.float64()  # null throughout
+
+
+@pytest.mark.parametrize("with_table", [False, True])
+def test_a_garbage_part_is_named_by_resume_not_runs_parquet(tmp_path, with_table):
+    """Audit 3 item 14: a garbage file in runs.parts/ made --resume blame runs.parquet (which
+    did not exist). The message names the file that cannot be read and what to do with it;
+    nothing is changed."""
+    t = _table(tmp_path)
+    t.add(_rows(5))
+    if with_table:  # a resumed study killed: runs.parquet, and its rows linked in as part 0
+        t.compact()
+        t = _table(tmp_path)
+        t.load(total=10)
+        t.start()
+        t.add(_rows(5, 5))
+    t.flush(wait=True)
+    t.close()
+    garbage = t.parts / "part-00000007-t0.parquet"
+    garbage.write_bytes(b"PAR1 not a Parquet file at all")
+    before = {f.name: f.read_bytes() for f in tmp_path.rglob("*") if f.is_file()}
+    with pytest.raises(TableError) as err:
+        _table(tmp_path).load(total=10)
+    msg = str(err.value)
+    assert msg.startswith(f"--resume: cannot read {garbage} ("), msg
+    assert "runs.parquet" not in msg
+    assert f"move it out of {store.PARTS_DIR}/" in msg and "another --out" in msg
+    assert {f.name: f.read_bytes() for f in tmp_path.rglob("*") if f.is_file()} == before
+
+
+def test_read_partial_reads_while_parts_are_merged_away(tmp_path, monkeypatch):
+    """Audit 3 item 13: a part merged away between listing the folder and reading it gave a
+    reader FileNotFoundError. read_partial (the documented way to read a running study) lists
+    and reads again, and leaves out the parts a merged part replaces (no row twice)."""
+    monkeypatch.setattr(store, "FLUSH_INTERVAL_S", 0.0)
+    t = _table(tmp_path)
+    for k in range(store.MERGE_FANIN - 1):
+        t.add(_rows(10, 10 * k))
+        t.flush(wait=True)
+    real = ds.dataset
+    merged = []
+
+    def dataset(*args, **kw):  # the study writes its 8th part, merging all 8, right now
+        if not merged:
+            merged.append(True)
+            t.add(_rows(10, 70))
+            t.flush(wait=True)
+            assert len(list(t.parts.iterdir())) == 1
+        return real(*args, **kw)
+
+    monkeypatch.setattr(ds, "dataset", dataset)
+    got = store.read_partial(tmp_path)
+    assert merged and sorted(got["index"].to_pylist()) == list(range(80))
+    monkeypatch.setattr(ds, "dataset", real)
+    (part,) = list(t.parts.iterdir())  # as if killed between a merge and its clean-up:
+    first = json.loads(pq.read_schema(part).metadata[store.REPLACES_KEY])[0]
+    pq.write_table(pq.read_table(part).slice(0, 10), t.parts / first)
+    assert sorted(store.read_partial(tmp_path)["index"].to_pylist()) == list(range(80))

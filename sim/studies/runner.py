@@ -19,7 +19,7 @@ import sys
 import time
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -37,37 +37,26 @@ from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
 
-@functools.cache
-def _probe() -> dict[str, Any]:
-    from quadmpc.sim.run import scenarios
-    from quadmpc.sim.run.cascade import RunSettings, run
-    from quadmpc.sim.run.metrics import compute
-
-    sc = scenarios.pulse()
-    sc = replace(sc, duration=sc.mpc.ts, settle_time=0.0)
-    return engines.flatten(compute(run(sc, RunSettings(mode="ideal"))))
-
-
 def metric_names() -> tuple[str, ...]:
-    """The (flattened) names :func:`quadmpc.sim.run.metrics.compute` gives, in its order.
+    """The (flattened) names of the metrics :func:`quadmpc.sim.run.metrics.compute` gives, in
+    its order: those of its declaration, :class:`quadmpc.sim.run.metrics.Metrics` (also the
+    metrics only some runs have)."""
+    return tuple(_metric_types())
 
-    Taken from one 50 ms run of the pulse in ideal mode (about 40 ms), so that new metrics appear
-    without a list kept here.
-    """
-    return tuple(_probe())
+
+@functools.cache
+def _metric_types() -> dict[str, Any]:
+    from quadmpc.sim.run.metrics import metric_types as declared
+
+    return {k: store.arrow_type(v) for k, v in declared().items()}
 
 
 def metric_types() -> dict[str, Any]:
-    """The Arrow type of each metric column, from the same probe run as :func:`metric_names`
-    (every part of a study's table gets the same schema, whatever its first rows hold)."""
-    import pyarrow as pa
-
-    out = {}
-    for k, v in _probe().items():
-        if k in ("status", "error", "diverged_cause"):
-            continue
-        out[k] = store.factor_types({k: [v]}).get(k, pa.null())
-    return out
+    """The Arrow type of each metric column, as :class:`quadmpc.sim.run.metrics.Metrics`
+    declares it: every part of a study's table and ``runs.parquet`` get the same schema,
+    whatever values their rows hold (a metric null in every row of a part is still a
+    ``double`` there)."""
+    return dict(_metric_types())
 
 
 def table_types(study: Study) -> dict[str, Any]:
@@ -262,10 +251,19 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     except (OSError, ValueError) as exc:
         raise QuadmpcError(f"--resume: cannot read {meta}: {exc}") from None
     if not isinstance(old, dict) or old.get("digest") != study.digest:
+        changed = specs_mod.changed_file(
+            old.get("files") if isinstance(old, dict) else None, study.files
+        )
+        if changed is not None:
+            raise QuadmpcError(
+                f"--resume: {changed} changed since {folder} was started (the rows there were "
+                "computed with its earlier content); restore that file to resume, or run the "
+                "study into another --out (nothing was changed)"
+            )
         raise QuadmpcError(
-            f"--resume: the study (its file, or the scenario file it names) changed "
-            f"since {folder} was started (its digest differs); resume only with the same "
-            "files, or use another --out"
+            f"--resume: the study (its file, or the scenario, controller or data files it "
+            f"names) changed since {folder} was started (its digest differs); resume only with "
+            "the same files, or use another --out (nothing was changed)"
         )
     table.load(study.total)
     return table
@@ -307,26 +305,41 @@ def _locked(folder: Path) -> Iterator[None]:
 
     A POSIX record lock (``lockf``) on :data:`LOCK_NAME`: the system releases it when this
     process ends, also by SIGKILL, and forked workers do not inherit it (a resume right after
-    a kill is not refused by an orphaned worker). The file stays (removing a lock file races
-    with a process that has it open); it holds the owner's process id for the message. Where
-    ``fcntl`` is missing (Windows) there is no lock.
+    a kill is not refused by an orphaned worker). The file holds the owner's process id for
+    the message; it is removed when the study ends (while still locked: a process that opened
+    it before sees, once it has the lock, that the name no longer leads to the file it locked,
+    and opens the new one). SIGKILL leaves it, unlocked. Where ``fcntl`` is missing (Windows)
+    there is no lock.
     """
     folder.mkdir(parents=True, exist_ok=True)
     if fcntl is None:
         yield
         return
-    fd = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
-    try:
+    path = folder / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
         try:
             fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
-            if exc.errno in (errno.EACCES, errno.EAGAIN):
-                raise _lock_error(folder, fd) from None
+            err = _lock_error(folder, fd) if exc.errno in (errno.EACCES, errno.EAGAIN) else None
+            os.close(fd)
+            if err is not None:
+                raise err from None
             raise
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # removed by the study that held it, as it ended: lock the new file
+    try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
         os.close(fd)
 
 
@@ -533,6 +546,7 @@ def _run(
             "seed": study.seed,
             "study": study.raw,
             "scenario_file": study.source or None,
+            "files": study.files,
         }
         write_file_atomically(folder / "study.json", json.dumps(meta, indent=2, default=str) + "\n")
     table.start()  # leftover parts compacted; the parts folder holds every row from here
@@ -579,7 +593,7 @@ def _run(
         batches.close()  # stops the workers now, also when a write failed
         progress.close()
         with contextlib.suppress(OSError):  # a full disk: the parts written stay the table
-            table.compact()  # the rows done so far, as runs.parquet
+            table.compact(write_empty=False)  # the rows done so far (if any), as runs.parquet
         raise
     batches.close()
     progress.close()

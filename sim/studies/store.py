@@ -4,6 +4,9 @@ One row per run: ``index``, ``point`` (grid point), ``draw``, ``seed``, each fac
 own column (named by its path; a list of numbers gets one column per entry, ``path[i]``),
 ``status``, ``error``, every metric of :func:`quadmpc.sim.run.metrics.compute` (nested ones with
 dotted names, ``violations_act.count``) and ``run_wall_s`` (the whole run, set-up included).
+Every part and ``runs.parquet`` have one schema: each column has one type whatever its rows
+hold (a metric's as :class:`quadmpc.sim.run.metrics.Metrics` declares it, a factor's from every
+value it can take), so that readers can read the parts, or several studies, as one table.
 
 Why part files (a Parquet dataset folder, ``runs.parts/``) and not one file rewritten per
 batch: a batch then costs time in proportion to its own rows, not to the rows so far (a study
@@ -132,6 +135,22 @@ def _column(values: list[Any], kind: pa.DataType | None = None) -> pa.Array:
         return _json(values)
 
 
+_ARROW = {float: pa.float64(), int: pa.int64(), bool: pa.bool_(), str: pa.string()}
+
+
+def arrow_type(hint: Any) -> pa.DataType:
+    """The Arrow type of a metric column declared with Python type ``hint``
+    (:func:`quadmpc.sim.run.metrics.metric_types`): ``float``, ``int``, ``bool``, ``str``; a
+    ``list`` (``steps``) is JSON text, as a factor's list of tables (:func:`factor_columns`)."""
+    import typing
+
+    if typing.get_origin(hint) is list:
+        return pa.string()
+    if hint not in _ARROW:
+        raise TypeError(f"no Arrow type for a metric of type {hint!r}")
+    return _ARROW[hint]
+
+
 def factor_types(candidates: dict[str, list[Any]]) -> dict[str, pa.DataType]:
     """The Arrow type of each factor column, from every value each factor can take
     (``candidates``: path -> values; a continuous random factor: one drawn value), so that
@@ -188,13 +207,28 @@ def _concat(tables: list[pa.Table]) -> pa.Table:
     return pa.concat_tables(tables, promote_options="permissive")
 
 
-def _write_sorted(files: list[Path], path: Path, tmp_dir: Path, meta: dict[str, str]) -> None:
+def _write_sorted(
+    files: list[Path],
+    path: Path,
+    tmp_dir: Path,
+    meta: dict[str, str],
+    types: dict[str, pa.DataType] | None = None,
+) -> None:
     """The rows of ``files`` as one Parquet file at ``path``, sorted by ``index``, written
     atomically (as :func:`_write_atomically`) one range of SORT_CHUNK_ROWS index values at a
     time: each range is read from the files through their row groups' statistics, so the whole
-    table is never in memory (a 10^6-run study's table is several hundred MB)."""
+    table is never in memory (a 10^6-run study's table is several hundred MB). A column that
+    is null-typed in every file (a part written before its type was declared) gets its type
+    from ``types``."""
     schema = _concat([pq.read_schema(f).empty_table() for f in files]).schema
-    schema = schema.with_metadata(meta)
+    known = types or {}
+    schema = pa.schema(
+        [
+            f.with_type(known[f.name]) if f.type == pa.null() and f.name in known else f
+            for f in schema
+        ],
+        metadata=meta,
+    )
     bounds = [pq.read_table(f, columns=["index"])["index"] for f in files]
     lows = [pc.min(b).as_py() for b in bounds if len(b)]
     highs = [pc.max(b).as_py() for b in bounds if len(b)]
@@ -267,8 +301,11 @@ class Table:
             return [], set()
         replaced: set[str] = set()
         for n in names:
-            meta = pq.read_schema(self.parts / n).metadata or {}
-            replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            meta = _read(pq.read_schema, self.parts / n).metadata or {}
+            try:
+                replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            except (ValueError, TypeError) as exc:
+                raise _DamagedError(self.parts / n, exc) from None
         return [self.parts / n for n in names if n not in replaced], replaced
 
     def read(self, check_digest: bool = False, columns: list[str] | None = None) -> pa.Table:
@@ -280,10 +317,10 @@ class Table:
         tables = []
         for f in files:
             if columns is None:
-                t = pq.read_table(f)
+                t = _read(pq.read_table, f)
             else:
-                have = pq.read_schema(f).names
-                t = pq.read_table(f, columns=[c for c in columns if c in have])
+                have = _read(pq.read_schema, f).names
+                t = _read(pq.read_table, f, columns=[c for c in columns if c in have])
             if check_digest:
                 digest = (t.schema.metadata or {}).get(DIGEST_KEY, b"").decode(errors="replace")
                 if digest != self.digest:
@@ -304,11 +341,11 @@ class Table:
         what = "move it away (or restore it) to run the study again, or give another --out"
         where = self.path
         try:
-            if not self.path.exists() and not self._files()[0]:
-                return
             files = self._files()[0]
+            if not self.path.exists() and not files:
+                return
             where = self.parts if files else self.path
-            cols = pq.read_schema(files[0] if files else self.path).names
+            cols = _read(pq.read_schema, files[0] if files else self.path).names
             wanted = [*ID_COLUMNS, "status", "scenario"]  # not every metric of 10^6 rows
             t = self.read(check_digest=total is not None, columns=wanted)
             missing = [c for c in (*ID_COLUMNS, "status") if c not in cols]
@@ -319,6 +356,19 @@ class Table:
             raise TableError(
                 f"--resume: {exc.file} holds the rows of another study (its digest is not "
                 f"this study's, which study.json names); {what}"
+            ) from None
+        except _DamagedError as exc:
+            why = " ".join(str(exc.error).split())[:200] or type(exc.error).__name__
+            if exc.file.parent == self.parts:
+                todo = (
+                    f"move it out of {PARTS_DIR}/ (--resume then runs its runs again), or give "
+                    "another --out"
+                )
+            else:
+                todo = what
+            raise TableError(
+                f"--resume: cannot read {exc.file} ({why}): it is damaged or not a part of a "
+                f"study table; {todo}"
             ) from None
         except (pa.ArrowException, OSError, ValueError) as exc:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
@@ -558,21 +608,27 @@ class Table:
                 _write_atomically(pq.read_table(self.path), first, self.path.parent)
         self._last_flush = time.monotonic()
 
-    def compact(self) -> None:
+    def compact(self, write_empty: bool = True) -> None:
         """The parts (if any) as ``runs.parquet``, sorted by ``index``; the parts removed.
-        Without parts and without ``runs.parquet``: an empty table is written."""
+        Without parts and without ``runs.parquet``: an empty table is written with
+        ``write_empty`` (a study that ended), nothing without (a study stopped before its first
+        row: its folder is then one that holds nothing computed)."""
         try:
             self.flush(wait=True)
         finally:
             self.close()
         files, replaced = self._files()
-        if not files and self.path.exists():
+        if not files:
             for n in replaced:
                 (self.parts / n).unlink(missing_ok=True)
             _remove_folder(self.parts)
+            if write_empty and not self.path.exists():
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                _write_atomically(self.empty(), self.path, self.path.parent)
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _write_sorted(files, self.path, self.path.parent, {DIGEST_KEY: self.digest})
+        meta = {DIGEST_KEY: self.digest}
+        _write_sorted(files, self.path, self.path.parent, meta, self.types)
         for f in [*files, *(self.parts / n for n in replaced)]:
             f.unlink(missing_ok=True)
         _remove_folder(self.parts)
@@ -595,22 +651,61 @@ class _ForeignError(Exception):
         self.file = file
 
 
+class _DamagedError(OSError):
+    """A file of the table that cannot be read: which one, and the reader's error (an
+    OSError: found while the study writes, it stops it as a write error does, exit 1)."""
+
+    def __init__(self, file: Path, error: BaseException) -> None:
+        super().__init__(f"{file}: {error}")
+        self.file, self.error = file, error
+
+
+def _read(reader: Any, f: Path, **kw: Any) -> Any:
+    """``reader(f, **kw)`` (a pyarrow reader); a file it cannot read is a :class:`_DamagedError`
+    naming it."""
+    try:
+        return reader(f, **kw)
+    except (pa.ArrowException, OSError) as exc:
+        raise _DamagedError(f, exc) from None
+
+
 def read_table(folder: Path) -> pa.Table:
     """``runs.parquet`` of a study folder."""
     return pq.read_table(Path(folder) / "runs.parquet")
 
 
+READ_ATTEMPTS = 50
+""":func:`read_partial` lists and reads the parts again at most this many times."""
+
+
 def read_partial(folder: Path) -> pa.Table:
     """Every row a study has written so far, while it runs or after (the parts, or
-    ``runs.parquet``), as a reader outside the study would read them."""
+    ``runs.parquet``), read as a reader outside the study can read them safely: the parts
+    listed, those that a merged part replaces left out (so no row twice: a merge adds its part
+    before it removes the parts it replaces), all read as one dataset; listed and read again
+    when a part was merged away between the two (``FileNotFoundError``); ``runs.parquet`` when
+    there are no parts (the study ended, also meanwhile)."""
     import pyarrow.dataset as ds
 
     folder = Path(folder)
     parts = folder / PARTS_DIR
-    try:
-        files = sorted(str(e) for e in parts.iterdir() if _PART.fullmatch(e.name))
-    except OSError:
-        files = []
-    if not files:
-        return pq.read_table(folder / "runs.parquet")
-    return ds.dataset(files, format="parquet").to_table()
+    attempt = 0
+    while True:
+        try:
+            names = sorted(e.name for e in parts.iterdir() if _PART.fullmatch(e.name))
+        except FileNotFoundError:
+            names = []
+        if not names:
+            return pq.read_table(folder / "runs.parquet")
+        try:
+            replaced: set[str] = set()
+            for n in names:
+                meta = pq.read_schema(parts / n).metadata or {}
+                replaced |= set(json.loads(meta.get(REPLACES_KEY, b"[]")))
+            files = [str(parts / n) for n in names if n not in replaced]
+            return ds.dataset(files, format="parquet").to_table()
+        except FileNotFoundError:
+            attempt += 1
+            if attempt >= READ_ATTEMPTS:
+                raise
+            time.sleep(0.02)
