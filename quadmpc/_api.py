@@ -313,10 +313,9 @@ class Result:
         earlier folder of the same name is replaced only then. OSError if it cannot be written.
         """
         from quadmpc.sim.output.folders import remove_stale_temps, write_run
+        from quadmpc.sim.run.paths import check_out
 
-        out = Path(out)
-        if out.exists() and not out.is_dir():
-            raise ConfigError(f"out: {out} exists and is not a folder")
+        out = check_out(out, "out")  # a folder or nothing yet; not a file, not a loop of links
         remove_stale_temps(out)
 
         def extras(folder: Path) -> None:

@@ -370,9 +370,10 @@ def _study_parser(sub: Any) -> None:
 
 
 def _check_out(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise QuadmpcError(f"--out: {out} exists and is not a folder")
     from quadmpc.sim.output.folders import remove_stale_temps
+    from quadmpc.sim.run.paths import check_out
+
+    check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
 
     remove_stale_temps(out)  # left by a killed run; a live run's are kept
 

@@ -25,7 +25,16 @@ from scipy.interpolate import make_interp_spline
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.run import config_file, minsnap
-from quadmpc.sim.run.scenarios import FileTrajectory, Lissajous, MinSnap, Scenario
+from quadmpc.sim.run.cascade import RunSettings
+from quadmpc.sim.run.scenarios import (
+    MIN_STEP,
+    FileTrajectory,
+    Lissajous,
+    MinSnap,
+    Scenario,
+    Steps,
+    Waypoints,
+)
 
 WAYPOINTS = (
     (0.0, (0.0, 0.0, 1.0)),
@@ -457,6 +466,82 @@ def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path):
         assert "\n" not in err and "Traceback" not in err, (name, err)
         assert err.startswith("quadmpc: error: reference.path: "), (name, err)
         assert f"{name}.csv" in err and where in err, (name, err)
+    assert sorted(p.name for p in out.iterdir()) == ["flight-full"]
+    assert (earlier / "metrics.json").read_text() == '{"earlier": true}'
+
+
+def test_a_step_below_the_shortest_physics_step_is_refused_naming_row_and_range(tmp_path):
+    """Rows 1e-12 s apart (a clock in the wrong unit) once gave the controllers a reference
+    velocity of 2e12 m/s. The least step is the shortest physics step a run may have (the finest
+    the cascade ever samples its reference): below it refused naming the row, the column and the
+    bound; at it accepted, even at the end of the longest run (times written in decimal)."""
+    (tmp_path / "ns.csv").write_text("t,x,y,z\n0,0,0,1\n1e-12,2,0,1\n2e-12,4,0,1\n")
+    with pytest.raises(ConfigError) as err:
+        FileTrajectory(str(tmp_path / "ns.csv"))
+    msg = str(err.value)
+    assert "ns.csv, row 2 (line 3), column t: 1e-12 s, a step of 1e-12 s" in msg, msg
+    assert "steps must be >= 1e-05 s" in msg, msg
+    # the bound is the least physics step RunSettings takes, and no less
+    assert MIN_STEP == 1e-5
+    RunSettings(physics_dt=MIN_STEP, inner_dt=MIN_STEP)
+    with pytest.raises(ConfigError, match=r"physics_dt must be in \[1e-05, 0.05\] s"):
+        RunSettings(physics_dt=MIN_STEP * 0.99)
+    # steps of exactly 1e-5 s near t = 3600 s (np.diff of decimal times is ~1e-8 of them off)
+    t = 3599.9999 + MIN_STEP * np.arange(10)
+    lines = "".join(f"{v!r},{0.001 * i},0,1\n" for i, v in enumerate(t.tolist()))
+    (tmp_path / "fine.csv").write_text("t,x,y,z\n" + lines)
+    ref = FileTrajectory(str(tmp_path / "fine.csv"))
+    sp = ref.setpoint(np.array([t[4] + 0.5 * MIN_STEP]))
+    np.testing.assert_allclose(sp.velocity[0], [100.0, 0.0, 0.0], atol=1e-3)  # 1 mm per 10 us
+
+
+def test_a_2_khz_motion_capture_log_is_a_flight_file(tmp_path):
+    """A step of 0.5 ms (a 2 kHz motion-capture log) is above the bound: read, and the spline's
+    velocity is the circle's (2 m, 0.5 rad/s: 1 m/s)."""
+    cols = _circle_columns(dt=0.0005, t_end=2.0)
+    ref = FileTrajectory(str(_write_csv(tmp_path / "mocap.csv", cols)))
+    t = np.linspace(0.1, 1.9, 37)
+    _, v, _ = _circle(t)
+    np.testing.assert_allclose(ref.setpoint(t).velocity, v, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", ["waypoints", "steps", "minsnap"])
+def test_timed_points_closer_than_the_shortest_physics_step_are_refused(shape):
+    """The same bound for every reference of timed points: two waypoints 1e-12 s apart gave a
+    slope of 2e12 m/s as well."""
+    points = ((0.0, (0.0, 0.0, 1.0)), (1e-12, (2.0, 0.0, 1.0)), (1.0, (2.0, 0.0, 1.0)))
+    key = "steps" if shape == "steps" else "waypoints"
+    cls = {"waypoints": Waypoints, "steps": Steps, "minsnap": MinSnap}[shape]
+    with pytest.raises(ConfigError) as err:
+        cls(points)
+    msg = str(err.value)
+    assert msg.startswith(f"reference.{key}[1].t: 1e-12 s is 1e-12 s after"), msg
+    assert "points must be >= 1e-05 s apart" in msg, msg
+    ok = ((0.0, (0.0, 0.0, 1.0)), (MIN_STEP, (2e-5, 0.0, 1.0)), (2 * MIN_STEP, (4e-5, 0.0, 1.0)))
+    if shape == "waypoints":
+        vel = Waypoints(ok).setpoint(np.array([0.5 * MIN_STEP])).velocity[0]
+        np.testing.assert_allclose(vel, [2.0, 0.0, 0.0])
+    elif shape == "steps":
+        Steps(ok)
+
+
+def test_a_flight_file_in_the_wrong_time_unit_is_exit_2_in_a_fresh_process(tmp_path):
+    """``quadmpc run --config`` on rows 1e-12 s apart: exit 2, one line naming the key, the
+    file, the row, the column and the bound, no traceback; the results on disk untouched."""
+    out = tmp_path / "out"
+    earlier = out / "flight-full"
+    earlier.mkdir(parents=True)
+    (earlier / "metrics.json").write_text('{"earlier": true}')
+    (tmp_path / "ns.csv").write_text("t,x,y,z\n0,0,0,1\n1e-12,2,0,1\n2e-12,4,0,1\n")
+    (tmp_path / "flight.toml").write_text(
+        'duration = 1.0\n[reference]\nshape = "file"\npath = "ns.csv"\n'
+    )
+    res = _cli("run", "--config", "flight.toml", "--out", str(out), cwd=tmp_path)
+    err = res.stderr.strip()
+    assert res.returncode == 2, err
+    assert "\n" not in err and "Traceback" not in err, err
+    assert err.startswith(f"quadmpc: error: reference.path: {tmp_path / 'ns.csv'}, row 2 (line 3)")
+    assert "column t: 1e-12 s, a step of 1e-12 s" in err and ">= 1e-05 s" in err, err
     assert sorted(p.name for p in out.iterdir()) == ["flight-full"]
     assert (earlier / "metrics.json").read_text() == '{"earlier": true}'
 

@@ -21,7 +21,6 @@ name or a file keeping the vehicle contract.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from quadmpc.mpc.config import MASS_RANGE
 from quadmpc.mpc.errors import ConfigError
@@ -157,8 +156,10 @@ def _resolve_model(model: object) -> str | None:
         return None
     if model in BUILTIN_VEHICLES:
         return model
-    vehicle_files(model)  # exists, .xml
-    return str(Path(model).resolve())
+    from quadmpc.sim.run.paths import resolve_path
+
+    vehicle_files(model)  # exists, .xml, not a loop of links
+    return str(resolve_path("vehicle.model", model))
 
 
 def _each_in(name: str, values: tuple[float, ...], bounds: tuple[float, float]) -> None:

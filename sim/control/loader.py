@@ -64,10 +64,10 @@ def resolve_spec(spec: object, base: Path | str | None = None) -> str:
     if not sep or not target or not _ATTR.fullmatch(attr):
         raise _shape_error(spec)
     if target.endswith(".py") or "/" in target or "\\" in target:
-        path = Path(target).expanduser()
-        if not path.is_absolute():
-            path = (Path(base) if base is not None else Path.cwd()) / path
-        return f"{path.resolve()}:{attr}"
+        from quadmpc.sim.run.paths import resolve_path
+
+        folder = Path(base) if base is not None else None
+        return f"{resolve_path(f'controller {spec!r}', target, folder)}:{attr}"
     if not _MODULE.fullmatch(target):
         raise _shape_error(spec)
     return spec

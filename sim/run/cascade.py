@@ -65,7 +65,7 @@ from quadmpc.sim.control.loader import where as _where
 from quadmpc.sim.run import jit
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
 from quadmpc.sim.run.plant import Plant
-from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.scenarios import MIN_STEP, Scenario
 
 MODES = ("ideal", "full")
 
@@ -159,8 +159,8 @@ class RunSettings:
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"{name} must be a finite time in s, got {v!r}")
-            if not 1e-5 <= v <= 0.05:
-                raise ConfigError(f"{name} must be in [1e-05, 0.05] s, got {v}")
+            if not MIN_STEP <= v <= 0.05:
+                raise ConfigError(f"{name} must be in [{MIN_STEP:g}, 0.05] s, got {v}")
         if not isinstance(self.gains, AttitudeGains):
             raise ConfigError("gains must be an AttitudeGains")
         if self.rotor_lag_tau is not None:

@@ -66,6 +66,7 @@ from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings
+from quadmpc.sim.run.paths import resolve_path
 from quadmpc.sim.run.scenarios import (
     FileTrajectory,
     ForceStep,
@@ -155,7 +156,9 @@ def _reference(d: dict[str, Any], folder: Path | None = None) -> Any:
         p = args["path"]
         if not isinstance(p, str) or not p:
             raise ConfigError(f"reference.path must be a file path (a string), got {p!r}")
-        return FileTrajectory(str(_resolve(p, folder)), args.get("smoothing_m", 0.0))
+        return FileTrajectory(
+            str(resolve_path("reference.path", p, folder)), args.get("smoothing_m", 0.0)
+        )
     cls = _SHAPES[shape]
     allowed = {f.name for f in fields(cls)} - {"kind"}
     _unknown(f"[reference] ({shape})", args, allowed)
@@ -163,13 +166,6 @@ def _reference(d: dict[str, Any], folder: Path | None = None) -> Any:
         return cls(**args)
     except TypeError as exc:
         raise ConfigError(f"[reference] ({shape}): {exc}") from None
-
-
-def _resolve(path: str, folder: Path | None) -> Path:
-    """``path`` (``~`` expanded) taken from ``folder`` when relative (the working folder without
-    one), as a study takes its ``scenario = "..."`` from the study file's folder."""
-    p = Path(path).expanduser()
-    return p if p.is_absolute() or folder is None else Path(folder) / p
 
 
 def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
@@ -183,7 +179,8 @@ def resolve_paths(d: dict[str, Any], folder: Path) -> dict[str, Any]:
     ref = d.get("reference")
     if not isinstance(ref, dict) or not isinstance(ref.get("path"), str):
         return d
-    return {**d, "reference": {**ref, "path": str(_resolve(ref["path"], folder).resolve())}}
+    path = resolve_path("reference.path", ref["path"], folder)
+    return {**d, "reference": {**ref, "path": str(path)}}
 
 
 def _vehicle_path(d: dict[str, Any], folder: Path | None) -> dict[str, Any]:
@@ -195,7 +192,7 @@ def _vehicle_path(d: dict[str, Any], folder: Path | None) -> dict[str, Any]:
     model = v["model"]
     if not model.lower().endswith(".xml"):
         return d
-    return {**d, "vehicle": {**v, "model": str(_resolve(model, folder).resolve())}}
+    return {**d, "vehicle": {**v, "model": str(resolve_path("vehicle.model", model, folder))}}
 
 
 def load(path: Path) -> tuple[Scenario, dict[str, Any]]:

@@ -10,10 +10,13 @@ frame, z up; the header names them, in any order):
   all together or not at all.
 
 Every value must be a finite number; times must increase strictly, from 0 s to at most
-:data:`~quadmpc.sim.run.scenarios.MAX_DURATION`, without a gap (a step more than
-:data:`GAP_FACTOR` times the file's median step: the spline through the samples would be
-unfounded there). At least 2 rows. Errors name the row (the data rows are counted from 1, the
-header not counted; for CSV also the line of the file) and the column.
+:data:`~quadmpc.sim.run.scenarios.MAX_DURATION`, in steps of at least
+:data:`~quadmpc.sim.run.scenarios.MIN_STEP` (the shortest physics step: no run samples its
+reference more finely, and a shorter step is a clock in the wrong unit, whose spline would give
+the controllers absurd velocities), without a gap (a step more than :data:`GAP_FACTOR` times the
+file's median step: the spline through the samples would be unfounded there). At least 2 rows.
+Errors name the row (the data rows are counted from 1, the header not counted; for CSV also the
+line of the file) and the column.
 
 Reading is vectorised (pyarrow's readers, numpy checks): a Python loop runs only to locate a bad
 cell once the vectorised check has found that there is one.
@@ -174,7 +177,7 @@ def _column(table: object, name: str, where: _Where) -> np.ndarray:
     return arr
 
 
-def read(path: Path, max_time: float, max_position: float) -> FlightSamples:
+def read(path: Path, max_time: float, max_position: float, min_step: float) -> FlightSamples:
     """Read and check a flight file (see the module docstring); a ConfigError naming the row
     and the column otherwise.
 
@@ -186,6 +189,8 @@ def read(path: Path, max_time: float, max_position: float) -> FlightSamples:
         Latest time [s] a sample may have.
     max_position : float
         Largest |coordinate| [m] a sample may have.
+    min_step : float
+        Shortest time step [s] between two rows.
     """
     path = Path(path)
     kind = _SUFFIXES.get(path.suffix.lower())
@@ -262,6 +267,17 @@ def read(path: Path, max_time: float, max_position: float) -> FlightSamples:
             f"{t[i]:g} s {what} ({t[i - 1]:g} s); times must increase strictly",
         )
     median = float(np.median(dt))
+    # (a relative allowance of 1e-6 for times written in decimal: a step of exactly min_step
+    # comes out of np.diff up to about 1e-7 of it short at t = 3600 s)
+    short = np.flatnonzero(dt < min_step * (1.0 - 1e-6))
+    if short.size:
+        i = int(short[0]) + 1
+        raise _error(
+            where.row(i, "t"),
+            f"{t[i]:g} s, a step of {dt[i - 1]:g} s after the previous row ({t[i - 1]:g} s); "
+            f"steps must be >= {min_step:g} s (the shortest physics step: no run samples its "
+            "reference more finely); a log's clock must be in seconds",
+        )
     gaps = np.flatnonzero(dt > GAP_FACTOR * median)
     if gaps.size:
         i = int(gaps[0]) + 1

@@ -32,6 +32,7 @@ import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
+from quadmpc.sim.run.paths import resolve_path
 
 MODELS_ROOT: Final[Path] = Path(str(importlib.resources.files("quadmpc.models")))
 """Directory of the built-in vehicles (``models/`` in the repository), one folder each."""
@@ -111,6 +112,7 @@ def vehicle_files(model: str | None = None) -> tuple[Path, Path]:
             f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
             f"FILE.xml, got {model!r}"
         )
+    resolve_path("vehicle.model", path)  # a loop of links is one, not a missing file
     if not path.is_file():
         raise ConfigError(f"vehicle.model: no such MJCF file {model!r}")
     return path, path

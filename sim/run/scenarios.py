@@ -25,6 +25,12 @@ from quadmpc.sim.conditions.bundle import Conditions
 MAX_DURATION = 3600.0
 """Longest run [s]: 3.6 million physics steps, about 2 GB of signals."""
 
+MIN_STEP = 1e-5
+"""Shortest time step [s] of a run: the least physics step and inner-loop period it may have
+(``RunSettings``), so the finest any run samples its reference; a flight file's rows must be at
+least this far apart (closer rows are a clock in the wrong unit, whose spline would hand the
+controllers velocities of 10^12 m/s)."""
+
 MAX_POSITION = 1e6
 """Largest coordinate [m] a start or a command may have (1000 km: far beyond any multirotor
 flight, yet small enough that squares of errors stay finite in double precision). A run is
@@ -359,6 +365,13 @@ def _timed_points(
         raise ConfigError(f"{name} times must be >= 0 s, got {ts[0]}")
     if any(b <= a for a, b in itertools.pairwise(ts)):
         raise ConfigError(f"{name} times must increase strictly, got {ts}")
+    for i, (a, b) in enumerate(itertools.pairwise(ts), start=1):
+        if b - a < MIN_STEP * (1.0 - 1e-6):  # (the allowance of flight_file.read)
+            raise ConfigError(
+                f"{name}[{i}].t: {b:g} s is {b - a:g} s after {name}[{i - 1}].t; points must be "
+                f">= {MIN_STEP:g} s apart (the shortest physics step: no run samples its "
+                "reference more finely)"
+            )
     return tuple(items)
 
 
@@ -623,7 +636,8 @@ class FileTrajectory:
 
     def __post_init__(self) -> None:
         import os
-        from pathlib import Path
+
+        from quadmpc.sim.run.paths import resolve_path
 
         if not isinstance(self.path, str | os.PathLike):
             raise ConfigError(f"reference.path must be a file path (a string), got {self.path!r}")
@@ -632,7 +646,7 @@ class FileTrajectory:
             raise ConfigError(
                 f"reference.smoothing_m must be in [0, {MAX_SMOOTHING_M:g}] m, got {sigma}"
             )
-        path = Path(self.path).expanduser().resolve()
+        path = resolve_path("reference.path", self.path)
         loaded = _load_flight(str(path), sigma, *_stamp(path))
         object.__setattr__(self, "path", str(path))
         object.__setattr__(self, "smoothing_m", sigma)
@@ -758,7 +772,7 @@ def _load_flight(path: str, sigma: float, mtime_ns: int, size: int) -> _FlightFi
 
     from quadmpc.sim.run import flight_file
 
-    return _fit(flight_file.read(Path(path), MAX_DURATION, MAX_POSITION), sigma)
+    return _fit(flight_file.read(Path(path), MAX_DURATION, MAX_POSITION, MIN_STEP), sigma)
 
 
 @dataclass(frozen=True)

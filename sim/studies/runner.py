@@ -29,6 +29,7 @@ except ImportError:  # not on a POSIX system: no study folder lock
     fcntl = None  # type: ignore[assignment]
 
 from quadmpc.mpc.errors import QuadmpcError
+from quadmpc.sim.run.paths import check_out
 from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies import store, summary
@@ -453,9 +454,7 @@ def run(
             )
     if engine == "ray" and not engines.ray_available():
         raise QuadmpcError("--engine ray needs Ray: pip install 'quadmpc[ray]'")
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise QuadmpcError(f"--out: {out} exists and is not a folder")
+    out = check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
     folder = out / study.name
     _check_unlocked(folder)
     table = _prepare(folder, study, resume)
