@@ -13,15 +13,20 @@ Failures
 --------
 When an assertion of :mod:`quadmpc.testing` fails in a test, the runs it was given are
 written, each as the CLI writes it (``<run-name>/`` with timeseries.csv, metrics.json,
-config.toml and a recording, ``recording.rrd``), under pytest's temporary folder or
-``--quadmpc-keep DIR``, in a folder named after the test; the assertion's message ends with
-the path. A test that fails otherwise (its own ``assert``) gets the same files for the runs
-its fixtures gave, and a report section saying where. Passing tests, and tests marked
-``xfail`` (unless run with ``--runxfail``), write nothing.
+config.toml and a recording, ``recording.rrd``), under ``<basetemp>/quadmpc/`` (pytest's
+temporary folder) or ``--quadmpc-keep DIR``, in a folder named after the test's node id: its
+file's path, class, name and parameters, one folder each (``tests/test_a.py/TestX/test_f-p1``;
+a part that is not plain letters, digits, ``_ . -``, or longer than 100 characters, is
+shortened and made safe, with a hash of the original for uniqueness). Under pytest-xdist the
+folder is the same as without it (the session's basetemp, not a worker's ``popen-gwN``). The
+assertion's message ends with the path. A test that fails otherwise (its own ``assert``) gets
+the same files for the runs its fixtures gave, and a report section saying where. Passing
+tests, and tests marked ``xfail`` (unless run with ``--runxfail``), write nothing.
 """
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -51,20 +56,59 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
-def _safe(nodeid: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", nodeid.split("::", 1)[-1]).strip("_")[:120] or "test"
+_PLAIN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
+"""A part of a node id kept as it is: filesystem-safe on every system, not hidden, no option."""
+
+
+def _part(text: str) -> str:
+    """One folder name for one part of a node id: the part itself when plain (:data:`_PLAIN`),
+    else its plain characters (at most 60) and 10 hex digits of its SHA-256, so that two parts
+    never share a folder."""
+    if _PLAIN.fullmatch(text):
+        return text
+    short = re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("._-")[:60]
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:10]
+    return f"{short}-{digest}" if short else digest
+
+
+def _folder(item: pytest.Item) -> Path:
+    """The test's folder, relative: one folder per part of its node id, ``path/to/test_a.py``
+    (its file, from the rootdir), each class, then ``name`` or ``name-<parameters id>``."""
+    nodeid, name = item.nodeid, item.name
+    parents = nodeid[: -len(name) - 2] if nodeid.endswith(f"::{name}") else ""
+    if not parents:  # an item whose id is not "<parent>::<name>": the id is the one part
+        return Path(_part(nodeid or name))
+    file, *classes = parents.split("::")
+    callspec = getattr(item, "callspec", None)
+    func = getattr(item, "originalname", name)
+    if callspec is not None and name == f"{func}[{callspec.id}]":
+        name = f"{func}-{callspec.id}"  # unique: a Python name holds no "-"
+    parts = [*(p for p in file.split("/") if p), *classes, name]
+    return Path(*(_part(p) for p in parts))
+
+
+def _basetemp(item: pytest.Item) -> Path:
+    """The session's basetemp: under pytest-xdist a worker's is ``<basetemp>/popen-gwN``, and its
+    parent is the one without xdist (so that a test's folder does not depend on the worker)."""
+    base = item.stash[_FACTORY].getbasetemp()
+    worker = getattr(item.config, "workerinput", {}).get("workerid")
+    return base.parent if worker and base.name == f"popen-{worker}" else base
 
 
 def _write(item: pytest.Item, results: Sequence[Result]) -> str | None:
     """Write ``results`` for the failing ``item``; the line saying where (None: nothing)."""
+    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.sim.run.paths import resolve_path
+
     if item.get_closest_marker("xfail") is not None and not item.config.option.runxfail:
         return None  # an expected failure is not one to look into
     written: dict[int, Path] = item.stash.setdefault(_WRITTEN, {})
     keep = item.config.getoption("--quadmpc-keep")
-    if keep:
-        base = Path(keep).resolve() / _safe(item.nodeid)
-    else:
-        base = item.stash[_FACTORY].getbasetemp() / "quadmpc" / _safe(item.nodeid)
+    try:  # (absolute, as it is printed; a loop of links is named, not an internal error)
+        root = resolve_path("--quadmpc-keep", keep) if keep else _basetemp(item) / "quadmpc"
+    except ConfigError as exc:
+        return f"run files: could not be written: {exc}"
+    base = root / _folder(item)
     folders = []
     for res in results:
         if id(res) not in written:

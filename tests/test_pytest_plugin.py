@@ -2,6 +2,7 @@
 found through its entry point (no conftest, no -p), and its failing example prints the
 measured and allowed values and where the run's files are."""
 
+import hashlib
 import json
 import re
 import subprocess
@@ -49,7 +50,9 @@ def test_the_failing_example_explains_itself(tmp_path, keep):
     assert "pulse-N40-M5-ideal: assert_settles(within=1.0, band=0.02) failed" in out
     measured = re.findall(r"settles within 2 % after (\d+\.\d+) s, allowed 1 s", out)
     assert len(measured) == 2, out
-    folder = keep / "f" / "test_what_a_failure_prints" / "pulse-N40-M5-ideal"
+    # the test's folder: its node id from the rootdir (the repository's, by its pyproject.toml)
+    test = Path("examples", "test_my_tuning.py", "test_what_a_failure_prints")
+    folder = keep / "f" / test / "pulse-N40-M5-ideal"
     assert f"run files: {folder} (each with recording.rrd)" in out
     # the files are the CLI's, and the number printed is the one metrics.json has (to a sample)
     m = json.loads((folder / "metrics.json").read_text())
@@ -106,19 +109,139 @@ def test_fixtures_cache_and_plain_failures_get_files(tmp_path):
     res = _pytest(tmp_path, "test_plain.py", "--quadmpc-keep", "kept")
     assert res.returncode == 1, res.stdout + res.stderr
     assert "1 failed, 4 passed" in res.stdout, res.stdout
-    folder = tmp_path / "kept" / "test_a_plain_assert_failure_gets_the_files"
+    folder = tmp_path / "kept" / "test_plain.py" / "test_a_plain_assert_failure_gets_the_files"
     assert (folder / "pulse-ideal" / "metrics.json").is_file(), res.stdout
     assert f"run files: {folder / 'pulse-ideal'} (each with recording.rrd)" in res.stdout
-    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == [folder.name]
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["test_plain.py"]
+    assert sorted(p.name for p in folder.parent.iterdir()) == [folder.name]
 
 
-def test_files_that_cannot_be_written_do_not_hide_the_failure(tmp_path):
-    """--quadmpc-keep naming a file: the test still fails with its own message, and one line
-    says why its files are missing."""
+@pytest.mark.parametrize("kept", ["file", "loop"])
+def test_files_that_cannot_be_written_do_not_hide_the_failure(tmp_path, kept):
+    """--quadmpc-keep naming a file, or a loop of symbolic links: the test still fails with its
+    own message, and one line says why its files are missing."""
     (tmp_path / "test_plain.py").write_text(PLAIN)
-    (tmp_path / "kept").write_text("a file, not a folder")
+    if kept == "file":
+        (tmp_path / "kept").write_text("a file, not a folder")
+        why = "run files: could not be written under"
+    else:
+        (tmp_path / "kept").symlink_to("kept2")
+        (tmp_path / "kept2").symlink_to("kept")
+        why = "run files: could not be written: --quadmpc-keep: kept: a loop of symbolic links"
     res = _pytest(tmp_path, "test_plain.py", "--quadmpc-keep", "kept", "-k", "plain_assert")
     assert res.returncode == 1, res.stdout + res.stderr
     assert "assert 1.0 < 0.5" in res.stdout
-    assert "run files: could not be written under" in res.stdout
+    assert why in res.stdout, res.stdout
     assert "INTERNALERROR" not in res.stdout + res.stderr
+
+
+# --------------------------------------------------------------------------- failure folders
+pytest_plugins = ["pytester"]
+
+SAME_NAME = """
+def test_fail(quadmpc_run, request):
+    r = quadmpc_run({{"base": "pulse", "duration": {duration}, "settle_time": 1.0}}, mode="ideal")
+    assert r.metrics["max_error_m"] < 0.0, "NODE " + request.node.nodeid
+"""
+
+IN_A_CLASS = """
+import pytest
+
+
+class TestC:
+    @pytest.mark.parametrize("duration", [4.0, 5.0], ids=["plain-id", "a/b c"])
+    def test_fail(self, quadmpc_run, duration, request):
+        r = quadmpc_run({"base": "pulse", "duration": duration, "settle_time": 1.0}, mode="ideal")
+        assert r.metrics["max_error_m"] < 0.0, "NODE " + request.node.nodeid
+"""
+
+
+def _failure_folders(pytester: pytest.Pytester, *args: str) -> tuple[Path, dict[str, Path]]:
+    """Run the three files in a fresh process; the basetemp and, per failing test (its node
+    id), the run folder its message names."""
+    pytester.makepyfile(
+        **{
+            "a/test_one": SAME_NAME.format(duration=2.0),
+            "b/test_one": SAME_NAME.format(duration=3.0),
+            "test_two": IN_A_CLASS,
+            "a/__init__": "",  # (two test_one.py: packages, for pytest's default import mode)
+            "b/__init__": "",
+        }
+    )
+    basetemp = pytester.path / "base"
+    res = pytester.runpytest_subprocess(f"--basetemp={basetemp}", "-p", "no:cacheprovider", *args)
+    res.assert_outcomes(failed=4)
+    found = {}
+    # one block per failure, from pytest's "____ name ____" header to the next
+    for block in re.split(r"\n_{3,} .+ _{3,}\n", res.stdout.str())[1:]:
+        node = re.search(r"AssertionError: NODE (.+)", block)
+        files = re.findall(r"run files: (\S+) \(each with recording.rrd\)", block)
+        assert node and len(files) == 1, block
+        found[node.group(1)] = Path(files[0])
+    return basetemp, found
+
+
+def _duration(folder: Path) -> float:
+    return json.loads((folder / "metrics.json").read_text())["duration_s"]
+
+
+@pytest.mark.parametrize("workers", [(), ("-n", "2")], ids=["serial", "xdist"])
+def test_failure_folders_are_named_after_the_node_id(pytester, workers):
+    """Two ``test_fail`` in different files, and a parametrized method of a class (one of its
+    ids not filesystem-safe): each failure's message names its own folder, under
+    ``<basetemp>/quadmpc/`` + one folder per part of its node id, the files there are the runs
+    that test made (the runs share a name, pulse-ideal, and differ in duration), and with
+    pytest-xdist the folders are the same (no worker's ``popen-gwN``)."""
+    basetemp, found = _failure_folders(pytester, *workers)
+    q = basetemp / "quadmpc"
+    # "test_fail-a/b c" is not plain: its safe characters and a hash of it
+    hashed = f"test_fail-a_b_c-{hashlib.sha256(b'test_fail-a/b c').hexdigest()[:10]}"
+    expected = {  # node id: (its folder, the duration its run had)
+        "a/test_one.py::test_fail": (q / "a" / "test_one.py" / "test_fail", 2.0),
+        "b/test_one.py::test_fail": (q / "b" / "test_one.py" / "test_fail", 3.0),
+        "test_two.py::TestC::test_fail[plain-id]": (
+            q / "test_two.py" / "TestC" / "test_fail-plain-id",
+            4.0,
+        ),
+        "test_two.py::TestC::test_fail[a/b c]": (
+            q / "test_two.py" / "TestC" / hashed,
+            5.0,
+        ),
+    }
+    assert sorted(found) == sorted(expected), found
+    for node, (folder, duration) in expected.items():
+        assert found[node] == folder / "pulse-ideal", (node, found[node])
+        assert _duration(found[node]) == duration, node
+        assert (found[node] / "recording.rrd").stat().st_size > 0
+    assert not any("popen-gw" in str(f.relative_to(basetemp)) for f in found.values())
+    assert sorted(p.name for p in q.iterdir()) == ["a", "b", "test_two.py"]
+
+
+def test_folder_names_are_safe_bounded_and_distinct():
+    """Every part of a node id becomes one folder name: kept when plain, else made of safe
+    characters, at most 100 long, and distinct for distinct parts (a hash of the part)."""
+    from quadmpc.pytest_plugin import _part
+
+    parts = [
+        "test_fail",
+        "test_fail-0.5-piqp",
+        "a/b",
+        "a_b",
+        "a b",
+        "..",
+        ".",
+        "-x",
+        ".hidden",
+        "x" * 100,
+        "x" * 101,
+        "x" * 300,
+        "ünïcode",
+        '<>:"|?*\\',
+        "",
+    ]
+    names = [_part(p) for p in parts]
+    assert len(set(names)) == len(parts), names
+    for p, n in zip(parts, names, strict=True):
+        assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", n) and len(n) <= 100, (p, n)
+    assert names[:2] == ["test_fail", "test_fail-0.5-piqp"]
+    assert names[9] == "x" * 100
