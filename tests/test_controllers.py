@@ -166,10 +166,10 @@ def test_a_factory_that_rejects_the_table_from_a_file_is_one_line(tmp_path):
 
 FAILING = {
     "raises": ("raise ZeroDivisionError('no')", r"controller raised ZeroDivisionError: no \(.*bad.py line \d+\)"),  # noqa: E501
-    "nan": ("return ThrustCommand(thrust=[0.0, float('nan'), 9.81])", r"a non-finite thrust"),
-    "shape": ("return ThrustCommand(thrust=[0.0, 9.81])", r"thrust has shape \(2,\), expected \(3,\)"),  # noqa: E501
+    "nan": ("return ThrustCommand(thrust=[0.0, float('nan'), 9.81])", r"a bad ThrustCommand: thrust must be 3 finite real numbers \[N\] .*got a non-finite \[0.0, nan, 9.81\]"),  # noqa: E501
+    "shape": ("return ThrustCommand(thrust=[0.0, 9.81])", r"a bad ThrustCommand: thrust must be 3 finite real numbers .*got shape \(2,\)"),  # noqa: E501
     "type": ("return {'thrust': [0, 0, 9.81]}", r"a dict, expected a ThrustCommand or an AttitudeCommand"),  # noqa: E501
-    "quat": ("return AttitudeCommand(thrust=9.81, quaternion=[0, 0, 0, 0])", r"zero attitude command"),  # noqa: E501
+    "quat": ("return AttitudeCommand(thrust=9.81, quaternion=[0, 0, 0, 0])", r"a bad AttitudeCommand: quaternion must be 4 finite real numbers \(w, x, y, z\) with norm > 1e-9, got \[0.0, 0.0, 0.0, 0.0\]"),  # noqa: E501
 }  # fmt: skip
 
 

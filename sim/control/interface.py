@@ -19,19 +19,53 @@ Two command levels:
 
 Frames and units everywhere: world frame x, y horizontal, z up; SI units; quaternions in
 MuJoCo's order (w, x, y, z), body to world; body rates in the body frame.
+
+The observation's arrays are read-only (numpy raises ``ValueError: assignment destination is
+read-only`` on a write, which ends the run as a controller error): a controller reads the
+simulation, it cannot change it or its logs; ``np.array(obs.state.position)`` is a copy to work
+in.
+
+What the loop accepts, checked once per command by :func:`check_command` (one check per field,
+each error naming the field and its allowed range). A command that fails a check is a
+controller error: the run ends there with status ``error`` (``quadmpc run`` exits 4, the files
+up to then are written):
+
+- ``ThrustCommand.thrust``: 3 finite real numbers [N] (ints or floats, numpy's too; not
+  complex, not bool), ``|f| <=`` :data:`THRUST_FACTOR_MAX` ``* f_max``. A thrust beyond
+  ``f_max`` is flown (and counted in the metrics' command violations); one a thousand times
+  the vehicle's limit is a units mistake. A thrust pointing down is a valid vector.
+- ``ThrustCommand.yaw``: None or a finite real number [rad].
+- ``AttitudeCommand.thrust``: a finite real number in ``[0, THRUST_FACTOR_MAX * f_max]`` [N]
+  (rotors do not pull: a negative collective thrust is refused).
+- ``AttitudeCommand.quaternion``: 4 finite real numbers, not all (nearly) zero (norm > 1e-9);
+  normalised by the loop (any finite scale, ``[1e300, 1e300, 0, 0]`` included).
+- ``predicted_path``: None or an (H, 3) array of finite real numbers [m].
+- ``status``: a str; ``ok``: a bool (numpy's too); ``solve_time``: None or a finite time
+  >= 0 [s]; ``iterations``: a whole number >= 0.
+
+The optional ``period`` [s] (:func:`check_period`) is read once, when the controller is
+loaded: a finite real number > 0 (a whole multiple of the inner-loop period), else bad input
+(exit 2 before anything runs), as is a ``period`` that raises.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from quadmpc.mpc.errors import ConfigError
+
 __all__ = [
+    "THRUST_FACTOR_MAX",
     "AttitudeCommand",
+    "CheckedCommand",
     "Command",
+    "CommandError",
     "Controller",
     "Limits",
     "Observation",
@@ -39,13 +73,17 @@ __all__ = [
     "RunInfo",
     "State",
     "ThrustCommand",
+    "check_command",
+    "check_period",
+    "read_only",
 ]
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=np.float64)
-    a.flags.writeable = False
-    return a
+def read_only(*arrays: np.ndarray) -> None:
+    """Make the loop's own arrays read-only before a controller sees them (in place: a flag,
+    no copy; a view taken afterwards is read-only too and cannot be made writeable)."""
+    for a in arrays:
+        a.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -287,3 +325,185 @@ class Controller(Protocol):
     def update(self, obs: Observation) -> ThrustCommand | AttitudeCommand:
         """One step: read the observation, return the command to hold until the next call."""
         ...
+
+
+# --------------------------------------------------------------------------- what the loop accepts
+THRUST_FACTOR_MAX = 1000.0
+"""The largest thrust a command may ask for, in units of the vehicle's ``Limits.f_max``: beyond
+it the command is a controller error (a unit mistake, or a value that overflows the set-point's
+arithmetic), not a thrust to fly."""
+
+
+class CommandError(ValueError):
+    """A controller's command the loop cannot fly; the message names the field and its range."""
+
+
+class CheckedCommand(NamedTuple):
+    """A command as :func:`check_command` accepted it, in plain Python numbers.
+
+    ``thrust`` the world-frame vector (ThrustCommand) or the collective (AttitudeCommand) [N];
+    ``yaw`` [rad] or None (ThrustCommand); ``quaternion`` normalised (AttitudeCommand) or None.
+    """
+
+    thrust: tuple[float, float, float] | float
+    yaw: float | None
+    quaternion: tuple[float, float, float, float] | None
+    predicted_path: np.ndarray | None
+    status: str
+    ok: bool
+    solve_time: float | None
+    iterations: int
+
+
+def _is_real(v: object) -> bool:
+    """A real number by value (Python's or numpy's), not a bool."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+
+
+def _reals(name: str, value: object, shape: tuple[int | None, ...], what: str) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` (None: any length) of finite real numbers."""
+    a = value
+    if not (type(a) is np.ndarray and a.dtype == np.float64):
+        try:
+            a = np.asarray(value)
+        except (TypeError, ValueError):  # ragged nestings
+            raise CommandError(f"{name} must be {what}, got {value!r}") from None
+        if a.dtype.kind not in "iuf":  # complex, bool, str, object (None, ragged): refused
+            raise CommandError(f"{name} must be {what}, got {value!r} (not real numbers)")
+        a = a.astype(np.float64)
+    if a.ndim != len(shape) or any(
+        s is not None and s != n for s, n in zip(shape, a.shape, strict=True)
+    ):
+        raise CommandError(f"{name} must be {what}, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise CommandError(f"{name} must be {what}, got a non-finite {a.tolist()!r}")
+    return a
+
+
+def _check_thrust_vector(value: object, limits: Limits) -> tuple[float, float, float]:
+    """``ThrustCommand.thrust``: (3,) finite reals [N] with ``|f| <= THRUST_FACTOR_MAX f_max``."""
+    top = THRUST_FACTOR_MAX * limits.f_max
+    what = f"3 finite real numbers [N] with |f| <= {top:g} N ({THRUST_FACTOR_MAX:g} f_max)"
+    name = "thrust"
+    fx, fy, fz = _reals(name, value, (3,), what).tolist()
+    # |f| without overflow: scaled by its largest component before squaring
+    big = max(abs(fx), abs(fy), abs(fz))
+    size = big * math.sqrt((fx / big) ** 2 + (fy / big) ** 2 + (fz / big) ** 2) if big else 0.0
+    if not size <= top:
+        raise CommandError(f"{name} must be {what}, got |f| = {size:.4g} N")
+    return fx, fy, fz
+
+
+def _check_collective(value: object, limits: Limits) -> float:
+    """``AttitudeCommand.thrust``: a finite real in ``[0, THRUST_FACTOR_MAX f_max]`` [N]."""
+    top = THRUST_FACTOR_MAX * limits.f_max
+    what = f"a collective thrust in [0, {top:g}] N ({THRUST_FACTOR_MAX:g} f_max; rotors push)"
+    if not _is_real(value):
+        raise CommandError(f"thrust must be {what}, got {value!r}")
+    f = float(value)  # type: ignore[arg-type]
+    if not 0.0 <= f <= top:  # NaN fails too
+        raise CommandError(f"thrust must be {what}, got {f!r}")
+    return f
+
+
+def _check_quaternion(value: object) -> tuple[float, float, float, float]:
+    """``AttitudeCommand.quaternion``: 4 finite reals, norm > 1e-9; returned normalised."""
+    what = "4 finite real numbers (w, x, y, z) with norm > 1e-9"
+    q = _reals("quaternion", value, (4,), what)
+    big = float(np.abs(q).max())
+    u = q / big if big else q  # the norm of an unscaled [1e300, 1e300, 0, 0] overflows
+    norm = big * float(np.sqrt(u @ u))
+    if not norm > 1e-9:
+        raise CommandError(f"quaternion must be {what}, got {q.tolist()!r}")
+    qw, qx, qy, qz = (u / float(np.sqrt(u @ u))).tolist()
+    return qw, qx, qy, qz
+
+
+def _check_yaw(value: object) -> float | None:
+    """``ThrustCommand.yaw``: None or a finite real [rad]."""
+    if value is None:
+        return None
+    if not _is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
+        raise CommandError(f"yaw must be None or a finite angle in rad, got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
+def _check_predicted_path(value: object) -> np.ndarray | None:
+    """``predicted_path``: None or (H, 3) finite reals [m]."""
+    if value is None:
+        return None
+    return _reals("predicted_path", value, (None, 3), "an (H, 3) array of finite positions [m]")
+
+
+def _check_status(value: object) -> str:
+    """``status``: a str ("" means nothing to say)."""
+    if not isinstance(value, str):
+        raise CommandError(f"status must be a str, got {value!r}")
+    return value
+
+
+def _check_ok(value: object) -> bool:
+    """``ok``: a bool (Python's or numpy's)."""
+    if not isinstance(value, bool | np.bool_):
+        raise CommandError(f"ok must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _check_solve_time(value: object) -> float | None:
+    """``solve_time``: None or a finite time >= 0 [s]."""
+    if value is None:
+        return None
+    if not _is_real(value) or not 0.0 <= value < math.inf:  # type: ignore[operator]
+        raise CommandError(f"solve_time must be None or a finite time >= 0 s, got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
+def _check_iterations(value: object) -> int:
+    """``iterations``: a whole number >= 0."""
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+    if not ok or value < 0:  # type: ignore[operator]
+        raise CommandError(f"iterations must be a whole number >= 0, got {value!r}")
+    return int(value)  # type: ignore[call-overload]
+
+
+def check_command(cmd: Any, limits: Limits) -> CheckedCommand:
+    """The command a controller returned, checked field by field (module docstring), in plain
+    numbers; :class:`CommandError` naming the first field that is wrong and its range, worded
+    to follow "controller returned" (``a dict, expected ...``, ``a bad command: ...``)."""
+    if isinstance(cmd, ThrustCommand):
+        kind = "ThrustCommand"
+    elif isinstance(cmd, AttitudeCommand):
+        kind = "AttitudeCommand"
+    else:
+        raise CommandError(
+            f"a {type(cmd).__name__}, expected a ThrustCommand or an AttitudeCommand"
+        )
+    try:
+        if kind == "ThrustCommand":
+            thrust: tuple[float, float, float] | float = _check_thrust_vector(cmd.thrust, limits)
+            yaw, quat = _check_yaw(cmd.yaw), None
+        else:
+            thrust, yaw = _check_collective(cmd.thrust, limits), None
+            quat = _check_quaternion(cmd.quaternion)
+        return CheckedCommand(
+            thrust=thrust,
+            yaw=yaw,
+            quaternion=quat,
+            predicted_path=_check_predicted_path(cmd.predicted_path),
+            status=_check_status(cmd.status),
+            ok=_check_ok(cmd.ok),
+            solve_time=_check_solve_time(cmd.solve_time),
+            iterations=_check_iterations(cmd.iterations),
+        )
+    except CommandError as exc:
+        raise CommandError(f"a bad {kind}: {exc}") from None
+
+
+def check_period(value: object) -> float | None:
+    """A controller's optional ``period`` [s]: None (the scenario's Ts) or a finite real
+    number > 0; ConfigError otherwise (bad input, before anything runs)."""
+    if value is None:
+        return None
+    if not _is_real(value) or not 0.0 < value < math.inf:  # type: ignore[operator]
+        raise ConfigError(f"controller period must be a finite time > 0 s, got {value!r}")
+    return float(value)  # type: ignore[arg-type]

@@ -6,6 +6,11 @@ The built-in names are entries of :data:`BUILTIN`, each itself a ``module:factor
 loaded through the same door as a user's. Every failure is a :class:`ConfigError` whose message
 names the spec and what went wrong (the CLI prints it as one line and exits 2), raised before
 anything runs.
+
+What a user's code may raise is :data:`USER_ERRORS`: any ``Exception`` and ``SystemExit`` (a
+``sys.exit(3)`` in a controller is the controller's failure, not the process's exit code: at
+load it is bad input, exit 2; during a run it ends the run with status ``error``, exit 4).
+``KeyboardInterrupt`` (Ctrl-C) and the CLI's SIGTERM stay what they are and stop the command.
 """
 
 from __future__ import annotations
@@ -21,7 +26,11 @@ from typing import Any
 
 from quadmpc.mpc.errors import ConfigError
 
-__all__ = ["BUILTIN", "controller_label", "load_factory", "make", "resolve_spec"]
+__all__ = ["BUILTIN", "USER_ERRORS", "controller_label", "load_factory", "make", "resolve_spec"]
+
+USER_ERRORS: tuple[type[BaseException], ...] = (Exception, SystemExit)
+"""What a controller's code (its import, factory, ``reset``, ``update``, ``period``) may raise
+that is its own failure (module docstring); Ctrl-C and SIGTERM are not among them."""
 
 BUILTIN: dict[str, str] = {
     "mpc": "quadmpc.sim.control.builtin:mpc",
@@ -87,7 +96,7 @@ def _import_file(spec: str, path: Path) -> Any:
     sys.modules[name] = module  # dataclasses and pickling look the module up
     try:
         mod_spec.loader.exec_module(module)
-    except Exception as exc:  # a user's file: any error is bad input
+    except USER_ERRORS as exc:  # a user's file: any error is bad input
         sys.modules.pop(name, None)
         raise ConfigError(
             f"controller {spec!r}: importing {path.name} raised "
@@ -108,7 +117,7 @@ def load_factory(spec: str) -> Callable[..., Any]:
             module = importlib.import_module(target)
         except ModuleNotFoundError as exc:
             raise ConfigError(f"controller {spec!r}: cannot import module {exc.name!r}") from None
-        except Exception as exc:
+        except USER_ERRORS as exc:
             raise ConfigError(
                 f"controller {spec!r}: importing {target} raised "
                 f"{type(exc).__name__}: {exc}{where(exc)}"
@@ -136,11 +145,17 @@ def make(spec: str, options: Mapping[str, Any] | None = None) -> Any:
             f"controller {spec!r}: the factory rejected the [controller] table "
             f"{sorted(kwargs) if kwargs else '(empty)'}: {exc}"
         ) from None
-    except Exception as exc:
+    except USER_ERRORS as exc:
         raise ConfigError(
             f"controller {spec!r}: the factory raised {type(exc).__name__}: {exc}{where(exc)}"
         ) from None
-    if not callable(getattr(ctrl, "update", None)):
+    try:
+        update = getattr(ctrl, "update", None)
+    except USER_ERRORS as exc:
+        raise ConfigError(
+            f"controller {spec!r}: reading its update raised {type(exc).__name__}: {exc}"
+        ) from None
+    if not callable(update):
         raise ConfigError(
             f"controller {spec!r}: the factory returned a {type(ctrl).__name__}, which has no "
             "update(observation) method"

@@ -52,15 +52,17 @@ from quadmpc.sim.conditions.sensors import SensorModel
 from quadmpc.sim.conditions.wind import wind_series
 from quadmpc.sim.control import loader
 from quadmpc.sim.control.interface import (
-    AttitudeCommand,
+    CommandError,
     Limits,
     Observation,
     Reference,
     RunInfo,
     State,
-    ThrustCommand,
+    check_command,
+    check_period,
+    read_only,
 )
-from quadmpc.sim.control.loader import controller_label, resolve_spec
+from quadmpc.sim.control.loader import USER_ERRORS, controller_label, resolve_spec
 from quadmpc.sim.control.loader import where as _where
 from quadmpc.sim.run import jit
 from quadmpc.sim.run.model import ROTOR_LAG_MAX, VehicleParams
@@ -328,13 +330,16 @@ def make_controller(settings: RunSettings) -> Any:
 
 
 def controller_period(ctrl: Any, ts: float) -> float:
-    """The controller's ``period`` [s], or the scenario's Ts when it has none."""
-    period = getattr(ctrl, "period", None)
-    if period is None:
-        return ts
-    if isinstance(period, bool) or not isinstance(period, int | float) or not period > 0:
-        raise ConfigError(f"controller period must be a time > 0 s, got {period!r}")
-    return float(period)
+    """The controller's ``period`` [s] (:func:`~quadmpc.sim.control.interface.check_period`),
+    or the scenario's Ts when it has none; ConfigError when it is not a time or raises."""
+    try:
+        period = getattr(ctrl, "period", None)
+    except USER_ERRORS as exc:  # a property of the user's code
+        raise ConfigError(
+            f"controller period: reading it raised {type(exc).__name__}: {exc}{_where(exc)}"
+        ) from None
+    period = check_period(period)
+    return ts if period is None else period
 
 
 def run_info(cfg: MPCConfig, settings: RunSettings, seed: int = 0) -> RunInfo:
@@ -369,6 +374,12 @@ def inner_loop_for(
             collective=collective,
         ),
     )
+
+
+def _frozen(arrays: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's derivatives, read-only (computed on first access)."""
+    read_only(*arrays)
+    return arrays
 
 
 def body_z(quat: np.ndarray) -> np.ndarray:
@@ -584,7 +595,7 @@ def run(
             reset(run_info(sim.cfg, settings, seed))
         except ConfigError:
             raise
-        except Exception as exc:
+        except USER_ERRORS as exc:
             raise ConfigError(
                 f"controller {settings.controller_label}: reset raised "
                 f"{type(exc).__name__}: {exc}{_where(exc)}"
@@ -596,7 +607,7 @@ def run(
         t0 = clock()
         try:
             cmd = update(obs)
-        except Exception as exc:  # the user's code: any error ends the run, as a status
+        except USER_ERRORS as exc:  # the user's code: any error ends the run, as a status
             sim.fail(f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
             break
         obs = sim.send(cmd, clock() - t0)
@@ -922,7 +933,8 @@ class _Loop:
                 v[0], a[0] = v0, a0
                 return v, a
 
-        return Reference(t=t, position=pos, yaw=yaw, fill=fill)
+        read_only(t, pos, yaw)
+        return Reference(t=t, position=pos, yaw=yaw, fill=lambda: _frozen(fill()))
 
     def _fail(self, n: int, why: str) -> None:
         """The controller failed at physics step ``n``: the run ends there (status error)."""
@@ -1009,6 +1021,8 @@ class _Loop:
         if env.onboard:
             q = np.array(env.sm.attitude(n, *q.tolist()))
             w = np.array(env.sm.gyro(n, *w.tolist()))
+        # the controller reads, it does not write: x may be the true state the row logs
+        read_only(x, q, w)
         return Observation(
             t=float(self.tick_t[j]),
             state=State(position=x[0::2], velocity=x[1::2], quaternion=q, body_rates=w, x=x),
@@ -1038,73 +1052,42 @@ class _Loop:
         return held
 
     def _command(self, cmd: Any, yaw_now: float) -> _Held | str:
-        """What the loop holds for a command, or why it cannot (a one-line reason)."""
-        if isinstance(cmd, ThrustCommand):
-            f = cmd.thrust
-            if not (type(f) is np.ndarray and f.shape == (3,) and f.dtype == np.float64):
-                try:
-                    f = np.asarray(f, dtype=np.float64)
-                except (TypeError, ValueError):
-                    return f"a ThrustCommand whose thrust is not numbers: {cmd.thrust!r}"
-                if f.shape != (3,):
-                    return f"a ThrustCommand whose thrust has shape {f.shape}, expected (3,)"
-            fx, fy, fz = f.tolist()
-            if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
-                return f"a non-finite thrust {[fx, fy, fz]}"
-            yaw = yaw_now if cmd.yaw is None else cmd.yaw
-            if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not math.isfinite(yaw):
-                return f"a ThrustCommand whose yaw is not a finite angle: {cmd.yaw!r}"
-            sp = force_setpoint(fx, fy, fz, float(yaw))
+        """What the loop holds for a command, or why it cannot (a one-line reason): the
+        interface's checks (:func:`~quadmpc.sim.control.interface.check_command`), then the
+        set-point (Sec. 3.4 for a thrust vector; the attitude as given otherwise)."""
+        try:
+            c = check_command(cmd, self.limits)
+        except CommandError as exc:
+            return str(exc)
+        if c.quaternion is None:
+            fx, fy, fz = c.thrust  # type: ignore[misc]
+            sp = force_setpoint(fx, fy, fz, yaw_now if c.yaw is None else c.yaw)
             f_vec, f_mag, m_ref = (fx, fy, fz), sp.f, sp.m_ref
-        elif isinstance(cmd, AttitudeCommand):
-            try:
-                qa = np.asarray(cmd.quaternion, dtype=np.float64)
-                f_mag = float(cmd.thrust)
-            except (TypeError, ValueError):
-                return "an AttitudeCommand whose thrust or quaternion is not numbers"
-            if qa.shape != (4,):
-                return f"an AttitudeCommand whose quaternion has shape {qa.shape}, expected (4,)"
-            nq = float(np.linalg.norm(qa))
-            if not (np.all(np.isfinite(qa)) and math.isfinite(f_mag)) or nq < 1e-9:
-                return f"a non-finite or zero attitude command ({f_mag!r}, {qa.tolist()})"
-            qw, qx, qy, qz = (qa / nq).tolist()
+        else:
+            f_mag = c.thrust  # type: ignore[assignment]
+            qw, qx, qy, qz = c.quaternion
             m_ref = mrp_from_quat(qw, qx, qy, qz)
             f_vec = (
                 f_mag * 2 * (qx * qz + qw * qy),
                 f_mag * 2 * (qy * qz - qw * qx),
                 f_mag * (1 - 2 * (qx * qx + qy * qy)),
             )
-        else:
-            return f"a {type(cmd).__name__}, expected a ThrustCommand or an AttitudeCommand"
-        path = cmd.predicted_path
-        if path is None:
-            y = None  # no prediction: the row shows the command (as PX4 always did)
-        elif type(path) is np.ndarray and path.ndim == 2 and path.shape[1] == 3:
-            y = path
-        else:
-            try:
-                y = np.asarray(path, dtype=np.float64)
-            except (TypeError, ValueError):
-                return "a predicted_path that is not numbers"
-            if y.ndim != 2 or y.shape[1] != 3:
-                return f"a predicted_path of shape {y.shape}, expected (H, 3)"
         return _Held(
             f_vec=f_vec,
             f=f_mag,
             m_ref=m_ref,
-            y_pred=y,
-            status=str(cmd.status) if cmd.status else "ok",
-            ok=bool(cmd.ok),
-            iterations=int(cmd.iterations),
-            solve_time=cmd.solve_time,
+            y_pred=c.predicted_path,
+            status=c.status or "ok",
+            ok=c.ok,
+            iterations=c.iterations,
+            solve_time=c.solve_time,
         )
 
-    def _row(self, k: int, n: int, x_true: np.ndarray, x: np.ndarray) -> None:
-        """Log MPC-rate row ``k`` (at physics step n = k spm) with the command in force."""
+    def _row(self, k: int, n: int) -> None:
+        """Log MPC-rate row ``k`` (at physics step n = k spm) with the command in force (its
+        states are logged before the controller sees them, :meth:`_mpc_step`)."""
         held = self.held
         assert held is not None
-        self.xs[k] = x_true
-        self.x_est[k] = x
         env = self.env
         if env.wind_on:
             self.wind[k] = env.W[n]
@@ -1144,11 +1127,13 @@ class _Loop:
         """MPC-rate row ``k``: the controller's step when it falls here, then the row."""
         x_true = self.plant.state()
         x = self._observed(x_true, n, k)
+        self.xs[k] = x_true  # logged before the controller has them (read-only, _observe)
+        self.x_est[k] = x
         if n % self.cpp == 0:
             held = yield from self._control(n, x)
             if held is None:
                 return None
-        self._row(k, n, x_true, x)
+        self._row(k, n)
         return self.held
 
     def run_ideal(self) -> Generator[Observation, Any, None]:
