@@ -17,7 +17,8 @@ import pytest
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.control import AttitudeCommand, ThrustCommand
-from quadmpc.sim.control.interface import CommandError, Limits, check_command
+from quadmpc.sim.control import interface
+from quadmpc.sim.control.interface import Limits
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, Simulation, run
 
@@ -269,11 +270,12 @@ BAD_COMMANDS = {
 @pytest.mark.parametrize("case", sorted(BAD_COMMANDS))
 def test_every_field_of_a_command_is_checked_naming_it_and_its_range(case):
     cmd, match = BAD_COMMANDS[case]
-    with pytest.raises(CommandError, match=match):
-        check_command(cmd, LIMITS)
+    with pytest.raises(interface.CommandError, match=match):
+        interface.check_command(cmd, LIMITS)
 
 
 def test_a_valid_command_is_taken_by_value_numpy_numbers_included():
+    check_command = interface.check_command
     c = check_command(
         ThrustCommand(
             thrust=np.array([0, 0, 10], dtype=np.int32),
