@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 
 from quadmpc.mpc.errors import ConfigError
-from quadmpc.sim.control import AttitudeCommand, ThrustCommand
-from quadmpc.sim.control import interface
+from quadmpc.sim.control import AttitudeCommand, ThrustCommand, interface
 from quadmpc.sim.control.interface import Limits
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, Simulation, run
@@ -302,15 +301,15 @@ def test_a_valid_command_is_taken_by_value_numpy_numbers_included():
         (
             "return ThrustCommand(thrust=[0.0, 0.0, 9.81], iterations='many')",
             r"iterations must be a whole number >= 0, got 'many'",
-        ),  # noqa: E501
+        ),
         (
             "return ThrustCommand(thrust=[1e300, 0.0, 1e300])",
             r"a bad ThrustCommand: thrust must be 3 finite real numbers \[N\] with \|f\| <= ",
-        ),  # noqa: E501
+        ),
         (
             "return AttitudeCommand(thrust=-9.81, quaternion=[1, 0, 0, 0])",
             r"a bad AttitudeCommand: thrust must be a collective thrust in \[0, ",
-        ),  # noqa: E501
+        ),
         ("return AttitudeCommand(thrust=9.81, quaternion=[1e300, 1e300, 0, 0])", None),
     ],
     ids=["iterations", "thrust", "collective", "quaternion"],

@@ -357,6 +357,9 @@ class CheckedCommand(NamedTuple):
 
 def _is_real(v: object) -> bool:
     """A real number by value (Python's or numpy's), not a bool."""
+    t = type(v)
+    if t is float or t is int:
+        return True
     return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
 
 
@@ -375,48 +378,54 @@ def _reals(name: str, value: object, shape: tuple[int | None, ...], what: str) -
         s is not None and s != n for s, n in zip(shape, a.shape, strict=True)
     ):
         raise CommandError(f"{name} must be {what}, got shape {a.shape}")
-    if not np.isfinite(a).all():
+    # a finite sum means every entry is finite (an inf or a NaN makes it inf or NaN); only a
+    # sum that overflows needs the exact test
+    if not math.isfinite(a.sum()) and not np.isfinite(a).all():
         raise CommandError(f"{name} must be {what}, got a non-finite {a.tolist()!r}")
     return a
 
 
+def _thrust_range(limits: Limits) -> str:
+    top = THRUST_FACTOR_MAX * limits.f_max
+    return f"3 finite real numbers [N] with |f| <= {top:g} N ({THRUST_FACTOR_MAX:g} f_max)"
+
+
 def _check_thrust_vector(value: object, limits: Limits) -> tuple[float, float, float]:
     """``ThrustCommand.thrust``: (3,) finite reals [N] with ``|f| <= THRUST_FACTOR_MAX f_max``."""
-    top = THRUST_FACTOR_MAX * limits.f_max
-    what = f"3 finite real numbers [N] with |f| <= {top:g} N ({THRUST_FACTOR_MAX:g} f_max)"
-    name = "thrust"
-    fx, fy, fz = _reals(name, value, (3,), what).tolist()
-    # |f| without overflow: scaled by its largest component before squaring
-    big = max(abs(fx), abs(fy), abs(fz))
-    size = big * math.sqrt((fx / big) ** 2 + (fy / big) ** 2 + (fz / big) ** 2) if big else 0.0
-    if not size <= top:
-        raise CommandError(f"{name} must be {what}, got |f| = {size:.4g} N")
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        fx, fy, fz = value.tolist()  # the common case, without an array operation
+    else:
+        fx, fy, fz = _reals("thrust", value, (3,), _thrust_range(limits)).tolist()
+    size = math.hypot(fx, fy, fz)  # scaled internally: no overflow below 1.8e308; NaN stays NaN
+    if not size <= THRUST_FACTOR_MAX * limits.f_max:
+        if math.isnan(size) or math.isinf(fx) or math.isinf(fy) or math.isinf(fz):
+            got = f"a non-finite {[fx, fy, fz]!r}"
+        else:
+            got = f"|f| = {size:.4g} N"
+        raise CommandError(f"thrust must be {_thrust_range(limits)}, got {got}")
     return fx, fy, fz
 
 
 def _check_collective(value: object, limits: Limits) -> float:
     """``AttitudeCommand.thrust``: a finite real in ``[0, THRUST_FACTOR_MAX f_max]`` [N]."""
     top = THRUST_FACTOR_MAX * limits.f_max
+    if _is_real(value):
+        f = float(value)  # type: ignore[arg-type]
+        if 0.0 <= f <= top:  # NaN fails too
+            return f
     what = f"a collective thrust in [0, {top:g}] N ({THRUST_FACTOR_MAX:g} f_max; rotors push)"
-    if not _is_real(value):
-        raise CommandError(f"thrust must be {what}, got {value!r}")
-    f = float(value)  # type: ignore[arg-type]
-    if not 0.0 <= f <= top:  # NaN fails too
-        raise CommandError(f"thrust must be {what}, got {f!r}")
-    return f
+    raise CommandError(f"thrust must be {what}, got {value!r}")
 
 
 def _check_quaternion(value: object) -> tuple[float, float, float, float]:
     """``AttitudeCommand.quaternion``: 4 finite reals, norm > 1e-9; returned normalised."""
     what = "4 finite real numbers (w, x, y, z) with norm > 1e-9"
     q = _reals("quaternion", value, (4,), what)
-    big = float(np.abs(q).max())
-    u = q / big if big else q  # the norm of an unscaled [1e300, 1e300, 0, 0] overflows
-    norm = big * float(np.sqrt(u @ u))
+    qw, qx, qy, qz = q.tolist()
+    norm = math.hypot(qw, qx, qy, qz)  # [1e300, 1e300, 0, 0] is 1.4e300, not inf
     if not norm > 1e-9:
         raise CommandError(f"quaternion must be {what}, got {q.tolist()!r}")
-    qw, qx, qy, qz = (u / float(np.sqrt(u @ u))).tolist()
-    return qw, qx, qy, qz
+    return qw / norm, qx / norm, qy / norm, qz / norm
 
 
 def _check_yaw(value: object) -> float | None:
@@ -460,7 +469,9 @@ def _check_solve_time(value: object) -> float | None:
 
 def _check_iterations(value: object) -> int:
     """``iterations``: a whole number >= 0."""
-    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+    ok = type(value) is int or (
+        isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+    )
     if not ok or value < 0:  # type: ignore[operator]
         raise CommandError(f"iterations must be a whole number >= 0, got {value!r}")
     return int(value)  # type: ignore[call-overload]
