@@ -55,7 +55,8 @@ NAMED_FIELDS = (*MPC_FIELDS, "solver", "rotor_lag_tau", "mode")
 """Fields whose errors are reworded to name the caller's option or keyword."""
 
 MPC_ONLY_FIELDS = (*MPC_FIELDS, "solver")
-"""Settings PX4's position controller has no use for (no horizon, thrust set or QP solver)."""
+"""Settings of the built-in MPC alone (its horizon, thrust set and QP solver): refused with any
+other controller."""
 
 
 # ------------------------------------------------------------------ resolving a configuration
@@ -164,7 +165,7 @@ def plan(
         if bad:
             raise ConfigError(
                 f"{words.get(bad[0], bad[0])} does not apply to controller {settings.controller} "
-                "(PX4's position controller has no horizon, thrust set or QP solver); leave it out"
+                "(the horizon, thrust set and QP solver are the built-in MPC's); leave it out"
             )
         if swept is not None:
             raise ConfigError(

@@ -363,3 +363,29 @@ def test_a_bad_period_is_bad_input_naming_it(tmp_path, period, match):
     )
     with pytest.raises(ConfigError, match=match):
         run(_short(), RunSettings(mode="ideal", controller=f"{tmp_path / 'p.py'}:make"))
+
+
+# ------------------------------------------------------------------ item 10: the controller named
+@pytest.mark.parametrize("controller", ["se3", "file"])
+@pytest.mark.parametrize("option", ["solver", "facets"])
+def test_an_mpc_setting_with_another_controller_names_that_controller(tmp_path, controller, option):
+    """On 4f06fba the message spoke of "PX4's position controller" whatever was chosen."""
+    import quadmpc as api
+
+    if controller == "file":
+        f = tmp_path / "mine.py"
+        f.write_text("def make():\n    return None\n")
+        controller = f"{f}:make"
+    value = {"solver": "daqp", "facets": 8}[option]
+    with pytest.raises(ConfigError) as info:
+        api.run("pulse", controller=controller, **{option: value})
+    message = str(info.value)
+    assert message.startswith(f"{option} does not apply to controller {controller} "), message
+    assert "PX4" not in message
+
+
+def test_the_cli_names_the_controller_chosen_with_solver(tmp_path):
+    p = quadmpc("run", "pulse", "--controller", "se3", "--solver", "daqp", cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr.startswith("quadmpc: error: --solver does not apply to controller se3 ")
+    assert "PX4" not in p.stderr and "Traceback" not in p.stderr
