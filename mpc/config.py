@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from quadmpc.mpc.constraints import CONSTRAINT_SETS, largest_tilt
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number as _finite
+from quadmpc.mpc.validate import whole_number
 
 
 def _weights(name: str, value: object, *, positive: bool) -> tuple[float, float, float]:
@@ -123,15 +124,7 @@ class MPCConfig:
             raise ConfigError(f"ts must be in [{TS_RANGE[0]:g}, {TS_RANGE[1]:g}] s, got {self.ts}")
         s(self, "ts", ts)
         for name in ("N", "M", "facets"):
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or (isinstance(v, float) and not math.isfinite(v))
-                or v != int(v)
-            ):
-                raise ConfigError(f"{name} must be an integer, got {v!r}")
-            s(self, name, int(v))
+            s(self, name, whole_number(name, getattr(self, name)))
         if self.M < 1:
             raise ConfigError(f"M (control horizon) must be >= 1, got {self.M}")
         if self.N < self.M:

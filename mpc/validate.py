@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 from quadmpc.mpc.errors import ConfigError
 
 
@@ -15,12 +17,44 @@ def finite_number(name: str, value: object, unit: str = "") -> float:
     integers too large for a float. ``unit`` (e.g. ``"N"``) is shown in the message.
     """
     where = f"{name} must be a finite number" + (f" [{unit}]" if unit else "")
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         raise ConfigError(f"{where}, got {value!r}")
     try:
-        v = float(value)
+        v = as_float(value)  # type: ignore[arg-type]
     except OverflowError:  # an int too large for a float
         raise ConfigError(f"{where}, got {value!r}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{where}, got {value!r}")
+    return v
+
+
+def is_real(value: object) -> bool:
+    """Whether ``value`` is a real number by value: Python's int and float and numpy's integer
+    and floating scalars (every ``numbers.Real``), not a bool (Python's or numpy's)."""
+    t = type(value)
+    if t is float or t is int:
+        return True
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def as_float(value: numbers.Real) -> float:
+    """A real number as a Python float, by the value it shows: a numpy float of lower precision
+    by its shortest decimal (``np.float32(0.05)`` is 0.05, not 0.0500000007, which no step of
+    1 ms divides), any other number by ``float``."""
+    if isinstance(value, np.floating) and not isinstance(value, np.float64):
+        return float(str(value))
+    return float(value)
+
+
+def whole_number(name: str, value: object, lo: int | None = None) -> int:
+    """``value`` as an int if it is an integer by value (an int, a numpy integer, or a real
+    number equal to one, 40.0), and ``>= lo`` when given; else a ConfigError naming ``name``."""
+    if is_real(value) and isinstance(value, numbers.Integral):
+        v = int(value)
+    elif is_real(value) and float(value).is_integer():  # type: ignore[arg-type]  # not inf, NaN
+        v = int(value)  # type: ignore[call-overload]
+    else:
+        raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{name} must be >= {lo}, got {v}")
     return v

@@ -38,14 +38,19 @@ class OutputError(Exception):
 
 
 def _positive_int(name: str):
+    """An option that is an integer >= 1 (the rule of :func:`quadmpc.mpc.validate.whole_number`,
+    which ``quadmpc.study(jobs=...)`` applies too)."""
+    from quadmpc.mpc.validate import whole_number
+
     def conv(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
-        return v
+        try:
+            return whole_number(name, v, lo=1)
+        except QuadmpcError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     return conv
 

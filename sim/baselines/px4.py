@@ -79,7 +79,7 @@ import numpy as np
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.controller import MPCResult
 from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
+from quadmpc.mpc.validate import as_float, finite_number, is_real
 
 FLT_EPSILON = 1.1920929e-07
 """C's FLT_EPSILON, the threshold PX4 uses for "parallel" in limitTilt."""
@@ -107,10 +107,9 @@ integrates 40 ms per 50 ms period, as PX4 itself would) to 500 Hz (PX4's 2 ms fl
 def check_rate(rate: object) -> float:
     """PX4's rate [Hz] as a float, or a ConfigError naming ``px4_rate_hz`` and its range."""
     lo, hi = RATE_RANGE
-    bad = isinstance(rate, bool) or not isinstance(rate, int | float)
-    if bad or not lo <= rate <= hi:  # type: ignore[operator]  # NaN fails the comparison too
+    if not is_real(rate) or not lo <= rate <= hi:  # type: ignore[operator]  # NaN fails too
         raise ConfigError(f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}")
-    return float(rate)  # type: ignore[arg-type]
+    return as_float(rate)  # type: ignore[arg-type]
 
 
 def check_feedforward(ff: object) -> bool | None:

@@ -20,6 +20,7 @@ name or a file keeping the vehicle contract.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -148,6 +149,8 @@ def _resolve_model(model: object) -> str | None:
     """A built-in vehicle name as it is, a file path made absolute, "quadrotor" as None."""
     from quadmpc.sim.run.model import BUILTIN_VEHICLES, DEFAULT_VEHICLE, vehicle_files
 
+    if isinstance(model, os.PathLike):  # a Path from Python: the file it names
+        model = os.fspath(model)
     if not isinstance(model, str) or not model:
         raise ConfigError(
             f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "

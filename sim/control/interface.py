@@ -59,6 +59,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.mpc.validate import as_float, is_real
 
 __all__ = [
     "THRUST_FACTOR_MAX",
@@ -355,14 +356,6 @@ class CheckedCommand(NamedTuple):
     iterations: int
 
 
-def _is_real(v: object) -> bool:
-    """A real number by value (Python's or numpy's), not a bool."""
-    t = type(v)
-    if t is float or t is int:
-        return True
-    return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
-
-
 def _reals(name: str, value: object, shape: tuple[int | None, ...], what: str) -> np.ndarray:
     """``value`` as a float64 array of ``shape`` (None: any length) of finite real numbers."""
     a = value
@@ -409,7 +402,7 @@ def _check_thrust_vector(value: object, limits: Limits) -> tuple[float, float, f
 def _check_collective(value: object, limits: Limits) -> float:
     """``AttitudeCommand.thrust``: a finite real in ``[0, THRUST_FACTOR_MAX f_max]`` [N]."""
     top = THRUST_FACTOR_MAX * limits.f_max
-    if _is_real(value):
+    if is_real(value):
         f = float(value)  # type: ignore[arg-type]
         if 0.0 <= f <= top:  # NaN fails too
             return f
@@ -432,7 +425,7 @@ def _check_yaw(value: object) -> float | None:
     """``ThrustCommand.yaw``: None or a finite real [rad]."""
     if value is None:
         return None
-    if not _is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
+    if not is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
         raise CommandError(f"yaw must be None or a finite angle in rad, got {value!r}")
     return float(value)  # type: ignore[arg-type]
 
@@ -462,7 +455,7 @@ def _check_solve_time(value: object) -> float | None:
     """``solve_time``: None or a finite time >= 0 [s]."""
     if value is None:
         return None
-    if not _is_real(value) or not 0.0 <= value < math.inf:  # type: ignore[operator]
+    if not is_real(value) or not 0.0 <= value < math.inf:  # type: ignore[operator]
         raise CommandError(f"solve_time must be None or a finite time >= 0 s, got {value!r}")
     return float(value)  # type: ignore[arg-type]
 
@@ -515,6 +508,6 @@ def check_period(value: object) -> float | None:
     number > 0; ConfigError otherwise (bad input, before anything runs)."""
     if value is None:
         return None
-    if not _is_real(value) or not 0.0 < value < math.inf:  # type: ignore[operator]
+    if not is_real(value) or not 0.0 < value < math.inf:  # type: ignore[operator]
         raise ConfigError(f"controller period must be a finite time > 0 s, got {value!r}")
-    return float(value)  # type: ignore[arg-type]
+    return as_float(value)  # type: ignore[arg-type]

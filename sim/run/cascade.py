@@ -45,6 +45,7 @@ from quadmpc.attitude.mrp import mrp_from_quat
 from quadmpc.attitude.setpoint import force_setpoint
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.mpc.validate import as_float, is_real
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.estimator import KalmanFilter
@@ -159,18 +160,20 @@ class RunSettings:
             v = getattr(self, name)
             if v is None and name == "physics_dt":
                 continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if not is_real(v) or not math.isfinite(v):
                 raise ConfigError(f"{name} must be a finite time in s, got {v!r}")
             if not 1e-5 <= v <= 0.05:
                 raise ConfigError(f"{name} must be in [1e-05, 0.05] s, got {v}")
+            object.__setattr__(self, name, as_float(v))  # numpy's numbers by value
         if not isinstance(self.gains, AttitudeGains):
             raise ConfigError("gains must be an AttitudeGains")
         if self.rotor_lag_tau is not None:
             tau = self.rotor_lag_tau
-            if isinstance(tau, bool) or not isinstance(tau, int | float) or not math.isfinite(tau):
+            if not is_real(tau) or not math.isfinite(tau):
                 raise ConfigError(f"rotor_lag_tau must be a finite time in s, got {tau!r}")
             if not 0.0 < tau <= ROTOR_LAG_MAX:
                 raise ConfigError(f"rotor_lag_tau must be in (0, {ROTOR_LAG_MAX:g}] s, got {tau}")
+            object.__setattr__(self, "rotor_lag_tau", as_float(tau))
         if self.rotor_lag_tau is not None and self.mode == "ideal":
             raise ConfigError(
                 "rotor_lag_tau applies to mode full only (ideal mode has no rotors in the loop)"

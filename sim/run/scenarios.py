@@ -75,7 +75,7 @@ class ForceStep:
         if isinstance(t1, bool) or not isinstance(t1, numbers.Real) or not t1 > t0:
             raise ConfigError(f"disturbance t_end must be > t_start = {t0} s, got {t1!r}")
         f = self.force
-        if isinstance(f, str | bytes) or not isinstance(f, Sequence) or len(f) != 3:
+        if not _three(f):
             raise ConfigError(f"disturbance force must be 3 finite numbers [N], got {f!r}")
         object.__setattr__(self, "t_start", t0)
         object.__setattr__(self, "t_end", float(t1))
@@ -228,8 +228,15 @@ class Scenario:
         return replace(self, mpc=replace(self.mpc, **changes))
 
 
+def _three(v: object) -> bool:
+    """A sequence of three entries: a list, a tuple or a 1-D numpy array (not a str)."""
+    if isinstance(v, np.ndarray):
+        return v.shape == (3,)
+    return not isinstance(v, str | bytes) and isinstance(v, Sequence) and len(v) == 3
+
+
 def _vec3(name: str, v: object) -> tuple[float, float, float]:
-    if isinstance(v, str | bytes) or not isinstance(v, Sequence) or len(v) != 3:
+    if not _three(v):
         raise ConfigError(f"{name} must be 3 finite numbers [m], got {v!r}")
     x, y, z = (finite_number(f"{name}[{i}]", c) for i, c in enumerate(v))
     if max(abs(x), abs(y), abs(z)) > MAX_POSITION:

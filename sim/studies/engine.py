@@ -149,6 +149,21 @@ def killed_row(spec: RunSpec, why: str) -> Row:
     return {"index": spec.index, "status": "killed", "error": why, "run_wall_s": math.nan}
 
 
+def check_jobs(value: Any) -> int | None:
+    """``--jobs`` (``jobs=`` from Python): None (the cores) or an integer >= 1 (numpy's too),
+    else a QuadmpcError naming the option; the command line's parser applies the same rule
+    (:func:`quadmpc.mpc.validate.whole_number`)."""
+    from quadmpc.mpc.errors import ConfigError, QuadmpcError
+    from quadmpc.mpc.validate import whole_number
+
+    if value is None:
+        return None
+    try:
+        return whole_number("--jobs", value, lo=1)
+    except ConfigError as exc:
+        raise QuadmpcError(str(exc)) from None
+
+
 RUN_TIMEOUT_MAX_S = 86_400.0
 """The longest ``--run-timeout`` [s] (a day); the range is (0, RUN_TIMEOUT_MAX_S]."""
 

@@ -443,6 +443,7 @@ def run(
     if address is not None and engine != "ray":
         raise QuadmpcError("--address is for --engine ray")
     run_timeout = engines.check_run_timeout(run_timeout)
+    jobs = engines.check_jobs(jobs)
     if run_timeout is not None and engine == "serial":
         import threading
 
