@@ -389,3 +389,14 @@ def test_the_cli_names_the_controller_chosen_with_solver(tmp_path):
     assert p.returncode == 2
     assert p.stderr.startswith("quadmpc: error: --solver does not apply to controller se3 ")
     assert "PX4" not in p.stderr and "Traceback" not in p.stderr
+
+
+def test_ctrl_c_in_a_controller_still_stops_the_run(tmp_path):
+    """KeyboardInterrupt is not a controller error (loader.USER_ERRORS): Ctrl-C during update
+    stops the run (and the command, exit 130) as it did, rather than being written as a row."""
+    (tmp_path / "k.py").write_text(
+        "class C:\n    def update(self, obs):\n        raise KeyboardInterrupt\n"
+        "def make():\n    return C()\n"
+    )
+    with pytest.raises(KeyboardInterrupt):
+        run(_short(), RunSettings(mode="ideal", controller=f"{tmp_path / 'k.py'}:make"))

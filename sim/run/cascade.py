@@ -592,17 +592,17 @@ def run(
     settings = settings if settings is not None else RunSettings()
     sim = Simulation(scenario, settings, observer=observer)
     ctrl = make_controller(settings)
-    reset = getattr(ctrl, "reset", None)
-    if callable(reset):
-        try:
+    try:
+        reset = getattr(ctrl, "reset", None)
+        if callable(reset):
             reset(run_info(sim.cfg, settings, seed))
-        except ConfigError:
-            raise
-        except USER_ERRORS as exc:
-            raise ConfigError(
-                f"controller {settings.controller_label}: reset raised "
-                f"{type(exc).__name__}: {exc}{_where(exc)}"
-            ) from None
+    except ConfigError:
+        raise
+    except USER_ERRORS as exc:
+        raise ConfigError(
+            f"controller {settings.controller_label}: reset raised "
+            f"{type(exc).__name__}: {exc}{_where(exc)}"
+        ) from None
     update = ctrl.update
     clock = time.perf_counter
     obs = sim.start()
