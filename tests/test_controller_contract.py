@@ -350,9 +350,9 @@ def test_a_bad_field_ends_the_run_as_a_controller_error_with_its_files(tmp_path,
 @pytest.mark.parametrize(
     ("period", "match"),
     [
-        ("float('inf')", r"controller period must be a finite time > 0 s, got inf"),
-        ("'fast'", r"controller period must be a finite time > 0 s, got 'fast'"),
-        ("property(lambda self: 1 / 0)", r"controller period: reading it raised ZeroDivisionError"),
+        ("float('inf')", r"^controller p-make: period must be a finite time > 0 s, got inf$"),
+        ("'fast'", r"^controller p-make: period must be a finite time > 0 s, got 'fast'$"),
+        ("property(lambda self: 1 / 0)", r"^controller p-make: period: reading it raised Zero"),
     ],
     ids=["inf", "str", "raises"],
 )

@@ -509,5 +509,5 @@ def check_period(value: object) -> float | None:
     if value is None:
         return None
     if not is_real(value) or not 0.0 < value < math.inf:  # type: ignore[operator]
-        raise ConfigError(f"controller period must be a finite time > 0 s, got {value!r}")
+        raise ConfigError(f"period must be a finite time > 0 s, got {value!r}")
     return as_float(value)  # type: ignore[arg-type]

@@ -339,7 +339,7 @@ def controller_period(ctrl: Any, ts: float) -> float:
         period = getattr(ctrl, "period", None)
     except USER_ERRORS as exc:  # a property of the user's code
         raise ConfigError(
-            f"controller period: reading it raised {type(exc).__name__}: {exc}{_where(exc)}"
+            f"period: reading it raised {type(exc).__name__}: {exc}{_where(exc)}"
         ) from None
     period = check_period(period)
     return ts if period is None else period
@@ -558,7 +558,10 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
     if cfg.constraint == "cone" and settings.solver == "daqp" and settings.controller == "mpc":
         raise ConfigError("solver daqp takes no cones: constraint = 'cone' runs on Clarabel")
     ctrl = make_controller(settings)  # a spec that does not load fails here, before any run
-    period = controller_period(ctrl, cfg.ts)
+    try:
+        period = controller_period(ctrl, cfg.ts)
+    except ConfigError as exc:
+        raise ConfigError(f"controller {settings.controller_label}: {exc}") from None
     try:
         cpp = whole_multiple("controller period", period, dt)
         whole_multiple("controller period", period, settings.inner_dt)
