@@ -46,6 +46,11 @@ up to then are written):
 The optional ``period`` [s] (:func:`check_period`) is read once, when the controller is
 loaded: a finite real number > 0 (a whole multiple of the inner-loop period), else bad input
 (exit 2 before anything runs), as is a ``period`` that raises.
+
+Whatever the controller's code raises, ``sys.exit`` included
+(:data:`quadmpc.sim.control.loader.USER_ERRORS`), is its failure: bad input at load (import,
+factory, ``period``, ``reset``: exit 2), a controller error in ``update`` (status ``error``,
+exit 4). Ctrl-C (KeyboardInterrupt) and SIGTERM still stop the command.
 """
 
 from __future__ import annotations
