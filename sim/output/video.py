@@ -205,41 +205,91 @@ def _add_polyline(scn: Any, points: np.ndarray, rgb: tuple[float, ...], width: f
         scn.ngeom += 1
 
 
+class FrameRenderer:
+    """Frames of the shipped ``scene.xml``'s vehicle at given poses, with the paths drawn into
+    the scene (the module docstring): what :func:`frames` films a finished run with, and what
+    the Gymnasium environment's ``render()`` draws the current instant with.
+
+    The OpenGL context (MuJoCo's offscreen :class:`mujoco.Renderer`) is made here: build it in
+    the process that renders (a context made before ``fork`` makes the children's renderers
+    hang). :meth:`close` frees it.
+    """
+
+    def __init__(self, options: VideoOptions | None = None) -> None:
+        o = self.options = options or VideoOptions()
+        model = load_model(scene=True)
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), o.width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), o.height)
+        model.vis.quality.offsamples = 0  # no multisampling: 4x MSAA costs ~2.5x per CPU frame
+        self.model = model
+        self._q = vehicle_params(model).qpos_adr
+        self._data = mujoco.MjData(model)
+        cam = self._cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE  # its lookat is set to the vehicle every frame
+        cam.distance, cam.elevation, cam.azimuth = o.distance, o.elevation, o.azimuth
+        self._renderer = mujoco.Renderer(model, o.height, o.width)
+
+    def frame(
+        self,
+        position: np.ndarray,
+        quaternion: np.ndarray,
+        reference: np.ndarray,
+        flown: np.ndarray,
+        prediction: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One (height, width, 3) uint8 RGB frame: the vehicle at ``position`` [m] with
+        ``quaternion`` (w, x, y, z), the camera looking at it; the ``reference`` path, the
+        ``flown`` path and the ``prediction`` (each (m, 3) [m], drawn as given)."""
+        model, data, cam, q = self.model, self._data, self._cam, self._q
+        data.qpos[q : q + 3] = position
+        data.qpos[q + 3 : q + 7] = quaternion
+        mujoco.mj_kinematics(model, data)
+        cam.lookat[:] = position
+        renderer = self._renderer
+        renderer.update_scene(data, camera=cam)
+        scn = renderer.scene
+        for flag in _OFF:
+            scn.flags[flag] = False
+        _add_polyline(scn, reference, REFERENCE_COLOR, REFERENCE_WIDTH_PX)
+        _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
+        if prediction is not None:
+            _add_polyline(scn, prediction, PREDICTION_COLOR, PATH_WIDTH_PX)
+        return renderer.render()
+
+    def close(self) -> None:
+        """Free the OpenGL context (idempotent)."""
+        self._renderer.close()
+
+    def __enter__(self) -> FrameRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def subsampled(points: np.ndarray, most: int = MAX_SEGMENTS) -> np.ndarray:
+    """``points`` (n, 3) with at most ``most + 1`` rows kept evenly, first and last kept."""
+    return points[_subsample(len(points), most)]
+
+
 def frames(result: RunResult, options: VideoOptions) -> Iterator[np.ndarray]:
     """The video's frames, (height, width, 3) uint8 RGB each (see the module docstring)."""
     o = options
-    model = load_model(scene=True)
-    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), o.width)
-    model.vis.global_.offheight = max(int(model.vis.global_.offheight), o.height)
-    model.vis.quality.offsamples = 0  # no multisampling: 4x MSAA costs ~2.5x per CPU frame
-    params = vehicle_params(model)
-    data = mujoco.MjData(model)
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE  # its lookat is set to the vehicle every frame
-    cam.distance, cam.elevation, cam.azimuth = o.distance, o.elevation, o.azimuth
-    q = params.qpos_adr
-    ref = result.r_d[_subsample(len(result.r_d), MAX_SEGMENTS)]
+    ref = subsampled(result.r_d)
     n_phys = result.t_phys.size
     spm = max(1, round(result.mpc_config.ts / result.dt))
-    with mujoco.Renderer(model, o.height, o.width) as renderer:
+    with FrameRenderer(o) as fr:
         for t in o.frame_times(float(result.t_phys[-1]) if n_phys else 0.0):
             i = min(int(np.searchsorted(result.t_phys, t + 1e-9, side="right")) - 1, n_phys - 1)
             i = max(i, 0)
-            data.qpos[q : q + 3] = result.pos[i]
-            data.qpos[q + 3 : q + 7] = result.quat[i]
-            mujoco.mj_kinematics(model, data)
-            cam.lookat[:] = result.pos[i]
-            renderer.update_scene(data, camera=cam)
-            scn = renderer.scene
-            for flag in _OFF:
-                scn.flags[flag] = False
-            _add_polyline(scn, ref, REFERENCE_COLOR, REFERENCE_WIDTH_PX)
-            flown = result.pos[: i + 1][_subsample(i + 1, MAX_SEGMENTS)]
-            _add_polyline(scn, flown, TRAJECTORY_COLOR, PATH_WIDTH_PX)
             k = min(i // spm, len(result.y_pred) - 1)
-            if k >= 0:
-                _add_polyline(scn, result.y_pred[k], PREDICTION_COLOR, PATH_WIDTH_PX)
-            yield renderer.render()
+            yield fr.frame(
+                result.pos[i],
+                result.quat[i],
+                ref,
+                subsampled(result.pos[: i + 1]),
+                result.y_pred[k] if k >= 0 else None,
+            )
 
 
 def _temp_path(path: Path) -> Path:
