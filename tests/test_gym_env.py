@@ -86,9 +86,10 @@ def test_readme_example_runs_in_a_fresh_interpreter(tmp_path):
     t, *rest = res.stdout.split()
     assert float(t) == pytest.approx(1.0)
     # hovering at the origin for 1 s: the error is |r_d(1 s)| of the helix
-    # [2 cos 0.2t, -2 sin 0.2t, 0.3t + 1] (Fig. 7)
-    r1 = np.array([2 * math.cos(0.2), -2 * math.sin(0.2), 1.3])
-    assert float(rest[-2]) == pytest.approx(-np.linalg.norm(r1), abs=2e-3)
+    # [2 cos 0.2t, -2 sin 0.2t, 0.3t + 1] (Fig. 7); the default reward of a step survived with
+    # error e is 1 - e / (e + 1 m)
+    e = np.linalg.norm([2 * math.cos(0.2), -2 * math.sin(0.2), 1.3])
+    assert float(rest[-2]) == pytest.approx(1 - e / (e + 1), abs=2e-3)
     assert rest[-1] == "running"
 
 
@@ -179,12 +180,12 @@ def test_mpc_through_the_env_flies_the_run_trajectory(mode, preview):
     assert np.abs(got.pos - ref.pos).max() <= 1e-9  # the whole 1 kHz trajectory
     assert np.abs(vecs[:K, 0:3] - ref.x[:, 0::2]).max() <= 1e-9  # what the agent was shown
     assert np.abs(got.f_cmd - ref.f_cmd).max() <= 1e-9
-    # the reward: minus the distance to the command at the end of each step, here from the
-    # run's own 1 kHz positions (rows are the state at the start of each physics step)
+    # the reward: 1 - e / (e + 1 m) with e the distance to the command at the end of each
+    # step, here from the run's own 1 kHz positions (rows: the state at the start of each step)
     spm = round(sc.mpc.ts / ref.dt)
     n_end = spm * np.arange(1, K)
     err = np.linalg.norm(ref.pos[n_end] - sc.reference(ref.t_phys[n_end]), axis=1)
-    assert np.abs(rewards[:-1] + err).max() <= 1e-9
+    assert np.abs(rewards[:-1] - (1 - err / (err + 1.0))).max() <= 1e-9
     assert infos[-1]["status"] == "ok" and infos[-1]["t"] == pytest.approx(sc.duration)
     assert vecs[-1][OBS_LAYOUT["t"]][0] == pytest.approx(sc.duration)  # the end, observed
     env.close()
@@ -363,7 +364,7 @@ def test_step_violations_add_up_to_the_run_metrics(kw, vehicle):
     sc = short_spiral(2.0)
     if vehicle is not None:
         sc = dataclasses.replace(sc, conditions=dataclasses.replace(sc.conditions, vehicle=vehicle))
-    env = CascadeEnv(sc, **kw)
+    env = CascadeEnv(sc, floor_z=-math.inf, **kw)  # the weak thrust sinks it below 1 m
     env.reset(seed=0)
     if env.level == "attitude":  # 20 deg about x, beyond phi_max = 12 deg, then level again
         h = math.radians(20.0) / 2
@@ -489,8 +490,188 @@ def test_a_bad_scenario_file_names_its_key(tmp_path):
     p.write_text('base = "spiral"\n[wind]\nseed = -1\n')
     with pytest.raises(ConfigError, match=r"wind.seed must be an integer >= 0, got -1"):
         CascadeEnv(p)
-    with pytest.raises(ConfigError, match=r"render_mode: CascadeEnv has no render modes"):
-        CascadeEnv("pulse", render_mode="human")
+    with pytest.raises(ConfigError, match=r"render_mode must be None or one of human, rgb_array"):
+        CascadeEnv("pulse", render_mode="video")
     env = CascadeEnv("pulse")
     with pytest.raises(ConfigError, match=r"reset options: unknown key 'seeds'"):
         env.reset(options={"seeds": 1})
+
+
+# ------------------------------------------------------------------ the floor
+G = 9.81  # the shipped model's gravity [m/s^2]
+
+
+@pytest.mark.parametrize("mode", ["full", "ideal"])
+def test_zero_thrust_falls_to_the_floor_and_terminates_there(mode):
+    """The spiral starts at rest at the origin, its command never below z = 1 m: the default
+    floor is 1 m below the start. In free fall z(t) = -g t^2 / 2 passes -1 m at 0.452 s, so the
+    step ending at 0.5 s (the 10th of 50 ms) is the first to end below it, at z = -1.226 m."""
+    env = CascadeEnv(short_spiral(4.0), mode=mode)
+    assert env.floor_z == -1.0
+    env.reset(seed=0)
+    steps = []
+    while True:
+        vec, reward, terminated, truncated, info = env.step(np.zeros(3))
+        steps.append((terminated, truncated, reward))
+        if terminated or truncated:
+            break
+    assert len(steps) == 10 and terminated and not truncated
+    assert info["status"] == "diverged" and "floor" in info["diverged_cause"]
+    assert info["t"] == pytest.approx(0.5) and info["diverged_at_s"] == pytest.approx(0.5)
+    assert vec[OBS_LAYOUT["position"]][2] == pytest.approx(-G * 0.5**2 / 2, abs=1e-6)
+    assert vec[OBS_LAYOUT["t"]][0] == pytest.approx(0.5)
+    res = env.result()
+    assert res.status == "diverged" and res.divergence.t == pytest.approx(0.5)
+    assert res.t_phys.size == 500  # the run's logs end where the episode did
+    assert reward < 0 < min(r for *_, r in steps[:-1])  # the crash is penalised
+
+
+def test_the_floor_can_be_set_or_removed_and_is_checked():
+    sc = short_spiral(1.0)
+    env = CascadeEnv(sc, floor_z=-0.5)  # crossed at sqrt(2 * 0.5 / g) = 0.319 s: step 7
+    env.reset(seed=0)
+    n = 0
+    while True:
+        n += 1
+        *_, terminated, truncated, info = env.step(np.zeros(3))
+        if terminated or truncated:
+            break
+    assert n == 7 and info["status"] == "diverged" and info["t"] == pytest.approx(0.35)
+    free = CascadeEnv(sc, floor_z=-math.inf)  # no floor: the 1 s episode runs to its end
+    free.reset(seed=0)
+    for _ in range(20):
+        vec, _, terminated, truncated, info = free.step(np.zeros(3))
+    assert truncated and not terminated and info["status"] == "ok"
+    assert vec[2] == pytest.approx(-G / 2, abs=1e-6)  # fell 4.9 m in 1 s
+    # the pulse hovers at 10 m: its floor is 9 m
+    assert CascadeEnv("pulse").floor_z == 9.0
+    for bad in (0.0, 1.0, math.nan, math.inf, "low", True):
+        with pytest.raises(ConfigError, match=r"floor_z must be a height \[m\] below the start's"):
+            CascadeEnv(sc, floor_z=bad)
+
+
+# ------------------------------------------------------------------ non-finite actions
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan], ids=["inf", "-inf", "nan"])
+@pytest.mark.parametrize("level, index", [("thrust", 0), ("thrust", 2), ("attitude", 0),
+                                          ("attitude", 3)])  # fmt: skip
+def test_a_non_finite_action_terminates_the_episode(level, index, bad):
+    env = CascadeEnv(short_spiral(1.0), level=level)
+    env.reset(seed=0)
+    good = np.array([0.0, 0.0, 9.81]) if level == "thrust" else np.array([9.81, 1.0, 0, 0, 0])
+    before, *_ = env.step(good)
+    action = good.copy()
+    action[index] = bad
+    vec, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated
+    assert info["status"] == "error" and "non-finite" in info["error"]
+    assert np.array_equal(vec, before) and info["t"] == 0.05  # not flown
+    assert reward < 0
+    assert env.result().status == "error"
+
+
+# ------------------------------------------------------------------ the default reward
+def episode_return(env: CascadeEnv, policy) -> tuple[float, int, str]:
+    env.reset(seed=0)
+    total, n = 0.0, 0
+    while True:
+        _, r, terminated, truncated, info = env.step(policy())
+        total, n = total + r, n + 1
+        if terminated or truncated:
+            return total, n, info["status"]
+
+
+def test_hovering_pays_more_than_crashing_early_under_the_default_reward():
+    """The whole spiral (60 s): hovering at the start never tracks (the helix climbs to 19 m
+    away) but survives; falling (zero thrust) or flipping ends the episode in under a second.
+    Surviving must pay more (with -||e|| per step, crashing early paid more: issue 24)."""
+    env = CascadeEnv("spiral")
+    hover = np.array([0.0, 0.0, env.limits.hover_thrust])
+    r_hover, n_hover, s_hover = episode_return(env, lambda: hover)
+    r_fall, n_fall, s_fall = episode_return(env, lambda: np.zeros(3))
+    assert (n_hover, s_hover) == (1200, "ok") and s_fall == "diverged" and n_fall == 10
+    att = CascadeEnv("spiral", level="attitude")
+    r_flip, _, s_flip = episode_return(att, lambda: np.array([13.0, 0.0, 1.0, 0.0, 0.0]))
+    assert s_flip == "diverged"
+    assert r_hover > max(r_fall, r_flip)
+    assert r_fall < 0 and r_flip < 0 < r_hover
+
+
+def test_tracking_reward_is_bounded_and_checks_its_constants():
+    from quadmpc.sim.envs.cascade_env import TrackingReward
+
+    rw = TrackingReward()
+    running = {"status": "running"}
+    for e in (0.0, 0.5, 1.0, 10.0, 1e3):
+        r = rw(np.zeros(24), np.zeros(3), {**running, "tracking_error_m": e})
+        assert 0.0 < r <= 1.0 and r == pytest.approx(1.0 / (1.0 + e))
+    assert rw(None, None, {"status": "ok", "tracking_error_m": 0.0}) == 1.0  # the last step
+    for status in ("diverged", "error"):
+        assert rw(None, None, {"status": status, "tracking_error_m": 0.0}) == -10.0
+    custom = TrackingReward(alive_bonus=2.0, error_scale_m=0.5, termination_penalty=np.float64(3))
+    assert custom(None, None, {**running, "tracking_error_m": 0.5}) == pytest.approx(1.5)
+    assert custom.termination_penalty == 3.0
+    for kw, match in [
+        ({"alive_bonus": 0.5}, r"alive_bonus must be a finite number >= 1, got 0.5"),
+        ({"alive_bonus": math.inf}, r"alive_bonus must be a finite number >= 1"),
+        ({"error_scale_m": 0.0}, r"error_scale_m must be a length > 0 m, got 0.0"),
+        ({"error_scale_m": "1"}, r"error_scale_m must be a length > 0 m"),
+        ({"termination_penalty": -1.0}, r"termination_penalty must be a finite number >= 0"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            TrackingReward(**kw)
+
+
+# ------------------------------------------------------------------ rendering
+def test_rgb_array_renders_the_current_instant_without_changing_the_flight():
+    from quadmpc.sim.output.recorder import REFERENCE_COLOR, TRAJECTORY_COLOR
+
+    assert CascadeEnv.metadata["render_modes"] == ["human", "rgb_array"]
+    env = gymnasium.make(ID, scenario=short_spiral(2.0), render_mode="rgb_array")
+    assert env.metadata["render_fps"] == pytest.approx(20.0)  # one frame per 50 ms step
+    assert "rgb_array" in env.metadata["render_modes"]
+    plain = CascadeEnv(short_spiral(2.0))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.render()  # (gymnasium's OrderEnforcing says so first: ResetNeeded)
+    env.reset(seed=0)
+    plain.reset(seed=0)
+    first = env.render()
+    assert first.shape == (480, 640, 3) and first.dtype == np.uint8
+    push = np.array([1.0, 0.5, 11.0])
+    for _ in range(20):
+        vec, *_ = env.step(push)
+        ref, *_ = plain.step(push)
+        frame = env.render()
+        assert np.array_equal(vec, ref)  # rendering does not touch the simulation
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+    assert np.abs(frame.astype(int) - first.astype(int)).max() > 50  # the view moved
+
+    def near(img, rgb, tol=45):
+        target = np.array([round(255 * c) for c in rgb])
+        return int((np.abs(img.astype(int) - target).max(axis=2) <= tol).sum())
+
+    assert near(frame, REFERENCE_COLOR) > 50 and near(frame, TRAJECTORY_COLOR) > 50
+    assert CascadeEnv(short_spiral(1.0)).render() is None  # no render mode
+    env.close()
+    env.close()
+
+
+def test_check_env_renders_rgb_array():
+    env = gymnasium.make(ID, scenario=short_spiral(1.0), render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    others = [
+        str(w.message) for w in caught if not any(e in str(w.message) for e in EXPECTED_WARNINGS)
+    ]
+    assert others == []
+    env.close()
+
+
+def test_human_mode_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ConfigError, match=r"render_mode='human' needs a display.*rgb_array"):
+        gymnasium.make(ID, scenario="pulse", render_mode="human")
+    env = gymnasium.make(ID, scenario="pulse")  # the modes it can show here: not "human"
+    assert env.metadata["render_modes"] == ["rgb_array"]
+    assert CascadeEnv.metadata["render_modes"] == ["human", "rgb_array"]

@@ -21,6 +21,15 @@ The environment's module (MuJoCo and the cascade) is imported by ``gymnasium.mak
 
 from __future__ import annotations
 
+import os
+import sys
+
+# render_mode "rgb_array" renders offscreen: MuJoCo reads MUJOCO_GL once, at its first import,
+# and its default (GLFW) needs a display and the glfw package, which mujoco-core does not
+# install; Mesa's EGL renders on the CPU with or without a display (as quadmpc run --video).
+if sys.platform.startswith("linux") and "mujoco" not in sys.modules:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 try:
     from gymnasium.envs.registration import register, registry
 except ModuleNotFoundError as exc:  # the extra is not installed

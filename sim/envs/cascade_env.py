@@ -18,9 +18,9 @@ Action (``level``), world frame, SI units, bounds from the run's limits
   quaternion (w, x, y, z), each in ``[-1, 1]``, Box(5); the loop normalises the quaternion
   (an :class:`~quadmpc.sim.control.interface.AttitudeCommand`).
 
-An action outside the Box is clipped to it (``info["action_clipped"]``); a non-finite one (or
-a zero quaternion) is a command the loop refuses: the episode terminates with status
-``"error"``.
+An action outside the Box is clipped to it (``info["action_clipped"]``); a non-finite one (NaN
+or +-inf in any entry, which is not clipped) or a zero quaternion is a command the loop
+refuses: the episode terminates with status ``"error"``.
 
 Observation: float64, shape ``(24 + 3 window,)``, laid out as :data:`OBS_LAYOUT` says::
 
@@ -40,14 +40,23 @@ The quaternion is bounded by [-1, 1], t by [0, duration], the rest is unbounded.
 observation of an episode (after the final step, when no command follows) is the true state
 at the end (a diverged vehicle's last finite observation if the state is no longer finite).
 
-Reward: ``-||p(t') - r_d(t')||`` [m] for the step from t to t' = t + period: the true position
-of the body origin at the end of the step against the command then (the tracking error that
-:mod:`quadmpc.sim.run.metrics` takes its rms of). ``reward_fn(obs, action, info) -> float``
-replaces it (``obs`` the new observation, ``action`` the one applied after clipping, ``info``
-the step's info, which holds the tracking error as ``tracking_error_m``).
+Reward (:class:`TrackingReward`, the default ``reward_fn``): with e = ``||p(t') - r_d(t')||``
+[m] for the step from t to t' = t + period (the true position of the body origin at the end of
+the step against the command then: the tracking error that :mod:`quadmpc.sim.run.metrics`
+takes its rms of), a step the vehicle survives earns ``alive_bonus - e / (e + error_scale_m)``
+(1 - e / (e + 1 m) by default: 1 on the reference, 0.5 at 1 m, above 0 however far), and the
+step that terminates the episode earns ``-termination_penalty`` (-10). Every surviving step
+pays more than 0 and the end of an episode by a crash pays less, so surviving always pays more
+than crashing. ``reward_fn(obs, action, info) -> float`` replaces it (``obs`` the new
+observation, ``action`` the one applied after clipping, ``info`` the step's info, which holds
+the tracking error as ``tracking_error_m``).
 
-``terminated``: the vehicle diverged (flipped, left the 1 km box, MuJoCo's instability) or the
-loop refused the command; ``truncated``: the scenario's duration is reached. ``info``:
+``terminated``: the vehicle diverged (flipped, left the 1 km box, MuJoCo's instability, or went
+below the floor: status ``"diverged"``) or the loop refused the command (status ``"error"``);
+``truncated``: the scenario's duration is reached. The floor (``floor_z``, world z [m]) is by
+default :data:`FLOOR_CLEARANCE_M` below the lowest of the start and the command over the
+episode (-1 m for the spiral, which starts at the origin); it is tested on the true position at
+the end of every step. ``info``:
 
 - ``t`` [s] the new observation's time; ``status`` ``"running"``, then at the end ``"ok"``,
   ``"diverged"`` or ``"error"`` (:attr:`RunResult.status`), with ``error``,
@@ -71,6 +80,21 @@ flies). The same seed gives the same episode, bit for bit.
 
 :meth:`CascadeEnv.result` returns the episode's :class:`~quadmpc.sim.run.cascade.RunResult`
 (for :func:`quadmpc.sim.run.metrics.compute`, the Rerun recorder, the figure writers).
+
+Rendering (``render_mode``, Gymnasium's ``metadata["render_modes"]``; ``render_fps`` is 1 /
+period, 20 for Ts = 50 ms): ``"rgb_array"``: ``render()`` returns the current instant as a
+(480, 640, 3) uint8 RGB frame drawn as ``quadmpc run --video`` draws its frames
+(:class:`quadmpc.sim.output.video.FrameRenderer`: the vehicle, the reference path, the path
+flown so far), with MuJoCo's offscreen renderer (``MUJOCO_GL=egl`` renders on the CPU without a
+display; importing :mod:`quadmpc.sim.envs` sets it on Linux unless it is set or MuJoCo is
+already imported). The OpenGL context is made at the first ``render()``, so an environment
+that is never rendered (Stable-Baselines3 asks for ``"rgb_array"`` by default) needs none.
+``"human"``: MuJoCo's viewer window (``mujoco.viewer.launch_passive``), updated by every
+``step`` and ``render()``; it needs a display (``DISPLAY`` or ``WAYLAND_DISPLAY``) and MuJoCo's
+viewer (``glfw``: ``pip install mujoco``), and the environment refuses the mode at construction
+with a one-line error naming what is missing (:func:`human_unavailable`). The class's
+``metadata["render_modes"]`` lists both; an instance's lists the modes this machine can show
+(``"human"`` only where it can), the ones gymnasium's ``check_env`` tries.
 """
 
 from __future__ import annotations
@@ -78,8 +102,12 @@ from __future__ import annotations
 import dataclasses
 import gc
 import math
+import numbers
+import os
+import sys
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -101,7 +129,16 @@ from quadmpc.sim.run.metrics import THRUST_TOL_N, TILT_TOL_DEG
 from quadmpc.sim.run.plant import BOX_M
 from quadmpc.sim.run.scenarios import Scenario
 
-__all__ = ["LEVELS", "OBS_LAYOUT", "CascadeEnv", "RewardFn"]
+__all__ = [
+    "FLOOR_CLEARANCE_M",
+    "LEVELS",
+    "OBS_LAYOUT",
+    "RENDER_MODES",
+    "CascadeEnv",
+    "RewardFn",
+    "TrackingReward",
+    "human_unavailable",
+]
 
 LEVELS = ("thrust", "attitude")
 """Action levels: a world-frame thrust vector, or collective thrust + attitude quaternion."""
@@ -127,6 +164,63 @@ RewardFn = Callable[[np.ndarray, np.ndarray, dict[str, Any]], float]
 """``reward_fn(obs, action, info) -> float``."""
 
 _RUN_OPTIONS = frozenset(f.name for f in dataclasses.fields(RunSettings))
+
+RENDER_MODES = ("human", "rgb_array")
+"""``render_mode`` values (module docstring)."""
+
+FLOOR_CLEARANCE_M = 1.0
+"""How far [m] the default floor lies below the lowest of the start and the command."""
+
+_TERMINAL = frozenset({"diverged", "error"})
+
+
+def _real(name: str, v: object, lo: float, allowed: str) -> float:
+    """``v`` as a float >= ``lo`` and finite, else a ConfigError naming ``name``."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v >= lo):
+        raise ConfigError(f"{name} must be {allowed}, got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class TrackingReward:
+    """The default reward (module docstring): a bonus for every step survived, less a bounded
+    tracking cost, and a penalty for the step that ends the episode by a crash.
+
+    Parameters
+    ----------
+    alive_bonus
+        Earned by every step the vehicle survives, >= 1: the tracking cost is below 1, so a
+        surviving step always earns more than 0.
+    error_scale_m
+        The tracking error [m] that costs half the bonus's unit: e / (e + error_scale_m), > 0.
+    termination_penalty
+        Paid (as ``-termination_penalty``) by the step that terminates the episode (status
+        ``"diverged"`` or ``"error"``), >= 0.
+    """
+
+    alive_bonus: float = 1.0
+    error_scale_m: float = 1.0
+    termination_penalty: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name, lo, allowed in (
+            ("alive_bonus", 1.0, "a finite number >= 1"),
+            ("termination_penalty", 0.0, "a finite number >= 0"),
+        ):
+            object.__setattr__(
+                self, name, _real(f"TrackingReward {name}", getattr(self, name), lo, allowed)
+            )
+        e = self.error_scale_m
+        if _real("TrackingReward error_scale_m", e, 0.0, "a length > 0 m") <= 0.0:
+            raise ConfigError(f"TrackingReward error_scale_m must be a length > 0 m, got {e!r}")
+        object.__setattr__(self, "error_scale_m", float(e))
+
+    def __call__(self, obs: np.ndarray, action: np.ndarray, info: Mapping[str, Any]) -> float:
+        """The step's reward from ``info``'s ``status`` and ``tracking_error_m``."""
+        if info["status"] in _TERMINAL:
+            return -self.termination_penalty
+        e = info["tracking_error_m"]
+        return self.alive_bonus - e / (e + self.error_scale_m)
 
 
 def load_scenario(scenario: object) -> tuple[Scenario, dict[str, Any]]:
@@ -180,6 +274,28 @@ def _seeded(sc: Scenario, wind_seed: int, sensors_seed: int) -> Scenario:
     return dataclasses.replace(sc, conditions=conditions)
 
 
+def human_unavailable() -> str | None:
+    """Why render_mode ``"human"`` cannot open MuJoCo's viewer here (one line), or None.
+
+    Checked before the viewer is opened: without a display, ``mujoco.viewer.launch_passive``
+    ends the whole process (it cannot be caught)."""
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return (
+            "render_mode='human' needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is "
+            "set; use render_mode='rgb_array' (frames as arrays, no display needed)"
+        )
+    try:
+        import mujoco.viewer  # noqa: F401  (needs glfw, which mujoco-core does not install)
+    except ImportError as exc:
+        return (
+            f"render_mode='human' needs MuJoCo's viewer ({exc}): pip install mujoco; or use "
+            "render_mode='rgb_array'"
+        )
+    return None
+
+
 class CascadeEnv(gymnasium.Env):
     """The MuJoCo cascade stepped one outer-loop period at a time (module docstring).
 
@@ -200,16 +316,21 @@ class CascadeEnv(gymnasium.Env):
         Preview rows (positions r_d(t + i Ts), i = 1..window) in the observation, 0..N (the
         scenario's horizon).
     reward_fn : callable or None
-        ``reward_fn(obs, action, info) -> float`` instead of the negative tracking error.
-    render_mode : None
-        No render modes: record an episode with
+        ``reward_fn(obs, action, info) -> float`` instead of :class:`TrackingReward`'s default
+        (``TrackingReward(termination_penalty=...)`` changes its constants).
+    render_mode : {None, "rgb_array", "human"}
+        What ``render()`` does (module docstring). A whole episode is also recorded with
         ``quadmpc.sim.output.recorder.record(env.unwrapped.result(), path)``.
+    floor_z : float or None
+        The floor's height [m] (world z): the episode terminates (status ``"diverged"``) at
+        the end of the step that leaves the vehicle below it. Below the start's z; ``-inf``:
+        no floor; None: :data:`FLOOR_CLEARANCE_M` below the lowest of the start and the command.
     **run_options
         RunSettings fields as keywords (``mode="ideal"``, ``preview=True``, ...), applied on
         top of ``settings`` or the file's keys.
     """
 
-    metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium's class attribute)
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}  # noqa: RUF012 (gymnasium's)
 
     def __init__(
         self,
@@ -219,15 +340,18 @@ class CascadeEnv(gymnasium.Env):
         window: int = 0,
         reward_fn: RewardFn | None = None,
         render_mode: str | None = None,
+        floor_z: float | None = None,
         **run_options: Any,
     ) -> None:
         if level not in LEVELS:
             raise ConfigError(f"level must be one of {', '.join(LEVELS)}, got {level!r}")
-        if render_mode is not None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(
-                f"render_mode: CascadeEnv has no render modes, got {render_mode!r} (record an "
-                "episode with quadmpc.sim.output.recorder.record(env.unwrapped.result(), path))"
+                f"render_mode must be None or one of {', '.join(RENDER_MODES)}, got {render_mode!r}"
             )
+        no_human = human_unavailable()
+        if render_mode == "human" and no_human is not None:
+            raise ConfigError(no_human)
         if reward_fn is not None and not callable(reward_fn):
             raise ConfigError(
                 f"reward_fn must be a callable (obs, action, info) -> float, got {reward_fn!r}"
@@ -238,8 +362,9 @@ class CascadeEnv(gymnasium.Env):
         cfg = plan.cfg
         if isinstance(window, bool) or not isinstance(window, int) or not 0 <= window <= cfg.N:
             raise ConfigError(f"window must be an integer in [0, N = {cfg.N}], got {window!r}")
-        self.scenario, self.level, self.window, self.reward_fn = sc, level, window, reward_fn
-        self.render_mode = None
+        self.scenario, self.level, self.window = sc, level, window
+        self.reward_fn: RewardFn = TrackingReward() if reward_fn is None else reward_fn
+        self.render_mode = render_mode
         self.limits = Limits(
             mass=cfg.mass, g=cfg.g, f_min=cfg.f_min, f_max=cfg.f_max, phi_max=cfg.phi_max
         )
@@ -247,6 +372,13 @@ class CascadeEnv(gymnasium.Env):
         self.period = plan.cpp * plan.dt
         """The step's period [s] (the outer controller's)."""
         self.ts = cfg.ts
+        # this instance's modes: those this machine can show (check_env tries each)
+        modes = [m for m in RENDER_MODES if m != "human" or no_human is None]
+        self.metadata = {
+            **type(self).metadata,
+            "render_modes": modes,
+            "render_fps": 1 / self.period,
+        }
         f_max = cfg.f_max
         if level == "thrust":
             low, high = [-f_max, -f_max, 0.0], [f_max, f_max, f_max]
@@ -264,6 +396,26 @@ class CascadeEnv(gymnasium.Env):
         n_ticks = -(-plan.K * plan.spm // plan.cpp)
         sp = sc.reference.setpoint(self.period * np.arange(n_ticks))
         self._tick_v, self._tick_a = sp.velocity.tolist(), sp.acceleration.tolist()
+        z0 = sc.r0[2]
+        if floor_z is None:
+            floor_z = min(z0, float(sp.position[:, 2].min())) - FLOOR_CLEARANCE_M
+        elif (
+            isinstance(floor_z, bool)
+            or not isinstance(floor_z, numbers.Real)
+            or math.isnan(floor_z)
+            or floor_z == math.inf
+            or floor_z >= z0
+        ):
+            raise ConfigError(
+                f"floor_z must be a height [m] below the start's z = {z0:g} m (-inf: no floor), "
+                f"got {floor_z!r}"
+            )
+        self.floor_z = float(floor_z)
+        """The floor's height [m] (world z)."""
+        self._ref_path: np.ndarray | None = None  # the reference drawn by render()
+        self._frames: Any = None  # the FrameRenderer, made at the first rgb_array render()
+        self._viewer: Any = None  # MuJoCo's passive viewer (render_mode "human")
+        self._viewer_model: Any = None  # the model it shows (a new episode's is another)
         self.sim: Simulation | None = None
         """The episode's Simulation (None before the first reset)."""
         self.observation: Observation | None = None
@@ -339,10 +491,17 @@ class CascadeEnv(gymnasium.Env):
                 f"got {a.shape}"
             )
         vals = a.tolist()
-        # clipped to the Box in plain floats (min/max keep a NaN, which the loop then refuses)
+        # clipped to the Box in plain floats; a non-finite entry is passed on as it is (an
+        # infinity is no number to clip to the bound), and the loop refuses the command
         box = self._box
+        isfinite = math.isfinite
         clipped = any(v < lo or v > hi for v, (lo, hi) in zip(vals, box, strict=True))
-        applied = np.array([min(max(v, lo), hi) for v, (lo, hi) in zip(vals, box, strict=True)])
+        applied = np.array(
+            [
+                min(max(v, lo), hi) if isfinite(v) else v
+                for v, (lo, hi) in zip(vals, box, strict=True)
+            ]
+        )
         if self.level == "thrust":
             cmd: ThrustCommand | AttitudeCommand = ThrustCommand(thrust=applied)
         else:
@@ -357,6 +516,11 @@ class CascadeEnv(gymnasium.Env):
             if collecting:
                 gc.enable()
         info: dict[str, Any] = {}
+        if obs is not None:
+            z = sim.plant.qpos[sim.plant.params.qpos_adr + 2]
+            if z < self.floor_z:  # the true height at the end of the step
+                sim.diverge(f"below the floor: z = {z:.3f} m < floor_z = {self.floor_z:g} m")
+                obs = None
         if obs is not None:
             t, n1 = obs.t, loop.pending_n
             info["t"], info["status"] = t, "running"
@@ -390,16 +554,74 @@ class CascadeEnv(gymnasium.Env):
         info.update(self._real_thrust(n0, n1))
         self._vec = vec
         out = vec.copy()
-        if self.reward_fn is None:
-            reward = -err
-        else:
-            reward = float(self.reward_fn(out.copy(), applied.copy(), info))
+        reward = float(self.reward_fn(out.copy(), applied.copy(), info))
+        if self._viewer is not None:
+            self._show()
         self._t_obs = time.perf_counter()
         return out, reward, terminated, truncated, info
 
     def close(self) -> None:
-        """End a run in progress (its result says status ``"error"``, "closed"); idempotent."""
+        """End a run in progress (its result says status ``"error"``, "closed"), and close the
+        renderer or the viewer window; idempotent."""
         self._stop("the environment was closed during the run")
+        frames, viewer, self._frames, self._viewer = self._frames, self._viewer, None, None
+        if frames is not None:
+            frames.close()
+        if viewer is not None:
+            viewer.close()
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """``"rgb_array"``: the current instant as a (480, 640, 3) uint8 RGB frame;
+        ``"human"``: the viewer window updated (returns None); no render mode: None (module
+        docstring)."""
+        if self.render_mode is None:
+            return None
+        if self.sim is None:
+            raise RuntimeError("CascadeEnv.render: call reset() first (no episode yet)")
+        if self.render_mode == "human":
+            self._show()
+            return None
+        from quadmpc.sim.output import video  # Rerun's colours and MuJoCo's renderer
+
+        if self._frames is None:
+            try:
+                self._frames = video.FrameRenderer()
+            except Exception as exc:
+                why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                backend = os.environ.get("MUJOCO_GL", "") or "unset"
+                raise ConfigError(
+                    f"render_mode='rgb_array': no OpenGL backend for offscreen rendering "
+                    f"(MUJOCO_GL={backend}: {why}); {video.GL_PACKAGES}, before mujoco is "
+                    "imported"
+                ) from None
+        if self._ref_path is None:
+            t = np.linspace(0.0, self.scenario.duration, video.MAX_SEGMENTS + 1)
+            self._ref_path = self.scenario.reference(t)
+        plant, q = self.sim.plant, self.sim.loop.qlog
+        n = len(q) // 7
+        flown = np.column_stack([q[0::7], q[1::7], q[2::7]]) if n else plant.position()[None]
+        flown = np.vstack([video.subsampled(flown), plant.position()])
+        return self._frames.frame(plant.position(), plant.quaternion(), self._ref_path, flown)
+
+    def _show(self) -> None:
+        """The viewer window shows the plant's state now (render_mode ``"human"``)."""
+        import mujoco
+        import mujoco.viewer
+
+        assert self.sim is not None
+        model, data = self.sim.plant.model, self.sim.plant.data
+        if self._viewer is not None and self._viewer_model is not model:  # a new episode
+            self._viewer.close()
+            self._viewer = None
+        if self._viewer is None:
+            self._viewer = mujoco.viewer.launch_passive(model, mujoco.MjData(model))
+            self._viewer_model = model
+        v = self._viewer
+        with v.lock():
+            v.d.qpos[:] = data.qpos
+            mujoco.mj_kinematics(model, v.d)
+        v.sync()
 
     def result(self) -> RunResult:
         """The episode's RunResult (up to now, when it is still running: that ends it)."""

@@ -698,6 +698,16 @@ class Simulation:
             self._gen.close()
         self._end()
 
+    def diverge(self, cause: str) -> None:
+        """End the run at the pending observation with status ``"diverged"`` and ``cause``: a
+        test of the driver's own, at the controller's period (the Gymnasium environment's
+        floor), recorded as :meth:`Plant.divergence`'s are (``RunResult.divergence``)."""
+        if self._gen is None or self.done:
+            raise RuntimeError("Simulation.diverge: the run has not started or has ended")
+        self.loop._diverged(self.loop.pending_n, cause)
+        self._gen.close()
+        self._end()
+
     def result(self) -> RunResult:
         """The run's :class:`RunResult` (the whole run, or up to where it ended)."""
         if not self.done:
