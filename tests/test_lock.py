@@ -71,13 +71,15 @@ def test_the_environment_is_the_lock():
         except metadata.PackageNotFoundError:
             missing.append(name)
             continue
-        if Version(have) != Version(want):
+        # a local build of the pinned release is that release (torch 2.13.0+cpu: the CPU wheel)
+        if Version(Version(have).public) != Version(want):
             wrong.append(f"{name} {have} (lock: {want})")
     assert not wrong, "installed versions differ from constraints.txt: " + ", ".join(wrong)
     needed = {canonicalize_name(r.name) for r in _project_requirements()}
-    # The test environment is `.[test]`: the core and the test extra must all be there.
+    # The test environment is `.[test,rl]`: the core, the test and the rl extras must be there.
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    core = project["dependencies"] + project["optional-dependencies"]["test"]
+    extras = project["optional-dependencies"]
+    core = project["dependencies"] + extras["test"] + extras["rl"]
     core_names = {canonicalize_name(Requirement(r).name) for r in core}
     assert not (set(missing) & core_names & needed), f"not installed: {sorted(missing)}"
 
