@@ -675,3 +675,52 @@ def test_human_mode_without_a_display_is_a_clear_error(monkeypatch):
     env = gymnasium.make(ID, scenario="pulse")  # the modes it can show here: not "human"
     assert env.metadata["render_modes"] == ["rgb_array"]
     assert CascadeEnv.metadata["render_modes"] == ["human", "rgb_array"]
+
+
+def test_human_mode_shows_every_step_in_mujocos_viewer(monkeypatch):
+    """Where a display and MuJoCo's viewer exist (here a stand-in for mujoco.viewer, which needs
+    glfw and a window): reset and every step show the simulated pose; close closes it."""
+    import types
+
+    import mujoco
+
+    shown, opened = [], []
+
+    class Viewer:
+        def __init__(self, model, data):
+            self.m, self.d, self.closed = model, data, False
+            opened.append(self)
+
+        def lock(self):
+            import contextlib
+
+            return contextlib.nullcontext()
+
+        def is_running(self):
+            return not self.closed
+
+        def sync(self):
+            shown.append(self.d.qpos[:3].copy())
+
+        def close(self):
+            self.closed = True
+
+    fake = types.ModuleType("mujoco.viewer")
+    fake.launch_passive = Viewer
+    monkeypatch.setitem(sys.modules, "mujoco.viewer", fake)
+    monkeypatch.setattr(mujoco, "viewer", fake, raising=False)
+    monkeypatch.setenv("DISPLAY", ":99")
+    env = gymnasium.make(ID, scenario=short_spiral(1.0), render_mode="human")
+    assert env.metadata["render_modes"] == ["human", "rgb_array"]
+    env.reset(seed=0)
+    positions = []
+    for _ in range(3):
+        vec, *_ = env.step(np.array([0.5, 0.0, 11.0]))
+        positions.append(vec[0:3])
+    assert len(shown) == 4 and np.array_equal(shown[0], [0.0, 0.0, 0.0])
+    assert all(np.array_equal(a, b) for a, b in zip(shown[1:], positions, strict=True))
+    assert env.render() is None and len(shown) == 5
+    env.reset(seed=1)  # a new episode's model: a new window, the old one closed
+    assert len(opened) == 2 and opened[0].closed and not opened[1].closed
+    env.close()
+    assert opened[1].closed

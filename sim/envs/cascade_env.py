@@ -467,12 +467,14 @@ class CascadeEnv(gymnasium.Env):
             raise RuntimeError(f"the run ended before its first observation: {sim.result().status}")
         self.observation = obs
         self._vec = self._flatten(obs)
-        self._t_obs = time.perf_counter()
         info = {
             "t": obs.t,
             "status": "running",
             "seeds": {"wind": wind_seed, "sensors": sensors_seed},
         }
+        if self.render_mode == "human":
+            self._show()
+        self._t_obs = time.perf_counter()
         return self._vec.copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -555,7 +557,7 @@ class CascadeEnv(gymnasium.Env):
         self._vec = vec
         out = vec.copy()
         reward = float(self.reward_fn(out.copy(), applied.copy(), info))
-        if self._viewer is not None:
+        if self.render_mode == "human":  # Gymnasium's convention: step shows the new state
             self._show()
         self._t_obs = time.perf_counter()
         return out, reward, terminated, truncated, info
@@ -618,6 +620,8 @@ class CascadeEnv(gymnasium.Env):
             self._viewer = mujoco.viewer.launch_passive(model, mujoco.MjData(model))
             self._viewer_model = model
         v = self._viewer
+        if not v.is_running():  # the user closed the window
+            return
         with v.lock():
             v.d.qpos[:] = data.qpos
             mujoco.mj_kinematics(model, v.d)
