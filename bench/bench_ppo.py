@@ -103,6 +103,7 @@ def main() -> None:
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import VecNormalize
 
     wrapper = (lambda e: gymnasium.wrappers.RescaleAction(e, -1.0, 1.0)) if args.normalize else None
@@ -113,9 +114,10 @@ def main() -> None:
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.steps)
     wall = time.perf_counter() - t0
-    monitor = venv.venv if args.normalize else venv
-    rewards = monitor.envs[0].get_episode_rewards()
-    lengths = monitor.envs[0].get_episode_lengths()
+    mon = (venv.venv if args.normalize else venv).envs[0]
+    while not isinstance(mon, Monitor):  # make_vec_env wraps Monitor, then wrapper_class
+        mon = mon.env
+    rewards, lengths = mon.get_episode_rewards(), mon.get_episode_lengths()
 
     env = CascadeEnv(**KW)
     if args.normalize:
