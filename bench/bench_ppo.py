@@ -12,8 +12,8 @@ rms tracking error, with the training's wall time.
 ``--normalize`` wraps the env in gymnasium's ``RescaleAction`` to [-1, 1] and SB3's
 ``VecNormalize`` (observations and rewards), the usual set-up for PPO on continuous control.
 
-Usage: python bench/bench_ppo.py [--steps N] [--seed S] [--normalize] [--threads T]
-[--out FILE.json]
+Usage: python bench/bench_ppo.py [--steps N] [--seed S] [--normalize] [--alive-bonus B]
+[--threads T] [--out FILE.json]
 (needs the rl extra: pip install -e '.[gym,rl]')
 """
 
@@ -34,7 +34,7 @@ import numpy as np
 import quadmpc.sim.envs  # noqa: F401  (registers the id)
 from quadmpc.sim.control import builtin
 from quadmpc.sim.control.interface import Observation, Reference, State
-from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv
+from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv, TrackingReward
 from quadmpc.sim.run import cascade
 
 ID = "quadmpc/Cascade-v0"
@@ -93,6 +93,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--normalize", action="store_true")
+    ap.add_argument("--alive-bonus", type=float, default=None, help="TrackingReward alive_bonus")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1: fastest here)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
@@ -106,6 +107,8 @@ def main() -> None:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import VecNormalize
 
+    if args.alive_bonus is not None:
+        KW["reward_fn"] = TrackingReward(alive_bonus=args.alive_bonus)
     wrapper = (lambda e: gymnasium.wrappers.RescaleAction(e, -1.0, 1.0)) if args.normalize else None
     venv = make_vec_env(ID, n_envs=1, seed=args.seed, env_kwargs=KW, wrapper_class=wrapper)
     if args.normalize:
@@ -137,6 +140,7 @@ def main() -> None:
         "steps": args.steps,
         "seed": args.seed,
         "normalize": args.normalize,
+        "alive_bonus": args.alive_bonus,
         "torch_threads": args.threads,
         "train_wall_s": wall,
         "train_episodes": len(rewards),
