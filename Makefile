@@ -17,7 +17,7 @@ export PIP_CONSTRAINT := $(abspath $(LOCK))
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet 'pip==$(PIP_VERSION)'
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,rl]'
 	touch $(STAMP)
 
 # The set-up alone: the environment of `make run` and `make test`, nothing run
