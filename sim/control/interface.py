@@ -412,7 +412,8 @@ def _check_collective(value: object, limits: Limits) -> float:
         if 0.0 <= f <= top:  # NaN fails too
             return f
     what = f"a collective thrust in [0, {top:g}] N ({THRUST_FACTOR_MAX:g} f_max; rotors push)"
-    raise CommandError(f"thrust must be {what}, got {value!r}")
+    got = f"a non-finite {value!r}" if is_real(value) and not math.isfinite(value) else repr(value)
+    raise CommandError(f"thrust must be {what}, got {got}")
 
 
 def _check_quaternion(value: object) -> tuple[float, float, float, float]:

@@ -628,14 +628,18 @@ def run(
     update = ctrl.update
     clock = time.perf_counter
     obs = sim.start()
-    while obs is not None:
-        t0 = clock()
-        try:
-            cmd = update(obs)
-        except USER_ERRORS as exc:  # the user's code: any error ends the run, as a status
-            sim.fail(f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
-            break
-        obs = sim.send(cmd, clock() - t0)
+    try:
+        while obs is not None:
+            t0 = clock()
+            try:
+                cmd = update(obs)
+            except USER_ERRORS as exc:  # the user's code: any error ends the run, as a status
+                sim.fail(f"controller raised {type(exc).__name__}: {exc}{_where(exc)}")
+                break
+            obs = sim.send(cmd, clock() - t0)
+    except BaseException:  # Ctrl-C, the CLI's SIGTERM: the run ends with the process's state
+        sim.close()
+        raise
     return sim.result()
 
 
@@ -745,6 +749,13 @@ class Simulation:
             raise RuntimeError("Simulation.diverge: the run has not started or has ended")
         self.loop._diverged(self.loop.pending_n, cause)
         self._gen.close()
+        self._end()
+
+    def close(self) -> None:
+        """End the run where it is, with no result (an interrupt): the loop is closed and
+        Python's garbage collector runs again, as after the run's end."""
+        if self._gen is not None:
+            self._gen.close()
         self._end()
 
     def result(self) -> RunResult:
