@@ -279,6 +279,88 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
     assert list(tmp_path.iterdir()) == []
 
 
+# A recording whose file writer stalls. Rerun 0.41's writer can die on a full disk with a flush
+# request still queued, and then flush() (timeout 1e38 by default) waits forever: seen in about 1
+# of 30 runs of `quadmpc run spiral --mode ideal --record` onto a 2 MB tmpfs (its stack: the main
+# thread in RecordingStream.flush). The same wait is made certain here: the recording's
+# temporary file is a pipe whose reader opens it and never reads, so the writer blocks once the
+# pipe is full. The command runs as main() in a fresh process (`-c` below).
+STALLED_WRITER = """
+import os, sys, threading
+from quadmpc.sim.cli import main
+from quadmpc.sim.output import recorder
+
+recorder.WRITE_STALL_S = float(os.environ["STALL_S"])
+held = []
+
+def pipe_nobody_reads(path):
+    p = path.with_name(f".{path.name}.pipe.tmp")
+    os.mkfifo(p)
+    threading.Thread(target=lambda: held.append(open(p, "rb")), daemon=True).start()
+    return p
+
+recorder._temp_path = pipe_nobody_reads
+sys.exit(main(sys.argv[1:]))
+"""
+
+STALL_ARGS = {
+    "record": [],
+    # no viewer at that port: the live recorder writes the file alone
+    "live-file": ["--connect", "rerun+http://127.0.0.1:9/proxy"],
+}
+
+
+def _stalled(tmp_path, short_toml, extra, stall_s):
+    argv = ["run", "--config", str(short_toml), "--out", str(tmp_path / "out"), *extra]
+    argv += ["--record", str(tmp_path / "r.rrd")]
+    return subprocess.Popen(
+        [sys.executable, "-c", STALLED_WRITER, *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(STALL_S=str(stall_s), RUST_LOG="off"),  # rerun is imported before main()
+    )
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes")
+@pytest.mark.parametrize("how", sorted(STALL_ARGS))
+def test_a_stalled_recording_ends_in_the_write_error_not_a_hang(tmp_path, short_toml, how):
+    """A writer that makes no progress for WRITE_STALL_S (2 s here): exit 1 within a bounded
+    time (60 s, loaded machine included), one error line naming the recording, the run folder
+    kept, nothing left beside it."""
+    proc = _stalled(tmp_path, short_toml, STALL_ARGS[how], 2.0)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, err
+    (line,) = [ln for ln in err.splitlines() if ln.startswith("quadmpc: error:")]
+    assert f"cannot write the recording {tmp_path / 'r.rrd'}" in line, err
+    assert "stalled" in line and "Traceback" not in err, err
+    assert (tmp_path / "out" / SHORT_RUN / "metrics.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.toml"]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes")
+def test_sigterm_ends_a_stalled_recording(tmp_path, short_toml):
+    """SIGTERM while the command waits on a stalled writer (one that would stall for 10 min)
+    ends it with 143 within 30 s, and removes the temporary file."""
+    proc = _stalled(tmp_path, short_toml, [], 600.0)
+    try:
+        deadline = time.monotonic() + 60
+        while not any(p.name.endswith(".pipe.tmp") for p in tmp_path.iterdir()):
+            assert proc.poll() is None and time.monotonic() < deadline, "no recording started"
+            time.sleep(0.05)
+        time.sleep(1.0)  # the writer is blocked by now (the pipe holds 64 KiB)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "terminated" in err and "Traceback" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.toml"]
+
+
 # ----------------------------------------------------------------------------- 7: SIGTERM
 @pytest.mark.skipif(not hasattr(signal, "SIGTERM") or os.name != "posix", reason="POSIX signals")
 def test_sigterm_while_writing_cleans_up_like_sigint(tmp_path):

@@ -85,7 +85,7 @@ import threading
 import time
 import uuid
 import warnings
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -124,6 +124,16 @@ A peer that accepts the TCP connection and never answers makes ``disconnect`` bl
 Rerun 0.41; it then runs on in a daemon thread and Rerun's at-exit flush is unregistered, so the
 process can still end. (A file sink on the same stream would then never get its footer: while
 streaming, :class:`LiveRecorder` writes its file with :func:`record` instead.)"""
+
+WRITE_STALL_S: Final[float] = 15.0
+"""How long writing a recording file may go without a byte written before it has failed [s].
+
+Every wait on Rerun's file writer (``flush``, the closing ``disconnect``) runs in a daemon
+thread and lasts as long as the file keeps growing; this long without growth, the write has
+failed (then reported as the disk's error, e.g. ENOSPC naming the file). Rerun 0.41's file
+writer can die on a full disk with a flush request still queued, and ``flush()`` (whose
+``timeout_sec`` defaults to 1e38) would then wait forever. Waiting in a thread also leaves the
+main thread free to take SIGINT and SIGTERM."""
 
 FLOOR_GEOM: Final[str] = "floor"
 """Name of the floor plane in ``scene.xml``; ``world/ground`` is drawn at its height."""
@@ -797,8 +807,7 @@ def record(
         with _strict():
             _send_result(rec, result, scene)
         try:  # the file writer's errors surface here, as RuntimeError without the cause
-            rec.flush()
-            rec.disconnect()
+            _write_out(rec, tmp)
             os.replace(tmp, path)
         except (RuntimeError, OSError) as exc:
             err = _write_error(path, exc)  # probe while the partial file holds its space
@@ -808,6 +817,16 @@ def record(
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _write_out(rec: rr.RecordingStream, tmp: Path) -> None:
+    """Flush ``rec`` into its file sink ``tmp`` and close it, each wait bounded by
+    :data:`WRITE_STALL_S` without growth of ``tmp``; RuntimeError if the writer stalled."""
+    for what, call in (("flush", rec.flush), ("close", rec.disconnect)):
+        if not _wait_on_rerun(rec, call, WRITE_STALL_S, watch=tmp):
+            raise RuntimeError(
+                f"Rerun's file writer stalled: no byte written for {WRITE_STALL_S:g} s ({what})"
+            )
 
 
 _probe_write = os.write  # module-level so that tests can make the disk look full
@@ -839,47 +858,82 @@ def _write_error(path: Path, exc: BaseException) -> BaseException:
         return OSError(code, os.strerror(code), str(path))
     finally:
         probe.unlink(missing_ok=True)
-    return OSError(errno.EIO, f"recording {path}: {exc}", str(path))
+    return OSError(errno.EIO, str(exc), str(path))
 
 
 def _close_quietly(rec: rr.RecordingStream) -> None:
+    """Close ``rec`` after a failure, waiting at most :data:`DISCONNECT_TIMEOUT_S`; errors
+    are ignored (the original error matters, not a second one while cleaning up)."""
+    _disconnect_bounded(rec, DISCONNECT_TIMEOUT_S)
+
+
+# ----------------------------------------------------------------------------- bounded waits
+_STUCK: list[rr.RecordingStream] = []  # streams with a call that never returned (kept alive)
+
+
+def _wait_on_rerun(
+    rec: rr.RecordingStream,
+    call: Callable[[], object],
+    limit_s: float,
+    watch: Path | None = None,
+) -> bool:
+    """Run a blocking Rerun call on ``rec`` in a daemon thread; whether it returned in time.
+
+    It has ``limit_s`` [s] in all, or, with ``watch`` (the file being written), as long as that
+    file grows, until ``limit_s`` pass without growth. The caller's thread waits on an event, so
+    SIGINT/SIGTERM still reach it (a native call in the main thread would hold them back). If
+    the call has not returned in time, ``rec`` is kept referenced (dropping it would run the
+    same blocking close) and Rerun's at-exit handler, which would flush it forever, is
+    unregistered, so the process can still end. An exception of the call is raised here.
+    """
+    done = threading.Event()
+    error: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            call()
+        except BaseException as exc:  # handed to the waiting thread
+            error.append(exc)
+        finally:
+            done.set()
+
+    threading.Thread(target=target, name="quadmpc-rerun-wait", daemon=True).start()
+    size, since = _size(watch), time.monotonic()
+    while not done.wait(min(0.2, limit_s)):
+        now = _size(watch)
+        if watch is not None and now != size:
+            size, since = now, time.monotonic()
+        elif time.monotonic() - since >= limit_s:
+            _STUCK.append(rec)
+            rr.unregister_shutdown()
+            return False
+    if error:
+        raise error[0]
+    return True
+
+
+def _size(path: Path | None) -> int:
+    """Size of ``path`` in bytes; -1 without a file."""
     try:
-        rec.disconnect()
-    except Exception:  # the original error matters, not a second one while cleaning up
-        pass
-
-
-# ----------------------------------------------------------------------------- live
-_STUCK: list[rr.RecordingStream] = []  # streams whose disconnect never returned (kept alive)
+        return -1 if path is None else path.stat().st_size
+    except OSError:
+        return -1
 
 
 def _disconnect_bounded(rec: rr.RecordingStream, timeout_s: float) -> bool:
     """``rec.disconnect()``, waited for at most ``timeout_s`` [s]; whether it returned.
 
     Rerun 0.41's ``disconnect`` blocks forever on a peer that accepted the connection and never
-    answers. It runs here in a daemon thread; if it has not returned in time the stream is kept
-    referenced (dropping it would run the same blocking close) and Rerun's at-exit handler,
-    which would flush it forever, is unregistered, so the process can exit. Errors are ignored
-    (the caller reports the viewer's failure once).
+    answers, and on a file writer that stalled: see :func:`_wait_on_rerun`. Errors are ignored
+    (the caller reports the failure once).
     """
-    done = threading.Event()
-
-    def target() -> None:
-        try:
-            rec.disconnect()
-        except Exception:  # reported by the caller as the viewer's failure
-            pass
-        finally:
-            done.set()
-
-    threading.Thread(target=target, name="quadmpc-rerun-disconnect", daemon=True).start()
-    if done.wait(timeout_s):
+    try:
+        return _wait_on_rerun(rec, rec.disconnect, timeout_s)
+    except Exception:  # reported by the caller as the viewer's (or the file's) failure
         return True
-    _STUCK.append(rec)
-    rr.unregister_shutdown()
-    return False
 
 
+# ----------------------------------------------------------------------------- live
 def _viewer_address(url: str) -> tuple[str, int]:
     """Host and port of a Rerun gRPC URL (``rerun+http://host:port/proxy``)."""
     parts = urlsplit(url)
@@ -1183,28 +1237,30 @@ class LiveRecorder:
         except BaseException:
             self.close()
             raise
-        wait_s = self.flush_timeout_s
         if self.streaming:
+            wait_s = self.flush_timeout_s
+            flush = functools.partial(rec.flush, timeout_sec=wait_s)
             try:
-                rec.flush(timeout_sec=self.flush_timeout_s)
+                if not _wait_on_rerun(rec, flush, wait_s + DISCONNECT_TIMEOUT_S):
+                    raise RuntimeError(f"no answer in {wait_s:g} s")
             except Exception as e:
                 self._warn(f"the viewer at {self.url} did not take all data ({e})")
                 wait_s = DISCONNECT_TIMEOUT_S  # the peer is stuck: do not wait on it again
-        else:
-            try:
-                rec.flush()
-            except RuntimeError as exc:  # the file sink failed: name the cause, not Rerun's
-                assert self.path is not None  # a stream without a viewer has a file
-                err = _write_error(self.path, exc)  # probe while the partial file holds space
-                self.close()
-                raise err from exc
-        self.rec = None
-        if not _disconnect_bounded(rec, wait_s):
-            self._warn(f"the viewer at {self.url} does not close the connection")
-        if self.path is None:
-            return None
-        if self._tmp is None:  # streaming: the file is not tied to the viewer's connection
+            self.rec = None  # (SIGINT/SIGTERM before here: __exit__ closes it, bounded)
+            if not _disconnect_bounded(rec, wait_s):
+                self._warn(f"the viewer at {self.url} does not close the connection")
+            if self.path is None:
+                return None
+            # the file is not tied to the viewer's connection: written on a stream of its own
             return record(result, self.path, app_id=self._app_id, model=self._model)
+        assert self.path is not None and self._tmp is not None  # no viewer: a file sink
+        try:
+            _write_out(rec, self._tmp)
+        except RuntimeError as exc:  # the file sink failed: name the cause, not Rerun's
+            err = _write_error(self.path, exc)  # probe while the partial file holds space
+            self.close()
+            raise err from exc
+        self.rec = None
         os.replace(self._tmp, self.path)
         return self.path
 
@@ -1247,10 +1303,7 @@ class LiveRecorder:
         """Close the stream without finishing: the temporary file is removed, nothing moved."""
         if self.rec is not None:
             rec, self.rec = self.rec, None
-            if self.streaming:
-                _disconnect_bounded(rec, DISCONNECT_TIMEOUT_S)
-            else:
-                _close_quietly(rec)
+            _close_quietly(rec)
         if self._tmp is not None:
             self._tmp.unlink(missing_ok=True)
 
