@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -675,8 +676,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     serve = _serve_options_of(args)
     video = _video_plan(args, len(todo))
     live = None
+    announce = None if serve is None else _announcer(serve)
     if serve is not None:
-        live = {"connect": serve.local_grpc_url}
+        # the URL is announced once the server holds the run's start (or when serving it)
+        live = {"connect": serve.local_grpc_url, "on_streaming": announce}
     elif args.spawn:
         live = {"spawn": True}
     elif args.connect is not None:
@@ -700,7 +703,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         code = _run_all(args, todo, settings, live, video)
         if server is None:
             return code
-        return _keep_serving(server, serve, code, "the finished run")
+        return _keep_serving(server, serve, code, "the finished run", announce)
     finally:
         if server is not None:
             server.stop()
@@ -761,23 +764,40 @@ def _serve_options_of(args: argparse.Namespace) -> Any:
     return opts
 
 
-def _start_server(serve: Any, recording: Path | None = None) -> Any:
+def _start_server(serve: Any, recording: Path | list[Path] | None = None) -> Any:
     """Start the web viewer; once it listens, warn (one line) about an address beyond this
-    machine and print the one line with the URL (standard output)."""
+    machine. The URL line is :func:`_announcer`'s."""
     from quadmpc.sim.output.serve import WebViewer
 
     server = WebViewer(serve, recording=recording).start()
     line = serve.warning()
     if line is not None:
         warnings.warn(line, stacklevel=1)
-    print(f"quadmpc: web viewer at {serve.url}", flush=True)
     return server
 
 
-def _keep_serving(server: Any, serve: Any, code: int, what: str) -> int:
-    """Serve until Ctrl-C (130), SIGTERM (143) or ``--serve-for``; then ``code``."""
+def _announcer(serve: Any) -> Callable[[], None]:
+    """A function that prints the one line with the URL (standard output), the first time it
+    is called: once the server holds a recording, so that a browser opened at once shows it
+    (a viewer that finds the server empty shows Rerun's welcome page until data come)."""
+    said: list[bool] = []
+
+    def announce() -> None:
+        if not said:
+            said.append(True)
+            print(f"quadmpc: web viewer at {serve.url}", flush=True)
+
+    return announce
+
+
+def _keep_serving(
+    server: Any, serve: Any, code: int, what: str, announce: Callable[[], None]
+) -> int:
+    """Serve until Ctrl-C (130), SIGTERM (143) or ``--serve-for``; then ``code``. The URL line
+    is printed by then (``announce``); the status line on standard error does not repeat it."""
+    announce()
     how = "until Ctrl-C" if serve.serve_for_s is None else f"for {serve.serve_for_s:g} s"
-    print(f"quadmpc: serving {what} at {serve.url} {how}", file=sys.stderr, flush=True)
+    print(f"quadmpc: serving {what} {how}", file=sys.stderr, flush=True)
     try:
         ended = not server.wait(serve.serve_for_s)
     except KeyboardInterrupt:
@@ -879,7 +899,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         return subprocess.call([str(rerun_executable()), str(args.file)])
     server = _start_server(serve, args.file)
     try:
-        return _keep_serving(server, serve, 0, str(args.file))
+        return _keep_serving(server, serve, 0, str(args.file), _announcer(serve))
     finally:
         server.stop()
 

@@ -3,10 +3,17 @@
 The browser is Debian's ``chromium`` (``make test`` installs it when missing), driven by
 playwright through its executable path (no browser download), with Chromium's software
 rasteriser (SwiftShader) for the viewer's WebGL. Two page loads in all: one against a live
-run's server, one against ``view --serve`` of the recording that run saved. Each screenshot
-must show the 3D view with the flown path: the left half of the page (the default blueprint's
-3D view) holds many pixels of the path's colour (:data:`TRAJECTORY_COLOR`, orange) and is not
-blank. Every command runs as a user runs it: ``.venv/bin/quadmpc`` in a fresh process.
+run's server, one against ``view --serve`` of the recording that run saved. Nothing waits a
+fixed time: each page is followed by what it reports (Rerun's Viewer Control state, read
+through the page's ``window._handle``): its app started, the recording's last time received
+and the time cursor at the run's last time (read from the saved file), then screenshots until
+the path is drawn. A page whose data source failed (one that came up before its server) or
+that shows no recording for :data:`NO_RECORDING_RELOAD_S` is reloaded; all within
+:data:`PAGE_DEADLINE_S`, and a failure says what the page reported and the viewer's log. Each
+screenshot must show the 3D view with the flown path: the left half of the page (the default
+blueprint's 3D view) holds many pixels of the path's colour (:data:`TRAJECTORY_COLOR`, orange)
+and is not blank. Every command runs as a user runs it: ``.venv/bin/quadmpc`` in a fresh
+process.
 
 Under CI (``CI=true``) a missing chromium FAILS the browser tests: they never pass by skipping.
 """
@@ -35,7 +42,6 @@ CHROMIUM_ARGS = [
     "--enable-unsafe-swiftshader",
     "--ignore-gpu-blocklist",
 ]
-RENDER_TIMEOUT_S = 90.0
 VIEWPORT = {"width": 960, "height": 600}
 PATH_RGB = np.array([round(255 * c) for c in TRAJECTORY_COLOR])
 
@@ -109,41 +115,187 @@ def _path_pixels(png: Path) -> tuple[int, float]:
     return int(close.sum()), float(view.mean(axis=2).std())
 
 
-def _shoot(browser, urls: list[str], pngs: list[Path]) -> list[int]:
-    """Open every URL at once (the pages load side by side), wait until each has drawn the
-    recording (the path's colour in its 3D view), keep the screenshots; path pixels of each.
+# What the page reports. Rerun's web page keeps the viewer's handle as `window._handle` once its
+# app has started; `viewer_state()` is the Viewer Control API's state (protobuf), and
+# `viewer_control(ViewerControlRequest{get_viewer_logs: {}})` its log (field 2, an empty body).
+STATE_JS = "() => window._handle ? Array.from(window._handle.viewer_state()) : null"
+LOGS_JS = (
+    "async () => window._handle ? "
+    "Array.from(await window._handle.viewer_control(new Uint8Array([0x12, 0x00]))) : null"
+)
+PAGE_DEADLINE_S = 300.0
+"""Everything a page must do, on a loaded 2-core machine (load average 6-9 seen): start the app,
+receive the whole recording, draw it. The pages load side by side within it."""
+NO_RECORDING_RELOAD_S = 60.0
+"""An app that started and shows no recording this long (its source failed, or it came up
+before its server) is reloaded, at most :data:`MAX_RELOADS` times."""
+MAX_RELOADS = 3
 
-    A screenshot waits for the page's next frame, which the software-rendered WebGL of a
-    headless Chromium can hold back for tens of seconds on a loaded machine (seen once in a
-    full xdist run: Playwright's 30 s per screenshot ran out); such a screenshot is taken again
-    at the next round, within the same overall RENDER_TIMEOUT_S."""
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-    pages = [browser.new_page(viewport=VIEWPORT) for _ in urls]
+def _fields(buf: bytes) -> list[tuple[int, object]]:
+    """One level of a protobuf message: (field number, int or bytes) pairs."""
+
+    def varint(i: int) -> tuple[int, int]:
+        v = shift = 0
+        while True:
+            b = buf[i]
+            i += 1
+            v |= (b & 0x7F) << shift
+            shift += 7
+            if b < 0x80:
+                return v, i
+
+    out, i = [], 0
+    while i < len(buf):
+        key, i = varint(i)
+        field, wire = key >> 3, key & 7
+        if wire == 0:
+            value, i = varint(i)
+        elif wire == 2:
+            n, i = varint(i)
+            value, i = buf[i : i + n], i + n
+        elif wire in (1, 5):
+            n = 8 if wire == 1 else 4
+            value, i = buf[i : i + n], i + n
+        else:
+            raise ValueError(f"protobuf wire type {wire}")
+        out.append((field, value))
+    return out
+
+
+def _recordings(state: bytes) -> dict[str, tuple[int | None, int | None]]:
+    """The page's open recordings: store id -> (last time received, time cursor) on
+    ``sim_time`` [ns] (None: none yet). GetViewerStateResponse: recordings = 3; ViewerRecording:
+    store_id = 1, timelines = 2, current_time = 3; ViewerTimeline: timeline = 1 (name = 1),
+    time_range = 3 (end = 2); TimeCursor: timeline = 1, time = 3 (time = 1)."""
+    out = {}
+    for f, rec in _fields(state):
+        if f != 3:
+            continue
+        store, end, cursor = "", None, None
+        for g, v in _fields(rec):
+            if g == 1:
+                store = v.decode()
+            elif g == 2:
+                tl = dict(_fields(v))
+                if dict(_fields(tl.get(1, b""))).get(1) == b"sim_time" and 3 in tl:
+                    end = dict(_fields(tl[3])).get(2, 0)
+            elif g == 3:
+                tc = dict(_fields(v))
+                if dict(_fields(tc.get(1, b""))).get(1) == b"sim_time" and 3 in tc:
+                    cursor = dict(_fields(tc[3])).get(1, 0)
+        if store.startswith("Recording:quadmpc:"):
+            out[store] = (end, cursor)
+    return out
+
+
+def _log_lines(logs: bytes) -> list[str]:
+    """GetViewerLogsResponse (the response's field 2): entries = 1; level = 2, message = 4."""
+    (body,) = [v for f, v in _fields(logs) if f == 2] or [b""]
+    lines = []
+    for f, entry in _fields(body):
+        if f == 1:
+            e = dict(_fields(entry))
+            lines.append(f"{e.get(2, b'').decode()}: {e.get(4, b'').decode(errors='replace')}")
+    return lines
+
+
+def _last_time_ns(rrd: Path) -> int:
+    """The last ``sim_time`` [ns] in a recording file, read with Rerun's own reader."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from rerun.chunk import RrdReader
+
+    last = 0
+    for chunk in RrdReader(rrd).stream():
+        batch = chunk.to_record_batch()
+        if "sim_time" in batch.schema.names:
+            v = pc.max(batch.column("sim_time").cast(pa.int64())).as_py()
+            last = max(last, v or 0)
+    return last
+
+
+class _Page:
+    """One page and what it reported: the app started, the whole recording received (its last
+    time on ``sim_time`` and the time cursor at ``end_ns``), then drawn."""
+
+    def __init__(self, browser, url: str, end_ns: int, png: Path) -> None:
+        self.page, self.url, self.end_ns, self.png = (
+            browser.new_page(viewport=VIEWPORT),
+            url,
+            end_ns,
+            png,
+        )
+        self.reloads, self.count, self.done = 0, 0, False
+        self.seen: dict[str, tuple[int | None, int | None]] = {}
+        self.logs: list[str] = []
+        self._open()
+
+    def _open(self) -> None:
+        self.page.goto(self.url, wait_until="commit")
+        self.started = None  # when the app first answered
+
+    def step(self) -> None:
+        """One round: read the state; reload a page with no recording; once the page holds the
+        whole recording, screenshot it until the path's pixels are many and stable."""
+        from playwright.sync_api import Error as PlaywrightError
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+        try:
+            state = self.page.evaluate(STATE_JS, None)
+        except PlaywrightError:  # a navigation in progress: the next round
+            return
+        if state is None:
+            return
+        now = time.monotonic()
+        self.started = self.started or now
+        self.seen = _recordings(bytes(state))
+        if not self.seen:
+            logs = self.page.evaluate(LOGS_JS, None)
+            self.logs = _log_lines(bytes(logs or []))
+            failed = any("Data source failed" in ln for ln in self.logs)
+            if (
+                failed or now - self.started > NO_RECORDING_RELOAD_S
+            ) and self.reloads < MAX_RELOADS:
+                self.reloads += 1
+                self._open()
+            return
+        if not any(
+            (e or 0) >= self.end_ns and (c or 0) >= self.end_ns for e, c in self.seen.values()
+        ):
+            return  # still receiving: the data's last time, or the cursor, short of the end
+        try:
+            self.page.screenshot(path=str(self.png), timeout=30_000)
+        except PlaywrightTimeout:
+            return  # no frame yet (software rendering on a loaded machine): the next round
+        n = _path_pixels(self.png)[0]
+        # drawn: many path pixels, and no more than a round earlier (the whole path)
+        self.done = n > 400 and n <= self.count * 1.02
+        self.count = n
+
+    def report(self) -> str:
+        return (
+            f"{self.url}: {self.reloads} reload(s), recordings (last time, cursor) [ns] "
+            f"{self.seen or 'none'}, expected {self.end_ns}; path pixels {self.count}; "
+            f"viewer log {self.logs}"
+        )
+
+
+def _shoot(browser, urls: list[str], ends_ns: list[int], pngs: list[Path]) -> list[_Page]:
+    """Open every URL at once (the pages load side by side) and follow each by what it reports
+    (:class:`_Page`) until all are drawn or :data:`PAGE_DEADLINE_S` has passed."""
+    pages = [_Page(browser, u, e, p) for u, e, p in zip(urls, ends_ns, pngs, strict=True)]
     try:
-        for page, url in zip(pages, urls, strict=True):
-            page.goto(url, wait_until="commit")
-        counts = [0] * len(urls)
-        settled = [False] * len(urls)
-        deadline = time.monotonic() + RENDER_TIMEOUT_S
-        while not all(settled) and time.monotonic() < deadline:
+        deadline = time.monotonic() + PAGE_DEADLINE_S
+        while not all(p.done for p in pages) and time.monotonic() < deadline:
             time.sleep(1.0)
-            for j, (page, png) in enumerate(zip(pages, pngs, strict=True)):
-                if settled[j]:
-                    continue
-                left_ms = (deadline - time.monotonic()) * 1000.0
-                try:
-                    page.screenshot(path=str(png), timeout=max(1000.0, left_ms))
-                except PlaywrightTimeout:
-                    continue  # no frame yet: the next round (or the deadline) decides
-                n = _path_pixels(png)[0]
-                # drawn: many path pixels, and no more than a second earlier (the whole path)
-                settled[j] = n > 400 and n <= counts[j] * 1.02
-                counts[j] = n
-        return counts
+            for p in pages:
+                if not p.done:
+                    p.step()
+        return pages
     finally:
-        for page in pages:
-            page.close()
+        for p in pages:
+            p.page.close()
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +340,10 @@ def served(tmp_path_factory, browser):
         procs.append(_start([*view_args, "--grpc-port", str(_free_port())], tmp))
         view_url = _url(_read_until(procs[1].stdout, "web viewer at"))
         children = [_children(p.pid) for p in procs]
-        pixels = _shoot(browser, [_url(run_out), view_url], [tmp / "live.png", tmp / "view.png"])
+        end = _last_time_ns(tmp / "run.rrd")  # what a page must report as received
+        pages = _shoot(
+            browser, [_url(run_out), view_url], [end, end], [tmp / "live.png", tmp / "view.png"]
+        )
         run_code, run_rest = _stop(procs[0], signal.SIGINT)
         view_code, view_err = _stop(procs[1], signal.SIGTERM)
     finally:
@@ -207,7 +362,7 @@ def served(tmp_path_factory, browser):
         "run_files": run_files,
         "rrd": rrd_when_serving,
         "children": children,
-        "pixels": pixels,
+        "pages": pages,
         "codes": (run_code, view_code),
         "view_stderr": view_err,
     }
@@ -230,13 +385,16 @@ def test_run_serve_writes_files_before_serving(served):
 
 
 def test_live_run_in_browser_shows_flown_path(served):
-    """Headless Chromium draws the served run's 3D view with the orange flown path."""
-    assert served["pixels"][0] > 400, served["tmp"] / "live.png"
+    """Headless Chromium receives the whole served run (the page reports its last time) and
+    draws its 3D view with the orange flown path."""
+    page = served["pages"][0]
+    assert page.done and page.count > 400, (page.report(), page.png)
 
 
 def test_view_serve_in_browser_shows_flown_path(served):
-    """``view FILE.rrd --serve``: the saved recording, drawn the same way."""
-    assert served["pixels"][1] > 400, served["tmp"] / "view.png"
+    """``view FILE.rrd --serve``: the saved recording, received and drawn the same way."""
+    page = served["pages"][1]
+    assert page.done and page.count > 400, (page.report(), page.png)
 
 
 def test_sigint_130_sigterm_143_and_no_process_left(served):
@@ -264,6 +422,7 @@ def _one_line_exit_2(args: list[str], cwd: Path, *needles: str) -> str:
 
 
 RECORD = ["--record", "r.rrd"]
+TIMED = ["--serve-for", "0.5"]
 
 
 @pytest.fixture(scope="module")
@@ -333,6 +492,61 @@ def test_not_a_recording_is_one_line_exit_2(tmp_path):
     _one_line_exit_2(["view", ".", "--serve"], tmp_path, "folder")
 
 
+def test_a_file_rerun_cannot_read_is_refused_one_line_exit_2(tmp_path, rrd):
+    """A file that starts like a recording but is not one (Rerun's header and 6 bytes; a
+    recording cut short) is refused by Rerun's own reader, one line naming it, exit 2, with and
+    without --serve; nothing is served."""
+    data = rrd.read_bytes()
+    (tmp_path / "ten.rrd").write_bytes(data[:10])
+    (tmp_path / "cut.rrd").write_bytes(data[: len(data) // 2])
+    for name in ("ten.rrd", "cut.rrd"):
+        for serve in (["--serve", str(_free_port()), "--grpc-port", str(_free_port())], []):
+            args = ["view", name, *serve, *(["--serve-for", "0.5"] if serve else [])]
+            _one_line_exit_2(args, tmp_path, name, "not a readable Rerun recording")
+
+
+STUDY = """
+name = "tiny"
+description = "two short pulses"
+base = "pulse"
+seed = 1
+[set]
+"run.mode" = "ideal"
+duration = 1.0
+[grid]
+"mpc.N" = [20, 40]
+[output]
+metrics = ["rms_error_settled_m"]
+worst = { by = "rms_error_settled_m", count = 1 }
+"""
+
+
+@pytest.mark.parametrize("command", ["run", "view", "study"])
+def test_the_url_is_printed_once_on_standard_output_only(tmp_path, rrd, command):
+    """``run --serve``, ``view --serve`` and ``study --record --serve`` alike: one line with the
+    URL on standard output (the README's promise), none on standard error."""
+    (tmp_path / "tiny.toml").write_text(STUDY)
+    args = {
+        "run": ["run", "pulse", "--mode", "ideal", "--out", "out"],
+        "view": ["view", str(rrd)],
+        "study": ["study", "tiny.toml", "--out", "out", "--record", "--engine", "serial"],
+    }[command]
+    web, grpc = _free_port(), _free_port()
+    r = subprocess.run(
+        [QUADMPC, *args, "--serve", str(web), "--grpc-port", str(grpc), *TIMED],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert r.returncode == 0, r.stderr
+    url = f"http://127.0.0.1:{web}/?url="
+    assert [ln for ln in r.stdout.splitlines() if url in ln] == [
+        f"quadmpc: web viewer at {url}rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
+    ], r.stdout
+    assert url not in r.stderr and "serving" in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -346,9 +560,6 @@ def test_not_a_recording_is_one_line_exit_2(tmp_path):
 )
 def test_bad_serve_options_are_one_line_exit_2(tmp_path, rrd, args, needle):
     _one_line_exit_2(["view", str(rrd), *args], tmp_path, needle)
-
-
-TIMED = ["--serve-for", "0.5"]
 
 
 def test_serve_for_and_public_bind_warning(tmp_path, rrd):

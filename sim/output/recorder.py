@@ -1031,6 +1031,11 @@ class LiveRecorder:
     flush_timeout_s
         How long :meth:`finish` waits for the viewer to take the data [s]; then it warns and
         waits at most :data:`DISCONNECT_TIMEOUT_S` more for the connection to close.
+    on_streaming
+        Called (no arguments) once the viewer has taken the start of the recording (the static
+        scene and the blueprint, flushed within ``flush_timeout_s``): from then on a viewer
+        that connects to the same server shows this recording. Not called when no viewer was
+        reached or it did not take them in time.
     model
         Compiled model whose vehicle geoms and floor are drawn; None: the shipped scene.
 
@@ -1059,6 +1064,7 @@ class LiveRecorder:
         connect_timeout_s: float = 1.0,
         flush_timeout_s: float = 3.0,
         model: mujoco.MjModel | None = None,
+        on_streaming: Callable[[], object] | None = None,
     ) -> None:
         if not (isinstance(latency_s, int | float) and math.isfinite(latency_s) and latency_s >= 0):
             raise ValueError(f"latency_s must be a finite time >= 0 s, got {latency_s!r}")
@@ -1118,6 +1124,16 @@ class LiveRecorder:
                 if scenario is not None:
                     _send_scene(self.rec, ref, np.asarray(scenario.r0, float), self._floor_z)
                     self._scene_sent = True
+            if self.streaming and on_streaming is not None:
+                t = self.flush_timeout_s
+                try:
+                    taken = _wait_on_rerun(
+                        stream, functools.partial(stream.flush, timeout_sec=t), t + 1.0
+                    )
+                except Exception:  # a viewer that does not take data: finish() reports it
+                    taken = False
+                if taken:
+                    on_streaming()
 
     # ---------------------------------------------------------------- helpers
     def _warn(self, what: str) -> None:

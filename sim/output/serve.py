@@ -168,8 +168,11 @@ def rerun_executable() -> Path:
 
 
 def check_recording(path: Path) -> Path:
-    """``path`` if it is a readable Rerun recording (``.rrd`` magic bytes); else one-line
-    :class:`ConfigError` (exit 2)."""
+    """``path`` if it is a readable Rerun recording; else one-line :class:`ConfigError` (exit 2).
+
+    The first bytes must be Rerun's header (:data:`RRD_MAGIC`), and then Rerun's own reader
+    (``rerun.chunk.RrdReader``) must read the whole file: a truncated file, or one that is only
+    the header, is refused here rather than served as an empty viewer."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
@@ -182,7 +185,27 @@ def check_recording(path: Path) -> Path:
         raise ConfigError(
             f"{path} is not a Rerun recording (.rrd): it does not start with Rerun's header"
         )
+    why = _unreadable(path)
+    if why is not None:
+        raise ConfigError(f"{path} is not a readable Rerun recording (.rrd): {why}")
     return path
+
+
+def _unreadable(path: Path) -> str | None:
+    """Why Rerun's reader cannot read every chunk of ``path`` (its first line), else None."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer/manifest": an older file, still read
+            for _ in RrdReader(path).stream():
+                pass
+    except Exception as exc:  # Rerun raises RuntimeError; any failure means unreadable
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return text.split(f"{path}: ", 1)[-1]  # without "Failed to read RRD file at PATH: "
+    return None
 
 
 def check_ports(options: ServeOptions) -> None:

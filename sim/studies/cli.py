@@ -90,6 +90,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         return 0
     server = cli._start_server(serve, recordings)
     try:
-        return cli._keep_serving(server, serve, 0, f"{len(recordings)} worst runs")
+        what = f"{len(recordings)} worst runs"
+        return cli._keep_serving(server, serve, 0, what, cli._announcer(serve))
     finally:
         server.stop()
