@@ -492,6 +492,44 @@ def test_not_a_recording_is_one_line_exit_2(tmp_path):
     _one_line_exit_2(["view", ".", "--serve"], tmp_path, "folder")
 
 
+def _server_holds_quadmpc(grpc_port: int, timeout_s: float) -> bool:
+    """Whether the gRPC server at ``grpc_port`` hands a reader a message of a quadmpc
+    recording within ``timeout_s`` (Rerun's own MessageProxyService/ReadMessages, raw bytes:
+    each message carries the recording's store id, whose application id is ``quadmpc``)."""
+    import grpc
+
+    options = [("grpc.max_receive_message_length", -1)]
+    with grpc.insecure_channel(f"127.0.0.1:{grpc_port}", options=options) as channel:
+        read = channel.unary_stream("/rerun.sdk_comms.v1alpha1.MessageProxyService/ReadMessages")
+        try:
+            return any(b"quadmpc" in message for message in read(b"", timeout=timeout_s))
+        except grpc.RpcError as exc:
+            if exc.code() == grpc.StatusCode.DEADLINE_EXCEEDED:
+                return False
+            raise
+
+
+def test_run_serve_prints_the_url_once_the_server_holds_the_recording(tmp_path):
+    """A browser opened the moment the URL is printed finds the run on the server, not an empty
+    server (which Rerun's viewer shows as its welcome page). quadmpc is stopped (SIGSTOP) as
+    soon as it prints the URL; its server (a child process, still running) must then already
+    hold the recording's start: a reader gets a message of it within 20 s."""
+    (tmp_path / "short.toml").write_text(SHORT)
+    web, grpc_port = _free_port(), _free_port()
+    args = ["run", "--config", "short.toml", "--mode", "ideal", "--out", "out"]
+    p = _start([*args, "--serve", str(web), "--grpc-port", str(grpc_port)], tmp_path)
+    try:
+        _read_until(p.stdout, "web viewer at")
+        p.send_signal(signal.SIGSTOP)
+        held = _server_holds_quadmpc(grpc_port, 20.0)
+        p.send_signal(signal.SIGCONT)
+    finally:
+        p.send_signal(signal.SIGCONT)
+        p.kill()
+        p.wait()
+    assert held, "the URL was printed while the server held no recording"
+
+
 def test_a_file_rerun_cannot_read_is_refused_one_line_exit_2(tmp_path, rrd):
     """A file that starts like a recording but is not one (Rerun's header and 6 bytes; a
     recording cut short) is refused by Rerun's own reader, one line naming it, exit 2, with and
