@@ -326,11 +326,11 @@ def _stalled(tmp_path, short_toml, extra, stall_s):
 @pytest.mark.parametrize("how", sorted(STALL_ARGS))
 def test_a_stalled_recording_ends_in_the_write_error_not_a_hang(tmp_path, short_toml, how):
     """A writer that makes no progress for WRITE_STALL_S (2 s here): exit 1 within a bounded
-    time (60 s, loaded machine included), one error line naming the recording, the run folder
-    kept, nothing left beside it."""
+    time (120 s: 10-26 s seen on a loaded 2-core machine), one error line naming the recording,
+    the run folder kept, nothing left beside it."""
     proc = _stalled(tmp_path, short_toml, STALL_ARGS[how], 2.0)
     try:
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
     assert proc.returncode == 1, err
@@ -347,7 +347,7 @@ def test_sigterm_ends_a_stalled_recording(tmp_path, short_toml):
     ends it with 143 within 30 s, and removes the temporary file."""
     proc = _stalled(tmp_path, short_toml, [], 600.0)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while not any(p.name.endswith(".pipe.tmp") for p in tmp_path.iterdir()):
             assert proc.poll() is None and time.monotonic() < deadline, "no recording started"
             time.sleep(0.05)
