@@ -392,6 +392,35 @@ def test_step_violations_add_up_to_the_run_metrics(kw, vehicle):
     )
 
 
+MENAGERIE_CF2 = Path(__file__).parent / "data" / "menagerie_cf2" / "cf2.xml"
+
+
+def test_a_body_wrench_vehicles_real_thrust_is_its_thrust_actuators():
+    """Menagerie's cf2 (a body thrust and three body moments): the step's real thrust is the
+    thrust actuator's force, as the run's own f_act, not the sum of the four commands (three of
+    them are moments in [-1, 1])."""
+    vehicle = VehicleConfig(model=str(MENAGERIE_CF2))
+    sc = short_spiral(1.0)
+    sc = dataclasses.replace(sc, conditions=dataclasses.replace(sc.conditions, vehicle=vehicle))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the file's notice on its moments' reach
+        env = CascadeEnv(sc, level="attitude", floor_z=-math.inf)
+        env.reset(seed=0)
+    w = env.sim.plant.params.mass * env.sim.plant.params.gravity
+    h = math.radians(10.0) / 2
+    actions = [np.array([1.1 * w, math.cos(h), math.sin(h), 0.0, 0.0])] * 8
+    actions += [np.array([0.8 * w, 1.0, 0.0, 0.0, 0.0])] * 8
+    infos = [env.step(a)[-1] for a in actions]
+    metrics = compute(env.result())
+    assert max(i["real_thrust"]["max_N"] for i in infos) == pytest.approx(
+        metrics["max_f_act_N"], abs=1e-12
+    )
+    assert min(i["real_thrust"]["min_N"] for i in infos) == pytest.approx(
+        metrics["min_f_act_N"], abs=1e-12
+    )
+    assert metrics["max_f_act_N"] == pytest.approx(1.1 * w, rel=1e-6)  # commanded, not clipped
+
+
 def test_reward_fn_replaces_the_reward_and_sees_the_clipped_action():
     seen = []
 

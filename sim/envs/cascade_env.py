@@ -457,7 +457,11 @@ class CascadeEnv(gymnasium.Env):
                 f"the Gymnasium environment flies four-rotor vehicles only; vehicle "
                 f"{sim.plant.params.label!r} has {len(scale)} rotors"
             )
-        self._scale = tuple(float(s) for s in scale)
+        # what each actuator command adds to the collective thrust: a rotor's share
+        # ([vehicle] rotor_thrust_scale: a weak rotor gives less), a body-wrench vehicle's
+        # thrust actuator only (the others are moments), as the run's own log computes it
+        row = sim.plant.params.effectiveness_matrix()[0] * np.asarray(scale, dtype=float)
+        self._scale = tuple(float(s) for s in row)
         collecting = gc.isenabled()
         obs = sim.start()  # the Simulation pauses the garbage collector for the run ...
         if collecting:
@@ -729,8 +733,7 @@ class CascadeEnv(gymnasium.Env):
                 r, w = loop.laglog[4 * n0 : 4 * n1], 4
             else:  # the rotor commands (clamped by the mixer) and its saturation flag
                 r, w = loop.flog[5 * n0 : 5 * n1], 5
-            # [vehicle] rotor_thrust_scale: a weak rotor gives its share of its command
-            s0, s1, s2, s3 = self._scale
+            s0, s1, s2, s3 = self._scale  # each command's share of the collective (reset)
             rows = zip(q[4::7], q[5::7], r[0::w], r[1::w], r[2::w], r[3::w], strict=True)
             for x, y, a, b, c, d in rows:
                 m = abs(s0 * a + s1 * b + s2 * c + s3 * d)
