@@ -10,20 +10,27 @@ import numpy as np
 from quadmpc.mpc.errors import ConfigError
 
 
+def finite_float(value: object) -> float | None:
+    """``value`` as a finite Python float (:func:`as_float`) if it is a real number by value,
+    else None: a bool, a string, NaN, an infinity, an integer too large for a float (10**400)."""
+    if not is_real(value):
+        return None
+    try:
+        v = as_float(value)  # type: ignore[arg-type]
+    except OverflowError:  # an int too large for a float
+        return None
+    return v if math.isfinite(v) else None
+
+
 def finite_number(name: str, value: object, unit: str = "") -> float:
     """``value`` as a float if it is a finite real number, else a ConfigError naming ``name``.
 
     Bools and strings are refused (TOML ``"2"`` is not the number 2), so are NaN, infinities and
     integers too large for a float. ``unit`` (e.g. ``"N"``) is shown in the message.
     """
-    where = f"{name} must be a finite number" + (f" [{unit}]" if unit else "")
-    if not is_real(value):
-        raise ConfigError(f"{where}, got {value!r}")
-    try:
-        v = as_float(value)  # type: ignore[arg-type]
-    except OverflowError:  # an int too large for a float
-        raise ConfigError(f"{where}, got {value!r}") from None
-    if not math.isfinite(v):
+    v = finite_float(value)
+    if v is None:
+        where = f"{name} must be a finite number" + (f" [{unit}]" if unit else "")
         raise ConfigError(f"{where}, got {value!r}")
     return v
 

@@ -256,7 +256,12 @@ BAD_COMMANDS = {
     "thrust=shape": (_thrust(thrust=[0, 9.81]), r"thrust must be .*got shape \(2,\)"),
     "thrust=str": (_thrust(thrust="up"), r"thrust must be .*got 'up' \(not real numbers\)"),
     "yaw": (_thrust(yaw=math.inf), r"yaw must be None or a finite angle in rad"),
+    # an int beyond float's range: float() raises OverflowError, which ended the run with a
+    # traceback and no files
+    "yaw=10**400": (_thrust(yaw=10**400), r"yaw must be None or a finite angle in rad"),
+    "solve_time=10**400": (_thrust(solve_time=10**400), r"solve_time must be None or a finite"),
     "collective<0": (AttitudeCommand(thrust=-1.0, quaternion=[1, 0, 0, 0]), r"thrust must be a collective thrust in \[0, 10000\] N"),  # noqa: E501
+    "collective=10**400": (AttitudeCommand(thrust=10**400, quaternion=[1, 0, 0, 0]), r"thrust must be a collective thrust in \[0, 10000\] N"),  # noqa: E501
     "collective=complex": (AttitudeCommand(thrust=9.81j, quaternion=[1, 0, 0, 0]), r"thrust must be a collective thrust"),  # noqa: E501
     "quaternion=0": (AttitudeCommand(thrust=9.81, quaternion=[0, 0, 0, 0]), r"quaternion must be 4 finite real numbers \(w, x, y, z\) with norm > 1e-9"),  # noqa: E501
     "quaternion=inf": (AttitudeCommand(thrust=9.81, quaternion=[math.inf, 0, 0, 0]), r"quaternion must be .*got a non-finite"),  # noqa: E501
@@ -352,9 +357,10 @@ def test_a_bad_field_ends_the_run_as_a_controller_error_with_its_files(tmp_path,
     [
         ("float('inf')", r"^controller p-make: period must be a finite time > 0 s, got inf$"),
         ("'fast'", r"^controller p-make: period must be a finite time > 0 s, got 'fast'$"),
+        ("10**400", r"^controller p-make: period must be a finite time > 0 s, got 1000"),
         ("property(lambda self: 1 / 0)", r"^controller p-make: period: reading it raised Zero"),
     ],
-    ids=["inf", "str", "raises"],
+    ids=["inf", "str", "10**400", "raises"],
 )
 def test_a_bad_period_is_bad_input_naming_it(tmp_path, period, match):
     (tmp_path / "p.py").write_text(

@@ -64,7 +64,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import as_float, is_real
+from quadmpc.mpc.validate import finite_float
 
 __all__ = [
     "THRUST_FACTOR_MAX",
@@ -407,13 +407,14 @@ def _check_thrust_vector(value: object, limits: Limits) -> tuple[float, float, f
 def _check_collective(value: object, limits: Limits) -> float:
     """``AttitudeCommand.thrust``: a finite real in ``[0, THRUST_FACTOR_MAX f_max]`` [N]."""
     top = THRUST_FACTOR_MAX * limits.f_max
-    if is_real(value):
-        f = float(value)  # type: ignore[arg-type]
-        if 0.0 <= f <= top:  # NaN fails too
-            return f
+    f = finite_float(value)
+    if f is not None and 0.0 <= f <= top:
+        return f
     what = f"a collective thrust in [0, {top:g}] N ({THRUST_FACTOR_MAX:g} f_max; rotors push)"
-    got = f"a non-finite {value!r}" if is_real(value) and not math.isfinite(value) else repr(value)
-    raise CommandError(f"thrust must be {what}, got {got}")
+    inf_or_nan = isinstance(value, float | np.floating) and not math.isfinite(value)
+    raise CommandError(
+        f"thrust must be {what}, got {'a non-finite ' if inf_or_nan else ''}{value!r}"
+    )
 
 
 def _check_quaternion(value: object) -> tuple[float, float, float, float]:
@@ -431,9 +432,10 @@ def _check_yaw(value: object) -> float | None:
     """``ThrustCommand.yaw``: None or a finite real [rad]."""
     if value is None:
         return None
-    if not is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
+    yaw = finite_float(value)
+    if yaw is None:
         raise CommandError(f"yaw must be None or a finite angle in rad, got {value!r}")
-    return float(value)  # type: ignore[arg-type]
+    return yaw
 
 
 def _check_predicted_path(value: object) -> np.ndarray | None:
@@ -461,9 +463,10 @@ def _check_solve_time(value: object) -> float | None:
     """``solve_time``: None or a finite time >= 0 [s]."""
     if value is None:
         return None
-    if not is_real(value) or not 0.0 <= value < math.inf:  # type: ignore[operator]
+    t = finite_float(value)
+    if t is None or t < 0.0:
         raise CommandError(f"solve_time must be None or a finite time >= 0 s, got {value!r}")
-    return float(value)  # type: ignore[arg-type]
+    return t
 
 
 def _check_iterations(value: object) -> int:
@@ -514,6 +517,7 @@ def check_period(value: object) -> float | None:
     number > 0; ConfigError otherwise (bad input, before anything runs)."""
     if value is None:
         return None
-    if not is_real(value) or not 0.0 < value < math.inf:  # type: ignore[operator]
+    period = finite_float(value)
+    if period is None or period <= 0.0:
         raise ConfigError(f"period must be a finite time > 0 s, got {value!r}")
-    return as_float(value)  # type: ignore[arg-type]
+    return period
