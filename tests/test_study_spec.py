@@ -769,6 +769,21 @@ def test_resume_after_a_data_file_changed_is_refused_naming_it(tmp_path, capsys,
     assert set(st.files) == {str((tmp_path / f).resolve()) for f in files}
 
 
+def test_a_study_folder_moved_with_its_files_keeps_its_digest(tmp_path):
+    """The digest holds what the data files contain and where they lie relative to the study,
+    not where the folder is: a copied or moved study folder (another checkout, a CI workspace)
+    resumes; the copy's edited flight file still changes it."""
+    import shutil
+
+    (tmp_path / "a").mkdir()
+    st = spec.read(_data_study(tmp_path / "a"), NAMES)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    assert spec.read(tmp_path / "b" / "data.toml", NAMES).digest == st.digest
+    flight = tmp_path / "b" / "flight.csv"
+    flight.write_text(flight.read_text().replace(",1.0\n", ",1.5\n"))
+    assert spec.read(tmp_path / "b" / "data.toml", NAMES).digest != st.digest
+
+
 def test_vehicle_dependencies_are_the_files_mujoco_reads(tmp_path):
     """The files of an MJCF as MuJoCo's documentation places them: an include (from the main
     file's folder), one included by it, a mesh in the compiler's meshdir and a texture in its

@@ -142,10 +142,11 @@ def _file_digest(path: str, mtime_ns: int | None, size: int | None) -> str:
     """The first :data:`DIGEST_CHARS` hex digits of the file's SHA-256 (of its path when it
     cannot be read); cached per path, modification time and size."""
     try:
-        data = Path(path).read_bytes()
+        with Path(path).open("rb") as f:  # in blocks
+            digest = hashlib.file_digest(f, "sha256")
     except OSError:
-        data = path.encode()
-    return hashlib.sha256(data).hexdigest()[:DIGEST_CHARS]
+        digest = hashlib.sha256(path.encode())
+    return digest.hexdigest()[:DIGEST_CHARS]
 
 
 def run_name(scenario: Any, settings: Any) -> str:

@@ -48,6 +48,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import re
 import time
 import tomllib
@@ -457,8 +458,9 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
     if code:  # (without user controllers the digest is what it was before they existed)
         canon_items.append(code)
     data = file_hashes(data_files(base, fixed, grid, rnd, home))
-    if data:  # (likewise without data files)
-        canon_items.append({"data_files": data})
+    if data:  # (likewise without data files); by content and place relative to the study's
+        # folder, so that a study folder copied or moved with its files resumes there
+        canon_items.append({"data_files": {os.path.relpath(f, home): h for f, h in data.items()}})
     ctrl = controller_files(base, fixed, grid, rnd, home, scenario_folder or home)
     named += [f.resolve() for f in ctrl.values() if f is not None]
     files = {**file_hashes(named), **data}
@@ -538,7 +540,8 @@ def file_hashes(files: list[Path]) -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     for f in files:
         try:
-            out[str(f)] = hashlib.sha256(f.read_bytes()).hexdigest()
+            with f.open("rb") as fh:  # in blocks: a mesh may be large
+                out[str(f)] = hashlib.file_digest(fh, "sha256").hexdigest()
         except OSError:
             out[str(f)] = None
     return out
