@@ -5,6 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
+RL_STAMP := $(VENV)/.installed-rl-stamp
 LOCK := constraints.txt
 # The tools that make the environment are pinned too: pip, and uv (which writes the lock).
 PIP_VERSION := 26.3.1
@@ -17,11 +18,17 @@ export PIP_CONSTRAINT := $(abspath $(LOCK))
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet 'pip==$(PIP_VERSION)'
-	$(BIN)/python -m pip install --quiet -e '.[test,rl]'
+	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The rl extra (Stable-Baselines3 and torch, about 0.9 GB) for the suite's SB3 test only, not
+# for make run; torch is pinned at 2.13.0, the CPU build this kind of machine keeps on disk
+$(RL_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,rl]'
+	touch $(RL_STAMP)
+
 # The set-up alone: the environment of `make run` and `make test`, nothing run
-setup: $(STAMP) system-deps
+setup: $(RL_STAMP) system-deps
 
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/

@@ -42,7 +42,9 @@ def test_make_setup_installs_the_locked_environment_and_runs_nothing():
     tests need) and runs none of them: no reproduction, no suite."""
     setup = _dry_run("setup")
     assert "-m venv .venv" in setup
-    assert "pip install --quiet -e '.[test,rl]'" in setup
+    assert "pip install --quiet -e '.[test,rl]'" in setup  # the suite's SB3 test
+    # make run installs no torch (the rl extra is the suite's only)
+    assert not any("rl]" in line for line in _dry_run("run").splitlines()), _dry_run("run")
     assert "chromium" in setup and "libegl1" in setup  # make test's system-deps
     assert "reproduce" not in setup and "pytest" not in setup and "ruff" not in setup
     # everything run and test install, setup installs (their recipes add only what they run)
