@@ -611,3 +611,23 @@ def test_a_cache_that_cannot_be_rebuilt_names_its_folder(tmp_path):
     assert len(r["warnings"]) == 1, r
     assert "compiled 1 kHz loop is off" in r["warnings"][0], r
     assert f"cache folder {folder} could not be rebuilt: delete it" in r["warnings"][0], r
+
+
+def test_a_kernel_that_does_not_type_is_raised_and_leaves_the_cache_alone(tmp_path, monkeypatch):
+    """A numba TypingError (a kernel bug, or arguments of types it was not written for) is not
+    a damaged cache: it is raised as it is, and the shared cache folder (other workers load
+    from it) keeps its files."""
+    import numba
+    from numba.core.errors import TypingError
+
+    kept = tmp_path / "kernel.nbi"
+    kept.write_bytes(b"another worker's index")
+    monkeypatch.setitem(jit._STATE, "cache", tmp_path)
+
+    @numba.njit(cache=False)
+    def wrong(x):
+        return x.no_such_attribute
+
+    with pytest.raises(TypingError):
+        jit.compile_for(wrong, np.zeros(3))
+    assert kept.read_bytes() == b"another worker's index"

@@ -171,9 +171,13 @@ def compile_for(kernel: Any, *args: Any) -> bool:
         return True
     sig = tuple(typeof(a) for a in args)
     where = _STATE.get("cache")
+    from numba.core.errors import TypingError
+
     try:
         compile_(sig)
         return True
+    except TypingError:  # the kernel or its argument types are wrong: no cache can mend that
+        raise
     except Exception as exc:
         if not isinstance(where, Path):
             raise
