@@ -90,7 +90,7 @@ def _fly(settings: RunSettings, vandal: bool, jit: str, monkeypatch) -> tuple:
 def test_a_controller_cannot_write_into_the_simulation_or_its_logs(monkeypatch, mode, jit):
     """Both loops (the Python loop and the compiled one): every write into an observation's
     array is refused, and the run's logs equal those of a run whose controller writes nothing
-    (on 4f06fba obs.state.position[0] = 99 became the true position of every logged row)."""
+    (before, obs.state.position[0] = 99 became the true position of every logged row)."""
     settings = RunSettings(mode=mode)
     clean, _ = _fly(settings, False, jit, monkeypatch)
     dirty, written = _fly(settings, True, jit, monkeypatch)
@@ -320,7 +320,7 @@ def test_a_valid_command_is_taken_by_value_numpy_numbers_included():
     ids=["iterations", "thrust", "collective", "quaternion"],
 )
 def test_a_bad_field_ends_the_run_as_a_controller_error_with_its_files(tmp_path, body, match):
-    """Through the CLI: exit 4, the files up to then, the error naming the field (on 4f06fba
+    """Through the CLI: exit 4, the files up to then, the error naming the field (before
     iterations='many' and the 1e300 quaternion crashed with a traceback and no files; the 1e300
     thrust and the negative collective were flown as ok)."""
     (tmp_path / "bad.py").write_text(
@@ -375,7 +375,7 @@ def test_a_bad_period_is_bad_input_naming_it(tmp_path, period, match):
 @pytest.mark.parametrize("controller", ["se3", "file"])
 @pytest.mark.parametrize("option", ["solver", "facets"])
 def test_an_mpc_setting_with_another_controller_names_that_controller(tmp_path, controller, option):
-    """On 4f06fba the message spoke of "PX4's position controller" whatever was chosen."""
+    """Before, the message spoke of "PX4's position controller" whatever was chosen."""
     import quadmpc as api
 
     if controller == "file":

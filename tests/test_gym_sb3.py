@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 import warnings
 
 import gymnasium
@@ -86,8 +85,7 @@ def test_make_vec_env_with_two_envs_steps_and_renders():
 
 def test_a_short_ppo_run_from_the_id_runs_to_the_end():
     """PPO("MlpPolicy", id): SB3 makes the env itself (render_mode "rgb_array"); 512 steps in
-    4 rollouts of 128, well within a minute on a loaded 2-core machine."""
-    t0 = time.monotonic()
+    4 rollouts of 128 (pytest-timeout's 600 s bounds a hang; no wall-clock assertion)."""
     model = PPO(
         "MlpPolicy", ID, n_steps=128, batch_size=64, n_epochs=2, seed=0, device="cpu", verbose=0
     )
@@ -98,4 +96,3 @@ def test_a_short_ppo_run_from_the_id_runs_to_the_end():
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (1, 3) and np.all(np.isfinite(action))
     env.close()
-    assert time.monotonic() - t0 < 120  # generous: about 10-20 s here, under load

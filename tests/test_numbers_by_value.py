@@ -26,7 +26,7 @@ def _short(name: str = "pulse", duration: float = 1.0):
 
 
 def test_numpy_numbers_fly_from_python_and_reach_config_toml(tmp_path):
-    """On 4f06fba N=np.int64(40) was "N must be an integer", an ndarray initial_position "must
+    """Before, N=np.int64(40) was "N must be an integer", an ndarray initial_position "must
     be 3 finite numbers" and vehicle=Path(...) "must be one of ... or an MJCF file"."""
     scenario = {
         "base": "pulse",

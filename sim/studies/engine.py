@@ -128,8 +128,9 @@ def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
         row.update({f"metric.{k}": v for k, v in flatten(m).items()})
     except SimulationError as exc:
         row.update(status="diverged", error=_one_line(exc))
-    except Exception as exc:  # any failure of one run is a row, not a crash; Ctrl-C, SIGTERM
-        # (the CLI's _Terminated) and SystemExit are BaseExceptions and end the study
+    except Exception as exc:  # any failure of one run is a row, not a crash; Ctrl-C and SIGTERM
+        # (the CLI's _Terminated) are BaseExceptions and end the study (a controller's SystemExit
+        # is its failure already: the run's status error, loader.USER_ERRORS)
         where = traceback.extract_tb(exc.__traceback__)[-1:]
         at = f" (at {Path(where[0].filename).name}:{where[0].lineno})" if where else ""
         row.update(status="error", error=f"{type(exc).__name__}: {_one_line(exc)}{at}")
