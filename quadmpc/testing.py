@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.mpc.validate import is_real
 
 if TYPE_CHECKING:
     from quadmpc._api import Result, StudyResult
@@ -40,7 +41,7 @@ failing assertion and returns the line that says where. None outside the plugin.
 
 
 def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
         raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
     if value <= 0:
         raise ConfigError(f"{name} must be > 0, got {value!r}")
@@ -164,7 +165,7 @@ def assert_within_limits(
     """
     __tracebackhide__ = True
     for name, v in (("tilt_tol_deg", tilt_tol_deg), ("thrust_tol_N", thrust_tol_N)):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < math.inf:
+        if not is_real(v) or not 0 <= v < math.inf:  # type: ignore[operator]
             raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
     raw = result.raw
     cfg = raw.mpc_config
@@ -301,9 +302,9 @@ def assert_percentile(study: StudyResult, metric: str, below: float, q: float = 
         that did not finish.
     """
     __tracebackhide__ = True
-    if isinstance(q, bool) or not isinstance(q, int | float) or not 0 <= q <= 100:
+    if not is_real(q) or not 0 <= q <= 100:  # type: ignore[operator]
         raise ConfigError(f"q must be a percentile in [0, 100], got {q!r}")
-    if isinstance(below, bool) or not isinstance(below, int | float) or math.isnan(below):
+    if not is_real(below) or math.isnan(below):  # type: ignore[arg-type]
         raise ConfigError(f"below must be a number, got {below!r}")
     from quadmpc.sim.studies.summary import FINISHED
 

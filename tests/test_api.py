@@ -207,6 +207,9 @@ def test_assert_tracks_measures_the_rms_and_the_worst_point():
         assert_tracks(r, rms_below=-1)
     with pytest.raises(AssertionError, match="no samples after 9 s"):
         assert_tracks(r, rms_below=1.0, after=9.0)
+    # numbers by value: numpy's scalars are tolerances like any other (they were "must be a
+    # finite number > 0")
+    assert_tracks(r, rms_below=np.float32(rms * 1.01), after=np.int64(2), max_below=np.float64(1))
 
 
 def test_assert_settles_agrees_with_the_step_metrics(pulse_ideal):
