@@ -373,7 +373,11 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
     hung = None
     try:
         r = subprocess.run(
-            [*exe, *args, "--run-timeout", "8"],
+            # 45 s: Ray's timeout counts from the task's submission, so a worker's cold start
+            # (each cancel ends one) counts too: 8-9 s for these 0.1 s runs with 4 busy
+            # processes on the 2 cores, and once more than 20 s (8 s cut runs before the
+            # update that writes the pid file)
+            [*exe, *args, "--run-timeout", "45"],
             capture_output=True,
             text=True,
             timeout=300,
@@ -384,7 +388,7 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
         hung = int(pid_file.read_text())
         rows = _rows(out, "hang")
         assert [row["status"] for row in rows] == ["ok", "ok", "timeout", "ok"]
-        assert rows[2]["error"] == "timed out after 8 s"
+        assert rows[2]["error"] == "timed out after 45 s"
         assert not _alive(hung), "ray.cancel(force=True) left the run's worker running"
     finally:
         if hung is not None:

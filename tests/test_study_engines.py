@@ -390,8 +390,10 @@ def test_ray_client_address_without_ray_client_is_one_line(tmp_path, capsys, mon
 
 def test_a_second_study_into_the_same_folder_is_refused_while_the_first_runs(tmp_path):
     """Audit item 5: two studies into one --out and name both ran and both exited 0 (one's
-    study.json over the other's rows); now the folder is locked while a study writes in it."""
-    p = _study(tmp_path, LONG.replace("seed = 5", "seed = 3"))
+    study.json over the other's rows); now the folder is locked while a study writes in it.
+    The first study has runs for minutes (killed at the end), so that it still runs while the
+    two refused commands start on a loaded machine (with LONG's 24 runs it had ended once)."""
+    p = _study(tmp_path, LONG.replace("seed = 5", "seed = 3").replace("runs = 6", "runs = 250"))
     out = tmp_path / "o"
     folder = out / "twelve"
     cmd = [sys.executable, "-m", "quadmpc.sim.cli", "study", "--out", str(out)]
