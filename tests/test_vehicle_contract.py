@@ -24,8 +24,9 @@ from scipy.optimize import linprog
 
 from quadmpc.attitude.control import AttitudeController, AttitudeGains
 from quadmpc.attitude.inner_loop import InnerLoop
-from quadmpc.attitude.mixer import Mixer, MixerGeometry
+from quadmpc.attitude.mixer import Mixer
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.run import cascade
 from quadmpc.sim.run.model import (
     BUILTIN_VEHICLES,
     load_model,
@@ -51,14 +52,10 @@ X2LIKE = file_tag(MENAGERIE_LIKE)
 
 
 def mixer_of(vp) -> Mixer:
-    return Mixer(
-        MixerGeometry(
-            rotor_xy=tuple((float(p[0]), float(p[1])) for p in vp.rotor_pos),
-            yaw_coefficients=tuple(float(k) for k in vp.yaw_coeff),
-            t_min=vp.thrust_min,
-            t_max=vp.thrust_max,
-        )
-    )
+    """The mixer the cascade flies the vehicle with (a rotor vehicle's)."""
+    mixer = cascade.mixer_for(vp)
+    assert isinstance(mixer, Mixer)
+    return mixer
 
 
 # --- broken contracts: one line naming what breaks -------------------------------------------

@@ -521,24 +521,17 @@ class VehicleParams:
         n = len(self.actuator_ids)
         if self.inertia_tensor is None:
             object.__setattr__(self, "inertia_tensor", np.diag(np.asarray(self.inertia, float)))
+        if self.ctrl_range is None:  # rotors: each its thrust range
+            object.__setattr__(self, "ctrl_range", [(self.thrust_min, self.thrust_max)] * n)
         for name, shape in (
             ("inertia", (3,)),
             ("rotor_pos", (n, 3)),
             ("yaw_coeff", (n,)),
             ("com", (3,)),
             ("inertia_tensor", (3, 3)),
+            ("ctrl_range", (n, 2)),
+            *(() if self.allocation is None else (("allocation", (4, n)),)),
         ):
-            value = np.array(getattr(self, name), dtype=float)
-            if value.shape != shape:
-                raise ConfigError(
-                    f"VehicleParams.{name} must have shape {shape}, got {value.shape}"
-                )
-            value.setflags(write=False)
-            object.__setattr__(self, name, value)
-        if self.ctrl_range is None:
-            object.__setattr__(self, "ctrl_range", [(self.thrust_min, self.thrust_max)] * n)
-        wrench = () if self.allocation is None else (("allocation", (4, n)),)
-        for name, shape in (("ctrl_range", (n, 2)), *wrench):
             value = np.array(getattr(self, name), dtype=float)
             if value.shape != shape:
                 raise ConfigError(
