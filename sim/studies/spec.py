@@ -454,16 +454,16 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
         raise StudyError(f"{where}: description must be a string")
     home = Path.cwd() if folder is None else Path(folder).expanduser().resolve()
     canon_items: list[Any] = [d, source]
-    code = controller_sources(base, fixed, grid, rnd, home, scenario_folder or home)
+    ctrl = controller_files(base, fixed, grid, rnd, home, scenario_folder or home)
+    code = controller_sources(ctrl)
     if code:  # (without user controllers the digest is what it was before they existed)
         canon_items.append(code)
     data = file_hashes(data_files(base, fixed, grid, rnd, home))
     if data:  # (likewise without data files); by content and place relative to the study's
         # folder, so that a study folder copied or moved with its files resumes there
         canon_items.append({"data_files": {os.path.relpath(f, home): h for f, h in data.items()}})
-    ctrl = controller_files(base, fixed, grid, rnd, home, scenario_folder or home)
-    named += [f.resolve() for f in ctrl.values() if f is not None]
-    files = {**file_hashes(named), **data}
+    files = {**file_hashes(named), **data}  # the scenario file's, the data files'
+    files.update({str(f.resolve()): code[k] for k, f in ctrl.items() if f is not None})
     canon = json.dumps(canon_items, sort_keys=True, default=str)
     if scenario_folder is not None:
         _resolve_base_controller(base, scenario_folder)
@@ -618,25 +618,13 @@ def _module_file(target: str) -> Path | None:
     return Path(origin) if origin and Path(origin).is_file() else None
 
 
-def controller_sources(
-    base: dict[str, Any],
-    fixed: dict[str, Any],
-    grid: dict[str, list[Any]],
-    random: dict[str, Distribution],
-    folder: Path,
-    base_folder: Path,
-) -> dict[str, str | None]:
+def controller_sources(files: dict[str, Path | None]) -> dict[str, str | None]:
     """Spec -> SHA-256 of its source file, for every user controller of a study (not the
-    built-ins): those of :func:`controller_specs`, a relative file taken against ``folder``
-    (the study file's), and the base scenario's ``[run] controller`` (``"base:<spec>"``),
-    against ``base_folder`` (its file's). The file is a ``file.py:factory``'s, or the module
-    file of a ``package.module:factory``. A changed controller file changes the study's
-    digest, so that ``--resume`` does not mix rows of two versions of the code. None: no such
-    file (validation says so). Only that one file is read: what it imports is not followed."""
-    out: dict[str, str | None] = {}
-    for key, path in controller_files(base, fixed, grid, random, folder, base_folder).items():
-        out[key] = None if path is None else file_hashes([path])[str(path)]
-    return out
+    built-ins), from :func:`controller_files`' table: a changed controller file changes the
+    study's digest, so that ``--resume`` does not mix rows of two versions of the code. None:
+    no such file (validation says so). Only that one file is read: what it imports is not
+    followed."""
+    return {k: None if p is None else file_hashes([p])[str(p)] for k, p in files.items()}
 
 
 def controller_files(
@@ -647,8 +635,11 @@ def controller_files(
     folder: Path,
     base_folder: Path,
 ) -> dict[str, Path | None]:
-    """The source file of each user controller of :func:`controller_sources`, by the same
-    keys (None: not found)."""
+    """Spec -> the source file of every user controller of a study (not the built-ins): those
+    of :func:`controller_specs`, a relative file taken against ``folder`` (the study file's),
+    and the base scenario's ``[run] controller`` (``"base:<spec>"``), against ``base_folder``
+    (its file's). The file is a ``file.py:factory``'s, or the module file of a
+    ``package.module:factory`` (None: not found)."""
     run = base.get("run")
     named: list[tuple[str, str, Path]] = []
     if isinstance(run, dict) and isinstance(run.get("controller"), str):
