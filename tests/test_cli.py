@@ -7,39 +7,22 @@ import sys
 import tomllib
 
 import pytest
+import tomli_w
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.folders import CSV_COLUMNS
 
-SHORT = """
-name = "short"
-duration = 2.0
-initial_position = [0, 0, 1]
-
-[reference]
-shape = "waypoints"
-waypoints = [{ t = 0.0, position = [0, 0, 1] }, { t = 1.5, position = [0.3, 0.2, 1.2] }]
-
-[[disturbance]]
-t_start = 1.0
-force = [0.0, 0.0, 1.0]
-
-[mpc]
-N = 30
-phi_max_deg = 12
-f_max = 13.0
-
-[run]
-mode = "full"
-"""
 SHORT_RUN = "short-N30-M10-full"
-"""SHORT's run folder: its horizon N = 30 is not the default 70, so the name says so."""
+"""short_toml's run folder: its horizon N = 30 is not the default 70, so the name says so."""
 
 
 @pytest.fixture()
-def short_toml(tmp_path):
+def short_toml(tmp_path, short_scenario):
+    """conftest's short scenario with a push of 1 N up from 1 s and the spiral's limits."""
+    short_scenario["disturbance"] = [{"t_start": 1.0, "force": [0.0, 0.0, 1.0]}]
+    short_scenario["mpc"].update(phi_max_deg=12, f_max=13.0)
     p = tmp_path / "short.toml"
-    p.write_text(SHORT)
+    p.write_text(tomli_w.dumps(short_scenario))
     return p
 
 
@@ -230,7 +213,9 @@ def test_bad_input_leaves_earlier_results_intact(tmp_path, short_toml):
     assert main(["run", "--config", str(short_toml), "--out", str(out)]) == 0
     snapshot = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     bad = tmp_path / "bad.toml"
-    bad.write_text(SHORT.replace('mode = "full"', 'mode = "fast"'))
+    text = short_toml.read_text()
+    assert 'mode = "full"' in text
+    bad.write_text(text.replace('mode = "full"', 'mode = "fast"'))
     assert main(["run", "--config", str(bad), "--out", str(out)]) == 2
     assert main(["run", "--config", str(short_toml), "--out", str(out), "--N", "3"]) == 2
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == snapshot

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import quadmpc
 from quadmpc.attitude.mrp import mrp_to_dcm
 from quadmpc.attitude.setpoint import thrust_setpoint
 from quadmpc.sim.cli import main
@@ -427,8 +428,8 @@ def test_timeseries_gets_the_condition_columns(tmp_path):
         "[sensors]\nposition_noise_m = 0.001\nseed = 4\n[estimator]\nkind = 'kalman'\n"
         "[reference]\nshape = 'pulse'\nyaw_deg = 30\n"
     )
-    assert main(["run", "--config", str(toml), "--out", str(tmp_path / "o")]) == 0
-    folder = tmp_path / "o" / "w-full"
+    folder = quadmpc.run(toml).save(tmp_path / "o")
+    assert folder == tmp_path / "o" / "w-full"
     head = (folder / "timeseries.csv").read_text().splitlines()[0].split(",")
     for col in ("x_est", "vz_est", "wind_x", "fx_drag", "yaw_ref_deg", "yaw_deg"):
         assert col in head
@@ -437,7 +438,7 @@ def test_timeseries_gets_the_condition_columns(tmp_path):
     # config.toml reruns the same conditions, bit for bit (but for the solver's timing)
     again = tmp_path / "again.toml"
     again.write_text((folder / "config.toml").read_text())
-    assert main(["run", "--config", str(again), "--out", str(tmp_path / "p")]) == 0
+    quadmpc.run(again).save(tmp_path / "p")
 
     def table(path):
         rows = [r.split(",") for r in path.read_text().splitlines()]

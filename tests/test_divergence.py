@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 
+import quadmpc
 from quadmpc.sim.cli import DIVERGED, main
 from quadmpc.sim.run.cascade import RunSettings, run
 from quadmpc.sim.run.plant import Plant
@@ -70,16 +71,15 @@ def test_the_reset_is_located_in_time():
     assert np.all(np.abs(res.pos - (0, 0, 1)) < 0.05)  # no reset state (the origin) kept
 
 
-def test_a_rotor_lag_the_vehicle_cannot_fly_with_diverges(tmp_path, capsys):
-    code = main(
-        ["run", "abrupt", "--rotor-lag", "0.3", "--out", str(tmp_path / "out")],
-    )
-    assert code == DIVERGED
-    m = json.loads((tmp_path / "out" / "abrupt-lag0.3-full" / "metrics.json").read_text())
+def test_a_rotor_lag_the_vehicle_cannot_fly_with_diverges(tmp_path):
+    """(The command's exit code 3 and its line for a divergence: the huge-force test above.)"""
+    res = quadmpc.run("abrupt", rotor_lag=0.3)
+    assert res.status == "diverged" and res.name == "abrupt-lag0.3-full"
+    folder = res.save(tmp_path / "out")
+    m = json.loads((folder / "metrics.json").read_text())
     assert m["status"] == "diverged"
     assert m["diverged_cause"].startswith(("flipped", "left the", "MuJoCo", "non-finite"))
     assert 0 < m["diverged_at_s"] < 60
-    assert "diverged at t = " in capsys.readouterr().err
 
 
 def test_a_flip_is_detected():

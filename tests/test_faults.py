@@ -25,30 +25,8 @@ import pytest
 from quadmpc.sim.cli import main
 from quadmpc.sim.output import folders, recorder
 
-SHORT = """
-name = "short"
-duration = 2.0
-initial_position = [0, 0, 1]
-
-[reference]
-shape = "waypoints"
-waypoints = [{ t = 0.0, position = [0, 0, 1] }, { t = 1.5, position = [0.3, 0.2, 1.2] }]
-
-[mpc]
-N = 30
-
-[run]
-mode = "full"
-"""
 SHORT_RUN = "short-N30-M10-full"
-"""SHORT's run folder: its horizon N = 30 is not the default 70, so the name says so."""
-
-
-@pytest.fixture()
-def short_toml(tmp_path):
-    p = tmp_path / "short.toml"
-    p.write_text(SHORT)
-    return p
+"""conftest's short_toml's run folder: N = 30 is not the default 70, so the name says so."""
 
 
 def _env(**extra: str) -> dict[str, str]:

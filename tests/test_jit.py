@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 
 from quadmpc._api import _with_vehicle
 from quadmpc.sim.conditions.aero import AeroConfig
@@ -306,29 +307,21 @@ def _cli(args, cache, env_extra=None, cwd=None):
     )
 
 
-SHORT = """
-name = "short"
-duration = 1.0
-initial_position = [0, 0, 1]
-
-[reference]
-shape = "waypoints"
-waypoints = [{ t = 0.0, position = [0, 0, 1] }, { t = 0.8, position = [0.3, 0.2, 1.2] }]
-
-[mpc]
-N = 30
-
-[run]
-mode = "full"
-"""
+@pytest.fixture()
+def short_cfg(tmp_path, short_scenario):
+    """conftest's short scenario cut to 1 s (the second waypoint at 0.8 s), as a file."""
+    short_scenario["duration"] = 1.0
+    short_scenario["reference"]["waypoints"][1]["t"] = 0.8
+    p = tmp_path / "short.toml"
+    p.write_text(tomli_w.dumps(short_scenario))
+    return p
 
 
-def test_cli_compiles_once_prints_one_line_then_uses_the_cache(tmp_path):
+def test_cli_compiles_once_prints_one_line_then_uses_the_cache(tmp_path, short_cfg):
     """The user's path: `quadmpc run --config` in fresh processes with an empty cache folder.
     The first prints one line while it compiles; the second finds the cache (no line); both
     write the same 1 kHz series as QUADMPC_JIT=0."""
-    cfg = tmp_path / "short.toml"
-    cfg.write_text(SHORT)
+    cfg = short_cfg
     cache = tmp_path / "cache"
     outs = {}
     for tag, extra in (("cold", None), ("warm", None), ("python", {"QUADMPC_JIT": "0"})):
@@ -546,11 +539,10 @@ def test_the_values_quadmpc_jit_takes(monkeypatch, value, want):
     assert jit.mode() == want
 
 
-def test_the_command_refuses_an_unknown_quadmpc_jit_before_any_run(tmp_path):
+def test_the_command_refuses_an_unknown_quadmpc_jit_before_any_run(tmp_path, short_cfg):
     """From the command line: exit 2, one line naming QUADMPC_JIT and its values, no traceback,
     nothing written (an ideal-mode run never reads it, so the command checks it first)."""
-    cfg = tmp_path / "short.toml"
-    cfg.write_text(SHORT)
+    cfg = short_cfg
     out = tmp_path / "out"
     args = ["run", "--config", str(cfg), "--mode", "ideal", "--out", str(out)]
     p = _cli(args, tmp_path / "cache", {"QUADMPC_JIT": "on"}, cwd=tmp_path)

@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from _procfs import processes_naming
 
+import quadmpc
 from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies import runner, spec
@@ -99,7 +100,7 @@ def _rows(out: Path, name: str) -> list[dict]:
     return pq.read_table(out / name / "runs.parquet").to_pylist()
 
 
-def test_a_grid_over_builtin_and_user_controllers_runs_on_common_draws(tmp_path):
+def test_a_grid_over_builtin_and_user_controllers_runs_on_common_draws(tmp_path, monkeypatch):
     p = _write(
         tmp_path,
         "four",
@@ -109,9 +110,9 @@ def test_a_grid_over_builtin_and_user_controllers_runs_on_common_draws(tmp_path)
     )
     out = tmp_path / "out"
     # run from another folder: the controller file is found next to the study file
-    r = _cli(["study", str(p), "--out", str(out), "--jobs", "2"], cwd=tmp_path / "elsewhere")
-    assert r.returncode == 0, r.stderr
-    assert "Traceback" not in r.stderr
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    quadmpc.study(p, out, jobs=2)
     rows = _rows(out, "four")
     assert [row["index"] for row in rows] == list(range(8))
     assert [row["status"] for row in rows] == ["ok"] * 8
@@ -137,7 +138,7 @@ def test_a_grid_over_builtin_and_user_controllers_runs_on_common_draws(tmp_path)
         assert f"## run.controller = {level}\n" in text
 
 
-def test_controller_table_keys_are_factors(tmp_path, capsys):
+def test_controller_table_keys_are_factors(tmp_path):
     p = _write(
         tmp_path,
         "gains",
@@ -145,7 +146,7 @@ def test_controller_table_keys_are_factors(tmp_path, capsys):
         '"run.preview" = [false, true]\n',
     )
     out = tmp_path / "out"
-    assert main(["study", str(p), "--out", str(out), "--engine", "serial"]) == 0
+    quadmpc.study(p, out, engine="serial")
     rows = _rows(out, "gains")
     assert [row["status"] for row in rows] == ["ok"] * 4
     assert [row["controller.kp[2]"] for row in rows] == [1, 1, 9, 9]
@@ -160,7 +161,7 @@ def test_controller_table_keys_are_factors(tmp_path, capsys):
     )
 
 
-def test_a_scenario_files_own_controller_is_relative_to_that_file(tmp_path, capsys):
+def test_a_scenario_files_own_controller_is_relative_to_that_file(tmp_path):
     scn = tmp_path / "scenarios"
     scn.mkdir()
     (scn / "pd.py").write_text(PD)
@@ -173,7 +174,7 @@ def test_a_scenario_files_own_controller_is_relative_to_that_file(tmp_path, caps
     p = st / "mine.toml"
     p.write_text('name = "mine"\nscenario = "../scenarios/mine.toml"\nruns = 2\n')
     out = tmp_path / "out"
-    assert main(["study", str(p), "--out", str(out), "--engine", "serial"]) == 0
+    quadmpc.study(p, out, engine="serial")
     rows = _rows(out, "mine")
     assert [row["controller"] for row in rows] == [f"{(scn / 'pd.py').resolve()}:make"] * 2
     assert [row["status"] for row in rows] == ["ok", "ok"]
@@ -239,15 +240,15 @@ def test_a_bad_controller_level_is_one_line_and_exit_2_before_any_run(tmp_path, 
     assert not (out / "bad").exists()  # nothing written
 
 
-def test_a_controller_that_raises_or_returns_nan_is_an_error_row(tmp_path, capsys):
+def test_a_controller_that_raises_or_returns_nan_is_an_error_row(tmp_path):
     p = _write(
         tmp_path,
         "fails",
         '"run.controller" = "pd.py:make"\n[grid]\n"controller.fail" = ["", "raise", "nan", ""]\n',
     )
     out = tmp_path / "out"
-    assert main(["study", str(p), "--out", str(out), "--jobs", "2"]) == 0
-    assert "4 runs (4 run now), 2 failed" in capsys.readouterr().out
+    res = quadmpc.study(p, out, jobs=2)
+    assert (res.total, res.ran, res.failed) == (4, 4, 2)
     rows = _rows(out, "fails")
     assert [row["status"] for row in rows] == ["ok", "error", "error", "ok"]
     assert rows[1]["error"].startswith("controller raised RuntimeError: gain schedule ran out")

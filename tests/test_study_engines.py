@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from _procfs import processes_naming
 
+import quadmpc
 from quadmpc.sim.cli import main
 from quadmpc.sim.run.scenarios import ForceStep
 from quadmpc.sim.studies import engine, runner
@@ -58,7 +59,8 @@ def _no_timing(t):
 @pytest.fixture(scope="module")
 def serial_table(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("serial")
-    assert main(["study", str(_study(tmp)), "--out", str(tmp / "o"), "--engine", "serial"]) == 0
+    res = quadmpc.study(_study(tmp), tmp / "o", engine="serial")
+    assert res.ran == res.total == 12 and res.failed == 0
     return _table(tmp / "o")
 
 
@@ -80,8 +82,7 @@ def test_serial_table_has_one_row_per_run_with_factors_and_metrics(serial_table)
 def local_out(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("local")
     out = tmp / "o"
-    p = _study(tmp)
-    assert main(["study", str(p), "--out", str(out), "--engine", "local", "--jobs", "2"]) == 0
+    quadmpc.study(_study(tmp), out, engine="local", jobs=2)
     return out
 
 
@@ -142,7 +143,7 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
         # the check before a join (--address host:port) passes for a real Ray head
         engine._check_reachable(ray.get_runtime_context().gcs_address, "join it")
         out = tmp_path / "o"
-        assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
+        quadmpc.study(p, out, engine="ray", jobs=2)
         assert _no_timing(_table(out)).equals(_no_timing(serial_table))
 
         def chunk(specs, keep_dir, expect=0):  # a closure: Ray ships it by value to its workers
@@ -158,7 +159,7 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
 
         monkeypatch.setattr(engine, "_ray_chunk", chunk)
         out = tmp_path / "k"
-        assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
+        quadmpc.study(p, out, engine="ray", jobs=2)
         st = _statuses(_table(out))
         assert sorted(st) == list(range(12)) and st[5] == "killed"
         assert all(v == "ok" for k, v in st.items() if k != 5)
@@ -192,7 +193,8 @@ def _statuses(t):
 def test_serial_failures_are_rows(tmp_path, monkeypatch, serial_table):
     monkeypatch.setattr(engine, "simulate", _faulty())
     out = tmp_path / "o"
-    assert main(["study", str(_study(tmp_path)), "--out", str(out), "--engine", "serial"]) == 0
+    res = quadmpc.study(_study(tmp_path), out, engine="serial")
+    assert res.failed == 2  # failed runs are rows of the table, not an exception
     t = _table(out)
     st = _statuses(t)
     assert st[2] == "error" and st[7] == "diverged"
@@ -209,8 +211,7 @@ def test_serial_failures_are_rows(tmp_path, monkeypatch, serial_table):
 def test_local_killed_worker_is_a_row_and_the_rest_complete(tmp_path, monkeypatch, serial_table):
     monkeypatch.setattr(engine, "simulate", _faulty(kill=5))  # forked workers inherit the patch
     out = tmp_path / "o"
-    p = _study(tmp_path)
-    assert main(["study", str(p), "--out", str(out), "--engine", "local", "--jobs", "2"]) == 0
+    quadmpc.study(_study(tmp_path), out, engine="local", jobs=2)
     t = _table(out)
     st = _statuses(t)
     assert sorted(st) == list(range(12))

@@ -11,7 +11,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
-from quadmpc.sim.cli import main
+import quadmpc
 from quadmpc.sim.studies import runner, spec, store
 from quadmpc.sim.studies.store import Table, TableError
 
@@ -40,7 +40,7 @@ def _draws(seed, j, path):
     return np.random.default_rng(np.random.SeedSequence([seed, j, zlib.crc32(path.encode())]))
 
 
-def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch, capsys):
+def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch):
     """The runs built lazily in the workers (past EAGER_RUNS) have the draws of the eager
     ``expand`` (the function a study used before) and of the documented seeding rule."""
     p = tmp_path / "lazy.toml"
@@ -61,7 +61,7 @@ def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch, ca
         ss = np.random.SeedSequence([7, j]).generate_state(1, dtype=np.uint32)[0]
         assert s.seed == int(ss)
     monkeypatch.setattr(spec, "EAGER_RUNS", 2)  # runs 2.. are checked and built lazily
-    assert main(["study", str(p), "--out", str(tmp_path / "o"), "--engine", "serial"]) == 0
+    quadmpc.study(p, tmp_path / "o", engine="serial")
     t = pq.read_table(tmp_path / "o" / "lazy" / "runs.parquet").to_pylist()
     assert [r["index"] for r in t] == list(range(8))
     for row, s in zip(t, old, strict=True):
@@ -70,10 +70,10 @@ def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch, ca
         assert row["status"] == "ok"
 
 
-def test_a_run_found_invalid_during_the_study_is_an_invalid_row(tmp_path, monkeypatch, capsys):
+def test_a_run_found_invalid_during_the_study_is_an_invalid_row(tmp_path, monkeypatch):
     """Past EAGER_RUNS a bad configuration is found when its run is built: a row with status
     ``invalid`` and the reason, and the study goes on; within EAGER_RUNS it stops the study
-    before any run (exit 2)."""
+    before any run (a ConfigError: exit 2 from the command)."""
     text = LAZY.replace('"mpc.M" = { choice = [5, 10] }', '"mpc.M" = { choice = [5, 0] }')
     text = text.replace("seed = 7", "seed = 12")  # draw 2 takes M = 0
     p = tmp_path / "bad.toml"
@@ -81,12 +81,12 @@ def test_a_run_found_invalid_during_the_study_is_an_invalid_row(tmp_path, monkey
     st = spec.read(p, NAMES)
     bad = [i for i in range(st.total) if st.factors(i)["mpc.M"] == 0]
     assert bad == [2, 6]  # runs 0 and 1 are fine: the first checks pass
-    assert main(["study", str(p), "--out", str(tmp_path / "a"), "--engine", "serial"]) == 2
-    assert "mpc.M = 0" in capsys.readouterr().err
+    with pytest.raises(quadmpc.ConfigError, match=r"mpc\.M = 0"):
+        quadmpc.study(p, tmp_path / "a", engine="serial")
     assert not (tmp_path / "a").exists()
     monkeypatch.setattr(spec, "EAGER_RUNS", 2)
     monkeypatch.setattr(spec, "first_runs_of_each_level", lambda s: [0])  # not run 4: lazily
-    assert main(["study", str(p), "--out", str(tmp_path / "b"), "--engine", "serial"]) == 0
+    quadmpc.study(p, tmp_path / "b", engine="serial")
     rows = pq.read_table(tmp_path / "b" / "lazy" / "runs.parquet").to_pylist()
     status = {r["index"]: r["status"] for r in rows}
     assert sorted(status) == list(range(8))

@@ -273,10 +273,10 @@ def test_facets_runs_each_thrust_set_once():
     assert {r.settings.mode for r in runs} == {"full"}
 
 
-def test_horizons_tabulates_metrics_that_tell_the_horizons_apart(tmp_path, capsys):
+def test_horizons_tabulates_metrics_that_tell_the_horizons_apart(tmp_path):
     """A shortened horizons study (ideal mode, the grid's corners, 8 s): every metric it
     tabulates differs between its runs (max_error_settled_m was the 1 m step in every run)."""
-    from quadmpc.sim.cli import main
+    import quadmpc
 
     text = BUILTIN["horizons"]
     text = re.sub(r'"mpc.N" = \[.*\]', '"mpc.N" = [20, 80]', text)
@@ -285,8 +285,7 @@ def test_horizons_tabulates_metrics_that_tell_the_horizons_apart(tmp_path, capsy
     text = text.replace("seed = 1\n", "seed = 1\n[set]\nduration = 8.0\n", 1)
     p = tmp_path / "h.toml"
     p.write_text(text)
-    assert main(["study", str(p), "--out", str(tmp_path / "o"), "--engine", "serial"]) == 0
-    rows = pq.read_table(tmp_path / "o" / "horizons" / "runs.parquet").to_pylist()
+    rows = quadmpc.study(p, tmp_path / "o", engine="serial").table.to_pylist()
     assert len(rows) == 4
     st = spec.read(p, NAMES)
     for m in st.metrics:

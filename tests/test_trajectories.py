@@ -7,11 +7,8 @@ integral), a QP of the snap integral built from scratch (cvxpy, Gauss-Legendre q
 physical time), central finite differences, analytic circles.
 """
 
-import json
 import math
 import pickle
-import subprocess
-import sys
 import time
 import tomllib
 from pathlib import Path
@@ -23,6 +20,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.interpolate import make_interp_spline
 
+import quadmpc
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.run import config_file, minsnap
 from quadmpc.sim.run.cascade import RunSettings
@@ -42,18 +40,6 @@ WAYPOINTS = (
     (3.5, (2.0, -1.0, 1.0)),
     (6.0, (0.0, 0.0, 2.0)),
 )
-
-
-def _quadmpc() -> list[str]:
-    """The console script of this environment (what the README runs), else the module."""
-    exe = Path(sys.executable).with_name("quadmpc")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "quadmpc.sim.cli"]
-
-
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*_quadmpc(), *args], cwd=cwd, capture_output=True, text=True, timeout=300
-    )
 
 
 # --------------------------------------------------------------------------- minimum snap
@@ -448,7 +434,7 @@ BAD_FILES = {
 }
 
 
-def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path):
+def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path, run_cli):
     """Each bad file, through ``quadmpc run --config F`` in a fresh process: exit 2, one line on
     stderr that names the key, the file, the row and the column, no traceback, and the results
     already on disk under the run's name untouched."""
@@ -460,7 +446,7 @@ def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path):
         (tmp_path / f"{name}.csv").write_text(text)
         scn = tmp_path / "flight.toml"
         scn.write_text(f'duration = 1.0\n[reference]\nshape = "file"\npath = "{name}.csv"\n')
-        res = _cli("run", "--config", str(scn), "--out", str(out), cwd=tmp_path)
+        res = run_cli("run", "--config", str(scn), "--out", str(out), cwd=tmp_path)
         err = res.stderr.strip()
         assert res.returncode == 2, (name, err)
         assert "\n" not in err and "Traceback" not in err, (name, err)
@@ -525,7 +511,7 @@ def test_timed_points_closer_than_the_shortest_physics_step_are_refused(shape):
         Steps(ok)
 
 
-def test_a_flight_file_in_the_wrong_time_unit_is_exit_2_in_a_fresh_process(tmp_path):
+def test_a_flight_file_in_the_wrong_time_unit_is_exit_2_in_a_fresh_process(tmp_path, run_cli):
     """``quadmpc run --config`` on rows 1e-12 s apart: exit 2, one line naming the key, the
     file, the row, the column and the bound, no traceback; the results on disk untouched."""
     out = tmp_path / "out"
@@ -536,7 +522,7 @@ def test_a_flight_file_in_the_wrong_time_unit_is_exit_2_in_a_fresh_process(tmp_p
     (tmp_path / "flight.toml").write_text(
         'duration = 1.0\n[reference]\nshape = "file"\npath = "ns.csv"\n'
     )
-    res = _cli("run", "--config", "flight.toml", "--out", str(out), cwd=tmp_path)
+    res = run_cli("run", "--config", "flight.toml", "--out", str(out), cwd=tmp_path)
     err = res.stderr.strip()
     assert res.returncode == 2, err
     assert "\n" not in err and "Traceback" not in err, err
@@ -563,7 +549,7 @@ def test_good_file_with_trailing_blank_lines_is_read(tmp_path):
 
 
 # --------------------------------------------------------------------------- paths
-def test_the_path_is_taken_from_the_scenario_files_folder(tmp_path):
+def test_the_path_is_taken_from_the_scenario_files_folder(tmp_path, monkeypatch):
     """``path = "flight.csv"`` next to the TOML: found whatever the working folder, and the
     run's config.toml names the resolved path and re-reads to the same reference."""
     scn_dir = tmp_path / "scn"
@@ -575,8 +561,8 @@ def test_the_path_is_taken_from_the_scenario_files_folder(tmp_path):
     )
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    res = _cli("run", "--config", str(scn_dir / "circle.toml"), "--out", "out", cwd=elsewhere)
-    assert res.returncode == 0, res.stderr
+    monkeypatch.chdir(elsewhere)
+    quadmpc.run(scn_dir / "circle.toml").save("out")
     written = elsewhere / "out" / "circle-ideal" / "config.toml"
     table = tomllib.loads(written.read_text())
     assert table["reference"]["path"] == str((scn_dir / "flight.csv").resolve())
@@ -624,10 +610,6 @@ def test_a_study_finds_the_file_next_to_its_scenario_file(tmp_path):
 
 
 # --------------------------------------------------------------------------- end to end
-def _metrics(folder: Path) -> dict:
-    return json.loads((folder / "metrics.json").read_text())
-
-
 @pytest.mark.slow
 def test_a_csv_flight_flies_with_preview_and_tracks(tmp_path):
     """``quadmpc run --config circle.toml --preview``, full mode, 8 s of a 1 m circle at
@@ -642,9 +624,9 @@ def test_a_csv_flight_flies_with_preview_and_tracks(tmp_path):
         "[mpc]\nphi_max_deg = 12\nf_max = 13.0\n"
         '[run]\nmode = "full"\n'
     )
-    res = _cli("run", "--config", "circle.toml", "--preview", "--out", "out", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    m = _metrics(tmp_path / "out" / "circle-full-preview")
+    res = quadmpc.run(tmp_path / "circle.toml", preview=True)
+    assert res.name == "circle-full-preview"
+    m = res.metrics
     assert m["status"] == "ok" and m["solver_failures"] == 0
     assert m["rms_error_settled_m"] < 0.10, m["rms_error_settled_m"]
     assert m["max_tilt_cmd_deg"] < 12.0 + 1e-6
@@ -667,14 +649,14 @@ def test_a_minsnap_path_flies_with_preview_and_tracks(tmp_path):
         "[mpc]\nphi_max_deg = 12\nf_max = 13.0\n"
         '[run]\nmode = "full"\n'
     )
-    res = _cli("run", "--config", "ms.toml", "--preview", "--out", "out", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    m = _metrics(tmp_path / "out" / "ms-full-preview")
+    res = quadmpc.run(tmp_path / "ms.toml", preview=True)
+    assert res.name == "ms-full-preview"
+    m = res.metrics
     assert m["status"] == "ok" and m["solver_failures"] == 0
     assert m["rms_error_m"] < 0.14, m["rms_error_m"]
     assert m["final_error_m"] < 0.01, m["final_error_m"]
     assert m["heading_error_rms_deg"] < 4.0, m["heading_error_rms_deg"]
-    again, _ = config_file.load(tmp_path / "out" / "ms-full-preview" / "config.toml")
+    again, _ = config_file.load(res.save(tmp_path / "out") / "config.toml")
     first, _ = config_file.load(tmp_path / "ms.toml")
     assert again.reference == first.reference and again.heading == first.heading
     assert isinstance(again.reference, MinSnap) and again.heading.interpolate
