@@ -3,8 +3,6 @@
 and one line naming the setting and the path, never a traceback (it was ``RuntimeError: Symlink
 loop from ...`` through ``Path.resolve``), and results already on disk untouched."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,12 +17,6 @@ def _loop(folder: Path, a: str, b: str) -> None:
     """``a -> b -> a``."""
     (folder / a).symlink_to(b)
     (folder / b).symlink_to(a)
-
-
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("quadmpc")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "quadmpc.sim.cli"]
-    return subprocess.run([*cmd, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
 def test_a_loop_is_refused_naming_the_setting_and_the_path(tmp_path):
@@ -93,7 +85,9 @@ _VEHICLE = 'base = "pulse"\nduration = 1.0\n[vehicle]\nmodel = "loop.xml"\n[run]
         (("study", "ok-study.toml", "--out", "loopdir"), "--out", "loopdir"),
     ],
 )
-def test_a_loop_as_any_file_setting_is_exit_2_in_a_fresh_process(tmp_path, args, setting, path):
+def test_a_loop_as_any_file_setting_is_exit_2_in_a_fresh_process(
+    tmp_path, args, setting, path, run_cli
+):
     """Through the command line: exit 2, one line on stderr naming the setting and the path
     (the loop's), no traceback, and an earlier result in the output folder kept as it was."""
     for a, b in (("loop.csv", "loop2.csv"), ("loop.xml", "loop2.xml"), ("loop.py", "loop2.py")):
@@ -111,7 +105,7 @@ def test_a_loop_as_any_file_setting_is_exit_2_in_a_fresh_process(tmp_path, args,
     (out / "earlier" / "metrics.json").write_text('{"earlier": true}')
     if "--out" not in args and args[0] != "vehicle":
         args = (*args, "--out", "results")
-    res = _cli(*args, cwd=tmp_path)
+    res = run_cli(*args, cwd=tmp_path)
     err = res.stderr.strip()
     assert res.returncode == 2, (res.returncode, err)
     assert "\n" not in err and "Traceback" not in err, err

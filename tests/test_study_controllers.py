@@ -8,7 +8,6 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -86,14 +85,6 @@ def _write(folder: Path, name: str, body: str, top: str = "") -> Path:
     p = d / f"{name}.toml"
     p.write_text(f'name = "{name}"\n' + top + HEAD + body)
     return p
-
-
-def _cli(args: list[str], cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
-    """``quadmpc ARGS`` in a fresh process, from ``cwd`` (not the study's folder)."""
-    script = Path(sys.executable).with_name("quadmpc")
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "quadmpc.sim.cli"]
-    cwd.mkdir(parents=True, exist_ok=True)
-    return subprocess.run([*exe, *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
 def _rows(out: Path, name: str) -> list[dict]:
@@ -225,12 +216,14 @@ def test_resume_refuses_a_study_whose_controller_file_changed(tmp_path, capsys):
         ('"no_such_package_q.ctl:make"', "cannot import module 'no_such_package_q'"),
     ],
 )
-def test_a_bad_controller_level_is_one_line_and_exit_2_before_any_run(tmp_path, value, says):
+def test_a_bad_controller_level_is_one_line_and_exit_2_before_any_run(
+    tmp_path, value, says, run_cli
+):
     table = '"controller.gain" = 2.0\n' if "strict" in value else ""
     p = _write(tmp_path, "bad", f'{table}[grid]\n"run.controller" = [{value}]\n')
     (p.parent / "broken.py").write_text("x = 1 / 0\n")
     out = tmp_path / "out"
-    r = _cli(["study", str(p), "--out", str(out)], cwd=tmp_path / "elsewhere")
+    r = run_cli("study", str(p), "--out", str(out), cwd=tmp_path / "elsewhere", timeout=240)
     assert r.returncode == 2, r.stderr
     err = r.stderr.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -272,13 +265,13 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
-def test_a_run_that_never_returns_is_a_timeout_row_on_the_local_engine(tmp_path):
+def test_a_run_that_never_returns_is_a_timeout_row_on_the_local_engine(tmp_path, run_cli):
     pid_file = tmp_path / "hung.pid"
     p = _write(tmp_path, "hang", HANG.format(pid=pid_file))
     out = tmp_path / "out"
     args = ["study", str(p), "--out", str(out), "--jobs", "2", "--run-timeout", "4"]
     t0 = time.monotonic()
-    r = _cli(args, cwd=tmp_path / "elsewhere", timeout=120)
+    r = run_cli(*args, cwd=tmp_path / "elsewhere", timeout=120)
     wall = time.monotonic() - t0
     hung = int(pid_file.read_text())
     try:
@@ -296,7 +289,7 @@ def test_a_run_that_never_returns_is_a_timeout_row_on_the_local_engine(tmp_path)
         # --resume keeps failure rows, timeouts included: nothing is run again
         table = out / "hang" / "runs.parquet"
         before = table.read_bytes()
-        r2 = _cli([*args, "--resume"], cwd=tmp_path / "elsewhere", timeout=120)
+        r2 = run_cli(*args, "--resume", cwd=tmp_path / "elsewhere", timeout=120)
         assert r2.returncode == 0, r2.stderr
         assert "4 runs (0 run now, 4 already done), 1 failed" in r2.stdout
         assert table.read_bytes() == before
@@ -305,12 +298,12 @@ def test_a_run_that_never_returns_is_a_timeout_row_on_the_local_engine(tmp_path)
             os.kill(hung, signal.SIGKILL)
 
 
-def test_serial_engine_times_out_python_code_with_sigalrm(tmp_path):
+def test_serial_engine_times_out_python_code_with_sigalrm(tmp_path, run_cli):
     pid_file = tmp_path / "hung.pid"
     p = _write(tmp_path, "hang", HANG.format(pid=pid_file))
     out = tmp_path / "out"
     args = ["study", str(p), "--out", str(out), "--engine", "serial", "--run-timeout", "2.5"]
-    r = _cli(args, cwd=tmp_path / "elsewhere", timeout=120)
+    r = run_cli(*args, cwd=tmp_path / "elsewhere", timeout=120)
     assert r.returncode == 0, r.stderr
     rows = _rows(out, "hang")
     assert [row["status"] for row in rows] == ["ok", "ok", "timeout", "ok"]
@@ -360,7 +353,7 @@ def test_run_timeout_range_in_the_python_api(tmp_path):
 
 @pytest.mark.ray
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux /proc")
-def test_ray_cancels_a_run_past_the_timeout(tmp_path):
+def test_ray_cancels_a_run_past_the_timeout(tmp_path, quadmpc_cli):
     pytest.importorskip("ray")
     pid_file = tmp_path / "hung.pid"
     p = _write(tmp_path, "hang", HANG.format(pid=pid_file))
@@ -368,8 +361,6 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
     ray_tmp = tempfile.mkdtemp(prefix="qray")  # private and short (unix socket paths)
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_TMPDIR"] = ray_tmp
-    script = Path(sys.executable).with_name("quadmpc")
-    exe = [str(script)] if script.exists() else [sys.executable, "-m", "quadmpc.sim.cli"]
     args = ["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]
     hung = None
     try:
@@ -378,7 +369,7 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path):
             # (each cancel ends one) counts too: 8-9 s for these 0.1 s runs with 4 busy
             # processes on the 2 cores, and once more than 20 s (8 s cut runs before the
             # update that writes the pid file)
-            [*exe, *args, "--run-timeout", "45"],
+            [*quadmpc_cli, *args, "--run-timeout", "45"],
             capture_output=True,
             text=True,
             timeout=300,

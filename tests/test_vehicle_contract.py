@@ -479,10 +479,6 @@ def test_attitude_loop_keeps_its_frequency_on_every_vehicle(builtin) -> None:
 # --- the user's path: runs on other vehicles --------------------------------------------------
 
 
-def _run(argv, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run([QUADMPC, *argv], capture_output=True, text=True, timeout=300, cwd=cwd)
-
-
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
     """The spiral (20 s, preview) on x2 and cf2 and on the Menagerie-structured file, and the
@@ -576,14 +572,16 @@ def test_baselines_fly_with_the_vehicles_limits(flights, key, folder, weight) ->
 
 
 def test_study_with_vehicle_model_as_a_factor(tmp_path) -> None:
+    import quadmpc
+
     (tmp_path / "v.toml").write_text(
         'name = "vehicles"\nbase = "pulse"\nseed = 1\nruns = 1\n'
         "[set]\nduration = 2.0\nsettle_time = 1.0\n"
         '[grid]\n"vehicle.model" = ["quadrotor", "cf2", "hexa"]\n'
         '[output]\nmetrics = ["f_max_N", "vehicle_mass_kg"]\n'
     )
-    p = _run(["study", "v.toml", "--out", "out", "--jobs", "1"], tmp_path)
-    assert p.returncode == 0, p.stderr
+    res = quadmpc.study(tmp_path / "v.toml", tmp_path / "out", jobs=1)
+    assert res.failed == 0
     summary = (tmp_path / "out" / "vehicles" / "summary.md").read_text()
     for model, f_max in (("quadrotor", "10"), ("cf2", "0.27"), ("hexa", "15")):
         assert re.search(rf"vehicle.model = {model} \| 1 \| 0 \|.*\| {f_max} \|", summary), summary
@@ -600,7 +598,7 @@ def test_menagerie_structured_file_notices(flights) -> None:
     assert "Traceback" not in err
 
 
-def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
+def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path, run_cli) -> None:
     """`[vehicle] model = "x2like/x2like.xml"` in sub/s.toml is sub/x2like/x2like.xml, whatever
     the working folder; config.toml names it absolutely and reruns it."""
     sub = tmp_path / "sub"
@@ -609,11 +607,11 @@ def test_vehicle_file_in_a_scenario_file_is_relative_to_it(tmp_path) -> None:
         'name = "s"\nbase = "pulse"\nduration = 1.0\nsettle_time = 0.5\n'
         '[vehicle]\nmodel = "x2like/x2like.xml"\n'
     )
-    p = _run(["run", "--config", "sub/s.toml", "--out", "out"], tmp_path)
+    p = run_cli("run", "--config", "sub/s.toml", "--out", "out", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     config = tmp_path / "out" / f"s-{X2LIKE}-full" / "config.toml"
     assert f'model = "{(sub / "x2like" / "x2like.xml").resolve()}"' in config.read_text()
-    p = _run(["run", "--config", str(config), "--out", "again"], sub)
+    p = run_cli("run", "--config", str(config), "--out", "again", cwd=sub)
     assert p.returncode == 0, p.stderr
     assert (sub / "again" / f"s-{X2LIKE}-full" / "metrics.json").exists()
 
@@ -651,9 +649,9 @@ def test_recording_draws_the_files_mesh(flights) -> None:
     assert any("Mesh3D:vertex_positions" in names for names in kinds.values()), kinds
 
 
-def test_menagerie_structured_file_without_its_assets(tmp_path) -> None:
+def test_menagerie_structured_file_without_its_assets(tmp_path, run_cli) -> None:
     shutil.copy(MENAGERIE_LIKE, tmp_path / "x2like.xml")
-    p = _run(["vehicle", "x2like.xml"], tmp_path)
+    p = run_cli("vehicle", "x2like.xml", cwd=tmp_path)
     assert p.returncode == 2
     assert "mesh or texture file" in p.stderr and "not found" in p.stderr
     assert p.stderr.count("\n") == 1
@@ -686,26 +684,26 @@ def test_hexa_with_one_rotor_at_60_percent_flies_the_abrupt_run(flights) -> None
         ),
     ],
 )
-def test_limits_that_cannot_hold_the_vehicle_exit_2(toml, match, tmp_path) -> None:
+def test_limits_that_cannot_hold_the_vehicle_exit_2(toml, match, tmp_path, run_cli) -> None:
     (tmp_path / "s.toml").write_text('name = "s"\nbase = "pulse"\nduration = 2.0\n' + toml)
     (tmp_path / "out" / "s-full").mkdir(parents=True)
     (tmp_path / "out" / "s-full" / "keep.txt").write_text("earlier results")
-    p = _run(["run", "--config", "s.toml", "--out", "out"], tmp_path)
+    p = run_cli("run", "--config", "s.toml", "--out", "out", cwd=tmp_path)
     assert p.returncode == 2, p.stderr
     assert p.stderr.count("\n") == 1
     assert re.search(match, p.stderr), p.stderr
     assert (tmp_path / "out" / "s-full" / "keep.txt").read_text() == "earlier results"
 
 
-def test_vehicle_command_prints_the_contract(tmp_path) -> None:
-    p = _run(["vehicle", "hexa"], tmp_path)
+def test_vehicle_command_prints_the_contract(tmp_path, run_cli) -> None:
+    p = run_cli("vehicle", "hexa", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert "6 rotors" in p.stdout and "rank 4 of 4" in p.stdout
     assert "thrust/weight  2.448" in p.stdout
     assert "sum 14.715 N" in p.stdout
 
 
-def test_config_toml_reruns_the_cf2_flight(flights) -> None:
+def test_config_toml_reruns_the_cf2_flight(flights, run_cli) -> None:
     """config.toml of a run on cf2 (its model and its resolved, weight-scaled limits) reruns
     the same flight, bit for bit (``phi_max_deg`` is written as the decimal that reads back to
     the same radians: 12, not 12.000000000000002)."""
@@ -715,7 +713,7 @@ def test_config_toml_reruns_the_cf2_flight(flights) -> None:
     folder = tmp / "out" / "spiral20-cf2-full-preview"
     config = (folder / "config.toml").read_text()
     assert 'model = "cf2"' in config and "f_max = 0.351" in config
-    p = _run(["run", "--config", str(folder / "config.toml"), "--out", "again"], tmp)
+    p = run_cli("run", "--config", str(folder / "config.toml"), "--out", "again", cwd=tmp)
     assert p.returncode == 0, p.stderr
 
     def table(path: Path) -> np.ndarray:
@@ -743,14 +741,14 @@ def test_vehicle_tag_in_run_names() -> None:
     assert tag(str(MENAGERIE_LIKE)) == [X2LIKE] and re.fullmatch(r"x2like_[0-9a-f]{8}", X2LIKE)
 
 
-def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path) -> None:
+def test_mass_mismatch_is_relative_to_the_vehicles_own_mjcf(tmp_path, run_cli) -> None:
     """`[vehicle] mass_kg` on x2 changes the simulated x2; the MPC keeps the x2's 1.325 kg (the
     MJCF it knows), and the real vehicle's inertia is the x2's, made explicit and scaled."""
     (tmp_path / "s.toml").write_text(
         'name = "s"\nbase = "pulse"\nduration = 2.0\nsettle_time = 1.0\n'
         '[vehicle]\nmodel = "x2"\nmass_kg = 1.4\ninertia_scale = 1.1\n'
     )
-    p = _run(["run", "--config", "s.toml", "--out", "out"], tmp_path)
+    p = run_cli("run", "--config", "s.toml", "--out", "out", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     m = json.loads((tmp_path / "out" / "s-x2-full" / "metrics.json").read_text())
     assert (m["vehicle_mass_kg"], m["mpc_mass_kg"]) == (1.4, 1.325)
@@ -770,11 +768,9 @@ def _xyz(res) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def paper_plant_pulse() -> np.ndarray:
+def paper_plant_pulse(pulse_3s_ideal) -> np.ndarray:
     """The default quadrotor's ideal-mode pulse (3 s): the paper's point-mass plant."""
-    import quadmpc
-
-    return _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+    return _xyz(pulse_3s_ideal)
 
 
 @pytest.mark.filterwarnings("ignore:vehicle 'x2'")
@@ -871,7 +867,7 @@ def test_gravity_is_read_from_the_mjcf(tmp_path) -> None:
         assert math.isclose(res.timeseries["f_cmd"][0].as_py(), 0.027 * 3.71, rel_tol=1e-9)
 
 
-def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path) -> None:
+def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path, run_cli) -> None:
     """Issue 24, item 17: a vehicle file x2.xml got the built-in x2's run folder and replaced its
     results. The built-in and a same-named file (a heavier copy of it) both run into one output
     folder: two folders survive, each with its own vehicle's results, and the file's name is
@@ -883,8 +879,8 @@ def test_vehicle_file_named_after_a_builtin_keeps_its_own_run_folder(tmp_path) -
     mine.parent.mkdir()
     mine.write_text(text.replace(mass, 'mass=".4"'))
     for vehicle in ("x2", str(mine)):
-        p = _run(
-            ["run", "pulse", "--mode", "ideal", "--vehicle", vehicle, "--out", "out"], tmp_path
+        p = run_cli(
+            "run", "pulse", "--mode", "ideal", "--vehicle", vehicle, "--out", "out", cwd=tmp_path
         )
         assert p.returncode == 0, p.stderr
     builtin_folder = tmp_path / "out" / "pulse-x2-ideal"
@@ -1017,7 +1013,7 @@ def test_body_wrench_form_that_breaks_is_one_line(old, new, match, tmp_path) -> 
 
 
 @pytest.mark.filterwarnings("ignore:vehicle :UserWarning")
-def test_menagerie_cf2_flies(tmp_path) -> None:
+def test_menagerie_cf2_flies(tmp_path, run_cli, paper_plant_pulse) -> None:
     """The Menagerie file flies through the CLI (exit 0, status ok): the spiral's weight-scaled
     f_max (0.351 N) is above its body thrust's 0.35 N and becomes that limit. With the moment
     range of real rotors (gear 1e-2 instead of 1e-5, about the built-in cf2's margin), the
@@ -1029,16 +1025,14 @@ def test_menagerie_cf2_flies(tmp_path) -> None:
 
     import quadmpc
 
-    p = _run(
-        ["run", "spiral", "--mode", "ideal", "--vehicle", str(MENAGERIE_CF2), "--out", "out"],
-        tmp_path,
-    )
+    argv = ["run", "spiral", "--mode", "ideal", "--vehicle", str(MENAGERIE_CF2), "--out", "out"]
+    p = run_cli(*argv, cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     (folder,) = (tmp_path / "out").iterdir()
     m = json.loads((folder / "metrics.json").read_text())
     assert m["status"] == "ok" and m["f_max_N"] == 0.35
     strong = _cf2_variant(tmp_path, "-0.00001", "-0.01", "strong.xml")
-    ref = _xyz(quadmpc.run({"base": "pulse", "duration": 3.0}, mode="ideal"))
+    ref = paper_plant_pulse
     before = os.environ.get("QUADMPC_JIT")
     os.environ["QUADMPC_JIT"] = "1"
     try:
@@ -1056,7 +1050,7 @@ def test_menagerie_cf2_flies(tmp_path) -> None:
     np.testing.assert_allclose(ts["f_act"].to_numpy(), ts["f_cmd"].to_numpy(), rtol=1e-12)
 
 
-def test_vehicle_file_named_after_the_default_is_another_vehicle(tmp_path) -> None:
+def test_vehicle_file_named_after_the_default_is_another_vehicle(tmp_path, run_cli) -> None:
     """A file quadrotor.xml (the default vehicle at 1.5 kg) was taken for the default
     quadrotor by its name: the paper's limits stayed those of the 1 kg vehicle and the run was
     refused ("cannot hold"). Named quadrotor.xml or heavy.xml, the same file flies the same
@@ -1069,8 +1063,8 @@ def test_vehicle_file_named_after_the_default_is_another_vehicle(tmp_path) -> No
         path = tmp_path / name / f"{name}.xml"
         path.parent.mkdir()
         path.write_text(text.replace(mass, '<inertial pos="0 0 0" mass="1.5" '))
-        p = _run(
-            ["run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", "out"], tmp_path
+        p = run_cli(
+            "run", "pulse", "--mode", "ideal", "--vehicle", str(path), "--out", "out", cwd=tmp_path
         )
         assert p.returncode == 0, p.stderr
         m = json.loads(
