@@ -294,7 +294,7 @@ def test_reproduce_adds_a_users_controller_and_se3_to_the_comparison(tmp_path, m
 
 def test_a_study_grids_over_the_builtins_and_the_example_file_on_the_same_draws(tmp_path):
     """Done-when of the issue: a study over mpc, px4, se3 and examples/pd_controller.py."""
-    import pyarrow.parquet as pq
+    import quadmpc as api  # (this file's quadmpc() is the command)
 
     study = tmp_path / "four.toml"
     study.write_text(
@@ -303,9 +303,7 @@ def test_a_study_grids_over_the_builtins_and_the_example_file_on_the_same_draws(
         f'[grid]\n"run.controller" = ["mpc", "px4", "se3", "{EXAMPLE}:make"]\n'
         f'[random]\n"initial_position" = {{ normal = {{ mean = [2, 0, 1], std = [0.1, 0.1, 0.1] }} }}\n'  # noqa: E501
     )
-    p = quadmpc("study", str(study), "--out", str(tmp_path / "out"), "--jobs", "2", timeout=300)
-    assert p.returncode == 0, p.stderr
-    rows = pq.read_table(tmp_path / "out" / "four" / "runs.parquet").to_pylist()
+    rows = api.study(study, tmp_path / "out", jobs=2).table.to_pylist()
     assert [r["status"] for r in rows] == ["ok"] * 8
     for draw in (0, 1):
         same = [r for r in rows if r["draw"] == draw]

@@ -685,14 +685,16 @@ def test_commands_csv_holds_every_px4_command_at_its_own_rate(tmp_path):
         rows = list(csv.DictReader(path.open()))
         return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k != "qp_status"}
 
+    import quadmpc
+
     cfg = tmp_path / "short.toml"
     cfg.write_text('base = "pulse"\nduration = 3.0\nsettle_time = 1.0\n')
-    for flags, name in ((["--controller", "px4"], "short-full-px4"), ([], "short-full")):
-        p = _quadmpc("run", "--config", str(cfg), *flags, "--out", str(tmp_path))
-        assert p.returncode == 0, p.stderr
-        ts = read(tmp_path / name / "timeseries.csv")
-        cm = read(tmp_path / name / "commands.csv")
-        period = 0.02 if flags else 0.05
+    for controller, name in (("px4", "short-full-px4"), ("mpc", "short-full")):
+        folder = quadmpc.run(cfg, controller=controller).save(tmp_path)
+        assert folder == tmp_path / name
+        ts = read(folder / "timeseries.csv")
+        cm = read(folder / "commands.csv")
+        period = 0.02 if controller == "px4" else 0.05
         assert cm["t"].size == round(3.0 / period)
         np.testing.assert_allclose(cm["t"], period * np.arange(cm["t"].size), atol=1e-12)
         j = np.floor(ts["t"] / period + 1e-9).astype(int)

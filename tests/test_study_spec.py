@@ -249,11 +249,12 @@ def test_full_disk_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
     assert "Traceback" not in err
 
 
-def test_record_reruns_the_worst_in_full(tmp_path, capsys):
+def test_record_reruns_the_worst_in_full(tmp_path):
+    import quadmpc
+
     p = _file(tmp_path, extra="")
     p.write_text(p.read_text() + '[output]\nworst = { by = "max_error_m", count = 1 }\n')
-    rc, _, folder = _run_small(tmp_path, capsys, "--record", "--keep-runs", path=p)
-    assert rc == 0
+    folder = quadmpc.study(p, tmp_path / "out", engine="serial", record=True, keep_runs=True).folder
     (w,) = (folder / "worst").iterdir()
     assert {"timeseries.csv", "metrics.json", "config.toml", "recording.rrd", "figures"} <= {
         f.name for f in w.iterdir()
@@ -510,14 +511,16 @@ def test_resume_record_sweeps_what_a_killed_record_left(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o027, 0o640)])
-def test_study_files_get_the_same_mode(tmp_path, capsys, umask, mode):
+def test_study_files_get_the_same_mode(tmp_path, umask, mode):
     """Audit item 11: runs.parquet was 0600 (mkstemp), summary.md and study.json 0644."""
+    import quadmpc
+
     old = os.umask(umask)
     try:
-        rc, _, folder = _run_small(tmp_path, capsys)
+        folder = quadmpc.study(_file(tmp_path), tmp_path / "out", engine="serial").folder
     finally:
         os.umask(old)
-    assert rc == 0
+    assert folder == tmp_path / "out" / "bad"
     for name in ("runs.parquet", "summary.md", "study.json"):
         assert (folder / name).stat().st_mode & 0o777 == mode, name
 
