@@ -13,7 +13,7 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: setup run test system-deps lint format bench docs-figures lock clean
+.PHONY: setup run test test-fast system-deps lint format bench docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,14 @@ test: setup
 	# the signal method cannot interrupt a thread blocked in native code). Given here, not in
 	# pyproject.toml, where pytest without the plugin would warn about an unknown option.
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --timeout 600 --timeout-method thread
+
+# The fast tier, for the edit-test loop: the pure math (mpc/, attitude/), the configuration's
+# errors and short runs through the Python API; what is marked slow (whole scenarios, studies,
+# the command in fresh processes, recordings, builds) runs in `make test` only. Under a minute
+# on two cores; in one process: each xdist worker would collect (import) the whole suite again.
+test-fast: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q -m "not slow" --durations=25 --timeout 600 --timeout-method thread
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

@@ -43,6 +43,7 @@ def test_public_names_are_few_and_documented():
         assert getattr(t, name).__doc__, name
 
 
+@pytest.mark.slow
 def test_import_quadmpc_loads_no_simulator():
     """``import quadmpc`` is cheap: the API is imported on first use (no numpy, no MuJoCo)."""
     heavy = "{'numpy', 'mujoco', 'rerun', 'pyarrow'}"
@@ -51,6 +52,7 @@ def test_import_quadmpc_loads_no_simulator():
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_the_api_prints_what_the_cli_writes(tmp_path):
     """The issue's one-liner against ``quadmpc run spiral --preview`` (the README's commands,
     in fresh processes, the paper's 60 s spiral)."""
@@ -102,6 +104,7 @@ def test_result_timeseries_and_save_match_the_files(pulse_ideal, tmp_path):
         r.save(tmp_path / "file")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("source", "settings", "cli", "words"),
     [

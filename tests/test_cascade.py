@@ -12,6 +12,9 @@ from quadmpc.sim.run.cascade import RunSettings, run
 from quadmpc.sim.run.double_integrator import propagate
 from quadmpc.sim.run.metrics import compute, tilt_deg
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 PAPER = ["pulse", "spiral", "spiral-printed", "abrupt"]
 
 

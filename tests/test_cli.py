@@ -12,6 +12,9 @@ import tomli_w
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.folders import CSV_COLUMNS
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 SHORT_RUN = "short-N30-M10-full"
 """short_toml's run folder: its horizon N = 30 is not the default 70, so the name says so."""
 

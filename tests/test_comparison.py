@@ -10,6 +10,9 @@ from quadmpc.mpc.config import MPCConfig
 from quadmpc.sim.output import comparison as cmp
 from quadmpc.sim.run.cascade import run
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 
 def test_set_tilt_is_the_geometry_of_each_set():
     phi = math.radians(10.0)

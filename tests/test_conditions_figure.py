@@ -13,6 +13,9 @@ from quadmpc.sim.output.figures import DPI, conditions_figure
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 SCRIPT = Path(__file__).resolve().parent.parent / "docs" / "conditions_figure.py"
 
 

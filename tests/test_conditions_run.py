@@ -28,6 +28,9 @@ from quadmpc.sim.run.cascade import RunSettings, run
 from quadmpc.sim.run.metrics import compute, tilt_deg, yaw_deg
 from quadmpc.sim.run.scenarios import Heading, Scenario, Steps
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 
 def _err(res, t0: float, t1: float) -> np.ndarray:
     t = res.t_phys

@@ -21,6 +21,9 @@ from quadmpc.sim.control.interface import Limits
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, Simulation, run
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 LIMITS = Limits(mass=1.0, g=9.81, f_min=2.0, f_max=10.0, phi_max=0.5)
 
 

@@ -21,6 +21,9 @@ from quadmpc.sim.control import loader
 from quadmpc.sim.run import metrics, scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "examples" / "pd_controller.py"
 

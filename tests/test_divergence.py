@@ -19,6 +19,9 @@ from quadmpc.sim.run.cascade import RunSettings, run
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.scenarios import ForceStep, Scenario, Steps
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 HUGE = """
 name = "huge"
 base = "pulse"

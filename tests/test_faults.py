@@ -25,6 +25,9 @@ import pytest
 from quadmpc.sim.cli import main
 from quadmpc.sim.output import folders, recorder
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 SHORT_RUN = "short-N30-M10-full"
 """conftest's short_toml's run folder: N = 30 is not the default 70, so the name says so."""
 

@@ -32,6 +32,9 @@ from quadmpc.sim.run.cascade import RunResult, RunSettings, run
 from quadmpc.sim.run.metrics import compute
 from quadmpc.sim.run.scenarios import ForceStep, Steps, Waypoints
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SHORT = 3.0  # [s] of simulated time per run
 

@@ -25,6 +25,9 @@ from quadmpc.sim.run import cascade, config_file, scenarios
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.metrics import compute
 
+# make test, not make test-fast: builds, make, the lock, the plugin, the env
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 ID = "quadmpc/Cascade-v0"
 

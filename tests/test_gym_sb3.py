@@ -33,6 +33,9 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 
+# make test, not make test-fast: builds, make, the lock, the plugin, the env
+pytestmark = pytest.mark.slow
+
 ID = "quadmpc/Cascade-v0"
 SHORT = dataclasses.replace(scenarios.spiral(), duration=2.0, settle_time=0.0)  # 40 steps
 

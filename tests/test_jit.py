@@ -31,6 +31,9 @@ from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.run import cascade, jit, scenarios
 from quadmpc.sim.run.scenarios import ForceStep
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 BIN = Path(sys.executable).parent
 LOGS = ("pos", "quat", "rotor", "saturated", "f_act", "x", "x_est", "f_cmd", "mrp_ref")
 LOGS_CONDITIONS = (*LOGS, "f_drag", "wind")

@@ -1,14 +1,17 @@
 """The make targets as the README gives them, and pytest's settings in a user's environment.
 
 ``make setup`` is the set-up alone (the environment of ``make run`` and ``make test``, nothing
-run); ``make test`` runs pytest with pytest-timeout's 600 s (thread method); and pytest, run in
-the repository from a venv without pytest-timeout, says nothing about the project's settings.
+run); ``make test`` runs pytest with pytest-timeout's 600 s (thread method), every test;
+``make test-fast`` the tests not marked slow; and pytest, run in the repository from a venv
+without pytest-timeout, says nothing about the project's settings.
 Each ``make`` here is a dry run (``-n``): the commands it would run, none run.
 """
 
 from __future__ import annotations
 
+import ast
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -16,7 +19,10 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+# make test, not make test-fast: builds, make, the lock, the plugin, the env
+pytestmark = pytest.mark.slow
+
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
 
 needs_make = pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
 
@@ -82,3 +88,56 @@ def test_pytest_without_pytest_timeout_does_not_warn_about_the_projects_settings
     assert p.returncode == 0, out
     assert "tests collected" in out or "test collected" in out, out
     assert "Unknown config option" not in out and "PytestConfigWarning" not in out, out
+
+
+def _pytest_line(target: str) -> list[str]:
+    (line,) = [x for x in _dry_run(target).splitlines() if "-m pytest" in x]
+    return shlex.split(line)
+
+
+@needs_make
+def test_make_test_runs_every_test_and_test_fast_those_not_marked_slow():
+    """``make test`` selects nothing away (no -m, no -k: the slow tests run there, none is left
+    out of the full suite); ``make test-fast`` is ``-m "not slow"`` on the same environment, with
+    the 25 slowest durations printed to keep the tier honest."""
+    full = _pytest_line("test")
+    assert "-m" not in full[full.index("pytest") :] and "-k" not in full, full
+    fast = _pytest_line("test-fast")
+    after = fast[fast.index("pytest") :]
+    assert "-m" in after and after[after.index("-m") + 1] == "not slow", fast
+    assert "--durations=25" in fast, fast
+    assert fast[0] == full[0]  # the same venv's python
+
+
+PURE = ("quadmpc.mpc", "quadmpc.attitude", "quadmpc.errors", "quadmpc.validate")
+"""What the pure-math core is (``mpc/`` and ``attitude/``, and the errors and validators they
+share): a test module that imports nothing else of quadmpc tests it alone."""
+
+
+def _quadmpc_imports(tree: ast.Module) -> set[str]:
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return {n for n in names if n == "quadmpc" or n.startswith("quadmpc.")}
+
+
+def test_the_tests_of_the_pure_math_are_in_the_fast_tier():
+    """Every test module of the pure-math core alone (it imports quadmpc.mpc, quadmpc.attitude
+    or the shared errors only) runs in ``make test-fast``: no module-wide slow mark. There are
+    such modules (the MPC's, the MRP's, the mixer's ...)."""
+    pure = []
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        tree = ast.parse(path.read_text())
+        used = _quadmpc_imports(tree)
+        if not used or any(not n.startswith(PURE) for n in used):
+            continue
+        pure.append(path.name)
+        for node in tree.body:
+            if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "pytestmark" for t in node.targets
+            ):
+                assert "slow" not in ast.unparse(node.value), f"{path.name} is marked slow"
+    assert {"test_mpc_controller.py", "test_mrp.py", "test_mixer.py"} <= set(pure), pure

@@ -290,6 +290,7 @@ def test_property_limits_and_flag(name, f, tx, ty, tz):
         np.testing.assert_allclose(back, demand, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GEOMETRIES)
 @settings(max_examples=150, deadline=None)
 @given(f=demand_f, tx=demand_rp, ty=demand_rp, tz=demand_yaw)

@@ -10,6 +10,9 @@ import pytest
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.double_integrator import simulate
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 PHI = math.radians(12.0)  # the abrupt run's phi_max (decision 10)
 F_MAX, F_MIN = 13.0, 2.0
 

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+# make test, not make test-fast: builds, make, the lock, the plugin, the env
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

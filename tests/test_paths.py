@@ -67,6 +67,7 @@ _SCENARIO = (
 _VEHICLE = 'base = "pulse"\nduration = 1.0\n[vehicle]\nmodel = "loop.xml"\n[run]\nmode = "ideal"\n'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("args", "setting", "path"),
     [

@@ -36,6 +36,9 @@ from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.double_integrator import propagate
 from quadmpc.sim.run.scenarios import PULSE_MPC, Scenario, Steps
 
+# make test, not make test-fast: closed-loop runs of whole scenarios
+pytestmark = pytest.mark.slow
+
 UP = np.array([0.0, 0.0, 1.0])
 D10 = math.radians(10.0)
 

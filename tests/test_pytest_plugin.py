@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+# make test, not make test-fast: builds, make, the lock, the plugin, the env
+pytestmark = pytest.mark.slow
+
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "test_my_tuning.py"
 
 

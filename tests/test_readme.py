@@ -9,6 +9,9 @@ import pytest
 
 from quadmpc.sim.cli import main
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
 
 

@@ -36,6 +36,9 @@ from quadmpc.sim.run.cascade import RunResult, RunSettings, run
 from quadmpc.sim.run.metrics import tilt_deg
 from quadmpc.sim.run.model import VEHICLE_XML
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 
 # ----------------------------------------------------------------------------- helpers
 class Rrd:

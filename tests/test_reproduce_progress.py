@@ -16,6 +16,9 @@ import pytest
 import quadmpc.sim.cli as cli
 from quadmpc.sim.cli import main
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 
 class _Terminal(io.StringIO):
     def isatty(self) -> bool:

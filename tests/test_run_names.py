@@ -86,6 +86,7 @@ def _main(argv, tmp_path, capsys):
     return code, capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_no_two_configurations_share_a_folder(planned, tmp_path, capsys):
     """Over many option combinations: a folder name stands for exactly one resolved
     configuration, and a configuration always gets the same name (however it was asked for)."""

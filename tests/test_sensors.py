@@ -37,6 +37,7 @@ def test_ideal_sensor_is_the_truth():
     assert all(m.fresh(i) for i in range(10))
 
 
+@pytest.mark.slow
 def test_noise_std_and_bias():
     n = 100_000
     cfg = SensorConfig(
@@ -60,6 +61,7 @@ def test_noise_std_and_bias():
     assert abs(np.corrcoef(E[:-1, 0], E[1:, 0])[0, 1]) < 0.01
 
 
+@pytest.mark.slow
 def test_attitude_noise_is_a_body_frame_rotation_vector_of_the_stated_std():
     n = 50_000
     m = SensorModel(SensorConfig(attitude_noise_deg=2.0, seed=9), DT, n)

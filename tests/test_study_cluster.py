@@ -18,6 +18,9 @@ from _procfs import processes_naming
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies.store import TIMING_COLUMNS
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 STUDY = """
 name = "cluster"
 base = "pulse"

@@ -22,6 +22,9 @@ from quadmpc.mpc.errors import QuadmpcError
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies import runner, spec
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 # A minimal user controller, as a user writes one: only ThrustCommand from quadmpc, and the
 # observation's fields. A PD law on the position error, f = m (kp (r - p) - kd v + g e_z).
 # ``hang`` sleeps for an hour in its first update after t = 0.5 s (writing its process id to

@@ -20,6 +20,9 @@ from quadmpc.sim.run.scenarios import ForceStep
 from quadmpc.sim.studies import engine, runner
 from quadmpc.sim.studies.store import TIMING_COLUMNS, read_partial
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 # 2 x 2 grid, 3 random draws: 12 runs of 2 s
 STUDY = """
 name = "twelve"

@@ -249,6 +249,7 @@ def test_full_disk_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_record_reruns_the_worst_in_full(tmp_path):
     import quadmpc
 
@@ -284,6 +285,7 @@ def test_progress_on_a_terminal_only():
     assert s.getvalue() == ""
 
 
+@pytest.mark.slow
 def test_readme_study_example_runs(tmp_path, capsys):
     import re
     from pathlib import Path
@@ -483,6 +485,7 @@ def test_keep_runs_write_failure_keeps_the_row_exits_1_and_resume_writes_it(
     assert _rows(folder) == rows  # the stored rows stay as they were (wall times included)
 
 
+@pytest.mark.slow
 def test_resume_record_sweeps_what_a_killed_record_left(tmp_path, capsys):
     """Audit item 8: SIGKILL during --record left worst/.run-*.tmp behind for good."""
     import subprocess
@@ -734,6 +737,7 @@ def _data_study(tmp_path):
     return p
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "changed", ["flight.csv", "veh/myscene.xml", "veh/body.xml", "scn.toml", "hover.py"]
 )

@@ -15,6 +15,9 @@ import quadmpc
 from quadmpc.sim.studies import runner, spec, store
 from quadmpc.sim.studies.store import Table, TableError
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 NAMES = set(runner.metric_names())
 
 LAZY = """

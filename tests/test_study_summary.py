@@ -15,6 +15,9 @@ from quadmpc.sim.studies import runner, spec, summary
 from quadmpc.sim.studies.builtin import BUILTIN
 from quadmpc.sim.studies.store import Table, factor_columns
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 NAMES = set(runner.metric_names())
 
 LEVELS = """

@@ -12,6 +12,9 @@ import pytest
 from quadmpc.sim.studies import runner, spec, summary
 from quadmpc.sim.studies.store import Table
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 DATA = Path(__file__).parent / "data" / "summary"
 CASES = sorted(p.name for p in DATA.iterdir() if (p / "summary.md").is_file())
 

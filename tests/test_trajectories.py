@@ -434,6 +434,7 @@ BAD_FILES = {
 }
 
 
+@pytest.mark.slow
 def test_bad_files_are_exit_2_naming_the_row_and_the_column(tmp_path, run_cli):
     """Each bad file, through ``quadmpc run --config F`` in a fresh process: exit 2, one line on
     stderr that names the key, the file, the row and the column, no traceback, and the results
@@ -511,6 +512,7 @@ def test_timed_points_closer_than_the_shortest_physics_step_are_refused(shape):
         Steps(ok)
 
 
+@pytest.mark.slow
 def test_a_flight_file_in_the_wrong_time_unit_is_exit_2_in_a_fresh_process(tmp_path, run_cli):
     """``quadmpc run --config`` on rows 1e-12 s apart: exit 2, one line naming the key, the
     file, the row, the column and the bound, no traceback; the results on disk untouched."""

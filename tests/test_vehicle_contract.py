@@ -35,6 +35,9 @@ from quadmpc.sim.run.model import (
     vehicle_params,
 )
 
+# make test, not make test-fast: studies, controllers and vehicles end to end
+pytestmark = pytest.mark.slow
+
 QUADMPC = Path(sys.executable).with_name("quadmpc")
 DATA = Path(__file__).parent / "data"
 MENAGERIE_LIKE = DATA / "menagerie_like" / "x2like.xml"

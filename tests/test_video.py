@@ -23,6 +23,9 @@ import pytest
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.recorder import REFERENCE_COLOR, TRAJECTORY_COLOR
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 QUADMPC = str(Path(sys.executable).with_name("quadmpc"))
 DURATION = 3.0
 SHORT = f'base = "spiral"\nduration = {DURATION}\nsettle_time = 1.0\n'

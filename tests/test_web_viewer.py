@@ -34,6 +34,9 @@ import pytest
 
 from quadmpc.sim.output.recorder import TRAJECTORY_COLOR
 
+# make test, not make test-fast: the command, recordings and viewers
+pytestmark = pytest.mark.slow
+
 QUADMPC = str(Path(sys.executable).with_name("quadmpc"))
 SHORT = 'base = "spiral"\nduration = 6.0\nsettle_time = 1.0\n'
 CHROMIUM_ARGS = [

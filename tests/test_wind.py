@@ -131,6 +131,7 @@ def long_series():
     return cfg, dt, wind_series(cfg, dt, 2_000_000)
 
 
+@pytest.mark.slow
 def test_turbulence_variance_matches_sigma(long_series):
     cfg, _, W = long_series
     for k, s in enumerate(cfg.sigma):
@@ -138,6 +139,7 @@ def test_turbulence_variance_matches_sigma(long_series):
         assert abs(W[:, k].mean()) < 0.05 * s
 
 
+@pytest.mark.slow
 def test_turbulence_integral_time_scale(long_series):
     # integral time scale = int_0^inf rho: L_u / V for u, L / (2 V) for v and w (module docstring)
     cfg, dt, W = long_series
@@ -148,6 +150,7 @@ def test_turbulence_integral_time_scale(long_series):
         assert estimate == pytest.approx(scale, rel=0.10), k
 
 
+@pytest.mark.slow
 def test_turbulence_autocorrelation_shapes(long_series):
     cfg, dt, W = long_series
     T_u, T_v, _ = cfg.time_constants
@@ -195,6 +198,7 @@ def test_v_and_w_start_stationary_by_the_discrete_lyapunov_equation(T, dt):
     np.testing.assert_allclose(y[:2, 0] / sigma, c @ np.linalg.cholesky(P), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_the_variance_at_t0_over_many_seeds_is_sigma_squared():
     """60,000 independent starts (the v of a hovering vehicle, V = 1 m/s: T_v = 67 s)."""
     rng = np.random.default_rng(2024)
