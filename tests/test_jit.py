@@ -437,7 +437,7 @@ def test_a_study_worker_whose_share_pays_the_start_up_compiles_from_its_first_ru
     loop, the first included (before, the first runs of every worker flew the Python loop until
     the flown count passed AUTO_STEPS); with less, the Python loop. Runs of 2 s (2000 steps),
     AUTO_STEPS 3000, 2 workers: 4 runs are a share of 4000 steps, 2 runs one of 2000."""
-    from quadmpc.sim.cli import main
+    import quadmpc
     from quadmpc.sim.studies import engine
 
     monkeypatch.delenv("QUADMPC_JIT", raising=False)
@@ -460,7 +460,7 @@ def test_a_study_worker_whose_share_pays_the_start_up_compiles_from_its_first_ru
     p = tmp_path / "share.toml"
     p.write_text(_SHARE_STUDY.format(runs=runs))
     out = tmp_path / "o"
-    assert main(["study", str(p), "--out", str(out), "--engine", "local", "--jobs", "2"]) == 0
+    quadmpc.study(p, out, engine="local", jobs=2)
     got = sorted(m.name for m in marks.iterdir())
     want = sorted(f"{i}-{'compiled' if compiled else 'python'}" for i in range(runs))
     assert got == want, got
