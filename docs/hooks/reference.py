@@ -1,0 +1,186 @@
+"""MkDocs hook: the option reference, generated from the code at build time.
+
+A page holds a marker line ``<!-- quadmpc:options -->`` (every ``quadmpc`` command's options)
+or ``<!-- quadmpc:scenario-keys -->`` (every key a scenario file accepts); the hook replaces
+it with Markdown tables. Each table comes from one small function below (``cli_options``,
+``scenario_keys``) that reads the declarations the code itself uses (the argparse parsers,
+the config file's key sets and the frozen dataclasses behind them), so that the reference
+cannot disagree with the command; each can be repointed at the settings' declarations alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from typing import Any
+
+OPTIONS = "<!-- quadmpc:options -->"
+SCENARIO_KEYS = "<!-- quadmpc:scenario-keys -->"
+
+
+# ------------------------------------------------------------------ the data
+def _parser() -> argparse.ArgumentParser:
+    """The ``quadmpc`` command's parser (the one ``quadmpc.sim.cli.main`` parses with)."""
+    from quadmpc.sim import cli
+
+    return cli._parser()
+
+
+def cli_options() -> list[tuple[str, list[dict[str, str]]]]:
+    """Every ``quadmpc`` command and its arguments: ``[(command, [row, ...]), ...]``.
+
+    A row has ``option`` (the flags, or the positional's name), ``value`` (its metavar or
+    choices), ``default`` and ``help``, as argparse holds them.
+    """
+    ap = _parser()
+    out: list[tuple[str, list[dict[str, str]]]] = [("quadmpc", _rows(ap))]
+    (sub,) = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, p in sub.choices.items():
+        out.append((f"quadmpc {name}", _rows(p)))
+    return out
+
+
+def _rows(p: argparse.ArgumentParser) -> list[dict[str, str]]:
+    rows = []
+    for a in p._actions:
+        if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
+            continue
+        if a.option_strings:
+            option = ", ".join(a.option_strings)
+        else:
+            option = a.metavar or a.dest
+        if a.choices is not None and not isinstance(a.choices, dict):
+            value = " \\| ".join(str(c) for c in a.choices)
+        elif a.nargs == 0:
+            value = ""
+        else:
+            value = a.metavar or a.dest.upper()
+            if a.nargs == "?":
+                value = f"[{value}]"
+        default = a.default
+        if default in (None, False, [], argparse.SUPPRESS) or not a.option_strings:
+            default = ""
+        rows.append(
+            {"option": option, "value": value, "default": str(default), "help": a.help or ""}
+        )
+    return rows
+
+
+def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
+    """Every key of a scenario file: ``[(table, [row, ...]), ...]`` with ``key``, ``default``.
+
+    The tables and keys are the config file's own (``quadmpc.sim.run.config_file``: the key
+    sets it checks a file against, and the fields of the dataclasses it builds); a default is
+    the dataclass field's.
+    """
+    from quadmpc.mpc.config import MPCConfig
+    from quadmpc.sim.conditions import aero, estimator, sensors, vehicle, wind
+    from quadmpc.sim.run import config_file as cf
+    from quadmpc.sim.run.cascade import RunSettings
+
+    def field_defaults(cls: Any) -> dict[str, Any]:
+        d = {}
+        for f in dataclasses.fields(cls):
+            if f.default is not dataclasses.MISSING:
+                d[f.name] = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                d[f.name] = f.default_factory()
+        return d
+
+    def table(keys: set[str], defaults: dict[str, Any]) -> list[dict[str, str]]:
+        return [{"key": k, "default": _toml(defaults.get(k, ""))} for k in sorted(keys)]
+
+    mpc_defaults = field_defaults(MPCConfig)
+    mpc_defaults["phi_max_deg"] = math.degrees(mpc_defaults.pop("phi_max"))
+    run_defaults = field_defaults(RunSettings)
+    shapes = []
+    for shape, cls in cf._SHAPES.items():
+        names = {f.name for f in dataclasses.fields(cls)}
+        shapes.append({"key": f"shape = {_toml(shape)}", "default": ", ".join(sorted(names))})
+    wind_keys = ({f.name for f in dataclasses.fields(wind.WindConfig)} - {"gusts"}) | {"gust"}
+    est_keys = ({f.name for f in dataclasses.fields(estimator.KalmanConfig)} - {"enabled"}) | {
+        "kind"
+    }
+    est_defaults = field_defaults(estimator.KalmanConfig) | {"kind": "none"}
+    return [
+        ("top level", table(cf._TOP, {})),
+        ("[reference] (its keys by shape)", shapes),
+        ("[[disturbance]]", table({"t_start", "t_end", "force"}, {})),
+        ("[mpc]", table(cf._MPC_KEYS, mpc_defaults)),
+        ("[run]", table(cf._RUN_KEYS, run_defaults)),
+        ("[attitude]", table(cf._ATT_KEYS, {})),
+        ("[controller]", [{"key": "(any)", "default": "the factory's keyword arguments"}]),
+        ("[vehicle]", _fields_table(vehicle.VehicleConfig)),
+        ("[wind]", table(wind_keys, field_defaults(wind.WindConfig))),
+        ("[[wind.gust]]", table(set(cf._GUST_KEYS), {})),
+        ("[aero]", _fields_table(aero.AeroConfig)),
+        ("[sensors]", _fields_table(sensors.SensorConfig)),
+        ("[estimator]", table(est_keys, est_defaults)),
+    ]
+
+
+def _fields_table(cls: Any) -> list[dict[str, str]]:
+    rows = []
+    for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            default = ""
+        rows.append({"key": f.name, "default": _toml(default)})
+    return rows
+
+
+def _toml(v: Any) -> str:
+    if v is None or v == "":
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (tuple, list)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return str(v)
+
+
+# ------------------------------------------------------------------ Markdown
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ") if "\\|" not in text else text
+
+
+def options_markdown() -> str:
+    parts = []
+    for command, rows in cli_options():
+        parts.append(f"### `{command}`\n")
+        parts.append("| option | value | default | what |\n| --- | --- | --- | --- |")
+        for r in rows:
+            value = f"`{r['value']}`" if r["value"] else ""
+            default = f"`{r['default']}`" if r["default"] else ""
+            parts.append(f"| `{r['option']}` | {value} | {default} | {_cell(r['help'])} |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+def scenario_keys_markdown() -> str:
+    parts = []
+    for name, rows in scenario_keys():
+        parts.append(f"### {name}\n")
+        parts.append("| key | default |\n| --- | --- |")
+        for r in rows:
+            default = f"`{r['default']}`" if r["default"] else ""
+            parts.append(f"| `{r['key']}` | {default} |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+def on_page_markdown(markdown: str, **kwargs: Any) -> str:
+    """Replace the markers of a page by the generated tables."""
+    if OPTIONS in markdown:
+        markdown = markdown.replace(OPTIONS, options_markdown())
+    if SCENARIO_KEYS in markdown:
+        markdown = markdown.replace(SCENARIO_KEYS, scenario_keys_markdown())
+    return markdown
