@@ -6,6 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 RL_STAMP := $(VENV)/.installed-rl-stamp
+DOCS_STAMP := $(VENV)/.installed-docs-stamp
 LOCK := constraints.txt
 # The tools that make the environment are pinned too: pip, and uv (which writes the lock).
 PIP_VERSION := 26.3.1
@@ -13,7 +14,7 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: setup run test system-deps lint format bench docs-figures lock clean
+.PHONY: setup run test system-deps lint format bench docs docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -27,8 +28,13 @@ $(RL_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,rl]'
 	touch $(RL_STAMP)
 
+# The docs extra (MkDocs, Material, mkdocstrings) for make docs, and so for make test
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	touch $(DOCS_STAMP)
+
 # The set-up alone: the environment of `make run` and `make test`, nothing run
-setup: $(RL_STAMP) system-deps
+setup: $(RL_STAMP) $(DOCS_STAMP) system-deps
 
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/
@@ -48,6 +54,7 @@ system-deps:
 test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	# -n auto: one pytest-xdist worker per core; --dist loadfile keeps a file's tests (and its
 	# module-scoped runs) on one worker. No test of the suite takes a minute: one that hangs (a
 	# peer that never answers, a native call that never returns) fails after 600 s with the
@@ -80,8 +87,13 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_reproduce.py --out bench/results/reproduce.json
 	$(BIN)/python bench/bench_video.py --out bench/results/video.json
 
+# The documentation site (docs/, mkdocs.yml) into site/, offline; --strict: a broken link, a
+# missing page or an API name mkdocstrings cannot find is an error
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 docs-figures: run
 	mkdir -p docs/figures && cp results/figures/fig*.png results/figures/constraint_sets.png docs/figures/
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build site *.egg-info

@@ -5,6 +5,9 @@ site_description: A closed-loop multirotor MPC simulation testbed (MuJoCo, PIQP,
 docs_dir: docs
 site_dir: site
 strict: true
+validation:  # under --strict, a link to a missing page or heading fails the build
+  links:
+    anchors: warn
 use_directory_urls: false  # pages open from file:// as well as from a server
 exclude_docs: |
   hooks/

@@ -1,4 +1,4 @@
-"""A PD position controller in the loop, as a user writes one (README "Your controller").
+"""A PD position controller in the loop, as a user writes one (docs: "Controllers").
 
     quadmpc run spiral --preview --controller examples/pd_controller.py:make
 

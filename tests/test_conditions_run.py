@@ -346,10 +346,10 @@ def test_the_readme_kalman_example_reports_an_honest_nees(tmp_path):
     import tomllib
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    page = (Path(__file__).resolve().parent.parent / "docs" / "conditions.md").read_text()
     (text,) = [
         t
-        for t in re.findall(r"```toml\n(.*?)```", readme, flags=re.S)
+        for t in re.findall(r"```toml\n(.*?)```", page, flags=re.S)
         if tomllib.loads(t).get("name") == "kalman"
     ]
     (tmp_path / "kalman.toml").write_text(text)

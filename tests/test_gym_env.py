@@ -73,8 +73,8 @@ def fly_mpc(env: CascadeEnv, **reset_kw):
 
 # ------------------------------------------------------------------ the user's path
 def test_readme_example_runs_in_a_fresh_interpreter(tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    (code,) = [b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if ID in b]
+    page = (ROOT / "docs" / "gym.md").read_text()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", page, flags=re.S) if ID in b]
     res = subprocess.run(
         [sys.executable, "-c", code],
         cwd=tmp_path,

@@ -76,10 +76,11 @@ def test_the_environment_is_the_lock():
             wrong.append(f"{name} {have} (lock: {want})")
     assert not wrong, "installed versions differ from constraints.txt: " + ", ".join(wrong)
     needed = {canonicalize_name(r.name) for r in _project_requirements()}
-    # The test environment is `.[test,rl]`: the core, the test and the rl extras must be there.
+    # The test environment is `.[test,rl,docs]` (make setup): the core, the test, the rl and the
+    # docs extras must be there.
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
-    core = project["dependencies"] + extras["test"] + extras["rl"]
+    core = project["dependencies"] + extras["test"] + extras["rl"] + extras["docs"]
     core_names = {canonicalize_name(Requirement(r).name) for r in core}
     assert not (set(missing) & core_names & needed), f"not installed: {sorted(missing)}"
 

@@ -61,8 +61,8 @@ def test_the_failing_example_explains_itself(tmp_path, keep):
     assert m["scenario"] == "pulse" and (m["mode"], m["controller"]) == ("ideal", "mpc")
     assert (folder / "timeseries.csv").is_file() and (folder / "config.toml").is_file()
     assert (folder / "recording.rrd").stat().st_size > 0
-    # what the README says a failure prints (all but the temporary folder)
-    readme = (EXAMPLE.parent.parent / "README.md").read_text()
+    # what the docs say a failure prints (all but the temporary folder)
+    readme = (EXAMPLE.parent.parent / "docs" / "api.md").read_text()
     lines = [ln for ln in out.splitlines() if ln.startswith("E ") and "run files:" not in ln]
     assert len(lines) == 3
     for line in lines:

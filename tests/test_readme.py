@@ -1,4 +1,5 @@
-"""The README's examples run as written (so they cannot rot)."""
+"""The documentation's examples (README.md and the site's pages, docs/*.md) do what the text
+around them says (tests/test_docs.py runs every block; here, what they claim)."""
 
 import json
 import re
@@ -9,27 +10,33 @@ import pytest
 
 from quadmpc.sim.cli import main
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+ROOT = Path(__file__).resolve().parent.parent
+GUIDE = (ROOT / "README.md").read_text()
+README = "\n".join(
+    p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+)
+"""The README and every page: what the tests below search."""
 
 
 def _blocks(lang: str) -> list[str]:
     return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
 
 
-TOML_BLOCKS = _blocks("toml")
+TOML_BLOCKS = [t for t in _blocks("toml") if "grid" not in tomllib.loads(t)]
+"""The scenario files the docs show (not the study files)."""
 EXIT = {"flip": 3}
 """Exit code of the README's scenario files that are meant to fail (by name); others give 0."""
 
 
 def test_readme_first_lines_give_the_two_commands():
-    first = "\n".join(README.splitlines()[:6])
+    first = "\n".join(GUIDE.splitlines()[:6])
     assert "make run" in first and "make test" in first
 
 
 def test_readme_gives_the_set_up_alone_first():
     """The opening commands start with the set-up alone (``make setup``: the environment, no
     run), before ``make run`` (which also runs the whole reproduction) and ``make test``."""
-    opening = _blocks("sh")[0]
+    (opening,) = re.findall(r"```bash\n(.*?)```", GUIDE, flags=re.S)[:1]
     commands = [line.split("#")[0].strip() for line in opening.splitlines()]
     assert commands[:3] == ["make setup", "make run", "make test"], commands
     assert "runs nothing" in opening.splitlines()[0]
@@ -63,7 +70,8 @@ def test_readme_has_a_toml_example_per_condition():
 
 def test_readme_square_example_tracks(tmp_path):
     p = tmp_path / "square.toml"
-    p.write_text(TOML_BLOCKS[0])
+    (square,) = [t for t in TOML_BLOCKS if tomllib.loads(t).get("name") == "square"]
+    p.write_text(square)
     assert main(["run", "--config", str(p), "--out", str(tmp_path / "out")]) == 0
     m = json.loads((tmp_path / "out" / "square-full" / "metrics.json").read_text())
     assert m["violations_cmd"]["count"] == 0
@@ -190,7 +198,7 @@ def test_readme_robustness_line_names_what_the_study_draws():
         "sensors.position_noise_m": "mocap noise",
     }
     assert set(study["random"]) == set(words)  # a new factor needs a word here and in README
-    (comment,) = re.findall(r"^quadmpc study robustness .*?# (.*)$", README, re.M)
+    (comment,) = re.findall(r"^\| `quadmpc study robustness[^`]*` \| (.*?) \|$", README, re.M)
     assert comment.startswith(f"{study['runs']} draws: ")
     for word in words.values():
         assert word in comment, word

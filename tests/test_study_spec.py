@@ -287,8 +287,8 @@ def test_readme_study_example_runs(tmp_path, capsys):
     import re
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    (text,) = re.findall(r"~~~toml\n(.*?)~~~", readme, flags=re.S)
+    page = (Path(__file__).resolve().parent.parent / "docs" / "studies.md").read_text()
+    (text,) = re.findall(r"~~~toml\n(.*?)~~~", page, flags=re.S)
     p = tmp_path / "robust.toml"
     p.write_text(text)
     rc, _, _ = _run_small(tmp_path, capsys, path=p)

@@ -18,7 +18,9 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "bench" / "results"
 MARKER = re.compile(r"^<!-- quadmpc:bench (\S+) -->$", re.M)
-LEFT_OUT = re.compile(r"^(baseline.*|.*_commit|against_.*|target.*|.*meets_target|ratio_to_baseline)$")
+LEFT_OUT = re.compile(
+    r"^(baseline.*|.*_commit|against_.*|target.*|.*meets_target|ratio_to_baseline)$"
+)
 
 
 def _value(v: Any) -> str:
