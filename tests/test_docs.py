@@ -251,3 +251,95 @@ def test_blocks_reads_fences_and_markers():
     a, b = blocks(text, "p.md")
     assert (a.lang, a.code, a.file, a.exit, a.line) == ("toml", "k = 1\n", "a.toml", 0, 3)
     assert (b.lang, b.code, b.file, b.exit) == ("bash", "false\n", None, 3)
+
+
+# ------------------------------------------------------------------ the generated pages
+def _hook(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        f"docs_hook_{name}", DOCS / "hooks" / f"{name}.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_option_reference_lists_every_option_each_help_prints():
+    """Each command's section of the reference holds every option its ``--help`` prints (the
+    help text, formatted by argparse, against the reference built from the parser's actions)."""
+    from quadmpc.sim import cli
+
+    reference = _hook("reference")
+    text = reference.options_markdown()
+    sections = dict(re.findall(r"^### `([^`]+)`\n(.*?)(?=^### |\Z)", text, re.M | re.S))
+    ap = cli._parser()
+    commands = {"quadmpc": ap}
+    (sub,) = [a for a in ap._actions if a.__class__.__name__ == "_SubParsersAction"]
+    commands |= {f"quadmpc {name}": p for name, p in sub.choices.items()}
+    assert set(sections) == set(commands)
+    for command, parser in commands.items():
+        flags = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", parser.format_help())) - {"--help"}
+        listed = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", sections[command]))
+        assert flags <= listed, (command, sorted(flags - listed))
+    assert "--tilt-margin" in sections["quadmpc run"] and "--engine" in sections["quadmpc study"]
+
+
+@pytest.mark.parametrize(
+    "table, toml",
+    [
+        ("top level", ""),
+        ("[mpc]", "[mpc]\n"),
+        ("[run]", "[run]\n"),
+        ("[attitude]", "[attitude]\n"),
+        ("[vehicle]", "[vehicle]\n"),
+        ("[wind]", "[wind]\n"),
+        ("[aero]", "[aero]\n"),
+        ("[sensors]", "[sensors]\n"),
+        ("[estimator]", "[estimator]\n"),
+        ("[[disturbance]]", "[[disturbance]]\n"),
+    ],
+)
+def test_the_scenario_key_reference_is_what_the_reader_accepts(table, toml, tmp_path):
+    """The keys the reference lists for a table are the keys the scenario reader names as
+    allowed when it refuses an unknown one (its own error message, the user's view)."""
+    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.sim.run import config_file
+
+    listed = {r["key"] for r in dict(_hook("reference").scenario_keys())[table]}
+    path = tmp_path / "k.toml"
+    path.write_text(f'name = "k"\nbase = "pulse"\n{toml}not_a_key = 1\n')
+    with pytest.raises(ConfigError) as exc:
+        config_file.load(path)
+    allowed = set(str(exc.value).split("allowed keys: ")[1].split(", "))
+    if table == "top level":  # the top level's list also names the sections
+        allowed -= {"reference", "disturbance", "mpc", "run", "attitude", "controller"}
+        allowed -= {"vehicle", "wind", "aero", "sensors", "estimator"}
+    assert listed == allowed
+
+
+def test_the_benchmark_tables_are_the_json_files_numbers(tmp_path):
+    """The tables of a results file show its values (a number as 4 significant digits, samples
+    as their count), and leave out the keys of a comparison with another checkout."""
+    bench = _hook("benchmarks")
+    (tmp_path / "b.json").write_text(
+        '{"what": "x", "median_s": 0.123456, "wall_s": [1.0, 2.0, 3.0], "baseline_commit": "abc",'
+        ' "backends": {"piqp": {"step_us": 84.25, "iterations": 5},'
+        ' "daqp": {"step_us": 9.9, "iterations": 1}}}'
+    )
+    md = bench.bench_tables("b", results=tmp_path)
+    assert "| `median_s` | 0.1235 |" in md and "| `wall_s` | 3 samples |" in md
+    assert "| backends | step_us | iterations |" in md
+    assert "| piqp | 84.25 | 5 |" in md and "| daqp | 9.9 | 1 |" in md
+    assert "abc" not in md and "baseline" not in md
+    for name in sorted(p.stem for p in (ROOT / "bench" / "results").glob("*.json")):
+        assert f"<!-- quadmpc:bench {name} -->" in (DOCS / "benchmarks.md").read_text(), name
+
+
+def test_the_site_builds_offline():
+    """No web font (Material's default fetches Google Fonts) and no plugin but the two that
+    read only the checkout."""
+    text = (ROOT / "mkdocs.yml").read_text()
+    assert re.search(r"^  font: false$", text, re.M)
+    plugins = re.search(r"^plugins:\n((?:  .*\n)+)", text, re.M).group(1)
+    assert re.findall(r"^  - (\w+)", plugins, re.M) == ["search", "mkdocstrings"]

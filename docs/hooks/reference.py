@@ -95,9 +95,8 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     mpc_defaults["phi_max_deg"] = math.degrees(mpc_defaults.pop("phi_max"))
     run_defaults = field_defaults(RunSettings)
     shapes = []
-    for shape, cls in cf._SHAPES.items():
-        names = {f.name for f in dataclasses.fields(cls)}
-        shapes.append({"key": f"shape = {_toml(shape)}", "default": ", ".join(sorted(names))})
+    for shape in cf._SHAPES:
+        shapes.append({"key": f"shape = {_toml(shape)}", "default": "", "keys": _shape_keys(shape)})
     wind_keys = ({f.name for f in dataclasses.fields(wind.WindConfig)} - {"gusts"}) | {"gust"}
     est_keys = ({f.name for f in dataclasses.fields(estimator.KalmanConfig)} - {"enabled"}) | {
         "kind"
@@ -118,6 +117,24 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[sensors]", _fields_table(sensors.SensorConfig)),
         ("[estimator]", table(est_keys, est_defaults)),
     ]
+
+
+def _shape_keys(shape: str) -> str:
+    """The keys a ``[reference]`` table of ``shape`` takes besides ``shape`` and ``yaw_deg``,
+    with their defaults: the reader's rule (``config_file._reference``)."""
+    from quadmpc.sim.run import config_file as cf
+
+    if shape in cf._POINTS_KEY:
+        return f"{cf._POINTS_KEY[shape]} = [{{ t, position }}, ...]"
+    if shape == "file":
+        return ", ".join(sorted(cf._FILE_KEYS))
+    keys = []
+    for f in dataclasses.fields(cf._SHAPES[shape]):
+        if f.name == "kind":
+            continue
+        default = "" if f.default is dataclasses.MISSING else f" = {_toml(f.default)}"
+        keys.append(f"{f.name}{default}")
+    return ", ".join(keys)
 
 
 def _fields_table(cls: Any) -> list[dict[str, str]]:
@@ -169,6 +186,12 @@ def scenario_keys_markdown() -> str:
     parts = []
     for name, rows in scenario_keys():
         parts.append(f"### {name}\n")
+        if any("keys" in r for r in rows):
+            parts.append("| shape | its keys (and `yaw_deg`), with their defaults |\n| --- | --- |")
+            for r in rows:
+                parts.append(f"| `{r['key']}` | `{_cell(r['keys'])}` |")
+            parts.append("")
+            continue
         parts.append("| key | default |\n| --- | --- |")
         for r in rows:
             default = f"`{r['default']}`" if r["default"] else ""
