@@ -34,6 +34,9 @@ theme:
         icon: material/weather-sunny
         name: Light mode
 
+extra_css:
+  - stylesheets/extra.css
+
 hooks:
   - docs/hooks/api_paths.py
   - docs/hooks/reference.py
@@ -54,7 +57,7 @@ plugins:
             show_source: false
             show_root_heading: true
             show_root_full_path: true
-            heading_level: 2
+            heading_level: 4  # under the API page's own h2 and h3 sections
             members_order: source
             show_signature_annotations: true
             separate_signature: true

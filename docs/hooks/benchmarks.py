@@ -18,6 +18,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "bench" / "results"
 MARKER = re.compile(r"^<!-- quadmpc:bench (\S+) -->$", re.M)
+META = ("python", "machine", "mujoco", "rerun", "cores")
+"""Keys that say where a file was measured: one line above its tables."""
 LEFT_OUT = re.compile(
     r"^(baseline.*|.*_commit|against_.*|target.*|.*meets_target|ratio_to_baseline)$"
 )
@@ -78,6 +80,8 @@ def _list_table(name: str, v: list[dict[str, Any]]) -> str:
 def bench_tables(name: str, results: Path = RESULTS) -> str:
     """The Markdown tables of ``results/NAME.json``: its scalars, then a table per grid."""
     d = json.loads((results / f"{name}.json").read_text())
+    meta = [f"{k} {_value(d.pop(k))}" for k in META if isinstance(d.get(k), (str, int))]
+    what = d.pop("what", None)
     scalars, tables = [], []
     for key, v in _flat(d):
         if _is_grid(v):
@@ -86,7 +90,8 @@ def bench_tables(name: str, results: Path = RESULTS) -> str:
             tables.append(_list_table(key, v))
         else:
             scalars.append(f"| `{key}` | {_value(v)} |")
-    out = [f"*From `bench/results/{name}.json`.*\n"]
+    head = f"*From `bench/results/{name}.json`" + (f": {what}" if what else "")
+    out = [head + (f" ({', '.join(meta)})" if meta else "") + ".*\n"]
     if scalars:
         out.append("| key | value |\n| --- | --- |\n" + "\n".join(scalars))
     out += tables

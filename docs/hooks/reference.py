@@ -31,7 +31,7 @@ def cli_options() -> list[tuple[str, list[dict[str, str]]]]:
     """Every ``quadmpc`` command and its arguments: ``[(command, [row, ...]), ...]``.
 
     A row has ``option`` (the flags, or the positional's name), ``value`` (its metavar or
-    choices), ``default`` and ``help``, as argparse holds them.
+    choices, as Markdown), ``default`` and ``help``, as argparse holds them.
     """
     ap = _parser()
     out: list[tuple[str, list[dict[str, str]]]] = [("quadmpc", _rows(ap))]
@@ -51,13 +51,12 @@ def _rows(p: argparse.ArgumentParser) -> list[dict[str, str]]:
         else:
             option = a.metavar or a.dest
         if a.choices is not None and not isinstance(a.choices, dict):
-            value = " \\| ".join(str(c) for c in a.choices)
-        elif a.nargs == 0:
+            value = " \\| ".join(f"`{c}`" for c in a.choices)
+        elif a.nargs == 0 or not a.option_strings:
             value = ""
         else:
             value = a.metavar or a.dest.upper()
-            if a.nargs == "?":
-                value = f"[{value}]"
+            value = f"`[{value}]`" if a.nargs == "?" else f"`{value}`"
         default = a.default
         if default in (None, False, [], argparse.SUPPRESS) or not a.option_strings:
             default = ""
@@ -173,11 +172,14 @@ def options_markdown() -> str:
     parts = []
     for command, rows in cli_options():
         parts.append(f"### `{command}`\n")
+        if not rows:
+            parts.append("No options.\n")
+            continue
         parts.append("| option | value | default | what |\n| --- | --- | --- | --- |")
         for r in rows:
-            value = f"`{r['value']}`" if r["value"] else ""
             default = f"`{r['default']}`" if r["default"] else ""
-            parts.append(f"| `{r['option']}` | {value} | {default} | {_cell(r['help'])} |")
+            help = _cell(r["help"])
+            parts.append(f"| `{r['option']}` | {r['value']} | {default} | {help} |")
         parts.append("")
     return "\n".join(parts)
 
