@@ -343,3 +343,18 @@ def test_the_site_builds_offline():
     assert re.search(r"^  font: false$", text, re.M)
     plugins = re.search(r"^plugins:\n((?:  .*\n)+)", text, re.M).group(1)
     assert re.findall(r"^  - (\w+)", plugins, re.M) == ["search", "mkdocstrings"]
+
+
+def test_the_readme_is_a_short_guide_whose_links_resolve():
+    """README.md: at most 250 lines, a picture from docs/figures, every relative link to a file
+    of the checkout (the site's pages among them), and the command that builds the site."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
+    local = [link for link in links if "://" not in link]
+    assert any(link.startswith("docs/figures/") and link.endswith(".png") for link in local)
+    pages = {f"docs/{p.name}" for p in DOCS.glob("*.md")} - {"docs/changelog.md", "docs/index.md"}
+    assert pages <= set(local)  # the README links every page (the home page is its twin)
+    for link in local:
+        assert (ROOT / link).is_file(), link
+    assert "make docs" in text
