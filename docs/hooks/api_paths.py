@@ -37,7 +37,13 @@ def layout(root: Path = ROOT, tree: Path = TREE) -> Path:
     return tree
 
 
+# Laid out when MkDocs loads this hook, with the configuration: mkdocstrings' own on_config
+# runs before a hook's (hooks come last among plugins) and drops a ``paths`` entry that does
+# not exist yet, so a layout made in on_config came too late for a first build from a clean tree.
+layout()
+
+
 def on_config(config: Any, **kwargs: Any) -> Any:
-    """Lay the package out before mkdocstrings loads it."""
+    """Lay the package out again (from the current sources) before mkdocstrings loads it."""
     layout()
     return config
