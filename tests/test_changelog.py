@@ -140,6 +140,7 @@ def test_changelog_is_in_keep_a_changelog_form():
     assert len(versions) >= 2, "no released version below [Unreleased]"
 
 
+@pytest.mark.slow
 def test_newest_release_is_the_package_version():
     versions, _ = parse((_root() / "CHANGELOG.md").read_text(encoding="utf-8"))
     released = [v for v, _, _ in versions[1:]]

@@ -170,6 +170,7 @@ def _page_folder(tmp_path: Path) -> Path:
     return tmp_path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
 def test_every_code_block_of_the_page_runs(page, tmp_path):
     t0 = time.monotonic()
