@@ -33,8 +33,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from quadmpc.attitude.mrp import Vec3, mrp_error
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
+from quadmpc.errors import ConfigError
+from quadmpc.validate import finite_number
 
 __all__ = ["WN_MAX", "ZETA_MAX", "AttitudeController", "AttitudeGains"]
 

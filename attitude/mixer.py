@@ -64,8 +64,8 @@ from typing import Any
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number as _finite
+from quadmpc.errors import ConfigError
+from quadmpc.validate import finite_number as _finite
 
 __all__ = [
     "Mixer",

@@ -28,7 +28,7 @@ import math
 from typing import NamedTuple
 
 from quadmpc.attitude.mrp import Vec3, mrp_compose
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 __all__ = ["XY_EPS", "ThrustSetpoint", "force_setpoint", "thrust_setpoint"]
 

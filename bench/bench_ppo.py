@@ -35,7 +35,7 @@ import quadmpc.sim.envs  # noqa: F401  (registers the id)
 from quadmpc.sim.control import builtin
 from quadmpc.sim.control.interface import Observation, Reference, State
 from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv, TrackingReward
-from quadmpc.sim.run import cascade
+from quadmpc.sim.run import parts
 
 ID = "quadmpc/Cascade-v0"
 KW: dict[str, Any] = {"scenario": "spiral", "level": "thrust", "mode": "full"}
@@ -67,7 +67,7 @@ def mpc_policy(env: CascadeEnv) -> Any:
 
     def policy(vec: np.ndarray) -> np.ndarray:
         if not started:
-            ctrl.reset(cascade.run_info(env.sim.cfg, env.settings))
+            ctrl.reset(parts.run_info(env.sim.cfg, env.settings))
             started.append(True)
         L, N = OBS_LAYOUT, env.sim.cfg.N
         t = float(vec[L["t"]][0])

@@ -1,10 +1,10 @@
 """Benchmark of ``quadmpc reproduce``'s paper part: serial in one process against the local engine.
 
-Times the 20 runs of :func:`quadmpc.sim.cli.reproduce_plan` plus the paper's five figures, end to
-end (runs, run folders, figures), two ways, alternating: ``serial`` (each run in this process,
-one after the other, figures one after the other: what ``reproduce`` did before it used the
-study engine) and ``local`` (the study engine's process pool, ``--jobs`` workers, default the
-number of cores, and the figures drawn by as many forked processes). The target on
+Times the 20 runs of :func:`quadmpc.sim.run.reproduce.reproduce_plan` plus the paper's five
+figures, end to end (runs, run folders, figures), two ways, alternating: ``serial`` (each run in
+this process, one after the other, figures one after the other: what ``reproduce`` did before it
+used the study engine) and ``local`` (the study engine's process pool, ``--jobs`` workers,
+default the number of cores, and the figures drawn by as many forked processes). The target on
 2 cores is local >= 1.6x faster. Medians of R alternating pairs.
 
 Usage: python bench/bench_reproduce.py [--out FILE.json] [--repeats R] [--jobs J]
@@ -23,15 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from quadmpc.sim import cli
 from quadmpc.sim.output.figures import paper_figures
+from quadmpc.sim.run import execute, reproduce
 
 
 def serial(out: Path) -> float:
     t0 = time.perf_counter()
     runs = {}
-    for i, (sc, st) in enumerate(cli.reproduce_plan()):
-        _, res = cli._run_one(sc, st, out, f"[{i + 1}]")
+    for i, (sc, st) in enumerate(reproduce.reproduce_plan()):
+        _, res = execute.run_one(sc, st, out, f"[{i + 1}]")
         runs[res.name] = res
     paper_figures(runs, out / "figures")
     return time.perf_counter() - t0
@@ -39,8 +39,8 @@ def serial(out: Path) -> float:
 
 def local(out: Path, jobs: int | None) -> float:
     t0 = time.perf_counter()
-    _, runs = cli.run_plan(cli.reproduce_plan(), out, jobs=jobs)
-    cli.draw_figures(runs, [], out / "figures", jobs)
+    _, runs = reproduce.run_plan(reproduce.reproduce_plan(), out, jobs=jobs)
+    reproduce.draw_figures(runs, [], out / "figures", jobs)
     return time.perf_counter() - t0
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.constraints import CONSTRAINT_SETS, largest_tilt
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number as _finite
-from quadmpc.mpc.validate import whole_number
+from quadmpc.validate import finite_number as _finite
+from quadmpc.validate import whole_number
 
 
 def _weights(name: str, value: object, *, positive: bool) -> tuple[float, float, float]:

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 CONSTRAINT_SETS = ("pyramid", "circumscribed", "cone")
 """The thrust sets the MPC can enforce (``MPCConfig.constraint``)."""

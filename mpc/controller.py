@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import (
     in_thrust_cone,
@@ -34,7 +35,6 @@ from quadmpc.mpc.constraints import (
     stacked_constraints,
     thrust_pyramid,
 )
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.model import discrete_model, incremental_model, prediction_matrices
 from quadmpc.mpc.qp import ConeBackend, QPBackend, make_backend, make_cone_backend
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 
 def discrete_model(ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from quadmpc.mpc.errors import SolverError
+from quadmpc.errors import SolverError
 
 
 class QPSolution(NamedTuple):

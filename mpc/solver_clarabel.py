@@ -19,7 +19,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from quadmpc.mpc.errors import SolverError
+from quadmpc.errors import SolverError
 from quadmpc.mpc.qp import QPSolution
 
 _S = clarabel.SolverStatus

@@ -12,7 +12,7 @@ import math
 import daqp
 import numpy as np
 
-from quadmpc.mpc.errors import SolverError
+from quadmpc.errors import SolverError
 from quadmpc.mpc.qp import QPSolution, check_qp_data
 
 _STATUS = {

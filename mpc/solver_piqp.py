@@ -13,7 +13,7 @@ import math
 import numpy as np
 import piqp
 
-from quadmpc.mpc.errors import SolverError
+from quadmpc.errors import SolverError
 from quadmpc.mpc.qp import QPSolution, check_qp_data
 
 _POLISH_TRIES = 4

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 if TYPE_CHECKING:
     from quadmpc._api import Result, StudyResult, run, study

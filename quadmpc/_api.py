@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from quadmpc.mpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
 
 if TYPE_CHECKING:
     import pyarrow as pa
 
-    from quadmpc.sim.run.cascade import RunResult, RunSettings
+    from quadmpc.sim.run.result import RunResult
     from quadmpc.sim.run.scenarios import Scenario
+    from quadmpc.sim.run.settings import RunSettings
     from quadmpc.sim.studies.runner import Outcome
     from quadmpc.sim.studies.spec import Study
 
@@ -138,8 +139,8 @@ def plan(
         Bad input: one line naming the parameter and what it may be.
     """
     from quadmpc.sim.run import naming
-    from quadmpc.sim.run.cascade import validate
     from quadmpc.sim.run.config_file import make_settings
+    from quadmpc.sim.run.validate import validate
 
     given = {k: v for k, v in given.items() if v is not None}
     todo, base_run, swept_name = _source(scenario, words)

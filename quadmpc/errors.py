@@ -15,3 +15,13 @@ class SolverError(QuadmpcError, RuntimeError):
 
 class SimulationError(QuadmpcError, RuntimeError):
     """A closed-loop run could not go on (e.g. the simulated vehicle diverged)."""
+
+
+class OutputError(Exception):
+    """A result file could not be written; the message says which and why (exit code 1)."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM (the ``quadmpc`` command's handler), so that it
+    unwinds like KeyboardInterrupt (SIGINT): every temporary folder and file is removed by the
+    ``except BaseException`` that made it."""

@@ -97,7 +97,7 @@ def _basetemp(item: pytest.Item) -> Path:
 
 def _write(item: pytest.Item, results: Sequence[Result]) -> str | None:
     """Write ``results`` for the failing ``item``; the line saying where (None: nothing)."""
-    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.errors import ConfigError
     from quadmpc.sim.run.paths import resolve_path
 
     if item.get_closest_marker("xfail") is not None and not item.config.option.runxfail:

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import is_real
+from quadmpc.errors import ConfigError
+from quadmpc.validate import is_real
 
 if TYPE_CHECKING:
     from quadmpc._api import Result, StudyResult

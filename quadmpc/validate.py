@@ -7,7 +7,7 @@ import numbers
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 
 def finite_float(value: object) -> float | None:

@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quadmpc.attitude.control import AttitudeController, AttitudeGains
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 J = (0.0082, 0.0095, 0.0149)  # kg m^2, a 1 kg 450-class frame (slightly asymmetric on purpose)
 DT_CTRL = 1e-3

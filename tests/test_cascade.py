@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.constraints import thrust_pyramid
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
 from quadmpc.sim.run.double_integrator import propagate

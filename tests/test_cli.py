@@ -291,7 +291,8 @@ def test_the_model_is_found_whatever_the_working_folder_holds(tmp_path):
         (tmp_path / name / "__init__.py").write_text("raise ImportError('shadowed')\n")
     code = (
         "import quadmpc.mpc.controller, quadmpc.attitude.mrp, quadmpc.sim.cli\n"
-        "from quadmpc.sim.run.model import MODEL_DIR; print((MODEL_DIR / 'scene.xml').is_file())"
+        "from quadmpc.sim.run.vehicle_files import MODEL_DIR\n"
+        "print((MODEL_DIR / 'scene.xml').is_file())"
     )
     res = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
@@ -354,23 +355,24 @@ def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, c
     """reproduce on a shortened plan (same names, 3 s runs): folders, figures, report, table."""
     from dataclasses import replace
 
-    import quadmpc.sim.cli as cli
+    from quadmpc.sim.run import naming
+    from quadmpc.sim.run import reproduce as rep
 
-    full_plan = cli.reproduce_plan()
+    full_plan = rep.reproduce_plan()
     short = [(replace(sc, duration=3.0, settle_time=0.0), st) for sc, st in full_plan]
-    monkeypatch.setattr(cli, "reproduce_plan", lambda: short)
+    monkeypatch.setattr(rep, "reproduce_plan", lambda: short)
     # the constraint-set comparison on the pulse only, full mode, 3 s
     cases = [
         c._replace(run=(replace(c.run[0], duration=3.0), c.run[1]) if c.run else None)
-        for c in cli.comparison_plan()
+        for c in rep.comparison_plan()
         if c.scenario == "pulse" and c.mode == "full"
     ]
-    monkeypatch.setattr(cli, "comparison_plan", lambda controllers=(): cases)
+    monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): cases)
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--record"]) == 0
     printed = capsys.readouterr().out
     report = (out / "report.md").read_text()
-    names = [cli._run_name(sc, st) for sc, st in full_plan]
+    names = [naming.run_name(sc, st) for sc, st in full_plan]
     assert len(set(names)) == 20 and "pulse-N20-M10-full" in names and "pulse-full" in names
     for name in names:
         assert (out / name / "metrics.json").exists()

@@ -9,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.cli import main
 from quadmpc.sim.run import config_file, scenarios
 from quadmpc.sim.run.config_file import from_dict

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.constraints import input_constraints, stacked_constraints, thrust_pyramid
-from quadmpc.mpc.errors import ConfigError
 
 PHI, FMIN, FMAX = math.radians(10.0), 2.0, 10.0
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.control import AttitudeCommand, ThrustCommand, interface
 from quadmpc.sim.control.interface import Limits
 from quadmpc.sim.run import scenarios

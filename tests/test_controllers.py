@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.controller import MPC
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines.se3 import attitude_from_force, body_z_axis, limit_force
 from quadmpc.sim.control import loader
 from quadmpc.sim.run import metrics, scenarios
@@ -266,9 +266,10 @@ def test_se3_tracks_the_helix_with_feed_forward_inside_the_limits(mode):
 def test_reproduce_adds_a_users_controller_and_se3_to_the_comparison(tmp_path, monkeypatch):
     import quadmpc.sim.cli as cli
     from quadmpc.sim.output import comparison as cmp
+    from quadmpc.sim.run import reproduce as rep
 
-    short = [(replace(sc, duration=3.0, settle_time=0.0), st) for sc, st in cli.reproduce_plan()]
-    monkeypatch.setattr(cli, "reproduce_plan", lambda: short[:1])
+    short = [(replace(sc, duration=3.0, settle_time=0.0), st) for sc, st in rep.reproduce_plan()]
+    monkeypatch.setattr(rep, "reproduce_plan", lambda: short[:1])
 
     def plan(controllers=()):
         return [
@@ -277,7 +278,7 @@ def test_reproduce_adds_a_users_controller_and_se3_to_the_comparison(tmp_path, m
             if c.scenario == "pulse" and c.mode == "full"
         ]
 
-    monkeypatch.setattr(cli, "comparison_plan", plan)
+    monkeypatch.setattr(rep, "comparison_plan", plan)
     out = tmp_path / "rep"
     assert cli.main(["reproduce", "--out", str(out), "--controller", f"{EXAMPLE}:make"]) == 0
     report = (out / "report.md").read_text()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions.estimator import KalmanConfig, KalmanFilter, steady_state
 
 T = 0.01  # 100 Hz samples

@@ -238,13 +238,13 @@ def test_a_recording_that_does_not_fit_leaves_the_run_folder(
 def test_reproduce_record_keeps_run_folders_when_a_recording_does_not_fit(
     tmp_path, monkeypatch, capsys
 ):
-    from quadmpc.sim import cli as cli_mod
+    from quadmpc.sim.run import reproduce as rep
     from quadmpc.sim.run import scenarios
     from quadmpc.sim.run.cascade import RunSettings
 
     sc = dataclasses.replace(scenarios.pulse(), duration=1.0)
-    monkeypatch.setattr(cli_mod, "reproduce_plan", lambda: [(sc, RunSettings(mode="ideal"))])
-    monkeypatch.setattr(cli_mod, "comparison_plan", lambda controllers=(): [])
+    monkeypatch.setattr(rep, "reproduce_plan", lambda: [(sc, RunSettings(mode="ideal"))])
+    monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): [])
 
     def full(result, path, **kw):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))

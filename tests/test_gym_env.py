@@ -16,12 +16,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import quadmpc.sim.envs  # noqa: F401  (registers the id)
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.control import builtin
 from quadmpc.sim.control.interface import Observation, Reference, State
 from quadmpc.sim.envs.cascade_env import OBS_LAYOUT, CascadeEnv
-from quadmpc.sim.run import cascade, config_file, scenarios
+from quadmpc.sim.run import cascade, config_file, parts, scenarios
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.metrics import compute
 
@@ -59,7 +59,7 @@ def fly_mpc(env: CascadeEnv, **reset_kw):
     """The built-in MPC as the agent: its ThrustCommand's thrust is the action of every step."""
     ctrl = builtin.mpc()
     vec, info = env.reset(**reset_kw)
-    ctrl.reset(cascade.run_info(env.sim.cfg, env.settings))
+    ctrl.reset(parts.run_info(env.sim.cfg, env.settings))
     vecs, rewards, infos = [vec], [], [info]
     while True:
         action = ctrl.update(interface_observation(vec, env)).thrust

@@ -8,8 +8,8 @@ from scipy.spatial.transform import Rotation
 from quadmpc.attitude.control import AttitudeGains
 from quadmpc.attitude.inner_loop import InnerLoop
 from quadmpc.attitude.mrp import mrp_from_quat
-from quadmpc.sim.run.cascade import inner_loop_for
 from quadmpc.sim.run.model import load_model, vehicle_params
+from quadmpc.sim.run.parts import inner_loop_for
 
 
 def _parts():

@@ -529,7 +529,7 @@ def test_an_unknown_quadmpc_jit_is_refused_naming_it_and_its_values(monkeypatch,
     """QUADMPC_JIT takes 0, 1 or auto (unset or empty: auto); anything else was silently auto.
     Now a ConfigError naming the variable, the value given and the values it takes, raised by
     the run that reads it."""
-    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.errors import ConfigError
 
     monkeypatch.setenv("QUADMPC_JIT", value)
     _fresh_state(monkeypatch)

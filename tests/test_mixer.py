@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from quadmpc.attitude.mixer import Mixer, MixerGeometry
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 ARM = 0.225  # m, 450-class frame
 A45 = ARM / math.sqrt(2.0)

@@ -9,19 +9,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.run.model import (
     HOVER_KEY,
-    MODEL_DIR,
     ROTOR_ACTUATORS,
-    SCENE_XML,
     TRACK_CAMERA,
     VEHICLE_BODY,
-    VEHICLE_XML,
     VehicleParams,
     load_model,
     vehicle_params,
 )
+from quadmpc.sim.run.vehicle_files import MODEL_DIR, SCENE_XML, VEHICLE_XML
 
 SEED = 20240607
 

@@ -7,10 +7,10 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import in_thrust_cone, largest_tilt, thrust_pyramid
 from quadmpc.mpc.controller import MPC
-from quadmpc.mpc.errors import ConfigError
 
 PHI12 = math.radians(12.0)
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import quadprog
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import input_constraints, thrust_pyramid
 from quadmpc.mpc.controller import MPC
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.model import discrete_model, incremental_model, prediction_matrices
 
 
@@ -275,7 +275,7 @@ def test_piqp_answer_stopped_short_but_polished_to_the_optimum_is_a_solution():
 
 
 def test_unknown_solver_is_an_error():
-    from quadmpc.mpc.errors import SolverError
+    from quadmpc.errors import SolverError
 
     with pytest.raises(SolverError, match="solver must be one of"):
         MPC(MPCConfig(), solver="gurobi")

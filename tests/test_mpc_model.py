@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.model import discrete_model, incremental_model, prediction_matrices
 
 # eq. (11) and (12) as printed (4 decimals for Bd)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import quadmpc
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
 

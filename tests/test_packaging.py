@@ -81,7 +81,7 @@ def test_the_wheel_runs_without_the_source_tree(wheel, tmp_path):
         (work / name / "__init__.py").write_text("raise ImportError('shadowed')\n")
     deps = sysconfig.get_paths()["purelib"]
     code = (
-        "import sys, quadmpc, quadmpc.sim.run.model as m, quadmpc.sim.cli as cli\n"
+        "import sys, quadmpc, quadmpc.sim.run.vehicle_files as m, quadmpc.sim.cli as cli\n"
         f"assert m.__file__.startswith({str(target)!r}), m.__file__\n"
         f"assert quadmpc.__file__.startswith({str(target)!r}), quadmpc.__file__\n"
         "assert callable(quadmpc.run) and callable(quadmpc.study)\n"

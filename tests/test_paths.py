@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.run import config_file
 from quadmpc.sim.run.paths import check_out, resolve_path
 from quadmpc.sim.run.scenarios import FileTrajectory

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines.px4 import (
     DT_MAX,
     DT_MIN,

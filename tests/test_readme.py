@@ -142,7 +142,7 @@ def test_readme_run_names_are_what_the_command_writes(monkeypatch, tmp_path):
     command writes (the run itself replaced by a record of its name)."""
     from types import SimpleNamespace
 
-    import quadmpc.sim.cli as cli
+    from quadmpc.sim.run import execute
     from quadmpc.sim.run.cascade import RunResult
 
     names: list[str] = []
@@ -151,7 +151,7 @@ def test_readme_run_names_are_what_the_command_writes(monkeypatch, tmp_path):
         names.append(RunResult.name.fget(SimpleNamespace(scenario=sc, settings=settings)))
         return {"status": "ok"}, SimpleNamespace(name=names[-1])
 
-    monkeypatch.setattr(cli, "_run_one", fake_run_one)
+    monkeypatch.setattr(execute, "run_one", fake_run_one)
     lines = re.findall(r"^quadmpc run ([^#\n]*?)\s+#[^\n]*?-> results/([^/\s]+)/", README, re.M)
     assert len(lines) >= 6
     for argv, name in lines:
@@ -265,11 +265,11 @@ def test_readme_reads_partial_results_with_pyarrow_dataset(tmp_path, monkeypatch
 
 def test_readme_counts_the_runs_reproduce_does():
     """The README's counts of ``quadmpc reproduce``'s runs (it said 58 where the command ran
-    82) are those of the plan the command runs (cli.reproduce_runs: the paper's runs, and the
+    82) are those of the plan the command runs (reproduce.reproduce_runs: the paper's runs, and the
     constraint-set comparison's runs that are not among them)."""
-    from quadmpc.sim import cli
+    from quadmpc.sim.run import reproduce
 
-    plan, _, extra = cli.reproduce_runs()
+    plan, _, extra = reproduce.reproduce_runs()
     text = " ".join(README.split())
     counts = re.findall(r"`reproduce` \((\d+) runs: the paper's (\d+) and (\d+) for", text)
     counts += re.findall(r"the paper's (\d+) runs and (\d+) more", text)

@@ -34,7 +34,7 @@ from quadmpc.sim.output.recorder import (
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunResult, RunSettings, run
 from quadmpc.sim.run.metrics import tilt_deg
-from quadmpc.sim.run.model import VEHICLE_XML
+from quadmpc.sim.run.vehicle_files import VEHICLE_XML
 
 
 # ----------------------------------------------------------------------------- helpers

@@ -13,8 +13,9 @@ from dataclasses import replace
 
 import pytest
 
-import quadmpc.sim.cli as cli
 from quadmpc.sim.cli import main
+from quadmpc.sim.run import naming
+from quadmpc.sim.run import reproduce as rep
 
 
 class _Terminal(io.StringIO):
@@ -24,11 +25,11 @@ class _Terminal(io.StringIO):
 
 @pytest.fixture
 def two_short_runs(monkeypatch):
-    plan = cli.reproduce_plan()
+    plan = rep.reproduce_plan()
     short = [(replace(sc, duration=1.0, settle_time=0.0), st) for sc, st in plan[:2]]
-    monkeypatch.setattr(cli, "reproduce_plan", lambda: short)
-    monkeypatch.setattr(cli, "comparison_plan", lambda controllers=(): [])
-    return [cli._run_name(sc, st) for sc, st in short]
+    monkeypatch.setattr(rep, "reproduce_plan", lambda: short)
+    monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): [])
+    return [naming.run_name(sc, st) for sc, st in short]
 
 
 def test_reproduce_on_a_terminal_shows_progress(tmp_path, monkeypatch, capsys, two_short_runs):
@@ -50,12 +51,14 @@ def test_reproduce_not_on_a_terminal_prints_only_its_table(tmp_path, capfd, two_
     assert cap.out.splitlines()[0].startswith("run ")  # the table's head first
 
 
-# The figure pool of ``reproduce`` (cli.draw_figures) under the command's own SIGTERM handler: two
-# short runs, then figures that each take 60 s (stubbed: the pool's workers are what is tested)
+# The figure pool of ``reproduce`` (quadmpc.sim.run.reproduce.draw_figures) under the command's own
+# SIGTERM handler: two short runs, then figures that each take 60 s (stubbed: the pool's workers
+# are what is tested)
 _FIGURE_POOL = """
 import dataclasses, os, sys, time
 from pathlib import Path
 import quadmpc.sim.cli as cli
+import quadmpc.sim.run.reproduce as rep
 
 marks = Path(sys.argv[1])
 
@@ -64,11 +67,11 @@ def slow_figure(job):
     time.sleep(60)
     return job[0], None
 
-plan = cli.reproduce_plan()[:2]
+plan = rep.reproduce_plan()[:2]
 short = [(dataclasses.replace(sc, duration=0.5, settle_time=0.0), st) for sc, st in plan]
-cli.reproduce_plan = lambda: short
-cli.comparison_plan = lambda controllers=(): []
-cli._draw_figure = slow_figure
+rep.reproduce_plan = lambda: short
+rep.comparison_plan = lambda controllers=(): []
+rep._draw_figure = slow_figure
 sys.exit(cli.main(["reproduce", "--out", sys.argv[2], "--jobs", "2"]))
 """
 

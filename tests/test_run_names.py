@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import pytest
 
 import quadmpc.sim.cli as cli
-from quadmpc.sim.run import config_file, scenarios
+from quadmpc.sim.run import config_file, execute, scenarios
 from quadmpc.sim.run.cascade import RunResult, RunSettings
 
 OPTIONS = {
@@ -74,7 +74,7 @@ def planned(monkeypatch):
         got.append((name, json.dumps(table, sort_keys=True)))
         return {"status": "ok"}, SimpleNamespace(name=name)
 
-    monkeypatch.setattr(cli, "_run_one", fake_run_one)
+    monkeypatch.setattr(execute, "run_one", fake_run_one)
     return got
 
 

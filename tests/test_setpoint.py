@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from quadmpc.attitude.setpoint import XY_EPS, ThrustSetpoint, thrust_setpoint
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 M, G = 1.0, 9.81
 acc = st.floats(-20.0, 20.0, allow_nan=False, allow_infinity=False)

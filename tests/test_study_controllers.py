@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from _procfs import processes_naming
 
-from quadmpc.mpc.errors import QuadmpcError
+from quadmpc.errors import QuadmpcError
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies import runner, spec
 

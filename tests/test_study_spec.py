@@ -530,7 +530,7 @@ def test_nominal_params_are_what_the_lag_model_gives_without_compiling_it():
 
     import numpy as np
 
-    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.errors import ConfigError
     from quadmpc.sim.run import model
 
     for tau, dt in ((None, None), (0.02, None), (0.004, 0.002)):
@@ -706,7 +706,7 @@ def _data_study(tmp_path):
     scene.xml, which includes the vehicle's own file."""
     import numpy as np
 
-    from quadmpc.sim.run.model import MODELS_ROOT
+    from quadmpc.sim.run.vehicle_files import MODELS_ROOT
 
     t = np.arange(0.0, 1.01, 0.05)
     rows = "".join(f"{v!r},{v / 4!r},0.0,1.0\n" for v in t.tolist())

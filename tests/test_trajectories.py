@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.interpolate import make_interp_spline
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.run import config_file, minsnap
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.scenarios import (

@@ -25,15 +25,10 @@ from scipy.optimize import linprog
 from quadmpc.attitude.control import AttitudeController, AttitudeGains
 from quadmpc.attitude.inner_loop import InnerLoop
 from quadmpc.attitude.mixer import Mixer
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.sim.run import cascade
-from quadmpc.sim.run.model import (
-    BUILTIN_VEHICLES,
-    load_model,
-    nominal_params,
-    vehicle_files,
-    vehicle_params,
-)
+from quadmpc.errors import ConfigError
+from quadmpc.sim.run import parts
+from quadmpc.sim.run.model import load_model, nominal_params, vehicle_params
+from quadmpc.sim.run.vehicle_files import BUILTIN_VEHICLES, vehicle_files
 
 QUADMPC = Path(sys.executable).with_name("quadmpc")
 DATA = Path(__file__).parent / "data"
@@ -53,7 +48,7 @@ X2LIKE = file_tag(MENAGERIE_LIKE)
 
 def mixer_of(vp) -> Mixer:
     """The mixer the cascade flies the vehicle with (a rotor vehicle's)."""
-    mixer = cascade.mixer_for(vp)
+    mixer = parts.mixer_for(vp)
     assert isinstance(mixer, Mixer)
     return mixer
 
@@ -786,7 +781,7 @@ def test_every_builtin_vehicle_flies_in_every_mode(builtin, mode, paper_plant_pu
     does not depend on the vehicle (equal to the default's to round-off); in full mode the
     cascade follows that path within 15 cm."""
     import quadmpc
-    from quadmpc.sim.run.cascade import MODES
+    from quadmpc.sim.run.settings import MODES
 
     assert mode in MODES
     res = quadmpc.run({"base": "pulse", "duration": 3.0}, mode=mode, vehicle=builtin[0])

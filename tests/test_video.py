@@ -231,10 +231,11 @@ def test_study_serve_or_video_without_record_is_exit_2(tmp_path, capsys):
 REPRODUCE_ONE = """
 import dataclasses, sys
 import quadmpc.sim.cli as cli
-plan = cli.reproduce_plan()
+import quadmpc.sim.run.reproduce as rep
+plan = rep.reproduce_plan()
 short = [(dataclasses.replace(sc, duration=1.0, settle_time=0.0), st) for sc, st in plan[:1]]
-cli.reproduce_plan = lambda: short
-cli.comparison_plan = lambda controllers=(): []
+rep.reproduce_plan = lambda: short
+rep.comparison_plan = lambda controllers=(): []
 sys.exit(cli.main(sys.argv[1:]))
 """
 

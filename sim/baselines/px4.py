@@ -76,10 +76,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.controller import MPCResult
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import as_float, finite_number, is_real
+from quadmpc.validate import as_float, finite_number, is_real
 
 FLT_EPSILON = 1.1920929e-07
 """C's FLT_EPSILON, the threshold PX4 uses for "parallel" in limitTilt."""

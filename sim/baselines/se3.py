@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.control.interface import AttitudeCommand, Observation
 
 

@@ -42,8 +42,8 @@ import numbers
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
+from quadmpc.errors import ConfigError
+from quadmpc.validate import finite_number
 
 Vec3 = tuple[float, float, float]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions import Vec3
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.estimator import KalmanConfig

@@ -106,7 +106,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions import at_most, nonnegative, positive
 
 __all__ = ["ATTITUDE_LAG_MAX", "KalmanConfig", "KalmanFilter", "lag_response", "steady_state"]

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions import (
     Vec3,
     at_most,

@@ -11,7 +11,7 @@ values. A rotor's complete loss (scale 0, studied by Mueller and D'Andrea, "Stab
 control of a quadrocopter despite the complete loss of one, two, or three propellers", ICRA
 2014) is accepted only where the remaining rotors still produce thrust and all three torques
 (the allocation keeps rank 4: a hexarotor, not a quadrotor); the run checks it
-(:func:`quadmpc.sim.run.cascade.check_run`). The mixer is not told: it keeps allocating to
+(:func:`quadmpc.sim.run.validate.check_run`). The mixer is not told: it keeps allocating to
 every rotor, as a controller that has not detected the failure would.
 
 ``model`` is the vehicle itself (the MJCF the controllers know, ``--vehicle``): a built-in
@@ -23,10 +23,12 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MASS_RANGE
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
 from quadmpc.sim.conditions import Vec3, vec3
+from quadmpc.sim.run.paths import resolve_path
+from quadmpc.sim.run.vehicle_files import BUILTIN_VEHICLES, DEFAULT_VEHICLE, vehicle_files
+from quadmpc.validate import finite_number
 
 __all__ = ["COM_OFFSET_MAX_M", "INERTIA_SCALE_RANGE", "ROTOR_SCALE_RANGE", "VehicleConfig"]
 
@@ -146,8 +148,6 @@ class VehicleConfig:
 
 def _resolve_model(model: object) -> str | None:
     """A built-in vehicle name as it is, a file path made absolute, "quadrotor" as None."""
-    from quadmpc.sim.run.model import BUILTIN_VEHICLES, DEFAULT_VEHICLE, vehicle_files
-
     if isinstance(model, os.PathLike):  # a Path from Python: the file it names
         model = os.fspath(model)
     if not isinstance(model, str) or not model:
@@ -159,8 +159,6 @@ def _resolve_model(model: object) -> str | None:
         return None
     if model in BUILTIN_VEHICLES:
         return model
-    from quadmpc.sim.run.paths import resolve_path
-
     vehicle_files(model)  # exists, .xml, not a loop of links
     return str(resolve_path("vehicle.model", model))
 

@@ -85,8 +85,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions import (
     Vec3,
     at_most,
@@ -97,6 +96,7 @@ from quadmpc.sim.conditions import (
     steps_count,
     vec3,
 )
+from quadmpc.validate import finite_number
 
 __all__ = [
     "ALTITUDE_RANGE_M",

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.controller import MPC, MPCResult
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.baselines.se3 import SE3Control
 from quadmpc.sim.control.interface import Observation, RunInfo, ThrustCommand

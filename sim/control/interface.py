@@ -63,8 +63,8 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_float
+from quadmpc.errors import ConfigError
+from quadmpc.validate import finite_float
 
 __all__ = [
     "THRUST_FACTOR_MAX",

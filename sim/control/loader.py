@@ -24,7 +24,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 __all__ = ["BUILTIN", "USER_ERRORS", "controller_label", "load_factory", "make", "resolve_spec"]
 

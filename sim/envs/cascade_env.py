@@ -4,7 +4,7 @@ One :meth:`CascadeEnv.step` is one period of the outer controller (the scenario'
 the paper's MPC): the action is held as the command of that period while the inner MRP loop,
 the mixer and MuJoCo run underneath at their own rates, exactly as
 :func:`quadmpc.sim.run.cascade.run` flies its controller (both drive a
-:class:`~quadmpc.sim.run.cascade.Simulation`). Every condition of the scenario applies (vehicle
+:class:`~quadmpc.sim.run.simulation.Simulation`). Every condition of the scenario applies (vehicle
 mismatch, wind, drag, sensors, the filter); the observation is what a controller would be told
 (:class:`~quadmpc.sim.control.interface.Observation`), flattened.
 
@@ -78,7 +78,7 @@ next ones from the environment's generator (seeded by the last seed given), and
 ``reset(options={"scenario_seeds": True})`` keeps the scenario's own (what ``quadmpc run``
 flies). The same seed gives the same episode, bit for bit.
 
-:meth:`CascadeEnv.result` returns the episode's :class:`~quadmpc.sim.run.cascade.RunResult`
+:meth:`CascadeEnv.result` returns the episode's :class:`~quadmpc.sim.run.result.RunResult`
 (for :func:`quadmpc.sim.run.metrics.compute`, the Rerun recorder, the figure writers).
 
 Rendering (``render_mode``, Gymnasium's ``metadata["render_modes"]``; ``render_fps`` is 1 /
@@ -116,7 +116,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.control.interface import (
     AttitudeCommand,
     Limits,
@@ -124,10 +124,13 @@ from quadmpc.sim.control.interface import (
     ThrustCommand,
 )
 from quadmpc.sim.run import config_file, scenarios
-from quadmpc.sim.run.cascade import RunResult, RunSettings, Simulation, validate
 from quadmpc.sim.run.metrics import THRUST_TOL_N, TILT_TOL_DEG
 from quadmpc.sim.run.plant import BOX_M
+from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.settings import RunSettings
+from quadmpc.sim.run.simulation import Simulation
+from quadmpc.sim.run.validate import validate
 
 __all__ = [
     "FLOOR_CLEARANCE_M",

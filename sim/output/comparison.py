@@ -33,13 +33,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import tilt_towards
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.baselines.px4 import RATE_HZ
 from quadmpc.sim.run import scenarios
-from quadmpc.sim.run.cascade import RunResult, RunSettings
+from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.settings import RunSettings
 
 __all__ = [
     "SETS",
@@ -53,7 +54,7 @@ __all__ = [
 
 class ThrustSet(NamedTuple):
     """One entry of the comparison: a label, the MPC changes, the controller and its settings
-    (:class:`~quadmpc.sim.run.cascade.RunSettings` fields; they name the run themselves)."""
+    (:class:`~quadmpc.sim.run.settings.RunSettings` fields; they name the run themselves)."""
 
     label: str
     mpc: dict[str, Any]

@@ -1,6 +1,6 @@
 """Figures of runs: the paper's Figures 6a, 6b, 7, 8 and 9, and a set for any single run.
 
-The figures consume :class:`~quadmpc.sim.run.cascade.RunResult` objects held in memory; they never
+The figures consume :class:`~quadmpc.sim.run.result.RunResult` objects held in memory; they never
 run a simulation. Every figure is drawn on its own :class:`matplotlib.figure.Figure` with the Agg
 canvas (no pyplot, no display, no global matplotlib state), at a fixed size and resolution, so
 a figure's pixel size is ``FIGSIZE[key] * DPI`` and two renderings of the same runs give the
@@ -31,9 +31,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from quadmpc.sim.run import scenarios
-from quadmpc.sim.run.cascade import RunResult, RunSettings
 from quadmpc.sim.run.metrics import step_edges, step_metrics, tilt_deg
+from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Pulse, Scenario, Steps
+from quadmpc.sim.run.settings import RunSettings
 
 DPI = 130
 """Resolution of every PNG [pixels per inch]."""

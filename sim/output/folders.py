@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from quadmpc.sim.run import config_file
-from quadmpc.sim.run.cascade import RunResult
 from quadmpc.sim.run.metrics import compute, tilt_deg, yaw_deg
+from quadmpc.sim.run.result import RunResult
 
 CSV_COLUMNS = (
     "t",

@@ -1,7 +1,7 @@
 """Rerun recordings of a closed-loop run: offline ``.rrd`` files and live streaming to a viewer.
 
 Runs return data; this module only consumes it (a finished
-:class:`~quadmpc.sim.run.cascade.RunResult`, or the :class:`~quadmpc.sim.run.cascade.MPCSample`
+:class:`~quadmpc.sim.run.result.RunResult`, or the :class:`~quadmpc.sim.run.result.MPCSample`
 stream of the ``observer`` hook of :func:`quadmpc.sim.run.cascade.run`).
 
 - :func:`record` writes a finished run to an ``.rrd`` file, every series through
@@ -100,9 +100,9 @@ import rerun.blueprint as rrb
 from rerun.components import LineStrip3DBatch
 from rerun.encodings import Vec3DBatch
 
-from quadmpc.sim.run.cascade import MPCSample, RunResult
 from quadmpc.sim.run.metrics import tilt_deg
 from quadmpc.sim.run.model import VEHICLE_BODY, load_model
+from quadmpc.sim.run.result import MPCSample, RunResult
 from quadmpc.sim.run.scenarios import Scenario
 
 APP_ID: Final[str] = "quadmpc"

@@ -327,8 +327,8 @@ def write_report(
     ----------
     rows : list of dict
         One metrics dict per run (:func:`quadmpc.sim.run.metrics.compute` plus a ``"name"`` key, as
-        ``quadmpc.sim.cli._run_one`` returns it), in table order. Other keys (e.g. ``"folder"``) are
-        not used.
+        :func:`quadmpc.sim.run.execute.run_one` returns it), in table order. Other keys (e.g.
+        ``"folder"``) are not used.
     figures : Mapping[str, Path]
         Figure key ("fig6a", ..., "fig9", as :func:`quadmpc.sim.output.figures.paper_figures`
         returns them, or any other key) -> PNG path. Paper figures come first in the paper's order,

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any, Final
 from urllib.parse import quote
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 DEFAULT_WEB_PORT: Final[int] = 9090
 """Port of the web viewer (HTTP); Rerun's default."""

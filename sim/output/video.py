@@ -1,7 +1,7 @@
 """Videos of a finished run: MuJoCo's offscreen renderer, encoded to H.264 MP4 with PyAV.
 
 Runs return data; this module only consumes a finished
-:class:`~quadmpc.sim.run.cascade.RunResult`. Each frame puts the vehicle of the shipped
+:class:`~quadmpc.sim.run.result.RunResult`. Each frame puts the vehicle of the shipped
 ``scene.xml`` at the run's pose (``result.pos``, ``result.quat``) at that instant, looks at it
 with a camera that follows the vehicle (MuJoCo's tracking camera), and draws into the scene,
 with the colours of the Rerun recording (:mod:`quadmpc.sim.output.recorder`):
@@ -41,10 +41,10 @@ from typing import Any, Final
 import mujoco
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.output.recorder import PREDICTION_COLOR, REFERENCE_COLOR, TRAJECTORY_COLOR
-from quadmpc.sim.run.cascade import RunResult
 from quadmpc.sim.run.model import load_model, vehicle_params
+from quadmpc.sim.run.result import RunResult
 
 FPS_RANGE: Final[tuple[float, float]] = (1.0, 120.0)
 """Allowed frames per second."""

@@ -112,7 +112,7 @@ def period(
     rout,
     center,
 ):
-    """One controller period of ``_Loop.run_full``: ``opts = (steps, ipp, lagged, log_v)``
+    """One controller period of ``FullLoops.run_full``: ``opts = (steps, ipp, lagged, log_v)``
     physics steps from step ``st[0]``; ``st[1]`` is the next scenario force, ``fst`` the
     scenario force in force [N] (world frame).
 

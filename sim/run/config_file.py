@@ -54,9 +54,8 @@ from typing import Any
 import tomli_w
 
 from quadmpc.attitude.control import AttitudeGains
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import G_RANGE, MASS_RANGE, MPCConfig
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.bundle import Conditions
 from quadmpc.sim.conditions.estimator import KalmanConfig
@@ -65,7 +64,6 @@ from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
-from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.paths import resolve_path
 from quadmpc.sim.run.scenarios import (
     FileTrajectory,
@@ -79,6 +77,8 @@ from quadmpc.sim.run.scenarios import (
     Steps,
     Waypoints,
 )
+from quadmpc.sim.run.settings import RunSettings
+from quadmpc.validate import finite_number
 
 _TOP = {"name", "base", "duration", "initial_position", "settle_time", "description"}
 _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller"} | {

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 REQUIRED = ("t", "x", "y", "z")
 VELOCITY = ("vx", "vy", "vz")

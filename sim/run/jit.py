@@ -1,7 +1,8 @@
 """The 1 kHz loop of a full-mode run in compiled code (issue 18), with the Python loop as the
 reference and the fallback.
 
-What is compiled: one controller period of :meth:`quadmpc.sim.run.cascade._Loop.run_full`, i.e.
+What is compiled: one controller period of
+:meth:`quadmpc.sim.run.loop_full.FullLoops.run_full`, i.e.
 per physics step the scenario force, the MRP PD law (:func:`quadmpc.attitude.inner_loop.pd_torque`),
 the mixer (:func:`~quadmpc.attitude.inner_loop.quad_thrusts`, :func:`~quadmpc.attitude.mixer.mix4`,
 :func:`~quadmpc.attitude.mixer.mix_into`), the rotor commands, ``mj_step`` and the 1 kHz logs. The
@@ -18,7 +19,7 @@ A start-up self-check steps a scratch model both ways and requires bit-identical
 fails (or numba is missing), runs take the Python path, with one warning.
 
 When: ``QUADMPC_JIT=1`` always, ``QUADMPC_JIT=0`` never, and by default (``auto``, also
-``QUADMPC_JIT=auto``; any other value is a :class:`~quadmpc.mpc.errors.ConfigError`) once a
+``QUADMPC_JIT=auto``; any other value is a :class:`~quadmpc.errors.ConfigError`) once a
 process has flown :data:`AUTO_STEPS` physics steps (``make run``, a long run), or from its first
 run when it is told (:func:`expect`) that it will fly more than that (a study's worker, whose
 share of the study the engines pass on): the start-up (about 0.5 s) is then paid back. A
@@ -45,7 +46,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 __all__ = ["AUTO_STEPS", "MODES", "cache_dir", "compile_for", "expect", "kernels", "mode", "wanted"]
 

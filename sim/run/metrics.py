@@ -20,7 +20,7 @@ from typing import Any, NotRequired, TypedDict
 import numpy as np
 
 from quadmpc.mpc.constraints import largest_tilt, tilt_towards
-from quadmpc.sim.run.cascade import RunResult
+from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Pulse, Steps
 
 TILT_TOL_DEG = 1e-6

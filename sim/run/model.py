@@ -6,8 +6,10 @@ mass), rotor geometry, yaw coefficients, thrust limits, the rotor lag and the dr
 *compiled* model, and checks the contract the rest of the project relies on (one free body,
 n >= 4 site rotors with thrust along body +z, force = ctrl in newtons, an allocation of rank 4,
 or a body thrust and three body moments as in Menagerie's Crazyflie 2; gravity along -z;
-``models/README.md``). The built-in vehicles (:data:`BUILTIN_VEHICLES`) live in ``models/<name>``;
-any file that keeps the contract is flown the same way (:func:`vehicle_files`).
+``models/README.md``). The built-in vehicles
+(:data:`~quadmpc.sim.run.vehicle_files.BUILTIN_VEHICLES`) live in ``models/<name>``; any file
+that keeps the contract is flown the same way
+(:func:`~quadmpc.sim.run.vehicle_files.vehicle_files`).
 
 Frames: the body frame is x forward, y left, z up (the thrust direction, ``Z_B`` of the paper),
 its origin the free body's origin (the centre of mass for the default quadrotor; the rotors are
@@ -20,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import importlib.resources
 import math
 import numbers
 import re
@@ -31,30 +32,14 @@ from typing import Final
 import mujoco
 import numpy as np
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import G_RANGE
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
-from quadmpc.sim.run.paths import resolve_path
-
-MODELS_ROOT: Final[Path] = Path(str(importlib.resources.files("quadmpc.models")))
-"""Directory of the built-in vehicles (``models/`` in the repository), one folder each."""
-
-MODEL_DIR: Final[Path] = MODELS_ROOT / "quadrotor"
-"""Directory of the quadrotor MJCF (``models/quadrotor`` in the repository, installed as the
-package data of ``quadmpc.models``)."""
-
-VEHICLE_XML: Final[Path] = MODEL_DIR / "quadrotor.xml"
-"""The vehicle alone (no floor, light or camera)."""
-
-SCENE_XML: Final[Path] = MODEL_DIR / "scene.xml"
-"""The vehicle plus a visual floor, a light and the ``track`` camera."""
-
-DEFAULT_VEHICLE: Final[str] = "quadrotor"
-"""The vehicle a run flies unless ``--vehicle`` / ``[vehicle] model`` names another."""
-
-BUILTIN_VEHICLES: Final[tuple[str, ...]] = ("quadrotor", "x2", "cf2", "hexa")
-"""The built-in vehicles, each a folder ``models/<name>/`` with ``<name>.xml`` and ``scene.xml``
-(MuJoCo Menagerie's layout)."""
+from quadmpc.sim.run.vehicle_files import (
+    DEFAULT_VEHICLE,
+    vehicle_files,
+    vehicle_label,
+)
 
 CONTRACT_TIMESTEP: Final[float] = 0.001
 """Physics step [s] of every vehicle: a file with another step (Menagerie's X2: 10 ms, Euler)
@@ -84,47 +69,6 @@ TRACK_CAMERA: Final[str] = "track"
 _ATOL: Final[float] = 1e-9
 # Note: in mujoco 4.0.1 `enum == numpy.int32` is False even when the values match (the reverse
 # order is True), so integer fields of the model are converted with int() before comparing.
-
-
-def vehicle_files(model: str | None = None) -> tuple[Path, Path]:
-    """The MJCF files of a vehicle: ``(vehicle, scene)``.
-
-    Parameters
-    ----------
-    model
-        A built-in vehicle's name (:data:`BUILTIN_VEHICLES`; None: :data:`DEFAULT_VEHICLE`) or
-        the path of an MJCF file ``FILE.xml`` that keeps the vehicle contract (README,
-        "Any multirotor"); a file is both the vehicle and its scene.
-
-    Raises
-    ------
-    ConfigError
-        If ``model`` is neither a built-in name nor an existing ``.xml`` file.
-    """
-    if model is None or model == DEFAULT_VEHICLE:
-        return VEHICLE_XML, SCENE_XML
-    if not isinstance(model, str) or not model:
-        raise ConfigError(f"vehicle.model must be a vehicle name or an MJCF file, got {model!r}")
-    if model in BUILTIN_VEHICLES:
-        folder = MODELS_ROOT / model
-        return folder / f"{model}.xml", folder / "scene.xml"
-    path = Path(model)
-    if path.suffix.lower() != ".xml":
-        raise ConfigError(
-            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
-            f"FILE.xml, got {model!r}"
-        )
-    resolve_path("vehicle.model", path)  # a loop of links is one, not a missing file
-    if not path.is_file():
-        raise ConfigError(f"vehicle.model: no such MJCF file {model!r}")
-    return path, path
-
-
-def vehicle_label(model: str | None) -> str:
-    """A short name of the vehicle: the built-in name, or the file's stem."""
-    if model is None:
-        return DEFAULT_VEHICLE
-    return model if model in BUILTIN_VEHICLES else Path(model).stem
 
 
 MAX_VEHICLE_FILES: Final[int] = 1000

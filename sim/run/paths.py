@@ -1,6 +1,6 @@
 """The files a user names (``[reference] path``, ``[vehicle] model``, a controller's
 ``FILE.py:factory``, ``--out``): made absolute by one rule, and a path that cannot be resolved
-refused with a :class:`~quadmpc.mpc.errors.ConfigError` naming the setting.
+refused with a :class:`~quadmpc.errors.ConfigError` naming the setting.
 
 A loop of symbolic links (``a -> b -> a``, or a link to itself) is the case that needs this:
 :meth:`pathlib.Path.resolve` raises ``RuntimeError("Symlink loop from ...")`` on it up to Python
@@ -15,7 +15,7 @@ import errno
 import os
 from pathlib import Path
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 
 def _loop(name: str, path: Path) -> ConfigError:

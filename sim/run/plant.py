@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.run.model import VehicleParams, load_model, vehicle_params
 

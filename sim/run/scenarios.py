@@ -17,10 +17,10 @@ from typing import Any, NamedTuple, Union
 
 import numpy as np
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import G_RANGE, MASS_RANGE, MPCConfig
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
 from quadmpc.sim.conditions.bundle import Conditions
+from quadmpc.validate import finite_number
 
 MAX_DURATION = 3600.0
 """Longest run [s]: 3.6 million physics steps, about 2 GB of signals."""
@@ -118,7 +118,7 @@ class Scenario:
         The scenario gives its own thrust limits (a file's ``[mpc] f_min`` / ``f_max``): they
         are used as they are on every vehicle; otherwise the limits, newtons for the paper's
         1 kg vehicle, scale with the vehicle's weight
-        (:func:`quadmpc.sim.run.cascade.vehicle_limits`).
+        (:func:`quadmpc.sim.run.validate.vehicle_limits`).
     mpc_mass, mpc_g : float or None
         The MPC's own model of the vehicle [kg], [m/s^2] (TOML ``[mpc] mass``, ``g``); None:
         the MJCF's nominal values. ``conditions.vehicle.mass_kg`` is the real vehicle's.

@@ -44,7 +44,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from quadmpc.mpc.errors import SimulationError
+from quadmpc.errors import SimulationError
 from quadmpc.sim.studies.spec import RunRef, RunSpec
 
 ENGINES = ("local", "serial", "ray")
@@ -153,9 +153,9 @@ def killed_row(spec: RunSpec, why: str) -> Row:
 def check_jobs(value: Any) -> int | None:
     """``--jobs`` (``jobs=`` from Python): None (the cores) or an integer >= 1 (numpy's too),
     else a QuadmpcError naming the option; the command line's parser applies the same rule
-    (:func:`quadmpc.mpc.validate.whole_number`)."""
-    from quadmpc.mpc.errors import ConfigError, QuadmpcError
-    from quadmpc.mpc.validate import whole_number
+    (:func:`quadmpc.validate.whole_number`)."""
+    from quadmpc.errors import ConfigError, QuadmpcError
+    from quadmpc.validate import whole_number
 
     if value is None:
         return None
@@ -172,7 +172,7 @@ RUN_TIMEOUT_MAX_S = 86_400.0
 def check_run_timeout(value: Any) -> float | None:
     """``--run-timeout`` as seconds (None: no timeout), or a QuadmpcError naming the option
     and its range (0, :data:`RUN_TIMEOUT_MAX_S`] s."""
-    from quadmpc.mpc.errors import QuadmpcError
+    from quadmpc.errors import QuadmpcError
 
     if value is None:
         return None
@@ -289,7 +289,7 @@ def run_serial(
     import threading
 
     if run_timeout is not None and threading.current_thread() is not threading.main_thread():
-        from quadmpc.mpc.errors import QuadmpcError
+        from quadmpc.errors import QuadmpcError
 
         raise QuadmpcError(
             "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
@@ -635,7 +635,7 @@ def ray_client_available() -> bool:
 
 
 def _join_timeout() -> float:
-    from quadmpc.mpc.errors import QuadmpcError
+    from quadmpc.errors import QuadmpcError
 
     text = os.environ.get("QUADMPC_RAY_JOIN_TIMEOUT")
     if text is None:
@@ -669,7 +669,7 @@ def start_ray(jobs: int | None, address: str | None) -> None:
     """
     import ray
 
-    from quadmpc.mpc.errors import QuadmpcError
+    from quadmpc.errors import QuadmpcError
 
     if address is None:
         try:
@@ -743,7 +743,7 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     """
     import socket
 
-    from quadmpc.mpc.errors import QuadmpcError
+    from quadmpc.errors import QuadmpcError
 
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")

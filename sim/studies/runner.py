@@ -28,7 +28,7 @@ try:
 except ImportError:  # not on a POSIX system: no study folder lock
     fcntl = None  # type: ignore[assignment]
 
-from quadmpc.mpc.errors import QuadmpcError
+from quadmpc.errors import OutputError, QuadmpcError
 from quadmpc.sim.run.paths import check_out
 from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
@@ -399,8 +399,6 @@ def _workers(jobs: int | None, engine: str, address: str | None, n: int) -> int 
 def _check_run_folders(keep_dir: Path) -> None:
     """--keep-runs: ``runs/`` must be a folder this process can write, before the first run."""
     import tempfile
-
-    from quadmpc.sim.cli import OutputError
 
     try:
         keep_dir.mkdir(exist_ok=True)

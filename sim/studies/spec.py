@@ -59,7 +59,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from quadmpc.mpc.errors import ConfigError, QuadmpcError
+from quadmpc.errors import ConfigError, QuadmpcError
 
 _TOP = {
     "name",
@@ -706,7 +706,7 @@ def _describe(factors: dict[str, Any]) -> str:
 class _Reader:
     """Reads run tables through the scenario reader of ``quadmpc run --config``
     (``config_file.from_dict``) and checks each run as ``quadmpc run`` does before it starts
-    (:func:`quadmpc.sim.run.cascade.validate`): the study layer never parses a scenario itself.
+    (:func:`quadmpc.sim.run.validate.validate`): the study layer never parses a scenario itself.
     """
 
     def __init__(self, folder: Path | str | None = None) -> None:

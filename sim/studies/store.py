@@ -56,7 +56,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from quadmpc.mpc.errors import QuadmpcError
+from quadmpc.errors import QuadmpcError
 
 TIMING_COLUMNS = (
     "wall_s",

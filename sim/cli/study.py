@@ -1,0 +1,149 @@
+"""``quadmpc study``: the options, their checks and the final line; the study is
+:func:`quadmpc._api.carry_out`'s, as for :func:`quadmpc.study`."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from quadmpc.errors import QuadmpcError
+from quadmpc.sim.cli._common import (
+    add_serve_options,
+    add_video_options,
+    announcer,
+    keep_serving,
+    positive_int,
+    serve_options_of,
+    start_server,
+    video_plan,
+)
+from quadmpc.sim.studies.builtin import BUILTIN
+
+
+def add_parser(sub: Any) -> None:
+    st = sub.add_parser(
+        "study",
+        help="many runs over a grid of settings and random draws (a study file or a built-in)",
+        description="Run a study (FILE.toml, or a built-in NAME; 'quadmpc study list' lists "
+        "them) and write OUT/<study>/: runs.parquet, summary.md, figures/.",
+    )
+    st.add_argument("study", metavar="FILE.toml|NAME|list", help="a study file, a name, or list")
+    st.add_argument(
+        "--out", type=Path, default=Path("results"), help="output folder (default: results)"
+    )
+    st.add_argument(
+        "--engine",
+        choices=("local", "serial", "ray"),
+        default="local",
+        help="where runs run (default: local, a process pool)",
+    )
+    st.add_argument("--jobs", type=positive_int("--jobs"), help="workers (default: cores)")
+    st.add_argument(
+        "--address",
+        help="Ray cluster to join: auto, host:port or ray://host:port (default: start a local one)",
+    )
+    st.add_argument("--resume", action="store_true", help="continue a study; skip runs done")
+    st.add_argument(
+        "--keep-runs", action="store_true", help="also write every run's folder (time series)"
+    )
+    st.add_argument(
+        "--record", action="store_true", help="rerun the worst runs in full into worst/"
+    )
+    add_serve_options(
+        st,
+        "with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
+        "(default: 9090) once the study is done, until Ctrl-C (or --serve-for)",
+    )
+    add_video_options(st, "with --record: also a video.mp4 in each worst run's folder")
+    st.add_argument(
+        "--run-timeout",
+        type=run_timeout_arg,
+        metavar="SECONDS",
+        help="a run that takes longer (wall time) is a 'timeout' row, (0, 86400] s (default: none)",
+    )
+
+
+def run_timeout_arg(text: str) -> float:
+    """``--run-timeout SECONDS`` for argparse: a number in (0, 86400], else one line naming
+    the option and the range (exit 2)."""
+    from quadmpc.sim.studies.engine import RUN_TIMEOUT_MAX_S, check_run_timeout
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    try:
+        return float(check_run_timeout(value) or math.nan)
+    except QuadmpcError:
+        raise argparse.ArgumentTypeError(
+            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {text!r}"
+        ) from None
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """``quadmpc study list`` or ``quadmpc study FILE.toml|NAME [options]``."""
+    from quadmpc import _api  # imported on use: quadmpc --help stays cheap
+    from quadmpc.sim.studies import runner, spec
+
+    if args.study == "list":
+        for name, text in BUILTIN.items():
+            st = spec.loads(text, name, runner.Path.cwd(), set(runner.metric_names()))
+            print(f"{name:<12}{st.total:>5} runs  {st.description}")
+        return 0
+    if not args.record:
+        for given, option in ((args.serve is not None, "--serve"), (args.video, "--video")):
+            if given:
+                raise QuadmpcError(f"{option} needs --record (it is about the worst runs)")
+    serve = serve_options_of(args)
+    video = video_plan(args, 0, isolated=True)  # the local engine forks workers after it
+    if serve is not None:
+        from quadmpc.sim.output.serve import check_ports
+
+        check_ports(serve)  # a taken port is bad input before the study, not after it
+    # the same two calls as quadmpc.study (quadmpc/_api.py): load, then carry out
+    study = _api.load_study(args.study)
+    res = _api.carry_out(
+        study,
+        args.out,
+        engine=args.engine,
+        jobs=args.jobs,
+        address=args.address,
+        resume=args.resume,
+        keep_runs=args.keep_runs,
+        record=args.record,
+        stream=sys.stderr,
+        run_timeout=getattr(args, "run_timeout", None),
+        video=video,
+    )
+    rate = res.ran / res.wall_s if res.wall_s > 0 else 0.0
+    skipped = f", {res.skipped} already done" if res.skipped else ""
+    print(
+        f"study {study.name}: {res.total} runs ({res.ran} run now{skipped}), {res.failed} failed, "
+        f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {args.engine} ({res.workers} "
+        f"worker{'s' * (res.workers > 1)}) -> {res.folder}/summary.md"
+    )
+    if res.unwritten:  # --keep-runs: the runs are in the table, some of their folders are not
+        n = len(res.unwritten)
+        first = next(iter(res.unwritten.values()))
+        print(
+            f"quadmpc: error: --keep-runs: {n} run folder{'s' * (n > 1)} could not be written "
+            f"into {res.folder / 'runs'} ({first}); their rows and metrics are in runs.parquet, "
+            "and --resume --keep-runs writes the missing folders",
+            file=sys.stderr,
+        )
+        return 1
+    if serve is None:
+        return 0
+    recordings = sorted((res.folder / "worst").glob("*/recording.rrd"))
+    if not recordings:
+        print("quadmpc: no worst run to serve (no run finished)", file=sys.stderr)
+        return 0
+    server = start_server(serve, recordings)
+    try:
+        what = f"{len(recordings)} worst runs"
+        return keep_serving(server, serve, 0, what, announcer(serve))
+    finally:
+        server.stop()

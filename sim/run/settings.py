@@ -1,0 +1,156 @@
+"""How a scenario is run: :class:`RunSettings` (everything but the scenario itself) and its
+validation on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from quadmpc.attitude.control import AttitudeGains
+from quadmpc.errors import ConfigError
+from quadmpc.sim.baselines import px4 as px4_port
+from quadmpc.sim.control.loader import controller_label, resolve_spec
+from quadmpc.sim.run.model import ROTOR_LAG_MAX
+from quadmpc.sim.run.scenarios import MIN_STEP
+from quadmpc.validate import as_float, is_real
+
+MODES = ("ideal", "full")
+
+
+def whole_multiple(name: str, slow: float, fast: float) -> int:
+    """``slow / fast`` as an int, or a ConfigError naming the two rates (dm_control style)."""
+    n = round(slow / fast)
+    if n < 1 or abs(n * fast - slow) > 1e-9 * slow:
+        raise ConfigError(f"{name}: {slow:g} s must be a whole multiple of {fast:g} s")
+    return int(n)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How a scenario is run (everything but the scenario itself).
+
+    Parameters
+    ----------
+    mode : {"ideal", "full"}
+        Plant mode (module docstring).
+    preview : bool
+        Give the MPC the future reference r_d(k+1..k+N) (decision 4) instead of [r_d(k)]_N.
+    solver : {"piqp", "daqp"}
+        QP backend of the MPC (a ``cone`` constraint set uses Clarabel whatever is given).
+    controller : str
+        Outer loop, any :class:`quadmpc.sim.control.interface.Controller`, by name
+        (:mod:`quadmpc.sim.control.loader`): ``"mpc"`` (the paper's), ``"px4"`` (PX4's
+        multicopter position controller), ``"se3"`` (the geometric SE(3) controller), or a
+        user's ``"package.module:factory"`` / ``"/path/to/file.py:factory"`` (a relative file
+        path is taken against the working folder; the scenario reader resolves it against the
+        scenario file).
+    controller_options : tuple of (key, value)
+        The ``[controller]`` table: keyword arguments of the controller's factory.
+    inner_dt : float
+        Inner attitude-loop period [s], > 0; Ts must be a whole multiple of it.
+    physics_dt : float or None
+        Physics step [s]; None keeps the model's (1 ms). inner_dt must be a whole multiple.
+    rotor_lag_tau : float or None
+        First-order rotor lag [s] (MuJoCo actuator dynamics), None = off; full mode only (ideal
+        mode has no rotors in the loop, so giving it there is an error); >= the physics step.
+    gains : AttitudeGains
+        Inner-loop gains.
+    px4_rate_hz : float or None
+        Rate of PX4's controller [Hz] in [20, 500] (:data:`quadmpc.sim.baselines.px4.RATE_RANGE`);
+        its period must be a whole multiple of inner_dt. None: 50 Hz (``px4.RATE_HZ``).
+        Controller px4 only.
+    px4_feedforward : bool or None
+        Give PX4 the reference's velocity and acceleration with its position (PX4's
+        ``trajectory_setpoint``). None: when ``preview`` is on (the MPC then sees the future
+        too), else not. Controller px4 only.
+    """
+
+    mode: str = "full"
+    preview: bool = False
+    solver: str = "piqp"
+    controller: str = "mpc"
+    controller_options: tuple[tuple[str, Any], ...] = ()
+    inner_dt: float = 0.001
+    physics_dt: float | None = None
+    rotor_lag_tau: float | None = None
+    gains: AttitudeGains = field(default_factory=AttitudeGains)
+    px4_rate_hz: float | None = None
+    px4_feedforward: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.solver not in ("piqp", "daqp"):
+            raise ConfigError(f"solver must be one of piqp, daqp, got {self.solver!r}")
+        object.__setattr__(self, "controller", resolve_spec(self.controller))
+        opts = self.controller_options
+        if isinstance(opts, dict):
+            opts = tuple(sorted(opts.items()))
+        if not isinstance(opts, tuple) or not all(
+            isinstance(kv, tuple) and len(kv) == 2 and isinstance(kv[0], str) for kv in opts
+        ):
+            raise ConfigError("controller_options must be a table of keyword arguments")
+        object.__setattr__(self, "controller_options", opts)
+        if not isinstance(self.preview, bool):
+            raise ConfigError(f"preview must be true or false, got {self.preview!r}")
+        for name in ("inner_dt", "physics_dt"):
+            v = getattr(self, name)
+            if v is None and name == "physics_dt":
+                continue
+            if not is_real(v) or not math.isfinite(v):
+                raise ConfigError(f"{name} must be a finite time in s, got {v!r}")
+            if not MIN_STEP <= v <= 0.05:
+                raise ConfigError(f"{name} must be in [{MIN_STEP:g}, 0.05] s, got {v}")
+            object.__setattr__(self, name, as_float(v))  # numpy's numbers by value
+        if not isinstance(self.gains, AttitudeGains):
+            raise ConfigError("gains must be an AttitudeGains")
+        if self.rotor_lag_tau is not None:
+            tau = self.rotor_lag_tau
+            if not is_real(tau) or not math.isfinite(tau):
+                raise ConfigError(f"rotor_lag_tau must be a finite time in s, got {tau!r}")
+            if not 0.0 < tau <= ROTOR_LAG_MAX:
+                raise ConfigError(f"rotor_lag_tau must be in (0, {ROTOR_LAG_MAX:g}] s, got {tau}")
+            object.__setattr__(self, "rotor_lag_tau", as_float(tau))
+        if self.rotor_lag_tau is not None and self.mode == "ideal":
+            raise ConfigError(
+                "rotor_lag_tau applies to mode full only (ideal mode has no rotors in the loop)"
+            )
+        self._check_px4()
+
+    def _check_px4(self) -> None:
+        rate, ff = self.px4_rate_hz, self.px4_feedforward
+        if rate is not None:
+            object.__setattr__(self, "px4_rate_hz", px4_port.check_rate(rate))
+        px4_port.check_feedforward(ff)
+        if self.controller != "px4" and (rate is not None or ff is not None):
+            given = (
+                "px4_rate_hz (--px4-rate)"
+                if rate is not None
+                else "px4_feedforward (--px4-feedforward)"
+            )
+            raise ConfigError(f"{given} applies to controller px4 only (--controller px4)")
+
+    @property
+    def px4_rate(self) -> float:
+        """PX4's rate [Hz]: ``px4_rate_hz``, or PX4's default 50 Hz."""
+        return px4_port.RATE_HZ if self.px4_rate_hz is None else self.px4_rate_hz
+
+    @property
+    def px4_ff(self) -> bool:
+        """Whether PX4 gets the reference's derivatives: ``px4_feedforward``, else ``preview``."""
+        return self.preview if self.px4_feedforward is None else self.px4_feedforward
+
+    @property
+    def controller_label(self) -> str:
+        """The controller as run names show it: ``mpc``, or ``px4`` with its rate when not
+        50 Hz (``px4-20hz``) and ``-ff`` / ``-noff`` when the feed-forward is not the one the
+        preview flag gives."""
+        if self.controller != "px4":
+            return controller_label(self.controller)
+        label = "px4"
+        if self.px4_rate != px4_port.RATE_HZ:
+            label += f"-{self.px4_rate:g}hz"
+        if self.px4_ff != self.preview:
+            label += "-ff" if self.px4_ff else "-noff"
+        return label

@@ -1,0 +1,190 @@
+"""What a run checks before its loop, without running it: the combinations a run cannot
+have, the MPC's settings against the vehicle, the rates; :func:`validate` returns the
+:class:`Plan` (MPC settings and step counts)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import NamedTuple
+
+import numpy as np
+
+from quadmpc.errors import ConfigError
+from quadmpc.mpc.config import MPCConfig
+from quadmpc.sim.run.model import VehicleParams
+from quadmpc.sim.run.parts import controller_period, make_controller
+from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.settings import RunSettings, whole_multiple
+
+
+def check_run(scenario: Scenario, settings: RunSettings) -> None:
+    """Refuse, before anything runs, the combinations a run cannot have (ConfigError)."""
+    c = scenario.conditions
+    if settings.mode == "ideal":
+        if scenario.heading is not None:
+            raise ConfigError(
+                "reference.yaw_deg (a heading) applies to mode full only: in ideal mode the "
+                "thrust vector acts directly and attitude plays no part"
+            )
+        if c.vehicle.needs_rotors:
+            raise ConfigError(
+                "vehicle.inertia_scale, com_offset_m and rotor_thrust_scale apply to mode full "
+                "only (ideal mode has no attitude or rotors in the loop)"
+            )
+        if (
+            c.sensors.attitude_noise_deg
+            or c.sensors.gyro_noise_radps
+            or any(c.sensors.gyro_bias_radps)
+        ):
+            raise ConfigError(
+                "sensors.attitude_noise_deg, gyro_noise_radps and gyro_bias_radps apply to mode "
+                "full only (ideal mode has no attitude loop)"
+            )
+
+
+def mpc_config_for(scenario: Scenario, settings: RunSettings, vp: VehicleParams) -> MPCConfig:
+    """The MPC's settings of a run: the scenario's, with its own model of the vehicle.
+
+    The MPC's mass and g are ``scenario.mpc_mass`` / ``mpc_g`` when given, else the MJCF's
+    nominal values (``vp``): the MJCF is the source of truth for what the controllers know,
+    and ``[vehicle]`` may make the simulated vehicle differ from it.
+    """
+    check_run(scenario, settings)
+    check_vehicle(scenario, settings, vp)
+    f_min, f_max = vehicle_limits(scenario, vp)
+    return replace(
+        scenario.mpc,
+        mass=vp.mass if scenario.mpc_mass is None else scenario.mpc_mass,
+        g=vp.gravity if scenario.mpc_g is None else scenario.mpc_g,
+        preview=settings.preview,
+        f_min=f_min,
+        f_max=f_max,
+    )
+
+
+def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]:
+    """The thrust limits ``(f_min, f_max)`` [N] of the scenario on the vehicle ``vp``.
+
+    The paper's limits are newtons for its 1 kg vehicle (the default MJCF): on another vehicle
+    they scale with its weight, ``f * (m g) / (m_0 g_0)``, the same thrust-to-weight limits,
+    unless the scenario gives its own (``[mpc] f_min`` / ``f_max`` in a file,
+    ``Scenario.mpc_limits_given``). The default vehicle keeps them as they are. Raises
+    ConfigError (exit 2) when the limits cannot hold the vehicle or exceed its rotors.
+    """
+    from quadmpc.sim.run.model import nominal_params
+
+    f_min, f_max = scenario.mpc.f_min, scenario.mpc.f_max
+    # the default vehicle is model None (a file named quadrotor.xml is another vehicle)
+    if scenario.conditions.vehicle.model is not None and not scenario.mpc_limits_given:
+        ref = nominal_params()
+        w = (vp.mass * vp.gravity) / (ref.mass * ref.gravity)
+        f_min, f_max = f_min * w, f_max * w
+    weight = vp.mass * vp.gravity
+    what = f"vehicle {vp.label!r}"
+    if not f_min < weight < f_max:
+        raise ConfigError(
+            f"mpc.f_min, f_max = [{f_min:.4g}, {f_max:.4g}] N cannot hold {what}: its weight "
+            f"m g = {weight:.4g} N must lie between them"
+        )
+    top = vp.collective_max
+    if f_max > top and vp.body_wrench and not scenario.mpc_limits_given:
+        # the weight-scaled paper limit above what the body thrust gives (Menagerie's cf2:
+        # 0.351 N for its 0.35 N): the vehicle's own limit
+        f_max = top
+    if f_max > top:
+        gives = (
+            f"its body thrust's {top:.4g} N"
+            if vp.body_wrench
+            else f"{vp.n_rotors} x {vp.thrust_max:g} N = {top:.4g} N"
+        )
+        raise ConfigError(
+            f"mpc.f_max = {f_max:.4g} N exceeds what the rotors of {what} can give ({gives})"
+        )
+    return f_min, f_max
+
+
+def check_vehicle(scenario: Scenario, settings: RunSettings, vp: VehicleParams) -> None:
+    """Refuse a ``[vehicle]`` table the vehicle ``vp`` cannot have: a ``rotor_thrust_scale``
+    without one entry per rotor, or with lost rotors (scale 0) that leave the allocation
+    below rank 4 (thrust and the three torques)."""
+    scale = scenario.conditions.vehicle.rotor_thrust_scale
+    if scale is None:
+        return
+    n = vp.n_rotors
+    if len(scale) != n:
+        raise ConfigError(
+            f"vehicle.rotor_thrust_scale must have one entry per rotor ({n} for vehicle "
+            f"{vp.label!r}), got {len(scale)}"
+        )
+    lost = [i for i, v in enumerate(scale) if v == 0.0]
+    if lost:
+        rank = int(np.linalg.matrix_rank(vp.effectiveness_matrix() * np.asarray(scale), tol=1e-9))
+        if rank < 4:
+            names = ", ".join(f"vehicle.rotor_thrust_scale[{i}]" for i in lost)
+            raise ConfigError(
+                f"{names} = 0: without that rotor vehicle {vp.label!r} cannot produce thrust "
+                f"and all three torques (allocation rank {rank} < 4); use a scale in "
+                f"(0, 1.5], or a vehicle with more rotors"
+            )
+
+
+class Plan(NamedTuple):
+    """What :func:`validate` found a run needs: its MPC settings and its step counts."""
+
+    cfg: MPCConfig
+    dt: float
+    spm: int  # physics steps per MPC period
+    ipp: int  # physics steps per inner-loop period
+    K: int  # MPC periods
+    cpp: int  # physics steps per outer-controller step (spm for the MPC; PX4: its period)
+
+
+def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None = None) -> Plan:
+    """Everything a run checks before its loop, without running it (ConfigError naming the
+    first problem): the combinations of :func:`check_run`, the MPC's own model, the rates
+    (Ts, inner loop, physics step and duration whole multiples of each other; PX4's period a
+    whole multiple of the inner loop's), the sensors' latency and rate against the physics
+    step, and the solver for the thrust set.
+
+    ``quadmpc run`` and studies call it for every configuration before the first run starts;
+    :func:`run` calls it too.
+    """
+    if vp is None:
+        from quadmpc.sim.run.model import nominal_params
+
+        lag = settings.rotor_lag_tau if settings.mode == "full" else None
+        vp = nominal_params(
+            rotor_lag_tau=lag,
+            timestep=settings.physics_dt,
+            model=scenario.conditions.vehicle.model,
+        )
+    cfg = mpc_config_for(scenario, settings, vp)
+    dt = vp.timestep
+    spm = whole_multiple("Ts / physics_dt", cfg.ts, dt)
+    ipp = whole_multiple("inner_dt / physics_dt", settings.inner_dt, dt)
+    whole_multiple("Ts / inner_dt", cfg.ts, settings.inner_dt)
+    K = whole_multiple("duration / Ts", scenario.duration, cfg.ts)
+    sensors = scenario.conditions.sensors
+    sensors.latency_steps(dt)
+    sensors.hold_steps(dt)
+    if cfg.constraint == "cone" and settings.solver == "daqp" and settings.controller == "mpc":
+        raise ConfigError("solver daqp takes no cones: constraint = 'cone' runs on Clarabel")
+    ctrl = make_controller(settings)  # a spec that does not load fails here, before any run
+    try:
+        period = controller_period(ctrl, cfg.ts)
+    except ConfigError as exc:
+        raise ConfigError(f"controller {settings.controller_label}: {exc}") from None
+    try:
+        cpp = whole_multiple("controller period", period, dt)
+        whole_multiple("controller period", period, settings.inner_dt)
+    except ConfigError:
+        what = (
+            f"px4_rate_hz (--px4-rate) = {1.0 / period:g} Hz: its period"
+            if settings.controller == "px4"
+            else f"controller {settings.controller_label}: its period"
+        )
+        raise ConfigError(
+            f"{what} {period:.6g} s must be a whole multiple of the inner-loop period "
+            f"{settings.inner_dt:g} s and the physics step {dt:g} s"
+        ) from None
+    return Plan(cfg, dt, spm, ipp, K, cpp)
