@@ -13,7 +13,7 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: setup run test system-deps lint format bench docs-figures lock clean
+.PHONY: setup run test system-deps lint lint-imports format bench docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -45,9 +45,25 @@ system-deps:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1-mesa-dri >/dev/null) \
 	  || echo "make: could not install libegl1 libgl1-mesa-dri: the video tests need them"; }
 
+# The layering contracts of pyproject.toml ([tool.importlinter]: mpc/ and attitude/ import no
+# simulator, nothing imports the CLI). import-linter's graph (grimp) reads the package from where
+# it is found, and the editable install's finder that maps mpc/, attitude/ and sim/ is not
+# followed: the check runs on the package's wheel, unpacked into a folder of its own.
+IMPORT_GRAPH := $(VENV)/import-graph
+define LINT_IMPORTS
+rm -rf $(IMPORT_GRAPH)
+$(BIN)/python -m pip wheel --quiet --no-deps --no-build-isolation --wheel-dir $(IMPORT_GRAPH) .
+$(BIN)/python -m zipfile -e $(IMPORT_GRAPH)/quadmpc-*.whl $(IMPORT_GRAPH)
+cd $(IMPORT_GRAPH) && $(abspath $(BIN))/lint-imports --config $(abspath pyproject.toml) --no-cache --no-logo
+endef
+
+lint-imports: $(STAMP)
+	$(LINT_IMPORTS)
+
 test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(LINT_IMPORTS)
 	# -n auto: one pytest-xdist worker per core; --dist loadfile keeps a file's tests (and its
 	# module-scoped runs) on one worker. No test of the suite takes a minute: one that hangs (a
 	# peer that never answers, a native call that never returns) fails after 600 s with the

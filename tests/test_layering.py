@@ -1,0 +1,128 @@
+"""The import graph of ``quadmpc.*`` has no cycle but the solver registry.
+
+A cycle is a set of modules each of which imports (at its top or inside a function) a module
+that leads back to it: the strongly connected components of grimp's graph, the graph
+import-linter checks the contracts of pyproject.toml on (``make test``). The one cycle allowed
+is the solver registry: ``quadmpc.mpc.qp`` names its backends inside ``make_solver`` (each
+imported when chosen), and each backend imports the types of ``qp``.
+
+grimp finds a package where Python finds it, and the editable install's finder that maps
+``mpc/``, ``attitude/`` and ``sim/`` onto ``quadmpc.*`` is not followed, so the graph is built
+from a copy of the sources laid out as installed (``[tool.setuptools.package-dir]``), in a
+fresh interpreter.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("grimp")
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SOLVER_REGISTRY = [
+    "quadmpc.mpc.qp",
+    "quadmpc.mpc.solver_clarabel",
+    "quadmpc.mpc.solver_daqp",
+    "quadmpc.mpc.solver_piqp",
+]
+
+_GRAPH = """
+import json, grimp
+g = grimp.build_graph("quadmpc", cache_dir=None)
+print(json.dumps({m: sorted(g.find_modules_directly_imported_by(m)) for m in g.modules}))
+"""
+
+
+def installed_layout(dest: Path) -> Path:
+    """The package's Python sources under ``dest/quadmpc/`` as the wheel installs them."""
+    mapping = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-dir"
+    ]
+    for name, folder in mapping.items():
+        target = dest.joinpath(*name.split("."))
+        for src in (ROOT / folder).rglob("*.py"):
+            out = target / src.relative_to(ROOT / folder)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, out)
+    return dest
+
+
+def import_graph(dest: Path) -> dict[str, list[str]]:
+    """grimp's graph of the copy in ``dest``: each module and the modules it imports."""
+    res = subprocess.run(
+        [sys.executable, "-c", _GRAPH],
+        cwd=dest,  # the copy first on sys.path ('' in -c), before the editable finder
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    return json.loads(res.stdout)
+
+
+def cycles(graph: dict[str, list[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def test_cycles_finds_a_cycle_and_only_cycles():
+    """The check itself, on a small graph: a -> b -> c -> a is one cycle, d -> a none."""
+    graph = {"a": ["b"], "b": ["c"], "c": ["a"], "d": ["a"], "e": []}
+    assert cycles(graph) == [["a", "b", "c"]]
+    assert cycles({"a": ["b"], "b": []}) == []
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory) -> dict[str, list[str]]:
+    return import_graph(installed_layout(tmp_path_factory.mktemp("installed")))
+
+
+def test_the_graph_holds_the_mapped_packages(graph):
+    """The graph sees the folders mapped onto quadmpc.* (else every contract holds vacuously)."""
+    for name in ("quadmpc.mpc.controller", "quadmpc.attitude.mixer", "quadmpc.sim.cli",
+                 "quadmpc.sim.run.cascade", "quadmpc.errors"):  # fmt: skip
+        assert name in graph, name
+    assert "quadmpc.errors" in graph["quadmpc.mpc.config"]
+
+
+def test_no_import_cycle_but_the_solver_registry(graph):
+    """Every import counted, function-level ones too: the only cycle is the solver registry."""
+    assert cycles(graph) == [SOLVER_REGISTRY]
