@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.sim.run.paths import check_out
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -65,6 +66,7 @@ def _source(
     scenario: Any, words: Mapping[str, str] = KEYWORDS
 ) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
     """The scenarios ``scenario`` names, the ``[run]`` keys it sets and the sweep it names."""
+    # imported on use, for import cost: mujoco, numpy, tomli_w
     from quadmpc.sim.run import config_file, scenarios
     from quadmpc.sim.run.scenarios import Scenario
 
@@ -138,6 +140,7 @@ def plan(
     ConfigError
         Bad input: one line naming the parameter and what it may be.
     """
+    # imported on use, for import cost: mujoco, numpy, tomli_w
     from quadmpc.sim.run import naming
     from quadmpc.sim.run.config_file import make_settings
     from quadmpc.sim.run.validate import validate
@@ -212,6 +215,7 @@ def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
 
 def _vehicle_notices(todo: tuple[Scenario, ...], settings: RunSettings) -> list[str]:
     """The vehicle contract's notices (drag scaled, step changed, ...), once per vehicle."""
+    # imported on use, for import cost: mujoco, numpy
     from quadmpc.sim.run.model import nominal_params
 
     lines: dict[str, None] = {}
@@ -290,6 +294,7 @@ class Result:
         value is undefined): e.g. ``rms_error_settled_m`` [m], ``max_tilt_act_deg``,
         ``violations_act`` (``count``, worst sizes), ``solver_failures``, ``steps``."""
         if self._metrics is None:
+            # imported on use, for import cost: mujoco, numpy, tomli_w
             from quadmpc.sim.output.folders import strict_json
             from quadmpc.sim.run.metrics import compute
 
@@ -300,6 +305,7 @@ class Result:
     def timeseries(self) -> pa.Table:
         """The columns of ``timeseries.csv`` (one row per MPC step) as an Arrow table; call
         ``.to_pandas()`` on it for a DataFrame (needs pandas)."""
+        # imported on use, for import cost: mujoco, pyarrow, numpy, tomli_w
         import pyarrow as pa
 
         from quadmpc.sim.output.folders import CSV_COLUMNS, mpc_rate_table
@@ -314,14 +320,15 @@ class Result:
         The folder is written under a temporary name and renamed into place when complete: an
         earlier folder of the same name is replaced only then. OSError if it cannot be written.
         """
+        # imported on use, for import cost: mujoco, numpy, tomli_w
         from quadmpc.sim.output.folders import remove_stale_temps, write_run
-        from quadmpc.sim.run.paths import check_out
 
         out = check_out(out, "out")  # a folder or nothing yet; not a file, not a loop of links
         remove_stale_temps(out)
 
         def extras(folder: Path) -> None:
             if plot:
+                # imported on use, for import cost: mujoco, matplotlib, numpy
                 from quadmpc.sim.output.figures import run_figures
 
                 run_figures(self.raw, folder / "figures")
@@ -332,6 +339,7 @@ class Result:
     def record(self, path: Path | str) -> Path:
         """Save a Rerun recording of the run to ``path`` (``.rrd``), as ``--record`` does;
         returns the path. An earlier file there is replaced only by a complete one."""
+        # imported on use, for import cost: mujoco, rerun, pyarrow, numpy
         from quadmpc.sim.output import recorder
 
         path = Path(path)
@@ -349,6 +357,7 @@ def simulate(
     scenario: Scenario, settings: RunSettings, observer: Callable[[Any], None] | None = None
 ) -> Result:
     """Run one resolved configuration (from :func:`plan`); ``observer`` gets every MPC sample."""
+    # imported on use, for import cost: mujoco, numpy
     from quadmpc.sim.run.cascade import run as cascade_run
 
     return Result(cascade_run(scenario, settings, observer=observer))
@@ -414,11 +423,13 @@ def load_study(study: Any) -> Study:
 
 
 def _load_study(study: Any) -> Study:
+    # imported on use, for import cost: pyarrow, numpy
     from quadmpc.sim.studies import runner, spec
 
     if isinstance(study, spec.Study):
         return study
     if isinstance(study, Mapping):
+        # imported on use, for import cost: tomli_w
         import tomli_w
 
         try:
@@ -436,6 +447,7 @@ def _load_study(study: Any) -> Study:
 
 def carry_out(study: Study, out: Path | str, **options: Any) -> Outcome:
     """Carry out a loaded study into ``out/<name>/`` (``quadmpc study``'s path too)."""
+    # imported on use, for import cost: pyarrow, numpy
     from quadmpc.sim.studies import runner
 
     return runner.run(study, Path(out), **options)
@@ -478,6 +490,7 @@ class StudyResult:
         """The values of metric ``name`` (``rms_error_settled_m``, ...) over the runs, in run
         order; only the finished runs (status ok or solver_failures) unless told otherwise; a
         run without a value is left out. ConfigError for a metric the table does not have."""
+        # imported on use, for import cost: numpy
         from quadmpc.sim.studies.summary import FINISHED
 
         col = name
@@ -532,6 +545,7 @@ def study(
         Bad input (a study file's error, an option out of range), before any run. A run that
         fails is a row of the table, not an exception.
     """
+    # imported on use, for import cost: pyarrow
     import pyarrow.parquet as pq
 
     st = load_study(study)

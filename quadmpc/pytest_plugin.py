@@ -34,6 +34,10 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
+from quadmpc import _api
+from quadmpc.errors import ConfigError
+from quadmpc.sim.run.paths import resolve_path
+
 if TYPE_CHECKING:
     from quadmpc._api import Result, StudyResult
 
@@ -97,9 +101,6 @@ def _basetemp(item: pytest.Item) -> Path:
 
 def _write(item: pytest.Item, results: Sequence[Result]) -> str | None:
     """Write ``results`` for the failing ``item``; the line saying where (None: nothing)."""
-    from quadmpc.errors import ConfigError
-    from quadmpc.sim.run.paths import resolve_path
-
     if item.get_closest_marker("xfail") is not None and not item.config.option.runxfail:
         return None  # an expected failure is not one to look into
     written: dict[int, Path] = item.stash.setdefault(_WRITTEN, {})
@@ -129,6 +130,7 @@ def _quadmpc_failure_files(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[None]:
     """Lets :mod:`quadmpc.testing` write a failing test's runs (see the module docstring)."""
+    # imported on use, for import cost: numpy
     from quadmpc import testing
 
     item = request.node
@@ -163,6 +165,7 @@ def _key(todo: tuple[Any, ...], settings: Any) -> Any:
         hash(key)
         return key
     except TypeError:  # a scenario holding something unhashable: its written configuration
+        # imported on use, for import cost: mujoco, numpy, tomli_w
         from quadmpc.sim.run.config_file import dump
 
         return tuple(dump(s, settings, s.name) for s in todo)
@@ -171,7 +174,6 @@ def _key(todo: tuple[Any, ...], settings: Any) -> Any:
 @pytest.fixture
 def quadmpc_run(request: pytest.FixtureRequest) -> Callable[..., Result]:
     """:func:`quadmpc.run`, cached per test session by the resolved configuration."""
-    from quadmpc import _api
 
     def run(scenario: Any, **settings: Any) -> Result:
         __tracebackhide__ = True
@@ -191,7 +193,6 @@ def quadmpc_run(request: pytest.FixtureRequest) -> Callable[..., Result]:
 def quadmpc_study(request: pytest.FixtureRequest) -> Callable[..., StudyResult]:
     """:func:`quadmpc.study` (the table, no files), cached per test session by the study's
     digest and options."""
-    from quadmpc import _api
 
     def study(spec: Any, **options: Any) -> StudyResult:
         __tracebackhide__ = True

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 import numpy as np
 
 from quadmpc.errors import ConfigError
+from quadmpc.sim.studies.summary import FINISHED
 from quadmpc.validate import is_real
 
 if TYPE_CHECKING:
@@ -227,6 +228,7 @@ def assert_settles(result: Result, within: float, band: float = 0.02) -> None:
     band = _positive("band", band)
     if band >= 1:
         raise ConfigError(f"band must be in (0, 1) (a fraction of the step), got {band!r}")
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.metrics import step_edges
 
     raw = result.raw
@@ -306,7 +308,6 @@ def assert_percentile(study: StudyResult, metric: str, below: float, q: float = 
         raise ConfigError(f"q must be a percentile in [0, 100], got {q!r}")
     if not is_real(below) or math.isnan(below):  # type: ignore[arg-type]
         raise ConfigError(f"below must be a number, got {below!r}")
-    from quadmpc.sim.studies.summary import FINISHED
 
     head = f"study {study.name}: assert_percentile({metric!r}, below={below!r}, q={q!r}) failed"
     values = study.metric(metric)  # ConfigError for an unknown metric

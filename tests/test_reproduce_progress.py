@@ -80,7 +80,7 @@ sys.exit(cli.main(["reproduce", "--out", sys.argv[2], "--jobs", "2"]))
 def test_sigterm_while_drawing_figures_ends_the_figure_workers_quietly(tmp_path):
     """SIGTERM to ``quadmpc reproduce`` while its forked figure workers draw: the pool ends them
     with SIGTERM, and they must end as processes do by default (quietly), not through the
-    command's handler inherited by the fork (a ``_Terminated`` traceback per worker, as the
+    command's handler inherited by the fork (a ``Terminated`` traceback per worker, as the
     first ``make run`` printed when the pool ended its idle workers). The command itself exits
     143 with its one line."""
     marks = tmp_path / "marks"
@@ -105,7 +105,7 @@ def test_sigterm_while_drawing_figures_ends_the_figure_workers_quietly(tmp_path)
         _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    assert "Traceback" not in err and "_Terminated" not in err, err
+    assert "Traceback" not in err and "Terminated" not in err, err
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert err.strip().splitlines() == [
         "quadmpc: terminated (SIGTERM); runs not finished were not written"

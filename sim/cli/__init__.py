@@ -28,6 +28,7 @@ from typing import Any, NoReturn
 from quadmpc.errors import OutputError, QuadmpcError, SimulationError, Terminated
 from quadmpc.sim.cli import listing, reproduce, run, study, vehicle, view
 from quadmpc.sim.cli._common import CONTROLLER_FAILED, DIVERGED, Parser
+from quadmpc.sim.run import jit
 
 __all__ = ["BROKEN_PIPE_EXIT", "CONTROLLER_FAILED", "DIVERGED", "main"]
 
@@ -142,8 +143,6 @@ def _jit_mode_error() -> str | None:
     """The one-line error for a ``QUADMPC_JIT`` that is not a mode of the compiled loop
     (:func:`quadmpc.sim.run.jit.mode`), else None: refused before any command runs, so that
     ideal-mode runs and a study's workers never meet it one run at a time."""
-    from quadmpc.sim.run import jit
-
     try:
         jit.mode()
     except QuadmpcError as exc:

@@ -12,13 +12,20 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from quadmpc.errors import QuadmpcError, SimulationError, Terminated
-from quadmpc.sim.output.serve import DEFAULT_BIND, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
+from quadmpc.sim.output.serve import (
+    DEFAULT_BIND,
+    DEFAULT_GRPC_PORT,
+    DEFAULT_WEB_PORT,
+    ServeOptions,
+    WebViewer,
+)
+from quadmpc.sim.run.paths import check_out
+from quadmpc.validate import whole_number
 
 
 def positive_int(name: str):
     """An option that is an integer >= 1 (the rule of :func:`quadmpc.validate.whole_number`,
     which ``quadmpc.study(jobs=...)`` applies too)."""
-    from quadmpc.validate import whole_number
 
     def conv(text: str) -> int:
         try:
@@ -125,8 +132,8 @@ def add_video_options(p: argparse.ArgumentParser, flag: str | None = None) -> No
 
 
 def check_out_folder(out: Path) -> None:
+    # imported on use, for import cost: mujoco, tomli_w
     from quadmpc.sim.output.folders import remove_stale_temps
-    from quadmpc.sim.run.paths import check_out
 
     check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
 
@@ -152,8 +159,6 @@ CONTROLLER_FAILED = 4
 def serve_options_of(args: argparse.Namespace) -> Any:
     """The :class:`ServeOptions` of ``--serve`` (None without it); the other serve options
     without ``--serve`` are bad input. Warns (one line) about an address beyond this machine."""
-    from quadmpc.sim.output.serve import ServeOptions
-
     if args.serve is None:
         for given, option in (
             (args.bind != DEFAULT_BIND, "--bind"),
@@ -172,8 +177,6 @@ def serve_options_of(args: argparse.Namespace) -> Any:
 def start_server(serve: Any, recording: Path | list[Path] | None = None) -> Any:
     """Start the web viewer; once it listens, warn (one line) about an address beyond this
     machine. The URL line is :func:`announcer`'s."""
-    from quadmpc.sim.output.serve import WebViewer
-
     server = WebViewer(serve, recording=recording).start()
     line = serve.warning()
     if line is not None:
@@ -237,6 +240,7 @@ def video_plan(args: argparse.Namespace, runs: int, isolated: bool = False) -> A
         return None
     if isinstance(args.video, Path) and args.video.suffix != ".mp4":
         raise QuadmpcError(f"--video: the file must end in .mp4, got {args.video}")
+    # imported on use, for import cost: mujoco, rerun
     from quadmpc.sim.output import video
 
     size = video.parse_size(args.video_size) if args.video_size is not None else (640, 480)

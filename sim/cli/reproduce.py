@@ -15,6 +15,7 @@ from quadmpc.sim.cli._common import (
     positive_int,
     video_plan,
 )
+from quadmpc.sim.control import loader
 from quadmpc.sim.run import reproduce
 
 
@@ -53,8 +54,6 @@ def add_parser(sub: Any) -> None:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``quadmpc reproduce [options]``: check the options, run, print the summary table."""
-    from quadmpc.sim.control import loader  # imported on use: quadmpc --help stays cheap
-
     check_out_folder(args.out)
     specs = []
     for spec in args.controller:  # a controller that does not load is bad input, before any run

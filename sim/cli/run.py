@@ -8,6 +8,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from quadmpc import _api
 from quadmpc.errors import QuadmpcError
 from quadmpc.mpc.config import FACETS_RANGE
 from quadmpc.sim.cli._common import (
@@ -208,8 +209,6 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[
     serve both controllers). Run names come from the result (:mod:`quadmpc.sim.run.naming`),
     never from the options.
     """
-    from quadmpc import _api
-
     if args.config is not None:
         if args.scenario is not None:
             raise QuadmpcError("give either a scenario name or --config, not both")
@@ -249,6 +248,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         live = {"spawn": True}
     elif args.connect is not None:
         if args.connect is not True:
+            # imported on use, for import cost: mujoco, rerun
             from quadmpc.sim.output.recorder import _viewer_address
 
             try:
@@ -260,6 +260,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.record.suffix != ".rrd":
             raise QuadmpcError(f"--record: the file must end in .rrd, got {args.record}")
         check_writable(args.record.parent)  # before the run, not after it
+        # imported on use, for import cost: mujoco, tomli_w
         from quadmpc.sim.output.folders import remove_stale_temps
 
         remove_stale_temps(args.record.parent)
@@ -315,6 +316,7 @@ SWEEP_FIGURES = {"sweep-N": "fig6a", "sweep-M": "fig6b"}
 
 def _sweep_figure(sweep: str, runs: dict[str, Any], out: Path) -> Path | None:
     """``--plot`` on a sweep: its comparison figure (Fig. 6a / 6b) in ``out/figures/``."""
+    # imported on use, for import cost: mujoco, matplotlib
     from quadmpc.sim.output.figures import save_paper_figure
 
     key = SWEEP_FIGURES[sweep]

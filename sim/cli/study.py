@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from quadmpc import _api
 from quadmpc.errors import QuadmpcError
 from quadmpc.sim.cli._common import (
     add_serve_options,
@@ -20,7 +21,10 @@ from quadmpc.sim.cli._common import (
     start_server,
     video_plan,
 )
+from quadmpc.sim.output.serve import check_ports
+from quadmpc.sim.studies import spec
 from quadmpc.sim.studies.builtin import BUILTIN
+from quadmpc.sim.studies.engine import RUN_TIMEOUT_MAX_S, check_run_timeout
 
 
 def add_parser(sub: Any) -> None:
@@ -69,8 +73,6 @@ def add_parser(sub: Any) -> None:
 def run_timeout_arg(text: str) -> float:
     """``--run-timeout SECONDS`` for argparse: a number in (0, 86400], else one line naming
     the option and the range (exit 2)."""
-    from quadmpc.sim.studies.engine import RUN_TIMEOUT_MAX_S, check_run_timeout
-
     try:
         value = float(text)
     except ValueError:
@@ -85,12 +87,12 @@ def run_timeout_arg(text: str) -> float:
 
 def cmd_study(args: argparse.Namespace) -> int:
     """``quadmpc study list`` or ``quadmpc study FILE.toml|NAME [options]``."""
-    from quadmpc import _api  # imported on use: quadmpc --help stays cheap
-    from quadmpc.sim.studies import runner, spec
+    # imported on use, for import cost: pyarrow (quadmpc --help stays cheap)
+    from quadmpc.sim.studies import runner
 
     if args.study == "list":
         for name, text in BUILTIN.items():
-            st = spec.loads(text, name, runner.Path.cwd(), set(runner.metric_names()))
+            st = spec.loads(text, name, Path.cwd(), set(runner.metric_names()))
             print(f"{name:<12}{st.total:>5} runs  {st.description}")
         return 0
     if not args.record:
@@ -100,8 +102,6 @@ def cmd_study(args: argparse.Namespace) -> int:
     serve = serve_options_of(args)
     video = video_plan(args, 0, isolated=True)  # the local engine forks workers after it
     if serve is not None:
-        from quadmpc.sim.output.serve import check_ports
-
         check_ports(serve)  # a taken port is bad input before the study, not after it
     # the same two calls as quadmpc.study (quadmpc/_api.py): load, then carry out
     study = _api.load_study(args.study)

@@ -7,6 +7,7 @@ import warnings
 from typing import Any
 
 from quadmpc.errors import QuadmpcError
+from quadmpc.sim.conditions.vehicle import VehicleConfig
 
 
 def add_parser(sub: Any) -> None:
@@ -25,7 +26,7 @@ def add_parser(sub: Any) -> None:
 def cmd_vehicle(args: argparse.Namespace) -> int:
     """``quadmpc vehicle NAME|FILE.xml``: the vehicle as the contract reads it (stdout), its
     notices as warnings (stderr)."""
-    from quadmpc.sim.conditions.vehicle import VehicleConfig
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.model import nominal_params
 
     try:
@@ -43,6 +44,7 @@ def vehicle_report(vp: Any) -> str:
     """The text ``quadmpc vehicle`` prints for :class:`VehicleParams` ``vp``."""
     import numpy as np
 
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.parts import mixer_for
 
     E = vp.effectiveness_matrix()

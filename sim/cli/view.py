@@ -15,6 +15,7 @@ from quadmpc.sim.cli._common import (
     serve_options_of,
     start_server,
 )
+from quadmpc.sim.output.serve import check_recording, rerun_executable
 
 
 def add_parser(sub: Any) -> None:
@@ -33,13 +34,12 @@ def add_parser(sub: Any) -> None:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """``quadmpc view FILE.rrd [--serve PORT]``: the native viewer, or the web viewer."""
-    from quadmpc.sim.output.serve import check_recording, rerun_executable
-
     check_recording(args.file)
     serve = serve_options_of(args)
     if serve is None:
         import subprocess
 
+        # imported on use, for import cost: mujoco, rerun
         from quadmpc.sim.output.recorder import _has_display
 
         if not _has_display():

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmpc.errors import ConfigError
+from quadmpc.sim.run.paths import resolve_path
 
 __all__ = ["BUILTIN", "USER_ERRORS", "controller_label", "load_factory", "make", "resolve_spec"]
 
@@ -73,8 +74,6 @@ def resolve_spec(spec: object, base: Path | str | None = None) -> str:
     if not sep or not target or not _ATTR.fullmatch(attr):
         raise _shape_error(spec)
     if target.endswith(".py") or "/" in target or "\\" in target:
-        from quadmpc.sim.run.paths import resolve_path
-
         folder = Path(base) if base is not None else None
         return f"{resolve_path(f'controller {spec!r}', target, folder)}:{attr}"
     if not _MODULE.fullmatch(target):

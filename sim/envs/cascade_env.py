@@ -290,6 +290,7 @@ def human_unavailable() -> str | None:
             "set; use render_mode='rgb_array' (frames as arrays, no display needed)"
         )
     try:
+        # imported on use, for import cost: mujoco
         import mujoco.viewer  # noqa: F401  (needs glfw, which mujoco-core does not install)
     except ImportError as exc:
         return (
@@ -591,6 +592,7 @@ class CascadeEnv(gymnasium.Env):
         if self.render_mode == "human":
             self._show()
             return None
+        # imported on use, for import cost: rerun, pyarrow
         from quadmpc.sim.output import video  # Rerun's colours and MuJoCo's renderer
 
         if self._frames is None:
@@ -615,6 +617,7 @@ class CascadeEnv(gymnasium.Env):
 
     def _show(self) -> None:
         """The viewer window shows the plant's state now (render_mode ``"human"``)."""
+        # imported on use, for import cost: mujoco
         import mujoco
         import mujoco.viewer
 

@@ -37,7 +37,9 @@ from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.constraints import tilt_towards
 from quadmpc.sim.baselines.px4 import RATE_HZ
+from quadmpc.sim.control.loader import controller_label
 from quadmpc.sim.run import scenarios
+from quadmpc.sim.run.naming import run_name
 from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Scenario
 from quadmpc.sim.run.settings import RunSettings
@@ -103,8 +105,6 @@ def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Case]:
     """Every (case, mode, set) of the comparison; the paper's own runs (pyramid 4, MPC) are in
     it too and share their names with the paper part of ``reproduce`` (so they run once).
     ``controllers``: users' controller specs (``reproduce --controller``), one row each."""
-    from quadmpc.sim.control.loader import controller_label
-
     sets = SETS + tuple(ThrustSet(controller_label(c), {}, c) for c in controllers)
     out: list[Case] = []
     for mode in ("ideal", "full"):
@@ -210,8 +210,6 @@ def markdown_table(
 
 def run_name_of(case: Case) -> str:
     """The run (and folder) name of a case that can run."""
-    from quadmpc.sim.run.naming import run_name
-
     sc, st = case.run  # type: ignore[misc]
     return run_name(sc, st)
 

@@ -32,6 +32,7 @@ from matplotlib.figure import Figure
 
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.metrics import step_edges, step_metrics, tilt_deg
+from quadmpc.sim.run.naming import run_name
 from quadmpc.sim.run.result import RunResult
 from quadmpc.sim.run.scenarios import Pulse, Scenario, Steps
 from quadmpc.sim.run.settings import RunSettings
@@ -397,7 +398,6 @@ def _ref3d(ax: Any, run: RunResult) -> None:
 
 
 def _pulse_name(N: int, M: int, mode: str) -> str:
-    from quadmpc.sim.run.naming import run_name
 
     return run_name(scenarios.pulse(N=N, M=M), RunSettings(mode=mode))
 

@@ -158,6 +158,7 @@ def rerun_executable() -> Path:
     ConfigError
         If it is missing.
     """
+    # imported on use, for import cost: rerun_cli
     import rerun_cli
 
     name = "rerun.exe" if sys.platform.startswith("win") else "rerun"
@@ -195,6 +196,7 @@ def _unreadable(path: Path) -> str | None:
     """Why Rerun's reader cannot read every chunk of ``path`` (its first line), else None."""
     import warnings
 
+    # imported on use, for import cost: rerun
     from rerun.chunk import RrdReader
 
     try:

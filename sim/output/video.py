@@ -135,6 +135,7 @@ class VideoOptions:
 def check_encoder() -> None:
     """PyAV with an H.264 encoder, and PyOpenGL, are installed; else :class:`ConfigError`."""
     try:
+        # imported on use, for import cost: av
         import av
         import OpenGL  # noqa: F401  (mujoco.Renderer's EGL/OSMesa bindings)
     except ImportError as exc:
@@ -297,6 +298,7 @@ def _temp_path(path: Path) -> Path:
 
 
 def _open_container(path: Path) -> Any:
+    # imported on use, for import cost: av
     import av
 
     return av.open(str(path), mode="w", format="mp4")
@@ -327,6 +329,7 @@ def write_video(
         If the file cannot be written (ENOSPC for a full disk), naming ``path``; the temporary
         file is removed and an earlier file at ``path`` is left as it was.
     """
+    # imported on use, for import cost: av
     import av
 
     o = options or VideoOptions()

@@ -22,6 +22,7 @@ from quadmpc.attitude import inner_loop as _il
 from quadmpc.attitude import mixer as _mx
 from quadmpc.sim.conditions import aero as _aero
 from quadmpc.sim.conditions import sensors as _sensors
+from quadmpc.sim.run.plant import BOX_M as PLANT_BOX_M
 
 for _f in (
     _mx.clip,
@@ -258,8 +259,6 @@ def self_check() -> None:
     RuntimeError
         If they differ.
     """
-    from quadmpc.sim.run.plant import BOX_M as PLANT_BOX_M
-
     if PLANT_BOX_M != BOX_M:
         raise RuntimeError(f"BOX_M {BOX_M} differs from the plant's {PLANT_BOX_M}")
     m = mujoco.MjModel.from_xml_string(_CHECK_XML)

@@ -64,6 +64,7 @@ from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
+from quadmpc.sim.run.model import nominal_params
 from quadmpc.sim.run.paths import resolve_path
 from quadmpc.sim.run.scenarios import (
     FileTrajectory,
@@ -341,7 +342,6 @@ def from_dict(
         model = changes["conditions"].vehicle.model
         if model is not None and "mass" not in mc:
             # the file's limits are checked against the vehicle it names, not the paper's 1 kg
-            from quadmpc.sim.run.model import nominal_params
 
             vp = nominal_params(model=model)
             mc.setdefault("mass", vp.mass)

@@ -41,6 +41,7 @@ def run_one(
     """
     recording_error: tuple[Path, BaseException] | None = None
     if live is not None:
+        # imported on use, for import cost: mujoco, rerun, pyarrow
         from quadmpc.sim.output.recorder import LiveRecorder
 
         with LiveRecorder(scenario=sc, path=record_to, **live) as rec:
@@ -128,6 +129,7 @@ def write_video(
     res: Any, plan: tuple[Path, Any], per_run: bool, folder: Path, quiet: bool = False
 ) -> Path:
     """Render one run's video (after its folder is written); OutputError naming the video."""
+    # imported on use, for import cost: mujoco, rerun, pyarrow
     from quadmpc.sim.output import video
 
     target, opts = plan

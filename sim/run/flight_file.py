@@ -112,10 +112,12 @@ def _ragged_line(path: Path) -> tuple[int, int, int] | None:
 
 def _read_table(path: Path, kind: str) -> object:
     """The file as a pyarrow Table (CSV: empty lines kept as rows, so rows map to lines)."""
+    # imported on use, for import cost: pyarrow
     import pyarrow as pa
 
     try:
         if kind == "csv":
+            # imported on use, for import cost: pyarrow
             import pyarrow.csv as pacsv
 
             return pacsv.read_csv(
@@ -124,6 +126,7 @@ def _read_table(path: Path, kind: str) -> object:
                 # only an empty cell is missing; "nan" is read as the number NaN (and refused)
                 convert_options=pacsv.ConvertOptions(null_values=[""]),
             )
+        # imported on use, for import cost: pyarrow
         import pyarrow.parquet as pq
 
         return pq.read_table(path)
@@ -150,6 +153,7 @@ def _read_table(path: Path, kind: str) -> object:
 
 def _column(table: object, name: str, where: _Where) -> np.ndarray:
     """Column ``name`` as float64, every cell a finite number (else the first bad row)."""
+    # imported on use, for import cost: pyarrow
     import pyarrow as pa
     import pyarrow.compute as pc
 

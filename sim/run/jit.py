@@ -113,6 +113,7 @@ def wanted(n_steps: int = 0) -> bool:
 def _sources_hash() -> str:
     """A hash of the files whose code is compiled (the loop and the attitude functions): numba's
     cache checks only the calling file's time stamp, so the folder name carries the rest."""
+    # imported on use, for import cost: numpy
     from quadmpc.attitude import inner_loop, mixer
     from quadmpc.sim.conditions import aero, sensors
 
@@ -126,6 +127,7 @@ def _sources_hash() -> str:
 
 def cache_dir() -> Path:
     """Where the compiled code is cached (see the module docstring)."""
+    # imported on use, for import cost: mujoco, numba
     import mujoco
     import numba
 
@@ -172,6 +174,7 @@ def compile_for(kernel: Any, *args: Any) -> bool:
         return True
     sig = tuple(typeof(a) for a in args)
     where = _STATE.get("cache")
+    # imported on use, for import cost: numba
     from numba.core.errors import TypingError
 
     try:
@@ -211,6 +214,7 @@ def kernels(n_steps: int = 0) -> ModuleType | None:
         return _STATE["kernels"]  # type: ignore[return-value]
     _STATE["kernels"] = None
     try:
+        # imported on use, for import cost: numba
         import numba
     except ImportError:
         _warn_once("numba is not installed")
@@ -229,6 +233,7 @@ def kernels(n_steps: int = 0) -> ModuleType | None:
                 file=sys.stderr,
                 flush=True,
             )
+        # imported on use, for import cost: mujoco, numba, numpy
         from quadmpc.sim.run import _jit_kernels as k
     except Exception as exc:
         where_ = f"; cache folder {where}" if where is not None else ""

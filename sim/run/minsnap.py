@@ -87,6 +87,7 @@ def coefficients(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
     because a direction with zero snap on every segment is a cubic per segment, which the rest
     conditions and the continuity pin to zero.
     """
+    # imported on use, for import cost: scipy
     from scipy.sparse import block_diag, bmat, coo_matrix, diags
     from scipy.sparse.linalg import splu
 

@@ -17,6 +17,8 @@ from quadmpc.sim.run import execute, scenarios
 from quadmpc.sim.run.execute import fmt
 from quadmpc.sim.run.naming import run_name
 from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.studies.engine import default_jobs, physics_steps, run_local, worker_signals
+from quadmpc.sim.studies.spec import RunSpec
 
 PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
 """The paper's scenarios (:func:`quadmpc.sim.run.scenarios.get`)."""
@@ -27,6 +29,7 @@ SWEEPS = ("sweep-N", "sweep-M")
 
 def reproduce_plan() -> list[tuple[Scenario, Any]]:
     """Every paper scenario and sweep in both modes, plus the spiral with preview."""
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.settings import RunSettings
 
     unique: dict[str, Scenario] = {}  # by ideal-mode run name: the sweeps' N = 70, M = 10 is pulse
@@ -58,6 +61,7 @@ def reproduce_runs(
 def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Any]:
     """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`),
     with the users' ``--controller`` specs."""
+    # imported on use, for import cost: mujoco, matplotlib
     from quadmpc.sim.output.comparison import comparison_plan as plan
 
     return plan(controllers)
@@ -141,9 +145,6 @@ def run_plan(
     worker is a SimulationError naming it."""
     import functools
 
-    from quadmpc.sim.studies.engine import physics_steps, run_local
-    from quadmpc.sim.studies.spec import RunSpec
-
     specs = [
         RunSpec(index=i, point=i, draw=0, seed=0, factors={}, scenario=sc, settings=st)
         for i, (sc, st) in enumerate(plan)
@@ -151,6 +152,7 @@ def run_plan(
     task = functools.partial(
         _reproduce_task, out=out, record=record, total=len(plan), video=video, videos=videos
     )
+    # imported on use, for import cost: pyarrow
     from quadmpc.sim.studies.runner import Progress
 
     got: dict[int, dict[str, Any]] = {}
@@ -188,6 +190,7 @@ _FIG_CASES: list[Any] = []
 
 def _draw_figure(job: tuple[str, str]) -> tuple[str, str | None]:
     """Draw one figure of ``reproduce`` (in a forked worker: the runs are inherited, not sent)."""
+    # imported on use, for import cost: mujoco, matplotlib
     from quadmpc.sim.output import comparison
     from quadmpc.sim.output.figures import save_paper_figure
 
@@ -206,8 +209,8 @@ def draw_figures(
     figure takes 0.3-1.5 s of matplotlib; the runs are shared by fork, never pickled)."""
     import multiprocessing as mp
 
+    # imported on use, for import cost: mujoco, matplotlib
     from quadmpc.sim.output.figures import PAPER_FIGURES
-    from quadmpc.sim.studies.engine import default_jobs, worker_signals
 
     keys = list(PAPER_FIGURES) + (["constraint_sets"] if cases else [])
     _FIG_RUNS.clear()
@@ -261,6 +264,7 @@ def reproduce(
         The paper runs' metrics rows (plan order), the comparison's extra runs, the report's
         path and the wall time of the runs, figures and report [s].
     """
+    # imported on use, for import cost: mujoco, matplotlib, tomli_w
     from quadmpc.sim.output import comparison
     from quadmpc.sim.output.folders import write_atomically
     from quadmpc.sim.output.report import write_report

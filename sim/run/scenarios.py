@@ -20,6 +20,8 @@ import numpy as np
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import G_RANGE, MASS_RANGE, MPCConfig
 from quadmpc.sim.conditions.bundle import Conditions
+from quadmpc.sim.run import flight_file, minsnap
+from quadmpc.sim.run.paths import resolve_path
 from quadmpc.validate import finite_number
 
 MAX_DURATION = 3600.0
@@ -476,7 +478,6 @@ class MinSnap:
     coef: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        from quadmpc.sim.run import minsnap
 
         pts = _timed_points("reference.waypoints", self.points)
         if not 2 <= len(pts) <= MAX_MINSNAP_WAYPOINTS:
@@ -512,8 +513,6 @@ class MinSnap:
         """The ``order``-th time derivative at times ``t`` [s], shape (n, 3), world frame:
         0 position [m], 1 velocity [m/s], 2 acceleration [m/s^2], 3 jerk, 4 snap, ...
         (analytic, from the polynomials)."""
-        from quadmpc.sim.run import minsnap
-
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return minsnap.evaluate(self._ts, self.coef, t, order)  # type: ignore[attr-defined]
 
@@ -644,8 +643,6 @@ class FileTrajectory:
     def __post_init__(self) -> None:
         import os
 
-        from quadmpc.sim.run.paths import resolve_path
-
         if not isinstance(self.path, str | os.PathLike):
             raise ConfigError(f"reference.path must be a file path (a string), got {self.path!r}")
         sigma = finite_number("reference.smoothing_m", self.smoothing_m, "m")
@@ -713,6 +710,7 @@ class _FlightFit:
     """The splines of a flight file and their evaluation (vectorised: numpy, scipy)."""
 
     def __init__(self, samples: Any, sigma: float) -> None:
+        # imported on use, for import cost: scipy
         from scipy.interpolate import BSpline, make_interp_spline, splrep
 
         self.samples = s = samples
@@ -776,8 +774,6 @@ def _load_flight(path: str, sigma: float, mtime_ns: int, size: int) -> _FlightFi
     """A flight file read and fitted once per (path, smoothing, modification time, size): a
     study reads the same file for each of its configurations."""
     from pathlib import Path
-
-    from quadmpc.sim.run import flight_file
 
     return _fit(flight_file.read(Path(path), MAX_DURATION, MAX_POSITION, MIN_STEP), sigma)
 

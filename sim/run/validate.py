@@ -11,7 +11,7 @@ import numpy as np
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.sim.run.model import VehicleParams
+from quadmpc.sim.run.model import VehicleParams, nominal_params
 from quadmpc.sim.run.parts import controller_period, make_controller
 from quadmpc.sim.run.scenarios import Scenario
 from quadmpc.sim.run.settings import RunSettings, whole_multiple
@@ -71,8 +71,6 @@ def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]
     ``Scenario.mpc_limits_given``). The default vehicle keeps them as they are. Raises
     ConfigError (exit 2) when the limits cannot hold the vehicle or exceed its rotors.
     """
-    from quadmpc.sim.run.model import nominal_params
-
     f_min, f_max = scenario.mpc.f_min, scenario.mpc.f_max
     # the default vehicle is model None (a file named quadrotor.xml is another vehicle)
     if scenario.conditions.vehicle.model is not None and not scenario.mpc_limits_given:
@@ -150,8 +148,6 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
     :func:`run` calls it too.
     """
     if vp is None:
-        from quadmpc.sim.run.model import nominal_params
-
         lag = settings.rotor_lag_tau if settings.mode == "full" else None
         vp = nominal_params(
             rotor_lag_tau=lag,

@@ -44,8 +44,10 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from quadmpc.errors import SimulationError
+from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.sim.run import jit
 from quadmpc.sim.studies.spec import RunRef, RunSpec
+from quadmpc.validate import whole_number
 
 ENGINES = ("local", "serial", "ray")
 
@@ -72,6 +74,7 @@ def simulate(spec: RunSpec) -> Any:
     Tests replace this module attribute to inject faults (it is looked up at call time, also in
     forked workers).
     """
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.cascade import run
 
     return run(spec.scenario, spec.settings)
@@ -91,6 +94,7 @@ def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
     With ``keep_dir`` the run's folder is written there; if that write fails, the row keeps
     the run's status and metrics and says why in ``write_error`` (the study reports it).
     """
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.metrics import compute
 
     t0 = time.perf_counter()
@@ -105,6 +109,7 @@ def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
         res = simulate(spec)
         m = None
         if keep_dir is not None:
+            # imported on use, for import cost: mujoco, tomli_w
             from quadmpc.sim.output.folders import write_run
 
             try:
@@ -154,9 +159,6 @@ def check_jobs(value: Any) -> int | None:
     """``--jobs`` (``jobs=`` from Python): None (the cores) or an integer >= 1 (numpy's too),
     else a QuadmpcError naming the option; the command line's parser applies the same rule
     (:func:`quadmpc.validate.whole_number`)."""
-    from quadmpc.errors import ConfigError, QuadmpcError
-    from quadmpc.validate import whole_number
-
     if value is None:
         return None
     try:
@@ -172,8 +174,6 @@ RUN_TIMEOUT_MAX_S = 86_400.0
 def check_run_timeout(value: Any) -> float | None:
     """``--run-timeout`` as seconds (None: no timeout), or a QuadmpcError naming the option
     and its range (0, :data:`RUN_TIMEOUT_MAX_S`] s."""
-    from quadmpc.errors import QuadmpcError
-
     if value is None:
         return None
     ok = not isinstance(value, bool) and isinstance(value, int | float)
@@ -289,13 +289,10 @@ def run_serial(
     import threading
 
     if run_timeout is not None and threading.current_thread() is not threading.main_thread():
-        from quadmpc.errors import QuadmpcError
-
         raise QuadmpcError(
             "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
             "use --engine local"
         )
-    from quadmpc.sim.run import jit
 
     before = jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the study
     try:
@@ -341,7 +338,6 @@ def _worker_main(
     parent_pid: int | None = None,
     expect: int = 0,
 ) -> None:
-    from quadmpc.sim.run import jit
 
     jit.expect(expect)  # this worker's share of the study: the compiled loop's start-up pays
     task = task or execute
@@ -521,7 +517,6 @@ def default_jobs() -> int:
 
 # --------------------------------------------------------------------------- ray
 def _ray_chunk(specs: list[RunSpec], keep_dir: str | None, expect: int = 0) -> list[Row]:
-    from quadmpc.sim.run import jit
 
     jit.expect(expect)  # the worker's share of the study (Ray reuses its worker processes)
     return [execute(s, keep_dir) for s in specs]
@@ -529,6 +524,7 @@ def _ray_chunk(specs: list[RunSpec], keep_dir: str | None, expect: int = 0) -> l
 
 def ray_available() -> bool:
     try:
+        # imported on use, for import cost: ray
         import ray  # noqa: F401
     except ImportError:
         return False
@@ -554,6 +550,7 @@ def run_ray(
     flight, and a task not done ``run_timeout`` after its submission is cancelled with
     ``ray.cancel(force=True)`` (its worker process ends; Ray starts another): a ``timeout`` row.
     """
+    # imported on use, for import cost: ray
     import ray
 
     started = False
@@ -635,7 +632,6 @@ def ray_client_available() -> bool:
 
 
 def _join_timeout() -> float:
-    from quadmpc.errors import QuadmpcError
 
     text = os.environ.get("QUADMPC_RAY_JOIN_TIMEOUT")
     if text is None:
@@ -667,9 +663,8 @@ def start_ray(jobs: int | None, address: str | None) -> None:
       (:data:`RAY_JOIN_TIMEOUT_S`; joining, unlike starting, works from a thread).
     - ``auto``: the bounded join only (Ray finds the running cluster itself).
     """
+    # imported on use, for import cost: ray
     import ray
-
-    from quadmpc.errors import QuadmpcError
 
     if address is None:
         try:
@@ -742,8 +737,6 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     connection is checked.
     """
     import socket
-
-    from quadmpc.errors import QuadmpcError
 
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")

@@ -47,6 +47,7 @@ def metric_names() -> tuple[str, ...]:
 
 @functools.cache
 def _metric_types() -> dict[str, Any]:
+    # imported on use, for import cost: mujoco
     from quadmpc.sim.run.metrics import metric_types as declared
 
     return {k: store.arrow_type(v) for k, v in declared().items()}
@@ -63,6 +64,7 @@ def metric_types() -> dict[str, Any]:
 def table_types(study: Study) -> dict[str, Any]:
     """The Arrow types of a study's columns: identity, factors (from every value each can
     take), status/error, metrics."""
+    # imported on use, for import cost: pyarrow
     import pyarrow as pa
 
     candidates: dict[str, list[Any]] = {k: list(v) for k, v in study.grid.items()}
@@ -209,6 +211,7 @@ def _computed(folder: Path) -> bool:
 
 def _bookkeeping(entry: Path) -> bool:
     """The lock file, or a temporary file left by a killed writer: not results."""
+    # imported on use, for import cost: mujoco, tomli_w
     from quadmpc.sim.output.folders import temp_owner
 
     name = entry.name
@@ -352,6 +355,7 @@ def _sweep(folder: Path) -> None:
     recording cut off by SIGKILL), and a half-written table ``.runs.*.parquet.tmp`` (only this
     study writes the table, and it holds the lock).
     """
+    # imported on use, for import cost: mujoco, tomli_w
     from quadmpc.sim.output.folders import remove_stale_temps
 
     for sub in (folder, folder / "runs", folder / "worst"):
@@ -479,6 +483,7 @@ def run(
     jobs = _workers(jobs, engine, address, len(todo))
     ray_started = False
     if engine == "ray":  # join or start the cluster before anything is written
+        # imported on use, for import cost: ray
         import ray
 
         if not ray.is_initialized():
@@ -508,6 +513,7 @@ def run(
             )
     finally:
         if ray_started:
+            # imported on use, for import cost: ray
             import ray
 
             ray.shutdown()
@@ -529,6 +535,7 @@ def _run(
     run_timeout: float | None = None,
     video: Any = None,
 ) -> Outcome:
+    # imported on use, for import cost: mujoco, tomli_w
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
 
     # from here on only write failures (OSError, exit 1) stop the study
@@ -626,6 +633,7 @@ def _summary_rows(study: Study, table: Table) -> tuple[Any, list[str]]:
     """The columns of ``runs.parquet`` that summary.md and the figures read, as one Arrow
     table (identity, factors, status, error, the study's metrics and the violation count):
     :mod:`.summary` computes over these columns, without a Python object per row."""
+    # imported on use, for import cost: pyarrow
     import pyarrow.parquet as pq
 
     fcols = table.factor_names
@@ -654,6 +662,7 @@ def _record_worst(
     (and video.mp4 with ``video``, a :class:`quadmpc.sim.output.video.VideoOptions`)."""
     import warnings
 
+    # imported on use, for import cost: mujoco, rerun, matplotlib, tomli_w
     from quadmpc.sim.output.figures import run_figures
     from quadmpc.sim.output.folders import write_run
     from quadmpc.sim.output.recorder import record
@@ -672,6 +681,7 @@ def _record_worst(
             run_figures(res, folder / "figures")
             record(res, folder / "recording.rrd")
             if video is not None:
+                # imported on use, for import cost: mujoco, rerun
                 from quadmpc.sim.output.video import write_video
 
                 write_video(res, folder / "video.mp4", video)

@@ -60,6 +60,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from quadmpc.errors import ConfigError, QuadmpcError
+from quadmpc.sim.control.loader import BUILTIN, resolve_spec
 
 _TOP = {
     "name",
@@ -355,6 +356,7 @@ class Study:
         if self.seed_path is not None:
             set_path(d, self.seed_path, self.run_seed(index % self.runs))
         if self.folder:
+            # imported on use, for import cost: mujoco, tomli_w
             from quadmpc.sim.run.config_file import resolve_paths
 
             d = resolve_paths(d, Path(self.folder))
@@ -405,6 +407,7 @@ def parse(d: dict[str, Any], where: str, folder: Path, metric_names: set[str]) -
             raise StudyError(f"{where}: scenario: cannot read {path}: {exc.strerror}") from None
         except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise StudyError(f"{where}: scenario {path}: not valid TOML: {exc}") from None
+        # imported on use, for import cost: mujoco, tomli_w
         from quadmpc.sim.run.config_file import resolve_paths
 
         base = resolve_paths(base, path.parent)  # its relative paths are from its own folder
@@ -523,6 +526,7 @@ def data_files(
     ``[grid]`` and ``[random]`` choices, relative paths from ``folder``, the study file's), and
     for an MJCF the files MuJoCo reads with it
     (:func:`quadmpc.sim.run.model.vehicle_dependencies`: includes, meshes, textures)."""
+    # imported on use, for import cost: mujoco, tomli_w
     from quadmpc.sim.run.config_file import named_files, resolve_paths
     from quadmpc.sim.run.model import vehicle_dependencies
 
@@ -569,8 +573,6 @@ def _resolve_base_controller(base: dict[str, Any], scenario_folder: Path) -> Non
     """A scenario file's own ``[run] controller`` file path is relative to that file (as
     ``quadmpc run --config`` reads it), not to the study: made absolute here. A spec of the
     wrong form is left as it is, for validation to name."""
-    from quadmpc.sim.control.loader import resolve_spec
-
     run = base.get("run")
     if isinstance(run, dict) and isinstance(run.get("controller"), str):
         try:
@@ -657,8 +659,6 @@ def controller_files(
 def _user_spec(text: str, folder: Path) -> str | None:
     """A user controller's spec resolved against ``folder``; None for a built-in name or a
     text that is no spec."""
-    from quadmpc.sim.control.loader import BUILTIN, resolve_spec
-
     try:
         spec = resolve_spec(text, folder)
     except ConfigError:
@@ -719,6 +719,7 @@ class _Reader:
         return None
 
     def __call__(self, table: dict[str, Any]) -> tuple[Any, Any]:
+        # imported on use, for import cost: mujoco, tomli_w
         from quadmpc.sim.run import cascade
         from quadmpc.sim.run.config_file import from_dict, make_settings
 

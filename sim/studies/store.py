@@ -57,6 +57,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from quadmpc.errors import QuadmpcError
+from quadmpc.sim.studies.summary import FINISHED
 
 TIMING_COLUMNS = (
     "wall_s",
@@ -392,7 +393,6 @@ class Table:
         if "scenario" in cols:
             has = pc.is_valid(t.column("scenario")).to_numpy(zero_copy_only=False)
             self.with_result = set(idx[has].tolist())
-        from quadmpc.sim.studies.summary import FINISHED
 
         fin = pc.is_in(t.column("status"), pa.array(FINISHED)).to_numpy(zero_copy_only=False)
         self.failed = int(len(fin) - np.count_nonzero(fin))
@@ -434,7 +434,6 @@ class Table:
         ``draw``, ``seed`` and ``factors`` (what :func:`.engine.execute` returns)."""
         if not rows:
             return
-        from quadmpc.sim.studies.summary import FINISHED
 
         if specs is not None:
             rows = [
@@ -685,6 +684,7 @@ def read_partial(folder: Path) -> pa.Table:
     before it removes the parts it replaces), all read as one dataset; listed and read again
     when a part was merged away between the two (``FileNotFoundError``); ``runs.parquet`` when
     there are no parts (the study ended, also meanwhile)."""
+    # imported on use, for import cost: pyarrow
     import pyarrow.dataset as ds
 
     folder = Path(folder)

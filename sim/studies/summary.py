@@ -44,6 +44,7 @@ class _Columns:
     object per row): run index, grid point, finished mask, real-limit violations, metrics."""
 
     def __init__(self, rows: Rows) -> None:
+        # imported on use, for import cost: pyarrow
         import pyarrow as pa
         import pyarrow.compute as pc
 
@@ -80,6 +81,7 @@ class _Columns:
     def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Column ``name`` as floats (NaN where missing) and where it has a value."""
         if name not in self._metrics:
+            # imported on use, for import cost: pyarrow
             import pyarrow as pa
 
             if name not in self.names or pa.types.is_null(self.table.column(name).type):
@@ -93,6 +95,7 @@ class _Columns:
 
     def numbers(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Column ``name`` as floats and where it holds a finite number (not a boolean)."""
+        # imported on use, for import cost: pyarrow
         import pyarrow as pa
 
         vals, there = self.metric(name)
@@ -184,6 +187,7 @@ def _matches(
     ``path``. Only when every level has the same layout (plain values of one kind, or vectors
     of one length) and no two levels look alike in it (1 and 1.0, [1, 0] and [1.0, 0]);
     otherwise none (the caller draws the levels again)."""
+    # imported on use, for import cost: pyarrow
     import pyarrow as pa
     import pyarrow.compute as pc
 
@@ -404,9 +408,11 @@ def figures(study: Study, rows: Rows, factor_cols: list[str], folder: Path) -> l
     in the study has no panel; the figure's title names it. What has nothing to show says so
     in words: no finished run, no value of a metric, a level without values, no violation.
     """
+    # imported on use, for import cost: matplotlib
     import matplotlib
 
     matplotlib.use("Agg")
+    # imported on use, for import cost: matplotlib
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -504,6 +510,7 @@ def figures(study: Study, rows: Rows, factor_cols: list[str], folder: Path) -> l
         ax.set_ylabel("samples outside the true limits")
         ax.set_xlabel("violating runs (real thrust)")
     else:
+        # imported on use, for import cost: matplotlib
         from matplotlib.ticker import MaxNLocator
 
         ax.hist(hit, bins=min(30, np.unique(hit).size), edgecolor="white")
@@ -612,6 +619,7 @@ def _base(col: str) -> str:
 
 def _numeric(cols: _Columns, col: str) -> bool:
     """Column ``col`` holds numbers (not booleans), at least one."""
+    # imported on use, for import cost: pyarrow
     import pyarrow as pa
 
     if col not in cols.names:
@@ -623,6 +631,7 @@ def _numeric(cols: _Columns, col: str) -> bool:
 
 def _distinct(cols: _Columns, col: str) -> int:
     """How many distinct values column ``col`` holds (nulls not counted)."""
+    # imported on use, for import cost: pyarrow
     import pyarrow.compute as pc
 
     return int(pc.count_distinct(cols.table.column(col), mode="only_valid").as_py())
