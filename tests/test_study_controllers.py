@@ -18,7 +18,7 @@ import pytest
 from _procfs import processes_naming
 
 import quadmpc
-from quadmpc.mpc.errors import QuadmpcError
+from quadmpc.errors import QuadmpcError
 from quadmpc.sim.cli import main
 from quadmpc.sim.studies import runner, spec
 

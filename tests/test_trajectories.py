@@ -21,7 +21,7 @@ import pytest
 from scipy.interpolate import make_interp_spline
 
 import quadmpc
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.run import config_file, minsnap
 from quadmpc.sim.run.cascade import RunSettings
 from quadmpc.sim.run.scenarios import (
