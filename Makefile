@@ -56,8 +56,9 @@ system-deps:
 # it is found, and the editable install's finder that maps mpc/, attitude/ and sim/ is not
 # followed: the check runs on the package's wheel, unpacked into a folder of its own.
 IMPORT_GRAPH := $(VENV)/import-graph
+# setuptools' build/lib keeps the files of modules since removed: cleared, so the graph is the tree's
 define LINT_IMPORTS
-rm -rf $(IMPORT_GRAPH)
+rm -rf $(IMPORT_GRAPH) build/lib
 $(BIN)/python -m pip wheel --quiet --no-deps --no-build-isolation --wheel-dir $(IMPORT_GRAPH) .
 $(BIN)/python -m zipfile -e $(IMPORT_GRAPH)/quadmpc-*.whl $(IMPORT_GRAPH)
 cd $(IMPORT_GRAPH) && $(abspath $(BIN))/lint-imports --config $(abspath pyproject.toml) --no-cache --no-logo
