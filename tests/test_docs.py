@@ -303,7 +303,7 @@ def test_the_option_reference_lists_every_option_each_help_prints():
 def test_the_scenario_key_reference_is_what_the_reader_accepts(table, toml, tmp_path):
     """The keys the reference lists for a table are the keys the scenario reader names as
     allowed when it refuses an unknown one (its own error message, the user's view)."""
-    from quadmpc.mpc.errors import ConfigError
+    from quadmpc.errors import ConfigError
     from quadmpc.sim.run import config_file
 
     listed = {r["key"] for r in dict(_hook("reference").scenario_keys())[table]}
