@@ -21,9 +21,11 @@ import time
 from pathlib import Path
 
 import pytest
+import rerun as rr
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.output import folders, recorder
+from quadmpc.sim.output.recorder import writer as recorder_writer
 
 SHORT = """
 name = "short"
@@ -270,8 +272,8 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
     def probe(fd, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(recorder.rr.RecordingStream, "flush", flush)
-    monkeypatch.setattr(recorder, "_probe_write", probe)
+    monkeypatch.setattr(rr.RecordingStream, "flush", flush)
+    monkeypatch.setattr(recorder_writer, "_probe_write", probe)
     target = tmp_path / "x.rrd"
     with pytest.raises(OSError, match="No space left on device") as info:
         recorder.record(res, target)
@@ -288,9 +290,9 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
 STALLED_WRITER = """
 import os, sys, threading
 from quadmpc.sim.cli import main
-from quadmpc.sim.output import recorder
+from quadmpc.sim.output.recorder import live, writer
 
-recorder.WRITE_STALL_S = float(os.environ["STALL_S"])
+writer.WRITE_STALL_S = float(os.environ["STALL_S"])
 held = []
 
 def pipe_nobody_reads(path):
@@ -299,7 +301,7 @@ def pipe_nobody_reads(path):
     threading.Thread(target=lambda: held.append(open(p, "rb")), daemon=True).start()
     return p
 
-recorder._temp_path = pipe_nobody_reads
+writer._temp_path = live._temp_path = pipe_nobody_reads  # record() and LiveRecorder
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -422,7 +424,7 @@ def test_temp_names_carry_the_owner_pid(tmp_path):
     folders.write_atomically(tmp_path / "run", fill)
     assert seen[0].startswith(f".run.{os.getpid()}.") and seen[0].endswith(".tmp")
     assert folders.temp_owner(Path(seen[0])) == os.getpid()
-    assert recorder._temp_path(tmp_path / "x.rrd").name.startswith(f".x.rrd.{os.getpid()}.")
+    assert recorder_writer._temp_path(tmp_path / "x.rrd").name.startswith(f".x.rrd.{os.getpid()}.")
 
 
 # ----------------------------------------------------------------------------- 8: stdout

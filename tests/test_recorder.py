@@ -31,6 +31,8 @@ from quadmpc.sim.output.recorder import (
     entity_paths,
     record,
 )
+from quadmpc.sim.output.recorder import columns as recorder_columns
+from quadmpc.sim.output.recorder import live as recorder_live
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunResult, RunSettings, run
 from quadmpc.sim.run.metrics import tilt_deg
@@ -346,7 +348,7 @@ def test_a_failed_record_leaves_the_earlier_file_intact(result, rrd_path, tmp_pa
     def boom(*args, **kwargs):
         raise RuntimeError("disk full (simulated)")
 
-    monkeypatch.setattr(recorder, "_send_forces", boom)
+    monkeypatch.setattr(recorder_columns, "_send_forces", boom)  # record() sends through it
     with pytest.raises(RuntimeError, match="simulated"):
         record(result, target)
     assert target.read_bytes() == before
@@ -480,14 +482,14 @@ def test_spawn_without_a_display_warns_and_never_spawns(monkeypatch):
     def no_spawn(*args, **kwargs):
         raise AssertionError("spawn must not be called without a display")
 
-    monkeypatch.setattr(recorder.rr, "spawn", no_spawn)
+    monkeypatch.setattr(rr, "spawn", no_spawn)
     with pytest.warns(ViewerUnavailableWarning, match="no display"):
         live = LiveRecorder(spawn=True)
     assert live.rec is None and not live.streaming
 
 
 def test_a_streaming_error_warns_once_and_finish_completes_the_file(tmp_path, monkeypatch):
-    real = recorder._send_mpc
+    real = recorder_live._send_mpc
     calls = {"n": 0}
 
     def flaky(*args, **kwargs):
@@ -496,7 +498,7 @@ def test_a_streaming_error_warns_once_and_finish_completes_the_file(tmp_path, mo
             raise RuntimeError("stream broke (simulated)")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(recorder, "_send_mpc", flaky)
+    monkeypatch.setattr(recorder_live, "_send_mpc", flaky)  # the live stream sends through it
     out = tmp_path / "live.rrd"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
