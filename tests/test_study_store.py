@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from quadmpc.sim.cli import main
-from quadmpc.sim.studies import runner, spec, store
+from quadmpc.sim.studies import columns, parquet_files, runner, spec, store
 from quadmpc.sim.studies.store import Table, TableError
 
 NAMES = set(runner.metric_names())
@@ -65,7 +65,8 @@ def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch, ca
     t = pq.read_table(tmp_path / "o" / "lazy" / "runs.parquet").to_pylist()
     assert [r["index"] for r in t] == list(range(8))
     for row, s in zip(t, old, strict=True):
-        want = {"point": s.point, "draw": s.draw, "seed": s.seed, **store.factor_columns(s.factors)}
+        ids = {"point": s.point, "draw": s.draw, "seed": s.seed}
+        want = {**ids, **columns.factor_columns(s.factors)}
         assert {k: row[k] for k in want} == want
         assert row["status"] == "ok"
 
@@ -243,7 +244,7 @@ def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monk
 
     from quadmpc.sim.studies import store
 
-    monkeypatch.setattr(store, "SORT_CHUNK_ROWS", 7)  # many ranges over 60 rows
+    monkeypatch.setattr(parquet_files, "SORT_CHUNK_ROWS", 7)  # many ranges over 60 rows
     rng = np.random.default_rng(4)
     order = rng.permutation(60)
     parts = []
@@ -258,9 +259,9 @@ def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monk
         pq.write_table(t, f, row_group_size=5)
         files.append(f)
     out = tmp_path / "runs.parquet"
-    store._write_sorted(files, out, tmp_path, {store.DIGEST_KEY: "d"})
+    parquet_files._write_sorted(files, out, tmp_path, {store.DIGEST_KEY: "d"})
     got = pq.read_table(out)
-    want = store._concat(parts)
+    want = parquet_files._concat(parts)
     want = want.take(pc.sort_indices(want["index"]))
     assert got.column_names == want.column_names
     assert got.to_pylist() == want.to_pylist()
@@ -340,7 +341,7 @@ def test_every_part_and_the_table_have_one_schema_with_each_metrics_real_type(tm
 
     declared = metric_types()
     for name, hint in declared.items():
-        want = pa.string() if hint not in (float, int, bool, str) else store._ARROW[hint]
+        want = pa.string() if hint not in (float, int, bool, str) else columns._ARROW[hint]
         assert final.field(name).type == want, name
     assert not [f.name for f in final if pa.types.is_null(f.type)]
     assert pq.read_table(a.path)["heading_error_rms_deg"].type == pa.float64()  # null throughout

@@ -13,7 +13,8 @@ import pytest
 
 from quadmpc.sim.studies import runner, spec, summary
 from quadmpc.sim.studies.builtin import BUILTIN
-from quadmpc.sim.studies.store import Table, factor_columns
+from quadmpc.sim.studies.columns import factor_columns
+from quadmpc.sim.studies.store import Table
 
 NAMES = set(runner.metric_names())
 

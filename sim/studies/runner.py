@@ -34,6 +34,7 @@ from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies import store, summary
 from quadmpc.sim.studies.builtin import BUILTIN
+from quadmpc.sim.studies.columns import arrow_type, factor_columns, factor_types
 from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
@@ -50,7 +51,7 @@ def _metric_types() -> dict[str, Any]:
     # imported on use, for import cost: mujoco
     from quadmpc.sim.run.metrics import metric_types as declared
 
-    return {k: store.arrow_type(v) for k, v in declared().items()}
+    return {k: arrow_type(v) for k, v in declared().items()}
 
 
 def metric_types() -> dict[str, Any]:
@@ -72,10 +73,10 @@ def table_types(study: Study) -> dict[str, Any]:
     for k, d in study.random.items():
         candidates[k] = list(d.args) if d.kind == "choice" else [drawn[k]]
     types = {k: pa.int64() for k in store.ID_COLUMNS}
-    types.update(store.factor_types(candidates))
+    types.update(factor_types(candidates))
     for k, d in study.random.items():  # a continuous draw is a float even if its bounds are ints
         if d.kind != "choice":
-            for c in store.factor_columns({k: drawn[k]}):
+            for c in factor_columns({k: drawn[k]}):
                 types[c] = pa.float64()
     types.update(status=pa.string(), error=pa.string(), run_wall_s=pa.float64())
     types.update(metric_types())

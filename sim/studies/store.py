@@ -37,6 +37,9 @@ open directly). How it works:
 
 Every file carries the study's digest in its Parquet metadata (:data:`DIGEST_KEY`): ``--resume``
 refuses a table, or a part, that is another study's.
+
+How a row's values become columns is :mod:`quadmpc.sim.studies.columns`'s; the atomic and the
+sorted writes of a file are :mod:`quadmpc.sim.studies.parquet_files`'s.
 """
 
 from __future__ import annotations
@@ -45,7 +48,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -57,6 +59,13 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from quadmpc.errors import QuadmpcError
+from quadmpc.sim.studies.columns import _column, factor_columns
+from quadmpc.sim.studies.parquet_files import (
+    _concat,
+    _remove_folder,
+    _write_atomically,
+    _write_sorted,
+)
 from quadmpc.sim.studies.summary import FINISHED
 
 TIMING_COLUMNS = (
@@ -101,162 +110,6 @@ _PART = re.compile(r"part-(\d{8})-t(\d+)\.parquet")
 
 class TableError(QuadmpcError):
     """``runs.parquet`` cannot be read, or its rows are not this study's (``--resume``)."""
-
-
-def factor_columns(factors: dict[str, Any]) -> dict[str, Any]:
-    """Factor values as table columns (lists of numbers spread over ``path[i]``)."""
-    out: dict[str, Any] = {}
-    for k, v in factors.items():
-        if isinstance(v, list) and v and all(isinstance(x, int | float) for x in v):
-            out.update({f"{k}[{i}]": x for i, x in enumerate(v)})
-        elif isinstance(v, list | dict):
-            out[k] = json.dumps(v)
-        else:
-            out[k] = v
-    return out
-
-
-def _json(values: list[Any]) -> pa.Array:
-    return pa.array([None if v is None else json.dumps(v) for v in values], pa.string())
-
-
-def _column(values: list[Any], kind: pa.DataType | None = None) -> pa.Array:
-    """``values`` as an Arrow array of type ``kind`` (None: inferred); values of mixed types
-    (e.g. a choice of str and numbers) as JSON text."""
-    if kind is not None and kind != pa.null():
-        if kind == pa.string() and any(v is not None and not isinstance(v, str) for v in values):
-            return _json(values)
-        try:
-            return pa.array(values, kind)
-        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):
-            pass
-    try:
-        return pa.array(values)
-    except (pa.ArrowInvalid, pa.ArrowTypeError):
-        return _json(values)
-
-
-_ARROW = {float: pa.float64(), int: pa.int64(), bool: pa.bool_(), str: pa.string()}
-
-
-def arrow_type(hint: Any) -> pa.DataType:
-    """The Arrow type of a metric column declared with Python type ``hint``
-    (:func:`quadmpc.sim.run.metrics.metric_types`): ``float``, ``int``, ``bool``, ``str``; a
-    ``list`` (``steps``) is JSON text, as a factor's list of tables (:func:`factor_columns`)."""
-    import typing
-
-    if typing.get_origin(hint) is list:
-        return pa.string()
-    if hint not in _ARROW:
-        raise TypeError(f"no Arrow type for a metric of type {hint!r}")
-    return _ARROW[hint]
-
-
-def factor_types(candidates: dict[str, list[Any]]) -> dict[str, pa.DataType]:
-    """The Arrow type of each factor column, from every value each factor can take
-    (``candidates``: path -> values; a continuous random factor: one drawn value), so that
-    every part of a study has the same schema."""
-    out: dict[str, pa.DataType] = {}
-    for path, values in candidates.items():
-        cols: dict[str, list[Any]] = {}
-        for v in values:
-            for k, x in factor_columns({path: v}).items():
-                cols.setdefault(k, []).append(x)
-        for k, xs in cols.items():
-            out[k] = _column(xs).type
-    return out
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-SORT_CHUNK_ROWS = 65_536
-"""A table is written sorted this many rows at a time (one row group each): the sorted copy
-is never whole in memory."""
-
-
-def _write_atomically(
-    table: pa.Table, path: Path, tmp_dir: Path, sort_by: str | None = None
-) -> None:
-    """Write ``table`` to ``path`` through a temporary file in ``tmp_dir``, fsync, rename;
-    with ``sort_by`` its rows in the order of that column."""
-    fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=tmp_dir)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            if sort_by is None or table.num_rows == 0:
-                # row groups of SORT_CHUNK_ROWS: their index statistics let compact() read
-                # one range of indices at a time
-                pq.write_table(table, fh, row_group_size=SORT_CHUNK_ROWS)
-            else:
-                order = pc.sort_indices(table[sort_by])
-                with pq.ParquetWriter(fh, table.schema) as w:
-                    for k in range(0, table.num_rows, SORT_CHUNK_ROWS):
-                        w.write_table(table.take(order[k : k + SORT_CHUNK_ROWS]))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _concat(tables: list[pa.Table]) -> pa.Table:
-    return pa.concat_tables(tables, promote_options="permissive")
-
-
-def _write_sorted(
-    files: list[Path],
-    path: Path,
-    tmp_dir: Path,
-    meta: dict[str, str],
-    types: dict[str, pa.DataType] | None = None,
-) -> None:
-    """The rows of ``files`` as one Parquet file at ``path``, sorted by ``index``, written
-    atomically (as :func:`_write_atomically`) one range of SORT_CHUNK_ROWS index values at a
-    time: each range is read from the files through their row groups' statistics, so the whole
-    table is never in memory (a 10^6-run study's table is several hundred MB). A column that
-    is null-typed in every file (a part written before its type was declared) gets its type
-    from ``types``."""
-    schema = _concat([pq.read_schema(f).empty_table() for f in files]).schema
-    known = types or {}
-    schema = pa.schema(
-        [
-            f.with_type(known[f.name]) if f.type == pa.null() and f.name in known else f
-            for f in schema
-        ],
-        metadata=meta,
-    )
-    bounds = [pq.read_table(f, columns=["index"])["index"] for f in files]
-    lows = [pc.min(b).as_py() for b in bounds if len(b)]
-    highs = [pc.max(b).as_py() for b in bounds if len(b)]
-    del bounds
-    fd, tmp = tempfile.mkstemp(prefix=".runs.", suffix=".parquet.tmp", dir=tmp_dir)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            with pq.ParquetWriter(fh, schema) as w:
-                if not lows:
-                    w.write_table(schema.empty_table())
-                a, top = (min(lows), max(highs)) if lows else (0, -1)
-                while a <= top:
-                    b = a + SORT_CHUNK_ROWS
-                    window = [("index", ">=", a), ("index", "<", b)]
-                    pieces = [pq.read_table(f, filters=window) for f in files]
-                    t = _concat([schema.empty_table(), *pieces]).select(schema.names)
-                    t = t.cast(schema).take(pc.sort_indices(t["index"]))
-                    if t.num_rows:
-                        w.write_table(t)
-                    a = b
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class Table:
@@ -636,13 +489,6 @@ class Table:
     def write(self) -> None:
         """Flush and compact: ``runs.parquet`` holds every row."""
         self.compact()
-
-
-def _remove_folder(folder: Path) -> None:
-    try:
-        folder.rmdir()
-    except OSError:  # absent, or holds something else
-        pass
 
 
 class _ForeignError(Exception):

@@ -182,7 +182,7 @@ def _matches(
     cols: _Columns, path: str, levels: list[tuple[Any, list[int]]], listed: list[Any]
 ) -> list[tuple[np.ndarray, int]]:
     """(rows whose columns hold the value, its position) per level of choice ``path``, as the
-    store lays a value out (:func:`.store.factor_columns`): a plain value in column ``path``,
+    store lays a value out (:func:`.columns.factor_columns`): a plain value in column ``path``,
     a vector of numbers over ``path[i]``, any other list or a table as its JSON text in
     ``path``. Only when every level has the same layout (plain values of one kind, or vectors
     of one length) and no two levels look alike in it (1 and 1.0, [1, 0] and [1.0, 0]);
