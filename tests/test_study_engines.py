@@ -16,7 +16,7 @@ from _procfs import processes_naming
 
 from quadmpc.sim.cli import main
 from quadmpc.sim.run.scenarios import ForceStep
-from quadmpc.sim.studies import engine, runner
+from quadmpc.sim.studies import engine, ray_engine, runner
 from quadmpc.sim.studies.store import TIMING_COLUMNS, read_partial
 
 # 2 x 2 grid, 3 random draws: 12 runs of 2 s
@@ -140,7 +140,7 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     try:
         # the check before a join (--address host:port) passes for a real Ray head
-        engine._check_reachable(ray.get_runtime_context().gcs_address, "join it")
+        ray_engine._check_reachable(ray.get_runtime_context().gcs_address, "join it")
         out = tmp_path / "o"
         assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
         assert _no_timing(_table(out)).equals(_no_timing(serial_table))
@@ -156,7 +156,7 @@ def test_ray_gives_the_same_table_and_a_killed_task_is_a_row(tmp_path, serial_ta
                     os.kill(os.getpid(), signal.SIGKILL)
             return [engine.execute(s, keep_dir) for s in specs]
 
-        monkeypatch.setattr(engine, "_ray_chunk", chunk)
+        monkeypatch.setattr(ray_engine, "_ray_chunk", chunk)
         out = tmp_path / "k"
         assert main(["study", str(p), "--out", str(out), "--engine", "ray", "--jobs", "2"]) == 0
         st = _statuses(_table(out))

@@ -18,7 +18,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -31,8 +31,8 @@ except ImportError:  # not on a POSIX system: no study folder lock
 from quadmpc.errors import OutputError, QuadmpcError
 from quadmpc.sim.run.paths import check_out
 from quadmpc.sim.studies import engine as engines
+from quadmpc.sim.studies import ray_engine, store, summary
 from quadmpc.sim.studies import spec as specs_mod
-from quadmpc.sim.studies import store, summary
 from quadmpc.sim.studies.builtin import BUILTIN
 from quadmpc.sim.studies.columns import arrow_type, factor_columns, factor_types
 from quadmpc.sim.studies.spec import Study, StudyError
@@ -427,6 +427,12 @@ def _run_steps(todo_runs: Any, todo: Any) -> int:
         return 0
 
 
+def _engine(name: str) -> Callable[..., Iterator[list[engines.Row]]]:
+    """The function that carries out a study's runs on the engine ``name`` (``engines.ENGINES``)."""
+    runs = {"serial": engines.run_serial, "local": engines.run_local, "ray": ray_engine.run_ray}
+    return runs[name]
+
+
 def run(
     study: Study,
     out: Path,
@@ -469,7 +475,7 @@ def run(
                 "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
                 "use --engine local"
             )
-    if engine == "ray" and not engines.ray_available():
+    if engine == "ray" and not ray_engine.ray_available():
         raise QuadmpcError("--engine ray needs Ray: pip install 'quadmpc[ray]'")
     out = check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
     folder = out / study.name
@@ -488,7 +494,7 @@ def run(
         import ray
 
         if not ray.is_initialized():
-            engines.start_ray(jobs, address)
+            ray_engine.start_ray(jobs, address)
             ray_started = True
         if jobs is None:  # a cluster joined: one worker per CPU of all its nodes
             jobs = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -564,7 +570,7 @@ def _run(
     write_s = run_s = 0.0
     unwritten: dict[int, str] = {}
     todo_runs = specs_mod.Runs(study, todo, runs.checker)
-    batches = engines.engine(engine)(
+    batches = _engine(engine)(
         todo_runs,
         keep_dir=None if keep_dir is None else str(keep_dir),
         jobs=jobs,
