@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from quadmpc.sim.cli import main
-from quadmpc.sim.studies import columns, parquet_files, runner, spec, store
+from quadmpc.sim.studies import runner, spec, store
 from quadmpc.sim.studies.store import Table, TableError
 
 NAMES = set(runner.metric_names())
@@ -65,8 +65,7 @@ def test_lazy_runs_and_the_table_hold_todays_expansion(tmp_path, monkeypatch, ca
     t = pq.read_table(tmp_path / "o" / "lazy" / "runs.parquet").to_pylist()
     assert [r["index"] for r in t] == list(range(8))
     for row, s in zip(t, old, strict=True):
-        ids = {"point": s.point, "draw": s.draw, "seed": s.seed}
-        want = {**ids, **columns.factor_columns(s.factors)}
+        want = {"point": s.point, "draw": s.draw, "seed": s.seed, **store.factor_columns(s.factors)}
         assert {k: row[k] for k in want} == want
         assert row["status"] == "ok"
 
@@ -242,7 +241,7 @@ def test_compaction_by_index_ranges_equals_the_whole_table_sorted(tmp_path, monk
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    from quadmpc.sim.studies import store
+    from quadmpc.sim.studies import parquet_files, store
 
     monkeypatch.setattr(parquet_files, "SORT_CHUNK_ROWS", 7)  # many ranges over 60 rows
     rng = np.random.default_rng(4)
@@ -338,6 +337,7 @@ def test_every_part_and_the_table_have_one_schema_with_each_metrics_real_type(tm
     final = pq.read_schema(a.path).remove_metadata()
     assert final == next(iter(schemas))
     from quadmpc.sim.run.metrics import metric_types
+    from quadmpc.sim.studies import columns
 
     declared = metric_types()
     for name, hint in declared.items():
