@@ -13,7 +13,8 @@ import pytest
 
 from quadmpc.sim.studies import runner, spec, summary
 from quadmpc.sim.studies.builtin import BUILTIN
-from quadmpc.sim.studies.store import Table, factor_columns
+from quadmpc.sim.studies.columns import factor_columns
+from quadmpc.sim.studies.store import Table
 
 # make test, not make test-fast: studies, controllers and vehicles end to end
 pytestmark = pytest.mark.slow
