@@ -3,33 +3,42 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from quadmpc.mpc.constraints import CONSTRAINT_SETS, largest_tilt
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number as _finite
 from quadmpc.mpc.validate import whole_number
+from quadmpc.settings import declare, owner
+
+
+def _bad(name: str, detail: str, value: object = None, allowed: str | None = None) -> ConfigError:
+    """The error about MPCConfig's field ``name`` (``name[i]``: its entry i): ``detail`` is
+    what follows the name; the edge names the field in its caller's words."""
+    field, _, rest = name.partition("[")
+    index = "[" + rest if rest else ""
+    return ConfigError(detail, field=field, owner="mpc", index=index, value=value, allowed=allowed)
 
 
 def _weights(name: str, value: object, *, positive: bool) -> tuple[float, float, float]:
     if isinstance(value, str | bytes):
-        raise ConfigError(f"{name} must be 3 numbers (x, y, z) or one number, got {value!r}")
+        raise _bad(name, f"must be 3 numbers (x, y, z) or one number, got {value!r}", value)
     try:
         items = tuple(value)  # type: ignore[arg-type]
     except TypeError:
         items = (value,) * 3
     if len(items) != 3:
-        raise ConfigError(f"{name} must have 3 entries (x, y, z), got {len(items)}")
-    out = tuple(_finite(f"{name}[{i}]", w) for i, w in enumerate(items))
+        raise _bad(name, f"must have 3 entries (x, y, z), got {len(items)}", value)
+    out = tuple(_finite(name, w, owner="mpc", index=f"[{i}]") for i, w in enumerate(items))
     for i, w in enumerate(out):
         if positive and w <= 0.0:
-            raise ConfigError(
-                f"{name}[{i}] must be > 0 (the Hessian must be positive definite), got {w}"
+            raise _bad(
+                f"{name}[{i}]", f"must be > 0 (the Hessian must be positive definite), got {w}", w
             )
         if w < 0.0:
-            raise ConfigError(f"{name}[{i}] must be >= 0, got {w}")
+            raise _bad(f"{name}[{i}]", f"must be >= 0, got {w}", w)
         if w > WEIGHT_MAX:
-            raise ConfigError(f"{name}[{i}] must be <= {WEIGHT_MAX:g}, got {w}")
+            raise _bad(f"{name}[{i}]", f"must be <= {WEIGHT_MAX:g}, got {w}", w)
     return out  # type: ignore[return-value]
 
 
@@ -47,6 +56,7 @@ FACETS_RANGE = (3, 64)
 """Allowed numbers of pyramid facets (a triangle to a 64-gon)."""
 
 
+@owner("mpc")
 @dataclass(frozen=True)
 class MPCConfig:
     """Settings of the incremental-input MPC of Sec. 3.3 with the thrust set of Sec. 3.2.
@@ -102,68 +112,152 @@ class MPCConfig:
         True: the cost may use the future commands r_d(k+1..k+N).
     """
 
-    ts: float = 0.05
-    N: int = 70
-    M: int = 10
-    mass: float = 1.0
-    g: float = 9.81
-    phi_max: float = math.radians(10.0)
-    f_min: float = 2.0
-    f_max: float = 10.0
-    mu: tuple[float, float, float] = field(default=(1.0, 1.0, 1.0))
-    rho: tuple[float, float, float] = field(default=(0.5, 0.5, 0.5))
-    facets: int = 4
-    preview: bool = False
-    constraint: str = "pyramid"
-    tilt_margin_deg: float = 0.0
+    ts: float = declare(0.05, doc="MPC sample time Ts", unit="s", range="[1e-3, 1]")
+    N: int = declare(
+        70,
+        doc="prediction horizon (steps)",
+        kind="int",
+        range="[M, 500]",
+        option="N",
+        controllers=("mpc",),
+        tag="N{N}-M{M}",
+        tag_order=10,
+        help="prediction horizon (default: the scenario's; 70 in the paper's scenarios)",
+    )
+    M: int = declare(
+        10,
+        doc="control horizon (steps)",
+        kind="int",
+        range="[1, 50]",
+        option="M",
+        controllers=("mpc",),
+        tag="N{N}-M{M}",
+        tag_order=10,
+        help="control horizon (default: the scenario's; 10 in the paper's scenarios)",
+    )
+    mass: float = declare(
+        1.0, doc="the MPC's vehicle mass m (default: the MJCF's)", unit="kg", range="[0.01, 1000]"
+    )
+    g: float = declare(
+        9.81, doc="the MPC's gravitational acceleration", unit="m/s^2", range="[0.1, 100]"
+    )
+    phi_max: float = declare(
+        math.radians(10.0),
+        doc="largest tilt of the thrust vector (eq. 15); in degrees in a file",
+        unit="rad",
+        range="[0, 90) deg",
+        toml="phi_max_deg",
+    )
+    f_min: float = declare(2.0, doc="least thrust (eq. 18)", unit="N", range=">= 0, <= m g")
+    f_max: float = declare(10.0, doc="largest thrust (eq. 18)", unit="N", range="(0, 1e5], >= m g")
+    mu: tuple[float, float, float] = declare(
+        (1.0, 1.0, 1.0),
+        doc="output weights mu_1..3 of K (eq. 34)",
+        kind="vector",
+        range="[0, 1e6] each",
+        controllers=("mpc",),
+    )
+    rho: tuple[float, float, float] = declare(
+        (0.5, 0.5, 0.5),
+        doc="input-increment weights rho_1..3 of W (eq. 35)",
+        kind="vector",
+        range="(0, 1e6] each",
+        controllers=("mpc",),
+    )
+    facets: int = declare(
+        4,
+        doc="side facets of the pyramid (4: the paper's eq. 25)",
+        kind="int",
+        range="[3, 64]",
+        option="facets",
+        controllers=("mpc",),
+        constraints=("pyramid", "circumscribed"),
+        tag="f{}",
+        tag_order=30,
+        help="faces of the pyramid, 3-64 (default: the scenario's; 4, the paper's)",
+    )
+    preview: bool = declare(
+        False,
+        doc="the cost uses the future commands (set from run.preview)",
+        kind="bool",
+        toml=None,
+    )
+    constraint: str = declare(
+        "pyramid",
+        doc="the thrust set the MPC enforces on each move",
+        kind="choice",
+        choices=CONSTRAINT_SETS,
+        option="constraint",
+        controllers=("mpc",),
+        tag="{}",
+        tag_order=20,
+        help="the thrust set the MPC enforces (default: the scenario's; pyramid, the paper's)",
+    )
+    tilt_margin_deg: float = declare(
+        0.0,
+        doc="the MPC enforces phi_max minus this margin",
+        unit="deg",
+        range="[0, phi_max)",
+        option="tilt-margin",
+        controllers=("mpc",),
+        tag="margin{}",
+        tag_order=40,
+        metavar="DEG",
+        help="the MPC enforces phi_max - DEG (default: 0)",
+    )
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        ts = _finite("ts", self.ts)
+        ts = _finite("ts", self.ts, owner="mpc")
         if not TS_RANGE[0] <= ts <= TS_RANGE[1]:
-            raise ConfigError(f"ts must be in [{TS_RANGE[0]:g}, {TS_RANGE[1]:g}] s, got {self.ts}")
+            allowed = f"[{TS_RANGE[0]:g}, {TS_RANGE[1]:g}] s"
+            raise _bad("ts", f"must be in {allowed}, got {self.ts}", self.ts, allowed)
         s(self, "ts", ts)
         for name in ("N", "M", "facets"):
-            s(self, name, whole_number(name, getattr(self, name)))
+            s(self, name, whole_number(name, getattr(self, name), owner="mpc"))
         if self.M < 1:
-            raise ConfigError(f"M (control horizon) must be >= 1, got {self.M}")
+            raise _bad("M", f"(control horizon) must be >= 1, got {self.M}", self.M, ">= 1")
         if self.N < self.M:
-            raise ConfigError(f"N (prediction horizon) must be >= M = {self.M}, got {self.N}")
+            raise _bad("N", f"(prediction horizon) must be >= M = {self.M}, got {self.N}", self.N)
         if self.M > 50:
-            raise ConfigError(f"M (control horizon) must be <= 50, got {self.M}")
+            raise _bad("M", f"(control horizon) must be <= 50, got {self.M}", self.M, "<= 50")
         if self.N > 500:
-            raise ConfigError(f"N (prediction horizon) must be <= 500, got {self.N}")
+            raise _bad("N", f"(prediction horizon) must be <= 500, got {self.N}", self.N)
         if not FACETS_RANGE[0] <= self.facets <= FACETS_RANGE[1]:
-            lo, hi = FACETS_RANGE
-            raise ConfigError(f"facets must be in [{lo}, {hi}], got {self.facets}")
+            allowed = "[{}, {}]".format(*FACETS_RANGE)
+            raise _bad("facets", f"must be in {allowed}, got {self.facets}", self.facets, allowed)
         if not isinstance(self.constraint, str) or self.constraint not in CONSTRAINT_SETS:
             names = ", ".join(repr(c) for c in CONSTRAINT_SETS)
-            raise ConfigError(f"constraint must be one of {names}, got {self.constraint!r}")
+            raise _bad("constraint", f"must be one of {names}, got {self.constraint!r}")
         for name, (lo, hi), unit in (("mass", MASS_RANGE, "kg"), ("g", G_RANGE, "m/s^2")):
-            v = _finite(name, getattr(self, name))
+            v = _finite(name, getattr(self, name), owner="mpc")
             if not lo <= v <= hi:
-                raise ConfigError(f"{name} must be in [{lo:g}, {hi:g}] {unit}, got {v}")
+                allowed = f"[{lo:g}, {hi:g}] {unit}"
+                raise _bad(name, f"must be in {allowed}, got {v}", v, allowed)
             s(self, name, v)
-        phi = _finite("phi_max", self.phi_max)
+        phi = _finite("phi_max", self.phi_max, owner="mpc")
         if not 0.0 <= phi < math.pi / 2:
-            raise ConfigError(
-                f"phi_max must be in [0, 90) deg, got {math.degrees(phi):.6g} deg ({phi} rad)"
+            raise _bad(
+                "phi_max",
+                f"must be in [0, 90) deg, got {math.degrees(phi):.6g} deg ({phi} rad)",
+                phi,
+                "[0, 90) deg",
             )
         s(self, "phi_max", phi)
-        margin = _finite("tilt_margin_deg", self.tilt_margin_deg)
+        margin = _finite("tilt_margin_deg", self.tilt_margin_deg, owner="mpc")
         phi_deg = math.degrees(phi)
         # within 1e-9 deg of phi_max counts as phi_max (degrees(radians(12)) != 12 exactly)
         if margin != 0.0 and not 0.0 <= margin < phi_deg - 1e-9:
-            raise ConfigError(
-                f"tilt_margin_deg must be in [0, phi_max) = [0, {phi_deg:.6g}) deg, got {margin}"
-            )
+            allowed = f"[0, phi_max) = [0, {phi_deg:.6g}) deg"
+            raise _bad("tilt_margin_deg", f"must be in {allowed}, got {margin}", margin, allowed)
         s(self, "tilt_margin_deg", margin)
-        f_min = _finite("f_min", self.f_min)
-        f_max = _finite("f_max", self.f_max)
+        f_min = _finite("f_min", self.f_min, owner="mpc")
+        f_max = _finite("f_max", self.f_max, owner="mpc")
         if f_min < 0.0:
-            raise ConfigError(f"f_min must be >= 0 N, got {f_min}")
+            raise _bad("f_min", f"must be >= 0 N, got {f_min}", f_min, ">= 0 N")
         if not 0.0 < f_max <= F_MAX_LIMIT:
-            raise ConfigError(f"f_max must be in (0, {F_MAX_LIMIT:g}] N, got {f_max}")
+            allowed = f"(0, {F_MAX_LIMIT:g}] N"
+            raise _bad("f_max", f"must be in {allowed}, got {f_max}", f_max, allowed)
         # The largest f_z of the thrust set: f_max cos(largest tilt the set admits), so that
         # every point of the set has |f| <= f_max (eq. 18); the cone bounds |f| itself.
         if self.constraint == "cone":
@@ -175,9 +269,11 @@ class MPCConfig:
                 "circumscribed": "f_max*cos(corner tilt)",
             }[self.constraint]
         if f_min > top:
-            raise ConfigError(
-                f"f_min must be <= {label} = {top:.6g} N (else the thrust set of "
-                f"eq. 18 is empty), got f_min = {f_min}"
+            raise _bad(
+                "f_min",
+                f"must be <= {label} = {top:.6g} N (else the thrust set of eq. 18 is empty), "
+                f"got f_min = {f_min}",
+                f_min,
             )
         hover = self.mass * self.g
         if not f_min <= hover <= top:
@@ -190,7 +286,7 @@ class MPCConfig:
         s(self, "mu", _weights("mu", self.mu, positive=False))
         s(self, "rho", _weights("rho", self.rho, positive=True))
         if not isinstance(self.preview, bool):
-            raise ConfigError(f"preview must be true or false, got {self.preview!r}")
+            raise _bad("preview", f"must be true or false, got {self.preview!r}", self.preview)
 
     @property
     def phi_lim(self) -> float:

@@ -1,12 +1,68 @@
 """The project's small error hierarchy (after qpsolvers' ParamError, ProblemError, SolverError)."""
 
+from __future__ import annotations
+
+from typing import Any
+
 
 class QuadmpcError(Exception):
     """Base class of every error the project raises on purpose."""
 
 
 class ConfigError(QuadmpcError, ValueError):
-    """A parameter is outside its allowed range; the message names the parameter and the range."""
+    """A parameter is outside its allowed range; the message names the parameter and the range.
+
+    An error about one field of a settings dataclass carries it: ``ConfigError("must be in
+    [3, 64], got 2", field="facets", owner="mpc")`` reads ``facets must be in [3, 64], got 2``,
+    and :meth:`named` gives the same error with the field named as a caller names it
+    (``--facets must be in [3, 64], got 2``), so that no message is ever edited as text.
+
+    Parameters
+    ----------
+    message : str
+        The whole line; with ``field``, the words after the field's name.
+    field : str or None
+        The field the error is about (``"facets"``), None for an error about no one field.
+    owner : str or None
+        The TOML table of the dataclass that owns ``field`` (``"mpc"``;
+        :func:`quadmpc.settings.owner`).
+    index : str
+        What follows the name (``"[2]"`` for an entry of a vector field).
+    value : Any
+        The value refused (None when not given).
+    allowed : str or None
+        The allowed values as text (``"[3, 64]"``), when the message states a range.
+    """
+
+    def __init__(
+        self,
+        message: str = "",
+        *,
+        field: str | None = None,
+        owner: str | None = None,
+        index: str = "",
+        value: Any = None,
+        allowed: str | None = None,
+        name: str | None = None,
+    ) -> None:
+        self.detail, self.field, self.owner, self.index = message, field, owner, index
+        self.value, self.allowed = value, allowed
+        self.name = name if name is not None else field
+        super().__init__(message if field is None else f"{self.name}{index} {message}")
+
+    def named(self, name: str) -> ConfigError:
+        """The same error with its field named ``name`` (``--tilt-margin``, ``mpc.facets``)."""
+        if self.field is None:
+            return self
+        return ConfigError(
+            self.detail,
+            field=self.field,
+            owner=self.owner,
+            index=self.index,
+            value=self.value,
+            allowed=self.allowed,
+            name=name,
+        )
 
 
 class SolverError(QuadmpcError, RuntimeError):

@@ -22,16 +22,22 @@ def finite_float(value: object) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def finite_number(name: str, value: object, unit: str = "") -> float:
+def finite_number(
+    name: str, value: object, unit: str = "", *, owner: str | None = None, index: str = ""
+) -> float:
     """``value`` as a float if it is a finite real number, else a ConfigError naming ``name``.
 
     Bools and strings are refused (TOML ``"2"`` is not the number 2), so are NaN, infinities and
-    integers too large for a float. ``unit`` (e.g. ``"N"``) is shown in the message.
+    integers too large for a float. ``unit`` (e.g. ``"N"``) is shown in the message. ``owner``
+    and ``index``: the error's field is ``name`` of the settings table ``owner`` (its entry
+    ``index``, e.g. ``"[2]"``), as :class:`ConfigError` carries it.
     """
     v = finite_float(value)
     if v is None:
-        where = f"{name} must be a finite number" + (f" [{unit}]" if unit else "")
-        raise ConfigError(f"{where}, got {value!r}")
+        where = "must be a finite number" + (f" [{unit}]" if unit else "")
+        raise ConfigError(
+            f"{where}, got {value!r}", field=name, owner=owner, index=index, value=value
+        )
     return v
 
 
@@ -53,15 +59,22 @@ def as_float(value: numbers.Real) -> float:
     return float(value)
 
 
-def whole_number(name: str, value: object, lo: int | None = None) -> int:
+def whole_number(
+    name: str, value: object, lo: int | None = None, *, owner: str | None = None
+) -> int:
     """``value`` as an int if it is an integer by value (an int, a numpy integer, or a real
-    number equal to one, 40.0), and ``>= lo`` when given; else a ConfigError naming ``name``."""
+    number equal to one, 40.0), and ``>= lo`` when given; else a ConfigError naming ``name``
+    (of the settings table ``owner``, as :class:`ConfigError` carries it)."""
     if is_real(value) and isinstance(value, numbers.Integral):
         v = int(value)
     elif is_real(value) and float(value).is_integer():  # type: ignore[arg-type]  # not inf, NaN
         v = int(value)  # type: ignore[call-overload]
     else:
-        raise ConfigError(f"{name} must be an integer, got {value!r}")
+        raise ConfigError(
+            f"must be an integer, got {value!r}", field=name, owner=owner, value=value
+        )
     if lo is not None and v < lo:
-        raise ConfigError(f"{name} must be >= {lo}, got {v}")
+        raise ConfigError(
+            f"must be >= {lo}, got {v}", field=name, owner=owner, value=v, allowed=f">= {lo}"
+        )
     return v

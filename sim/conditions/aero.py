@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import Vec3, vec3
 
 __all__ = [
@@ -59,6 +60,7 @@ DEFAULT_DRAG: Vec3 = (
 RotorPy's Hummingbird rotor drag at hover, mass-normalised and scaled to 1 kg (module docstring)."""
 
 
+@owner("aero")
 @dataclass(frozen=True)
 class AeroConfig:
     """Rotor drag of one run (TOML table ``[aero]``); the default is no drag.
@@ -70,7 +72,13 @@ class AeroConfig:
         project's vehicle).
     """
 
-    drag: Vec3 = (0.0, 0.0, 0.0)
+    drag: Vec3 = declare(
+        (0.0, 0.0, 0.0),
+        doc="rotor drag coefficients (k_x, k_y, k_z), body frame",
+        kind="vector",
+        unit="N/(m/s)",
+        range=">= 0 each",
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "drag", vec3("aero.drag", self.drag, "N/(m/s)", nonneg=True))

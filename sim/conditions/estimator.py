@@ -107,6 +107,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import at_most, nonnegative, positive
 
 __all__ = ["ATTITUDE_LAG_MAX", "KalmanConfig", "KalmanFilter", "lag_response", "steady_state"]
@@ -119,6 +120,7 @@ ATTITUDE_LAG_MAX = 1.0
 """Largest ``attitude_lag_s`` [s] accepted (the default loop's is 0.04 s)."""
 
 
+@owner("estimator")
 @dataclass(frozen=True)
 class KalmanConfig:
     """The position/velocity Kalman filter (TOML table ``[estimator]``); off by default.
@@ -147,13 +149,42 @@ class KalmanConfig:
         mode (the thrust acts directly).
     """
 
-    enabled: bool = False
-    accel_noise_mps2: float = 0.1
-    position_noise_m: float | None = None
-    initial_velocity_std_mps: float = 1.0
-    bias_drift_mps2: float = 0.01
-    initial_bias_std_mps2: float = 2.0
-    attitude_lag_s: float | None = None
+    enabled: bool = declare(
+        False,
+        doc='feed the MPC the filter\'s estimate (a file says kind = "kalman")',
+        kind="bool",
+        toml=None,
+    )
+    accel_noise_mps2: float = declare(
+        0.1,
+        doc="sigma_a, std of the white acceleration noise per axis",
+        unit="m/s^2",
+        range=">= 0",
+    )
+    position_noise_m: float | None = declare(
+        None,
+        doc="measurement noise std the filter assumes (None: the sensor's)",
+        unit="m",
+        range=">= 0",
+    )
+    initial_velocity_std_mps: float = declare(
+        1.0, doc="std of the initial velocity", unit="m/s", range=">= 0"
+    )
+    bias_drift_mps2: float = declare(
+        0.01,
+        doc="sigma_b, the acceleration bias's random walk",
+        unit="m/s^2/sqrt(s)",
+        range=">= 0",
+    )
+    initial_bias_std_mps2: float = declare(
+        2.0, doc="std of the initial acceleration bias", unit="m/s^2", range=">= 0"
+    )
+    attitude_lag_s: float | None = declare(
+        None,
+        doc="lag of the commanded acceleration (None: the attitude loop's)",
+        unit="s",
+        range="[0, 1]",
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):

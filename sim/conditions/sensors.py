@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import (
     Vec3,
     at_most,
@@ -66,6 +67,7 @@ SENSOR_BOUNDS = (
 """Upper bounds of the sensor settings (far beyond any real sensor; against absurd input)."""
 
 
+@owner("sensors")
 @dataclass(frozen=True)
 class SensorConfig:
     """Sensor imperfections of one run (TOML table ``[sensors]``); defaults: ideal sensors.
@@ -92,14 +94,37 @@ class SensorConfig:
         Seed of the noise (>= 0); ignored when a Generator is passed to :class:`SensorModel`.
     """
 
-    position_noise_m: float = 0.0
-    velocity_noise_mps: float = 0.0
-    attitude_noise_deg: float = 0.0
-    gyro_noise_radps: float = 0.0
-    gyro_bias_radps: Vec3 = (0.0, 0.0, 0.0)
-    latency_s: float = 0.0
-    rate_hz: float | None = None
-    seed: int = 0
+    position_noise_m: float = declare(
+        0.0, doc="std of the position noise per world axis", unit="m", range=">= 0"
+    )
+    velocity_noise_mps: float = declare(
+        0.0, doc="std of the velocity noise per world axis", unit="m/s", range=">= 0"
+    )
+    attitude_noise_deg: float = declare(
+        0.0, doc="std of the attitude error per axis (full mode)", unit="deg", range=">= 0"
+    )
+    gyro_noise_radps: float = declare(
+        0.0, doc="std of the gyro's white noise per axis (full mode)", unit="rad/s", range=">= 0"
+    )
+    gyro_bias_radps: Vec3 = declare(
+        (0.0, 0.0, 0.0),
+        doc="constant gyro bias, body frame (full mode)",
+        kind="vector",
+        unit="rad/s",
+    )
+    latency_s: float = declare(
+        0.0,
+        doc="delay of the position / velocity measurement",
+        unit="s",
+        range=">= 0, whole physics steps",
+    )
+    rate_hz: float | None = declare(
+        None,
+        doc="position / velocity sample rate (None: every physics step)",
+        unit="Hz",
+        range="> 0",
+    )
+    seed: int = declare(0, doc="seed of the noise", kind="int", range=">= 0")
 
     def __post_init__(self) -> None:
         for name, unit in (

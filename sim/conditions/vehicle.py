@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from quadmpc.mpc.config import MASS_RANGE
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import Vec3, vec3
 
 __all__ = ["COM_OFFSET_MAX_M", "INERTIA_SCALE_RANGE", "ROTOR_SCALE_RANGE", "VehicleConfig"]
@@ -38,6 +39,7 @@ ROTOR_SCALE_RANGE = (0.0, 1.5)
 """Rotor thrust factors lie in [0, 1.5]: 0 is a lost rotor (where the allocation keeps rank 4)."""
 
 
+@owner("vehicle")
 @dataclass(frozen=True)
 class VehicleConfig:
     """How the simulated vehicle differs from the MJCF (TOML table ``[vehicle]``).
@@ -67,11 +69,38 @@ class VehicleConfig:
         quadrotor. A file is resolved to an absolute path (config.toml names it so).
     """
 
-    mass_kg: float | None = None
-    inertia_scale: float | Vec3 = 1.0
-    com_offset_m: Vec3 = (0.0, 0.0, 0.0)
-    rotor_thrust_scale: tuple[float, ...] | None = None
-    model: str | None = None
+    mass_kg: float | None = declare(
+        None, doc="the real vehicle's mass (None: the MJCF's)", unit="kg", range="[0.01, 1000]"
+    )
+    inertia_scale: float | Vec3 = declare(
+        1.0,
+        doc="factors on the MJCF's principal moments of inertia (x, y, z)",
+        kind="vector",
+        range="[0.1, 10] each",
+    )
+    com_offset_m: Vec3 = declare(
+        (0.0, 0.0, 0.0),
+        doc="the centre of mass moved in the body frame",
+        kind="vector",
+        unit="m",
+        range="+-0.2 per axis",
+    )
+    rotor_thrust_scale: tuple[float, ...] | None = declare(
+        None,
+        doc="rotor i gives scale_i times its command (0: a lost rotor); one per rotor",
+        kind="vector",
+        range="[0, 1.5] each",
+    )
+    model: str | None = declare(
+        None,
+        doc="the vehicle: a built-in (quadrotor, x2, cf2, hexa) or an MJCF file",
+        kind="str",
+        option="vehicle",
+        tag_order=0,
+        metavar="NAME|FILE.xml",
+        help="the vehicle: quadrotor (default), x2, cf2, hexa, or an MJCF file keeping the "
+        "vehicle contract (see 'quadmpc vehicle')",
+    )
 
     def __post_init__(self) -> None:
         s = object.__setattr__

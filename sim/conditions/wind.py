@@ -87,6 +87,7 @@ import numpy as np
 
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import (
     Vec3,
     at_most,
@@ -166,6 +167,7 @@ class Gust:
         at_most("wind.gust.amplitude", self.amplitude, 100.0, "m/s")
 
 
+@owner("wind")
 @dataclass(frozen=True)
 class WindConfig:
     """Wind of one run (TOML table ``[wind]``); the defaults are no wind at all.
@@ -190,13 +192,35 @@ class WindConfig:
         Discrete gusts, added to the rest.
     """
 
-    mean: Vec3 = (0.0, 0.0, 0.0)
-    turbulence: str = "none"
-    sigma: Vec3 | None = None
-    altitude_m: float = 10.0
-    reference_speed_mps: float | None = None
-    seed: int = 0
-    gusts: tuple[Gust, ...] = ()
+    mean: Vec3 = declare(
+        (0.0, 0.0, 0.0), doc="constant wind velocity, world frame", kind="vector", unit="m/s"
+    )
+    turbulence: str = declare(
+        "none", doc="Dryden turbulence level", kind="choice", choices=tuple(TURBULENCE_W20_KT)
+    )
+    sigma: Vec3 | None = declare(
+        None,
+        doc="turbulence intensities (u, v, w), overriding the level",
+        kind="vector",
+        unit="m/s",
+        range=">= 0 each",
+    )
+    altitude_m: float = declare(
+        10.0, doc="reference altitude of the Dryden scales", unit="m", range="[3.048, 304.8]"
+    )
+    reference_speed_mps: float | None = declare(
+        None,
+        doc="frozen-turbulence speed V (None: max(|mean|, 1 m/s))",
+        unit="m/s",
+        range="> 0",
+    )
+    seed: int = declare(0, doc="seed of the turbulence", kind="int", range=">= 0")
+    gusts: tuple[Gust, ...] = declare(
+        (),
+        doc="1-cosine gusts [[wind.gust]]: t_start [s], duration [s], amplitude [m/s]",
+        kind="tables",
+        toml="gust",
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mean", vec3("wind.mean", self.mean, "m/s, world frame"))

@@ -1,0 +1,285 @@
+"""The settings' declarations (quadmpc.settings): each setting declared once, as field metadata
+on the frozen dataclass that owns it, and everything else derived from the declaration: the
+names of the command line, Python and the TOML file, the applicability rule, the run-name
+tags, the argparse options, the docs' reference rows and the error named in the caller's words.
+
+The contract is checked twice: on a small owner declared here (so that each derivation is
+tested against what its declaration says, not against the project's tables) and on the
+project's own owners (MPCConfig, VehicleConfig)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pickle
+
+import pytest
+
+from quadmpc import settings as S  # noqa: N812 (short, read often)
+from quadmpc.mpc.config import MPCConfig
+from quadmpc.mpc.errors import ConfigError
+from quadmpc.sim.conditions.vehicle import VehicleConfig
+
+
+@S.owner("toy")
+@dataclasses.dataclass(frozen=True)
+class Toy:
+    """An owner of four settings, one of each shape the mechanism knows."""
+
+    horizon: int = S.declare(
+        70, doc="steps", kind="int", option="horizon", controllers=("mpc",), tag="H{}", tag_order=2
+    )
+    sides: int = S.declare(
+        4,
+        doc="sides",
+        kind="int",
+        option="sides",
+        controllers=("mpc",),
+        constraints=("pyramid",),
+        tag="s{}-H{horizon}",
+        tag_order=1,
+    )
+    shape: str = S.declare(
+        "pyramid", doc="the set", kind="choice", choices=("pyramid", "cone"), option="shape"
+    )
+    margin_deg: float = S.declare(
+        0.0, doc="a margin", unit="deg", option="tilt-margin", toml="margin", metavar="DEG"
+    )
+    feed: bool | None = S.declare(None, doc="feed-forward", kind="bool", option="feed")
+    quiet: bool = S.declare(False, doc="a flag", kind="bool", option="quiet", toml=None)
+    internal: float = 1.0  # not a setting: no declaration
+
+
+def toy() -> dict[str, S.Setting]:
+    return {s.name: s for s in S.declared(Toy)}
+
+
+def test_declared_are_the_declared_fields_with_their_defaults():
+    got = S.declared(Toy)
+    assert [s.name for s in got] == ["horizon", "sides", "shape", "margin_deg", "feed", "quiet"]
+    assert {s.owner for s in got} == {"toy"}
+    assert [s.default for s in got] == [70, 4, "pyramid", 0.0, None, False]
+    assert toy()["horizon"].key == "toy.horizon"
+    with pytest.raises(TypeError, match="declares no settings"):
+        S.declared(argparse.Namespace)
+
+
+def test_one_public_name_gives_the_option_the_keyword_and_the_file_key():
+    t = toy()
+    m = t["margin_deg"]
+    assert (S.option_of(m), S.keyword_of(m), S.toml_path(m)) == (
+        "--tilt-margin",
+        "tilt_margin",
+        "toy.margin",
+    )
+    assert S.toml_path(t["horizon"]) == "toy.horizon"  # the field's name by default
+    assert S.toml_path(t["quiet"]) is None  # not read from a file
+    assert [S.word(m, c) for c in ("cli", "python", "file")] == [
+        "--tilt-margin",
+        "tilt_margin",
+        "toy.margin",
+    ]
+    assert set(S.by_keyword(S.declared(Toy))) == {
+        "horizon",
+        "sides",
+        "shape",
+        "tilt_margin",
+        "feed",
+        "quiet",
+    }
+    assert set(S.by_toml(S.declared(Toy))) == {
+        "toy.horizon",
+        "toy.sides",
+        "toy.shape",
+        "toy.margin",
+        "toy.feed",
+    }
+
+
+def test_applies_is_one_rule_of_controllers_and_thrust_sets():
+    t = toy()
+    assert S.applies(t["horizon"], "mpc", "pyramid")
+    assert not S.applies(t["horizon"], "px4", "pyramid")  # the MPC's alone
+    assert S.applies(t["sides"], "mpc", "pyramid")
+    assert not S.applies(t["sides"], "mpc", "cone")  # a set without sides
+    assert not S.applies(t["sides"], "px4", "pyramid")
+    assert S.applies(t["shape"], "px4", "cone") and S.applies(t["margin_deg"], "my.mod:f")
+    assert S.not_applied_because(t["sides"], "mpc", "cone") == (
+        "constraint cone (a setting of pyramid)"
+    )
+    assert S.not_applied_because(t["sides"], "se3", "cone") == (
+        "controller se3 (a setting of the built-in MPC)"
+    )
+    assert S.not_applied_because(t["sides"], "mpc", "pyramid") is None
+
+
+def test_tags_name_what_differs_from_the_default_and_applies_in_tag_order():
+    t = list(S.declared(Toy))
+
+    def tags(controller="mpc", constraint="pyramid", **values):
+        v = {s.key: s.default for s in t} | {f"toy.{k}": x for k, x in values.items()}
+        return S.tags(t, v, controller, constraint)
+
+    assert tags() == []  # the defaults
+    assert tags(horizon=40) == ["H40"]
+    assert tags(horizon=40, sides=6) == ["s6-H40", "H40"]  # tag_order, templates over values
+    assert tags(horizon=40, sides=6, constraint="cone") == ["H40"]  # sides do not apply
+    assert tags("px4", horizon=40, sides=6) == []  # neither applies to px4
+    assert tags(margin_deg=2.5) == []  # a setting without a tag is never in a name
+
+
+def test_a_shared_template_is_one_tag():
+    @S.owner("pair")
+    @dataclasses.dataclass(frozen=True)
+    class Pair:
+        a: int = S.declare(1, doc="a", kind="int", tag="a{a}-b{b}")
+        b: int = S.declare(2, doc="b", kind="int", tag="a{a}-b{b}")
+
+    d = S.declared(Pair)
+    assert S.tags(d, {"pair.a": 1, "pair.b": 3}, "mpc", None) == ["a1-b3"]
+    assert S.tags(d, {"pair.a": 5, "pair.b": 3}, "mpc", None) == ["a5-b3"]
+
+
+def test_tag_numbers_read_back_exactly():
+    t = list(S.declared(Toy))
+    v = {s.key: s.default for s in t}
+    assert S.tags(t, v | {"toy.horizon": 2.0}, "mpc", None) == ["H2"]
+    assert S.tags(t, v | {"toy.horizon": 2.0000001}, "mpc", None) == ["H2.0000001"]
+    assert float(S.tags(t, v | {"toy.horizon": 0.1 + 0.2}, "mpc", None)[0][1:]) == 0.1 + 0.2
+
+
+def _parser() -> argparse.ArgumentParser:
+    class Quiet(argparse.ArgumentParser):
+        def error(self, message):
+            raise ValueError(message)
+
+    p = Quiet()
+    S.add_arguments(p, S.declared(Toy))
+    return p
+
+
+def test_argparse_options_from_the_declarations():
+    p = _parser()
+    none = vars(p.parse_args([]))
+    assert none == dict.fromkeys(("horizon", "sides", "shape", "tilt_margin", "feed", "quiet"))
+    got = vars(p.parse_args(["--tilt-margin", "2", "--horizon", "40", "--no-feed", "--quiet"]))
+    assert got["tilt_margin"] == 2.0 and isinstance(got["tilt_margin"], float)
+    assert got["horizon"] == 40 and got["feed"] is False and got["quiet"] is True
+    with pytest.raises(ValueError, match=r"--horizon must be an integer, got 'x'"):
+        p.parse_args(["--horizon", "x"])
+    with pytest.raises(ValueError, match=r"--tilt-margin must be a number, got 'two'"):
+        p.parse_args(["--tilt-margin", "two"])
+    with pytest.raises(ValueError, match=r"invalid choice: 'ball'"):
+        p.parse_args(["--shape", "ball"])
+    assert "DEG" in p.format_help()
+
+
+def test_reference_rows_state_each_declaration():
+    rows = S.reference_rows(S.declared(Toy))
+    assert len(rows) == 6
+    row = rows[3]
+    assert row == {
+        "option": "--tilt-margin",
+        "keyword": "tilt_margin",
+        "toml": "toy.margin",
+        "type": "float",
+        "unit": "deg",
+        "range": "",
+        "default": "0.0",
+        "applies": "all",
+        "doc": "a margin",
+    }
+    assert rows[1]["applies"] == "controller mpc; constraint pyramid"
+    assert rows[2]["range"] == "pyramid, cone"  # a choice's range: its choices
+
+
+# ------------------------------------------------------------------ the structured error
+def test_config_error_carries_its_field_and_is_named_at_the_edge():
+    e = ConfigError("must be in [3, 64], got 2", field="facets", owner="mpc", value=2)
+    assert str(e) == "facets must be in [3, 64], got 2"
+    assert (e.field, e.owner, e.value) == ("facets", "mpc", 2)
+    n = e.named("--facets")
+    assert str(n) == "--facets must be in [3, 64], got 2"
+    assert (n.field, n.owner, n.value, n.detail) == ("facets", "mpc", 2, e.detail)
+    assert isinstance(n, ConfigError) and isinstance(n, ValueError)
+    plain = ConfigError("give either a scenario name or --config, not both")
+    assert plain.field is None and plain.named("x") is plain
+    back = pickle.loads(pickle.dumps(n))  # a study's worker sends errors to the parent
+    assert str(back) == str(n) and (back.field, back.owner) == ("facets", "mpc")
+
+
+def test_reworded_names_a_declared_field_in_each_callers_words():
+    with pytest.raises(ConfigError) as info:
+        MPCConfig(tilt_margin_deg=-1.0)
+    e = info.value
+    assert (e.field, e.owner) == ("tilt_margin_deg", "mpc")
+    assert str(e) == "tilt_margin_deg must be in [0, phi_max) = [0, 10) deg, got -1.0"
+    d = S.declared(MPCConfig)
+    words = {c: str(S.reworded(e, d, c)) for c in ("cli", "python", "file")}
+    assert words == {
+        "cli": "--tilt-margin must be in [0, phi_max) = [0, 10) deg, got -1.0",
+        "python": "tilt_margin must be in [0, phi_max) = [0, 10) deg, got -1.0",
+        "file": "mpc.tilt_margin_deg must be in [0, phi_max) = [0, 10) deg, got -1.0",
+    }
+    # another owner's field of the same name is not this one
+    assert S.reworded(e, S.declared(VehicleConfig), "cli") is e
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "file_words"),
+    [
+        ({"mu": (1.0, -1.0, 1.0)}, "mpc.mu[1] must be >= 0, got -1.0"),
+        ({"rho": (1.0, 1.0, math.nan)}, "mpc.rho[2] must be a finite number, got nan"),
+        ({"phi_max": 2.0}, "mpc.phi_max_deg must be in [0, 90) deg, got 114.592 deg (2.0 rad)"),
+        ({"N": 5.5}, "mpc.N must be an integer, got 5.5"),
+        ({"N": 5, "M": 10}, "mpc.N (prediction horizon) must be >= M = 10, got 5"),
+        ({"facets": 2}, "mpc.facets must be in [3, 64], got 2"),
+        ({"ts": "0.05"}, "mpc.ts must be a finite number, got '0.05'"),
+    ],
+)
+def test_every_mpc_field_error_is_structured(kwargs, file_words):
+    with pytest.raises(ConfigError) as info:
+        MPCConfig(**kwargs)
+    assert info.value.owner == "mpc"
+    assert str(S.reworded(info.value, S.declared(MPCConfig), "file")) == file_words
+    # the plain message (the Python class used alone) names the field itself
+    assert str(info.value) == file_words.replace("mpc.phi_max_deg", "phi_max").removeprefix("mpc.")
+
+
+def test_an_error_about_no_one_field_is_left_as_it_is():
+    with pytest.raises(ConfigError) as info:
+        MPCConfig(mass=2.0)  # the hover thrust outside the set: no one field's fault
+    assert info.value.field is None
+    assert S.reworded(info.value, S.declared(MPCConfig), "cli") is info.value
+
+
+# ------------------------------------------------------------------ the project's owners
+OWNERS = (VehicleConfig, MPCConfig)
+
+
+def test_the_project_declares_each_setting_once_with_its_default():
+    d = S.declared(*OWNERS)
+    keys = [s.key for s in d]
+    assert len(keys) == len(set(keys))
+    options = [S.option_of(s) for s in d if S.option_of(s)]
+    assert len(options) == len(set(options))
+    paths = [S.toml_path(s) for s in d if S.toml_path(s)]
+    assert len(paths) == len(set(paths))
+    for cls in OWNERS:  # the declared default is the instance's value of a default owner
+        inst = cls()
+        for s in S.declared(cls):
+            assert getattr(inst, s.name) == s.default or s.name == "inertia_scale"
+            assert s.spec.doc and s.spec.doc == s.spec.doc.strip()
+    assert VehicleConfig().inertia_scale == (1.0, 1.0, 1.0)  # the one normalised on the way
+
+
+def test_the_mpc_settings_apply_to_the_mpc_and_facets_not_to_the_cone():
+    m = {s.name: s for s in S.declared(MPCConfig)}
+    for name in ("N", "M", "constraint", "facets", "tilt_margin_deg", "mu", "rho"):
+        assert not S.applies(m[name], "px4", "pyramid"), name
+        assert S.applies(m[name], "mpc", "pyramid"), name
+    for name in ("ts", "mass", "g", "phi_max", "f_min", "f_max"):  # PX4 reads them too
+        assert S.applies(m[name], "px4", "pyramid"), name
+    assert not S.applies(m["facets"], "mpc", "cone")
+    assert S.applies(m["tilt_margin_deg"], "mpc", "cone")
