@@ -36,9 +36,9 @@ from quadmpc.mpc.constraints import (
 )
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.model import discrete_model, incremental_model, prediction_matrices
-from quadmpc.mpc.qp import ConeBackend, QPBackend, make_backend, make_cone_backend
+from quadmpc.mpc.qp import QP_SOLVERS, ConeBackend, QPBackend, make_backend, make_cone_backend
 
-SOLVERS = ("piqp", "daqp", "clarabel")
+SOLVERS = (*QP_SOLVERS, "clarabel")
 """Backend names: PIQP and DAQP solve the pyramids' QPs, Clarabel the cone's SOCP."""
 
 

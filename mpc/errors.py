@@ -48,7 +48,8 @@ class ConfigError(QuadmpcError, ValueError):
         self.detail, self.field, self.owner, self.index = message, field, owner, index
         self.value, self.allowed = value, allowed
         self.name = name if name is not None else field
-        super().__init__(message if field is None else f"{self.name}{index} {message}")
+        sep = "" if message.startswith(":") else " "  # "vehicle.model: no such file"
+        super().__init__(message if field is None else f"{self.name}{index}{sep}{message}")
 
     def named(self, name: str) -> ConfigError:
         """The same error with its field named ``name`` (``--tilt-margin``, ``mpc.facets``)."""

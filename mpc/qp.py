@@ -76,6 +76,10 @@ def check_qp_data(P: np.ndarray, A: np.ndarray, h_l: np.ndarray, h_u: np.ndarray
             raise SolverError(f"{name} has non-finite entries")
 
 
+QP_SOLVERS = ("piqp", "daqp")
+"""The QP backends (the pyramids' solvers): the run's ``solver`` choices."""
+
+
 def make_backend(
     name: str, P: np.ndarray, A: np.ndarray, h_l: np.ndarray, h_u: np.ndarray
 ) -> QPBackend:
@@ -92,7 +96,8 @@ def make_backend(
                 "solver 'daqp' needs the optional package daqp: pip install 'quadmpc[daqp]'"
             ) from exc
         return DaqpBackend(P, A, h_l, h_u)
-    raise SolverError(f"solver must be one of 'piqp', 'daqp', got {name!r}")
+    names = ", ".join(repr(n) for n in QP_SOLVERS)
+    raise SolverError(f"solver must be one of {names}, got {name!r}")
 
 
 def make_cone_backend(

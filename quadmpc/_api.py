@@ -15,6 +15,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from quadmpc.mpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.settings import (
+    Caller,
+    Setting,
+    by_keyword,
+    declared,
+    not_applied_because,
+    reworded,
+    run_options,
+    word,
+)
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -27,41 +37,21 @@ if TYPE_CHECKING:
 PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
 SWEEPS = ("sweep-N", "sweep-M")
 
-SETTINGS = {
-    "mode": "mode",
-    "preview": "preview",
-    "N": "N",
-    "M": "M",
-    "solver": "solver",
-    "constraint": "constraint",
-    "facets": "facets",
-    "tilt_margin": "tilt_margin_deg",
-    "controller": "controller",
-    "px4_rate": "px4_rate_hz",
-    "px4_feedforward": "px4_feedforward",
-    "rotor_lag": "rotor_lag_tau",
-    "vehicle": "vehicle",
-}
-"""The keywords of :func:`run` (``quadmpc run``'s options, ``--tilt-margin`` as ``tilt_margin``)
--> the field each sets (of the scenario's MPCConfig or of RunSettings)."""
 
-KEYWORDS = {field: kw for kw, field in SETTINGS.items()}
-"""How messages name a field for a Python caller: the keyword of :func:`run`."""
+def run_settings() -> tuple[Setting, ...]:
+    """The declared settings of a run (:mod:`quadmpc.settings`): RunSettings', the MPC's and
+    the vehicle's, in that order; the run options among them are :func:`run`'s keywords and
+    ``quadmpc run``'s options."""
+    from quadmpc.mpc.config import MPCConfig
+    from quadmpc.sim.conditions.vehicle import VehicleConfig
+    from quadmpc.sim.run.cascade import RunSettings
 
-MPC_FIELDS = ("N", "M", "constraint", "facets", "tilt_margin_deg")
-"""The fields that change the scenario's MPC (the rest are run settings)."""
-
-NAMED_FIELDS = (*MPC_FIELDS, "solver", "rotor_lag_tau", "mode")
-"""Fields whose errors are reworded to name the caller's option or keyword."""
-
-MPC_ONLY_FIELDS = (*MPC_FIELDS, "solver")
-"""Settings of the built-in MPC alone (its horizon, thrust set and QP solver): refused with any
-other controller."""
+    return declared(RunSettings, MPCConfig, VehicleConfig)
 
 
 # ------------------------------------------------------------------ resolving a configuration
 def _source(
-    scenario: Any, words: Mapping[str, str] = KEYWORDS
+    scenario: Any, caller: Caller = "python"
 ) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
     """The scenarios ``scenario`` names, the ``[run]`` keys it sets and the sweep it names."""
     from quadmpc.sim.run import config_file, scenarios
@@ -80,10 +70,8 @@ def _source(
         try:
             sc, base_run = config_file.load(Path(scenario))
         except ConfigError as exc:  # the file's own errors name the file: keep them
-            word = words.get("config", "scenario")
-            message = str(exc)
-            if message.startswith("--config: ") and word != "--config":
-                raise ConfigError(f"{word}: {message.removeprefix('--config: ')}") from None
+            if exc.field == config_file.SOURCE:  # the file itself: --config, or scenario
+                raise exc.named("--config" if caller == "cli" else "scenario") from None
             raise
         return (sc,), base_run, None
     if isinstance(scenario, str):
@@ -100,19 +88,8 @@ def _source(
     )
 
 
-def _reworded(exc: QuadmpcError, given: Mapping[str, Any], words: Mapping[str, str]) -> Exception:
-    """A configuration error whose message starts with a field the caller gave, with the field
-    named as the caller named it (``tilt_margin_deg must be ...`` -> ``--tilt-margin must be
-    ...`` on the command line, ``tilt_margin must be ...`` from Python)."""
-    message = str(exc)
-    head = message.split(" ", 1)[0]
-    if head in given and head in words:
-        return ConfigError(words[head] + message[len(head) :])
-    return exc
-
-
 def plan(
-    scenario: Any, given: Mapping[str, Any], words: Mapping[str, str] = KEYWORDS
+    scenario: Any, given: Mapping[str, Any], caller: Caller = "python"
 ) -> tuple[tuple[Scenario, ...], RunSettings, list[str]]:
     """The runs of a configuration and their settings, validated, without running anything.
 
@@ -122,10 +99,12 @@ def plan(
         A paper scenario's or sweep's name, a TOML file (a path), a ``Scenario``, or a dict in
         the TOML's shape.
     given
-        The settings the caller gave, by field (:data:`SETTINGS`' values); None = not given.
-        They override the file's ``[run]`` keys and the scenario's MPC settings.
-    words
-        How messages name each field (:data:`KEYWORDS` from Python; the CLI's options).
+        The run options the caller gave, by setting key (``"mpc.tilt_margin_deg"``,
+        :func:`run_settings`); None = not given. They override the file's ``[run]`` keys, the
+        scenario's MPC settings and its vehicle.
+    caller
+        Who gave them, for the words of messages: ``"python"`` (:func:`run`'s keywords) or
+        ``"cli"`` (``quadmpc run``'s options).
 
     Returns
     -------
@@ -141,53 +120,55 @@ def plan(
     from quadmpc.sim.run.cascade import validate
     from quadmpc.sim.run.config_file import make_settings
 
+    declared_ = {s.key: s for s in run_options(run_settings())}
     given = {k: v for k, v in given.items() if v is not None}
-    todo, base_run, swept_name = _source(scenario, words)
-    swept = {"sweep-N": "N", "sweep-M": "M"}.get(swept_name or "")
+    named = [declared_[k] for k in given]
+
+    def worded(exc: QuadmpcError) -> Exception:
+        """A configuration error about a setting the caller gave, in the caller's words."""
+        if isinstance(exc, ConfigError):
+            return reworded(exc, named, caller)
+        return exc
+
+    todo, base_run, swept_name = _source(scenario, caller)
+    swept = {"sweep-N": "mpc.N", "sweep-M": "mpc.M"}.get(swept_name or "")
     if swept is not None and swept in given:
+        s = declared_[swept]
         raise ConfigError(
-            f"{words.get(swept, swept)}: {swept_name} sweeps {swept} itself; give only the other"
+            f"{word(s, caller)}: {swept_name} sweeps {s.name} itself; give only the other"
         )
-    named = {k: v for k, v in given.items() if k in NAMED_FIELDS}
-    vehicle = given.pop("vehicle", None)
+    by_owner: dict[str, dict[str, Any]] = {"run": {}, "mpc": {}, "vehicle": {}}
+    for key, v in given.items():
+        by_owner[declared_[key].owner][declared_[key].name] = v
+    vehicle = by_owner["vehicle"].pop("model", None)
     if vehicle is not None:
-        todo = tuple(_with_vehicle(s, vehicle, words.get("vehicle", "vehicle")) for s in todo)
+        todo = tuple(
+            _with_vehicle(s, vehicle, word(declared_["vehicle.model"], caller)) for s in todo
+        )
     try:
-        mpc_changes = {k: given[k] for k in MPC_FIELDS if k in given}
-        if mpc_changes:
-            todo = tuple(s.with_mpc(**mpc_changes) for s in todo)
-        over = dict(base_run) | {k: v for k, v in given.items() if k not in MPC_FIELDS}
-        settings = make_settings(over)
+        if by_owner["mpc"]:
+            todo = tuple(s.with_mpc(**by_owner["mpc"]) for s in todo)
+        settings = make_settings(dict(base_run) | by_owner["run"])
     except QuadmpcError as exc:
-        raise _reworded(exc, named, words) from None
-    if settings.controller != "mpc":
-        bad = [k for k in MPC_ONLY_FIELDS if k in given]
-        if bad:
-            raise ConfigError(
-                f"{words.get(bad[0], bad[0])} does not apply to controller {settings.controller} "
-                "(the horizon, thrust set and QP solver are the built-in MPC's); leave it out"
-            )
-        if swept is not None:
-            raise ConfigError(
-                f"{swept_name} sweeps the MPC's horizon {swept}, which controller "
-                f"{settings.controller} does not have (its runs would all be the same); run "
-                "pulse instead"
-            )
-    for s in todo:
-        if settings.controller == "mpc" and s.mpc.constraint == "cone":
-            for key, why in (("facets", "has no facets"), ("solver", "runs on Clarabel")):
-                if key in given:
-                    raise ConfigError(
-                        f"{words.get(key, key)} does not apply to constraint cone (the cone "
-                        f"{why}); leave it out"
-                    )
+        raise worded(exc) from None
+    for s in named:  # a run option that does not apply is refused: it would have no effect
+        for sc in todo:
+            why = not_applied_because(s, settings.controller, sc.mpc.constraint)
+            if why is not None:
+                raise ConfigError(f"{word(s, caller)} does not apply to {why}; leave it out")
+    if swept is not None and settings.controller != "mpc":
+        raise ConfigError(
+            f"{swept_name} sweeps the MPC's horizon {declared_[swept].name}, which controller "
+            f"{settings.controller} does not have (its runs would all be the same); run pulse "
+            "instead"
+        )
     for s in todo:  # every configuration checked before anything runs
         try:
             validate(s, settings)
         except QuadmpcError as exc:
             if isinstance(exc, SimulationError):
                 raise
-            raise _reworded(exc, named, words) from None
+            raise worded(exc) from None
     where = f"controller {settings.controller}" if settings.controller != "mpc" else "the cone"
     lines: dict[str, str] = {}
     for s in todo:
@@ -199,13 +180,13 @@ def plan(
 
 def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
     """The scenario flown on vehicle ``model`` (a built-in's name or an MJCF file; replaces
-    the scenario's ``[vehicle] model``)."""
+    the scenario's ``[vehicle] model``); an error about it names it ``word``."""
     from dataclasses import replace
 
     try:
         v = replace(sc.conditions.vehicle, model=model)
-    except QuadmpcError as exc:
-        raise ConfigError(str(exc).replace("vehicle.model", word, 1)) from None
+    except ConfigError as exc:
+        raise (exc.named(word) if exc.field == "vehicle.model" else exc) from None
     return replace(sc, conditions=replace(sc.conditions, vehicle=v))
 
 
@@ -221,13 +202,14 @@ def _vehicle_notices(todo: tuple[Scenario, ...], settings: RunSettings) -> list[
 
 
 def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
-    """:func:`run`'s keywords as fields; an unknown keyword is a ConfigError listing them."""
-    unknown = sorted(set(settings) - set(SETTINGS))
+    """:func:`run`'s keywords by setting key; an unknown keyword is a ConfigError listing them."""
+    keywords = by_keyword(run_settings())
+    unknown = sorted(set(settings) - set(keywords))
     if unknown:
         raise ConfigError(
-            f"run() got an unknown setting {unknown[0]!r}; the settings are " + ", ".join(SETTINGS)
+            f"run() got an unknown setting {unknown[0]!r}; the settings are " + ", ".join(keywords)
         )
-    return {SETTINGS[k]: v for k, v in settings.items()}
+    return {keywords[k].key: v for k, v in settings.items()}
 
 
 def _as_config_error(exc: QuadmpcError) -> QuadmpcError:

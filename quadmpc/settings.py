@@ -52,6 +52,7 @@ __all__ = [
     "reference_rows",
     "reworded",
     "run_options",
+    "setting_of",
     "tags",
     "toml_path",
 ]
@@ -261,7 +262,7 @@ def not_applied_because(s: Setting, controller: str, constraint: str | None = No
         whose = "the built-in MPC" if ctrls == ("mpc",) else "controller " + " and ".join(ctrls)
         return f"controller {controller} (a setting of {whose})"
     if not applies(s, controller, constraint):
-        return f"constraint {constraint} (a setting of {' and '.join(sets or ())})"
+        return f"constraint {constraint} (a setting of the {' and '.join(sets or ())} sets)"
     return None
 
 
@@ -340,12 +341,19 @@ def _parse_number(option: str, kind: str) -> Callable[[str], Any]:
 def reworded(exc: ConfigError, settings: Iterable[Setting], caller: Caller) -> ConfigError:
     """``exc`` with its field named in ``caller``'s words when it is about one of
     ``settings`` (``exc.owner``, ``exc.field``); otherwise ``exc`` itself."""
+    s = setting_of(exc, settings)
+    return exc if s is None else exc.named(word(s, caller))
+
+
+def setting_of(exc: ConfigError, settings: Iterable[Setting]) -> Setting | None:
+    """The setting among ``settings`` that ``exc`` is about (its ``owner`` and ``field``, or a
+    ``field`` that is the setting's key, ``"vehicle.model"``), None when none."""
     if exc.field is None:
-        return exc
+        return None
     for s in settings:
-        if s.name == exc.field and s.owner == exc.owner:
-            return exc.named(word(s, caller))
-    return exc
+        if (s.name == exc.field and s.owner == exc.owner) or s.key == exc.field:
+            return s
+    return None
 
 
 # ------------------------------------------------------------------ docs

@@ -24,8 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
-from quadmpc.mpc.config import FACETS_RANGE
-from quadmpc.mpc.errors import QuadmpcError, SimulationError
+from quadmpc.mpc.errors import ConfigError, QuadmpcError, SimulationError
 from quadmpc.sim.output.serve import DEFAULT_BIND, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.scenarios import Scenario
@@ -110,86 +109,13 @@ def _parser() -> argparse.ArgumentParser:
         nargs="?",
         help="one of: " + ", ".join(PAPER + SWEEPS) + " (optional with --config)",
     )
-    # None defaults: the TOML file's [run] value wins over the built-in default, the command
-    # line over both; the help shows the built-in default.
-    run.add_argument(
-        "--mode", choices=("ideal", "full"), default=None, help="plant mode (default: full)"
-    )
-    run.add_argument(
-        "--preview",
-        action="store_true",
-        default=None,
-        help="the MPC sees the future reference r_d(k+1..k+N) (default: off, as in the paper)",
-    )
-    run.add_argument(
-        "--N",
-        type=_positive_int("--N"),
-        help="prediction horizon (default: the scenario's; 70 in the paper's scenarios)",
-    )
-    run.add_argument(
-        "--M",
-        type=_positive_int("--M"),
-        help="control horizon (default: the scenario's; 10 in the paper's scenarios)",
-    )
-    run.add_argument(
-        "--solver", choices=("piqp", "daqp"), default=None, help="QP backend (default: piqp)"
-    )
-    run.add_argument(
-        "--constraint",
-        choices=("pyramid", "circumscribed", "cone"),
-        default=None,
-        help="the thrust set the MPC enforces (default: the scenario's; pyramid, the paper's)",
-    )
-    run.add_argument(
-        "--facets",
-        type=_int_in("--facets", *FACETS_RANGE),
-        default=None,
-        help="faces of the pyramid, 3-64 (default: the scenario's; 4, the paper's)",
-    )
-    run.add_argument(
-        "--tilt-margin",
-        type=float,
-        default=None,
-        metavar="DEG",
-        help="the MPC enforces phi_max - DEG (default: 0)",
-    )
-    run.add_argument(
-        "--controller",
-        default=None,
-        metavar="SPEC",
-        help="outer loop: mpc (the paper's), px4 (PX4's position controller), se3 (the "
-        "geometric SE(3) controller), or your own as package.module:factory or "
-        "path/to/file.py:factory; the baselines take none of --N, --M, --constraint, "
-        "--facets, --tilt-margin, --solver (default: mpc)",
-    )
-    run.add_argument(
-        "--px4-rate",
-        type=float,
-        default=None,
-        metavar="HZ",
-        help="rate of PX4's controller, 20-500 Hz, a whole number of 1 ms steps (default: 50)",
-    )
-    run.add_argument(
-        "--px4-feedforward",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="give PX4 the reference's velocity and acceleration with its position "
-        "(default: with --preview)",
-    )
-    run.add_argument(
-        "--rotor-lag",
-        type=float,
-        default=None,
-        metavar="TAU",
-        help="first-order rotor lag [s], full mode only (default: none)",
-    )
-    run.add_argument(
-        "--vehicle",
-        default=None,
-        metavar="NAME|FILE.xml",
-        help="the vehicle: quadrotor (default), x2, cf2, hexa, or an MJCF file keeping the "
-        "vehicle contract (see 'quadmpc vehicle')",
-    )
+    # the run options, from the settings' declarations (quadmpc.settings); None defaults: the
+    # TOML file's [run] value wins over the built-in default, the command line over both; the
+    # help shows the built-in default
+    from quadmpc import _api
+    from quadmpc.settings import add_arguments
+
+    add_arguments(run, _api.run_settings())
     run.add_argument("--config", type=Path, help="user scenario (TOML)")
     run.add_argument(
         "--out", type=Path, default=Path("results"), help="output folder (default: results)"
@@ -517,8 +443,8 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
 
     try:
         model = VehicleConfig(model=args.vehicle).model
-    except QuadmpcError as exc:  # name the command's argument, not the scenario key
-        raise QuadmpcError(str(exc).replace("vehicle.model", "the vehicle", 1)) from None
+    except ConfigError as exc:  # name the command's argument, not the scenario key
+        raise (exc.named("the vehicle") if exc.field == "vehicle.model" else exc) from None
     vp = nominal_params(model=model)
     for line in vp.notices:
         warnings.warn(line, stacklevel=1)
@@ -619,47 +545,6 @@ def cmd_list() -> int:
     return 0
 
 
-CLI_OPTIONS = {
-    "N": "--N",
-    "M": "--M",
-    "constraint": "--constraint",
-    "facets": "--facets",
-    "tilt_margin_deg": "--tilt-margin",
-    "solver": "--solver",
-    "rotor_lag_tau": "--rotor-lag",
-    "mode": "--mode",
-}
-"""The run settings the command line sets: field (as messages name it) -> option."""
-
-
-def _given(args: argparse.Namespace) -> dict[str, Any]:
-    """The run settings given on the command line, by field name (see CLI_OPTIONS)."""
-    values = {
-        "N": args.N,
-        "M": args.M,
-        "constraint": args.constraint,
-        "facets": args.facets,
-        "tilt_margin_deg": args.tilt_margin,
-        "solver": args.solver,
-        "rotor_lag_tau": args.rotor_lag,
-        "mode": args.mode,
-    }
-    return {k: v for k, v in values.items() if v is not None}
-
-
-CLI_WORDS = {
-    **CLI_OPTIONS,
-    "controller": "--controller",
-    "px4_rate_hz": "--px4-rate",
-    "px4_feedforward": "--px4-feedforward",
-    "preview": "--preview",
-    "config": "--config",
-    "vehicle": "--vehicle",
-}
-"""How messages name each field on the command line (Python's :func:`quadmpc.run` names its
-keyword instead)."""
-
-
 def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[str]]:
     """The runs of ``quadmpc run`` and their settings, resolved from the scenario (or file) and
     the options, and validated, without running anything; QuadmpcError (exit 2) for bad input.
@@ -673,6 +558,7 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[
     never from the options.
     """
     from quadmpc import _api
+    from quadmpc.settings import keyword_of, run_options
 
     if args.config is not None:
         if args.scenario is not None:
@@ -686,14 +572,8 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[
         )
     else:
         source = args.scenario
-    given = _given(args) | {
-        "preview": args.preview,
-        "controller": args.controller,
-        "px4_rate_hz": args.px4_rate,
-        "px4_feedforward": args.px4_feedforward,
-        "vehicle": getattr(args, "vehicle", None),
-    }
-    return _api.plan(source, given, CLI_WORDS)
+    given = {s.key: getattr(args, keyword_of(s)) for s in run_options(_api.run_settings())}
+    return _api.plan(source, given, "cli")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

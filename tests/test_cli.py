@@ -96,7 +96,7 @@ def test_config_toml_reruns_the_same_run(tmp_path, short_toml):
     [
         (["run", "hover"], "unknown scenario 'hover'"),
         (["run", "pulse", "--N", "5"], r"N \(prediction horizon\) must be >= M = 10, got 5"),
-        (["run", "pulse", "--M", "0"], "--M must be >= 1"),
+        (["run", "pulse", "--M", "0"], r"--M \(control horizon\) must be >= 1, got 0"),
         (["run", "pulse", "--N", "abc"], "--N must be an integer"),
         (["run", "pulse", "--rotor-lag", "-1"], r"--rotor-lag must be in \(0, 1\] s"),
         (["run", "pulse", "--rotor-lag", "1e6"], r"--rotor-lag must be in \(0, 1\] s"),

@@ -635,7 +635,7 @@ def test_px4_rate_and_feed_forward_in_toml_and_cli(tmp_path, capsys):
         (["--px4-rate", "600"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got 600.0"),
         (["--px4-rate", "nan"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got nan"),
         (["--px4-rate", "30"], "px4_rate_hz (--px4-rate) = 30 Hz: its period 0.0333333 s must"),
-        (["--px4-rate", "fast"], "argument --px4-rate: invalid float value: 'fast'"),
+        (["--px4-rate", "fast"], "argument --px4-rate: --px4-rate must be a number, got 'fast'"),
     ],
 )
 def test_bad_px4_rate_is_one_line_exit_2_and_keeps_earlier_results(tmp_path, argv, message):

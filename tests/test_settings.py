@@ -106,7 +106,7 @@ def test_applies_is_one_rule_of_controllers_and_thrust_sets():
     assert not S.applies(t["sides"], "px4", "pyramid")
     assert S.applies(t["shape"], "px4", "cone") and S.applies(t["margin_deg"], "my.mod:f")
     assert S.not_applied_because(t["sides"], "mpc", "cone") == (
-        "constraint cone (a setting of pyramid)"
+        "constraint cone (a setting of the pyramid sets)"
     )
     assert S.not_applied_because(t["sides"], "se3", "cone") == (
         "controller se3 (a setting of the built-in MPC)"

@@ -181,8 +181,8 @@ def _resolve_model(model: object) -> str | None:
         model = os.fspath(model)
     if not isinstance(model, str) or not model:
         raise ConfigError(
-            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
-            f"FILE.xml, got {model!r}"
+            f"must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file FILE.xml, got {model!r}",
+            field="vehicle.model",
         )
     if model == DEFAULT_VEHICLE:
         return None

@@ -45,7 +45,9 @@ from quadmpc.attitude.mrp import mrp_from_quat
 from quadmpc.attitude.setpoint import force_setpoint
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.mpc.errors import ConfigError
+from quadmpc.mpc.qp import QP_SOLVERS
 from quadmpc.mpc.validate import as_float, is_real
+from quadmpc.settings import declare, owner
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.estimator import KalmanFilter
@@ -88,6 +90,12 @@ def whole_multiple(name: str, slow: float, fast: float) -> int:
     return int(n)
 
 
+def _bad(name: str, detail: str) -> ConfigError:
+    """The error about RunSettings' field ``name``; ``detail`` is what follows the name."""
+    return ConfigError(detail, field=name, owner="run")
+
+
+@owner("run")
 @dataclass(frozen=True)
 class RunSettings:
     """How a scenario is run (everything but the scenario itself).
@@ -128,23 +136,89 @@ class RunSettings:
         too), else not. Controller px4 only.
     """
 
-    mode: str = "full"
-    preview: bool = False
-    solver: str = "piqp"
-    controller: str = "mpc"
+    mode: str = declare(
+        "full",
+        doc="plant mode: ideal (the paper's point mass) or full (attitude and rotors)",
+        kind="choice",
+        choices=MODES,
+        option="mode",
+        help="plant mode (default: full)",
+    )
+    preview: bool = declare(
+        False,
+        doc="the MPC sees the future reference r_d(k+1..k+N)",
+        kind="bool",
+        option="preview",
+        help="the MPC sees the future reference r_d(k+1..k+N) (default: off, as in the paper)",
+    )
+    solver: str = declare(
+        "piqp",
+        doc="QP backend of the MPC (the cone runs on Clarabel)",
+        kind="choice",
+        choices=QP_SOLVERS,
+        option="solver",
+        controllers=("mpc",),
+        constraints=("pyramid", "circumscribed"),
+        tag="{}",
+        tag_order=50,
+        help="QP backend (default: piqp)",
+    )
+    controller: str = declare(
+        "mpc",
+        doc="outer loop: mpc, px4, se3, or package.module:factory / file.py:factory",
+        kind="str",
+        option="controller",
+        metavar="SPEC",
+        help="outer loop: mpc (the paper's), px4 (PX4's position controller), se3 (the "
+        "geometric SE(3) controller), or your own as package.module:factory or "
+        "path/to/file.py:factory; the others take none of the built-in MPC's options "
+        "(default: mpc)",
+    )
     controller_options: tuple[tuple[str, Any], ...] = ()
-    inner_dt: float = 0.001
-    physics_dt: float | None = None
-    rotor_lag_tau: float | None = None
+    inner_dt: float = declare(
+        0.001, doc="inner attitude-loop period; Ts a whole multiple", unit="s", range="[1e-5, 0.05]"
+    )
+    physics_dt: float | None = declare(
+        None, doc="physics step (None: the model's)", unit="s", range="[1e-5, 0.05]"
+    )
+    rotor_lag_tau: float | None = declare(
+        None,
+        doc="first-order rotor lag, mode full only (None: none)",
+        unit="s",
+        range=f"(0, {ROTOR_LAG_MAX:g}]",
+        option="rotor-lag",
+        tag="lag{}",
+        tag_order=60,
+        metavar="TAU",
+        help="first-order rotor lag [s], full mode only (default: none)",
+    )
     gains: AttitudeGains = field(default_factory=AttitudeGains)
-    px4_rate_hz: float | None = None
-    px4_feedforward: bool | None = None
+    px4_rate_hz: float | None = declare(
+        None,
+        doc="rate of PX4's controller, a whole number of inner-loop periods (None: 50 Hz)",
+        unit="Hz",
+        range="[20, 500]",
+        option="px4-rate",
+        controllers=("px4",),
+        metavar="HZ",
+        help="rate of PX4's controller, 20-500 Hz, a whole number of 1 ms steps (default: 50)",
+    )
+    px4_feedforward: bool | None = declare(
+        None,
+        doc="give PX4 the reference's velocity and acceleration (None: as preview)",
+        kind="bool",
+        option="px4-feedforward",
+        controllers=("px4",),
+        help="give PX4 the reference's velocity and acceleration with its position "
+        "(default: with --preview)",
+    )
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
-            raise ConfigError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.solver not in ("piqp", "daqp"):
-            raise ConfigError(f"solver must be one of piqp, daqp, got {self.solver!r}")
+            raise _bad("mode", f"must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.solver not in QP_SOLVERS:
+            names = ", ".join(QP_SOLVERS)
+            raise _bad("solver", f"must be one of {names}, got {self.solver!r}")
         object.__setattr__(self, "controller", resolve_spec(self.controller))
         opts = self.controller_options
         if isinstance(opts, dict):
@@ -155,28 +229,29 @@ class RunSettings:
             raise ConfigError("controller_options must be a table of keyword arguments")
         object.__setattr__(self, "controller_options", opts)
         if not isinstance(self.preview, bool):
-            raise ConfigError(f"preview must be true or false, got {self.preview!r}")
+            raise _bad("preview", f"must be true or false, got {self.preview!r}")
         for name in ("inner_dt", "physics_dt"):
             v = getattr(self, name)
             if v is None and name == "physics_dt":
                 continue
             if not is_real(v) or not math.isfinite(v):
-                raise ConfigError(f"{name} must be a finite time in s, got {v!r}")
+                raise _bad(name, f"must be a finite time in s, got {v!r}")
             if not MIN_STEP <= v <= 0.05:
-                raise ConfigError(f"{name} must be in [{MIN_STEP:g}, 0.05] s, got {v}")
+                raise _bad(name, f"must be in [{MIN_STEP:g}, 0.05] s, got {v}")
             object.__setattr__(self, name, as_float(v))  # numpy's numbers by value
         if not isinstance(self.gains, AttitudeGains):
             raise ConfigError("gains must be an AttitudeGains")
         if self.rotor_lag_tau is not None:
             tau = self.rotor_lag_tau
             if not is_real(tau) or not math.isfinite(tau):
-                raise ConfigError(f"rotor_lag_tau must be a finite time in s, got {tau!r}")
+                raise _bad("rotor_lag_tau", f"must be a finite time in s, got {tau!r}")
             if not 0.0 < tau <= ROTOR_LAG_MAX:
-                raise ConfigError(f"rotor_lag_tau must be in (0, {ROTOR_LAG_MAX:g}] s, got {tau}")
+                raise _bad("rotor_lag_tau", f"must be in (0, {ROTOR_LAG_MAX:g}] s, got {tau}")
             object.__setattr__(self, "rotor_lag_tau", as_float(tau))
         if self.rotor_lag_tau is not None and self.mode == "ideal":
-            raise ConfigError(
-                "rotor_lag_tau applies to mode full only (ideal mode has no rotors in the loop)"
+            raise _bad(
+                "rotor_lag_tau",
+                "applies to mode full only (ideal mode has no rotors in the loop)",
             )
         self._check_px4()
 

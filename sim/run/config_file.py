@@ -57,6 +57,7 @@ from quadmpc.attitude.control import AttitudeGains
 from quadmpc.mpc.config import G_RANGE, MASS_RANGE, MPCConfig
 from quadmpc.mpc.errors import ConfigError
 from quadmpc.mpc.validate import finite_number
+from quadmpc.settings import Setting, declared, reworded, toml_key
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.bundle import Conditions
 from quadmpc.sim.conditions.estimator import KalmanConfig
@@ -105,9 +106,18 @@ _FILE_KEYS = {"path", "smoothing_m"}
 # mass and g come from the MJCF, preview from [run]; the tilt limit is given in degrees
 # mass and g are the MPC's own model (default: the MJCF's nominal values), preview from [run];
 # the tilt limit is given in degrees
-_MPC_KEYS = ({f.name for f in fields(MPCConfig)} - {"phi_max", "preview"}) | {"phi_max_deg"}
-_RUN_KEYS = {"mode", "preview", "solver", "controller", "inner_dt", "physics_dt", "rotor_lag_tau"}
-_RUN_KEYS |= {"px4_rate_hz", "px4_feedforward"}  # controller px4 only
+SOURCE = "config"
+"""The field of an error about the scenario file itself (it cannot be read): ``--config`` on
+the command line, ``scenario`` from Python."""
+
+
+def _keys(owner: type) -> dict[str, Setting]:
+    """The keys of an owner's TOML table (:func:`quadmpc.settings.toml_key`) -> setting."""
+    return {toml_key(s): s for s in declared(owner) if toml_key(s) is not None}  # type: ignore[misc]
+
+
+_MPC_KEYS = _keys(MPCConfig)  # mpc.phi_max_deg in degrees; preview comes from [run]
+_RUN_KEYS = _keys(RunSettings)  # px4_rate_hz, px4_feedforward: controller px4 only
 _ATT_KEYS = {"wn", "zeta", "gyro_compensation"}
 
 
@@ -222,9 +232,13 @@ def load(path: Path) -> tuple[Scenario, dict[str, Any]]:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigError(f"--config: cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(
+            f": cannot read {path}: {exc.strerror}", field=SOURCE, name="--config"
+        ) from None
     except UnicodeDecodeError:
-        raise ConfigError(f"--config: {path} is not UTF-8 text (TOML files are UTF-8)") from None
+        raise ConfigError(
+            f": {path} is not UTF-8 text (TOML files are UTF-8)", field=SOURCE, name="--config"
+        ) from None
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -321,7 +335,7 @@ def from_dict(
         m = d["mpc"]
         if not isinstance(m, dict):
             raise ConfigError("[mpc] must be a table")
-        _unknown("[mpc]", m, _MPC_KEYS)
+        _unknown("[mpc]", m, set(_MPC_KEYS))
         mc = dict(m)
         if "f_min" in mc or "f_max" in mc:
             changes["mpc_limits_given"] = True
@@ -349,7 +363,7 @@ def from_dict(
         try:
             changes["mpc"] = replace(sc.mpc, **mc)
         except ConfigError as exc:  # MPCConfig names its field; the file's key is mpc.<key>
-            raise ConfigError(_mpc_key(str(exc))) from None
+            raise reworded(exc, declared(MPCConfig), "file") from None
     # the file's stem, made a valid folder name, unless the file names the run
     name = d["name"] if "name" in d else re.sub(r"[^A-Za-z0-9._-]", "-", stem)
     if not isinstance(name, str):
@@ -363,7 +377,7 @@ def from_dict(
     if "run" in d:
         if not isinstance(d["run"], dict):
             raise ConfigError("[run] must be a table")
-        _unknown("[run]", d["run"], _RUN_KEYS)
+        _unknown("[run]", d["run"], set(_RUN_KEYS))
         overrides.update(d["run"])
         if "controller" in overrides:
             # a file path in the spec is relative to the scenario file
@@ -397,17 +411,6 @@ def _frozen(v: Any) -> Any:
     if isinstance(v, list):
         return tuple(_frozen(x) for x in v)
     return v
-
-
-def _mpc_key(message: str) -> str:
-    """An MPCConfig message with its field named as the TOML key (``facets`` -> ``mpc.facets``,
-    ``phi_max`` -> ``mpc.phi_max_deg``); a message that names no field is kept."""
-    head = message.split(" ", 1)[0]
-    if head == "phi_max":
-        return "mpc.phi_max_deg" + message[len(head) :]
-    if head.split("[", 1)[0] in _MPC_KEYS:
-        return "mpc." + message
-    return message
 
 
 def _table(d: dict[str, Any], name: str, allowed: set[str]) -> dict[str, Any]:

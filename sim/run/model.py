@@ -104,20 +104,24 @@ def vehicle_files(model: str | None = None) -> tuple[Path, Path]:
     if model is None or model == DEFAULT_VEHICLE:
         return VEHICLE_XML, SCENE_XML
     if not isinstance(model, str) or not model:
-        raise ConfigError(f"vehicle.model must be a vehicle name or an MJCF file, got {model!r}")
+        raise _bad_model(f"must be a vehicle name or an MJCF file, got {model!r}")
     if model in BUILTIN_VEHICLES:
         folder = MODELS_ROOT / model
         return folder / f"{model}.xml", folder / "scene.xml"
     path = Path(model)
     if path.suffix.lower() != ".xml":
-        raise ConfigError(
-            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
-            f"FILE.xml, got {model!r}"
+        raise _bad_model(
+            f"must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file FILE.xml, got {model!r}"
         )
     resolve_path("vehicle.model", path)  # a loop of links is one, not a missing file
     if not path.is_file():
-        raise ConfigError(f"vehicle.model: no such MJCF file {model!r}")
+        raise _bad_model(f": no such MJCF file {model!r}")
     return path, path
+
+
+def _bad_model(detail: str) -> ConfigError:
+    """An error about ``vehicle.model`` (``--vehicle``); ``detail`` follows the name."""
+    return ConfigError(detail, field="vehicle.model")
 
 
 def vehicle_label(model: str | None) -> str:

@@ -2,22 +2,13 @@
 
 A run (and its folder) is named ``<scenario>[-<tags>]-<mode>[-preview][-<controller>]``.
 ``<scenario>`` is the scenario's own name (a paper scenario's, or a scenario file's ``name`` /
-file stem); the tags name, in this order, each setting a run can change from the command line
-(``quadmpc run --N ... --rotor-lag``) or from the same keys of a scenario file, when its value
-differs from the default (which is every paper scenario's):
-
-========================  ==================  ======================================
-setting                   default             tag
-========================  ==================  ======================================
-``vehicle.model``         ``"quadrotor"``     the built-in's name (``x2``), or a file's
-                                              ``<stem>_<digest>``
-``mpc.N``, ``mpc.M``      70, 10              ``N<N>-M<M>`` (both, as the sweeps)
-``mpc.constraint``        ``"pyramid"``       ``circumscribed`` / ``cone``
-``mpc.facets``            4                   ``f<facets>`` (not with the cone)
-``mpc.tilt_margin_deg``   0                   ``margin<deg>``
-``run.solver``            ``"piqp"``          ``daqp`` (not with the cone)
-``run.rotor_lag_tau``     none                ``lag<tau>``
-========================  ==================  ======================================
+file stem). Then comes the vehicle's tag, when it is not the default quadrotor: a built-in's
+name (``x2``), or a file's ``<stem>_<digest>``. The other tags are declared with the settings
+they name (the ``tag`` of :func:`quadmpc.settings.declare`, in its ``tag_order``): each setting
+a run can change from the command line (``quadmpc run --N ... --rotor-lag``) or from the same
+keys of a scenario file adds its tag when its value differs from the declared default (which
+is every paper scenario's): ``N<N>-M<M>`` (``mpc.N``, ``mpc.M``, both, as the sweeps),
+``circumscribed`` / ``cone``, ``f<facets>``, ``margin<deg>``, ``daqp``, ``lag<tau>``.
 
 A setting that does not apply to the run is never in its name: PX4's position controller
 (``controller = "px4"``) has no horizon, thrust set, cost weights or QP solver, and the cone
@@ -39,11 +30,12 @@ from __future__ import annotations
 import functools
 import hashlib
 import re
-from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
 from quadmpc.mpc.config import MPCConfig
+from quadmpc.settings import Setting, applies, tags, toml_path
+from quadmpc.settings import declared as settings_of
 
 __all__ = ["DEFAULT_MPC", "DIGEST_CHARS", "not_applicable", "run_name", "run_tags", "vehicle_tag"]
 
@@ -53,28 +45,21 @@ share them with odds of about 1 in 4e9)."""
 
 DEFAULT_MPC = MPCConfig()
 """The MPC settings the tags are taken against: the paper's (Sec. 4), every paper scenario's
-horizons and thrust set."""
-
-_MPC_ONLY = ("N", "M", "constraint", "facets", "tilt_margin_deg", "mu", "rho")
-"""MPCConfig fields that only the MPC uses (PX4's controller reads mass, g, ts and the limits)."""
+horizons and thrust set (the declared defaults of :class:`MPCConfig`)."""
 
 
-def _default(settings: Any, name: str) -> Any:
-    """The declared default of a ``RunSettings`` field (read from the dataclass itself)."""
-    f = {f.name: f for f in fields(settings)}[name]
-    return f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
-
-
-def number(v: float) -> str:
-    """A number for a name: ``2`` for 2.0, else the shortest text that reads back exactly."""
-    v = float(v)
-    short = format(v, "g")
-    return short if float(short) == v else repr(v)
+def _values(mpc: MPCConfig, run: Any) -> tuple[tuple[Setting, ...], dict[str, Any]]:
+    """The declared settings of the scenario's MPC and of the run's settings (``run`` is a
+    RunSettings: its class is its owner) and their values, by key (``mpc.N``)."""
+    declared = settings_of(MPCConfig, type(run))
+    owner = {"mpc": mpc, "run": run}
+    return declared, {s.key: getattr(owner[s.owner], s.name) for s in declared}
 
 
 def not_applicable(mpc: MPCConfig, settings: Any) -> list[tuple[str, Any]]:
     """The settings, as ``(TOML key, value)``, that differ from the default and that this run
-    ignores: every MPC-only one (and the solver) under PX4's controller; facets under the cone.
+    ignores (:func:`quadmpc.settings.applies`: every MPC-only one and the solver under another
+    controller, facets and the solver under the cone).
 
     Parameters
     ----------
@@ -83,38 +68,21 @@ def not_applicable(mpc: MPCConfig, settings: Any) -> list[tuple[str, Any]]:
     settings : RunSettings
         How it is run (controller, solver).
     """
-    out: list[tuple[str, Any]] = []
-    solver_changed = settings.solver != _default(settings, "solver")
-    if settings.controller != "mpc":
-        for name in _MPC_ONLY:
-            if getattr(mpc, name) != getattr(DEFAULT_MPC, name):
-                out.append((f"mpc.{name}", getattr(mpc, name)))
-        if solver_changed:
-            out.append(("run.solver", settings.solver))
-        return out
-    if mpc.constraint == "cone" and mpc.facets != DEFAULT_MPC.facets:
-        out.append(("mpc.facets", mpc.facets))  # (a QP solver with the cone is an error)
-    return out
+    declared, values = _values(mpc, settings)
+    return [
+        (path, values[s.key])
+        for s in declared
+        if (path := toml_path(s)) is not None
+        and values[s.key] != s.default
+        and not applies(s, settings.controller, mpc.constraint)
+    ]
 
 
 def run_tags(mpc: MPCConfig, settings: Any) -> list[str]:
-    """The tags of a run's name (module docstring), in order; empty for the defaults."""
-    tags: list[str] = []
-    d = DEFAULT_MPC
-    if settings.controller == "mpc":
-        if (mpc.N, mpc.M) != (d.N, d.M):
-            tags.append(f"N{mpc.N}-M{mpc.M}")
-        if mpc.constraint != d.constraint:
-            tags.append(mpc.constraint)
-        if mpc.constraint != "cone" and mpc.facets != d.facets:
-            tags.append(f"f{mpc.facets}")
-        if mpc.tilt_margin_deg != d.tilt_margin_deg:
-            tags.append(f"margin{number(mpc.tilt_margin_deg)}")
-        if mpc.constraint != "cone" and settings.solver != _default(settings, "solver"):
-            tags.append(settings.solver)
-    if settings.rotor_lag_tau is not None:
-        tags.append(f"lag{number(settings.rotor_lag_tau)}")
-    return tags
+    """The tags of a run's name (module docstring), in order; empty for the defaults: each
+    declared setting's ``tag`` (:func:`quadmpc.settings.tags`)."""
+    declared, values = _values(mpc, settings)
+    return tags(declared, values, settings.controller, mpc.constraint)
 
 
 def vehicle_tag(scenario: Any) -> list[str]:

@@ -20,8 +20,9 @@ from quadmpc.mpc.errors import ConfigError
 
 def _loop(name: str, path: Path) -> ConfigError:
     return ConfigError(
-        f"{name}: {path}: a loop of symbolic links (it leads, link after link, back to itself, "
-        "never to a file or folder)"
+        f": {path}: a loop of symbolic links (it leads, link after link, back to itself, "
+        "never to a file or folder)",
+        field=name,
     )
 
 
@@ -54,13 +55,15 @@ def resolve_path(name: str, path: str | os.PathLike[str], base: Path | None = No
             raise _loop(name, p) from None
         # anything else (a missing file, a folder that cannot be read) is its reader's to name
     except ValueError:  # an embedded NUL byte
-        raise ConfigError(f"{name}: {str(p)!r} is not a file path (it holds a NUL byte)") from None
+        raise ConfigError(
+            f": {str(p)!r} is not a file path (it holds a NUL byte)", field=name
+        ) from None
     try:
         return p.resolve()
     except RuntimeError:  # Python <= 3.12: a loop (that appeared after the stat above)
         raise _loop(name, p) from None
     except OSError as exc:
-        raise ConfigError(f"{name}: cannot resolve {p}: {exc.strerror or exc}") from None
+        raise ConfigError(f": cannot resolve {p}: {exc.strerror or exc}", field=name) from None
 
 
 def check_out(out: str | os.PathLike[str], name: str = "--out") -> Path:
