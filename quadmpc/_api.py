@@ -19,7 +19,6 @@ from quadmpc.settings import (
     Caller,
     Setting,
     by_keyword,
-    declared,
     not_applied_because,
     reworded,
     run_options,
@@ -39,14 +38,11 @@ SWEEPS = ("sweep-N", "sweep-M")
 
 
 def run_settings() -> tuple[Setting, ...]:
-    """The declared settings of a run (:mod:`quadmpc.settings`): RunSettings', the MPC's and
-    the vehicle's, in that order; the run options among them are :func:`run`'s keywords and
-    ``quadmpc run``'s options."""
-    from quadmpc.mpc.config import MPCConfig
-    from quadmpc.sim.conditions.vehicle import VehicleConfig
-    from quadmpc.sim.run.cascade import RunSettings
+    """The declared settings of a run (:func:`quadmpc.sim.run.config_file.run_settings`): the
+    run options among them are :func:`run`'s keywords and ``quadmpc run``'s options."""
+    from quadmpc.sim.run.config_file import run_settings
 
-    return declared(RunSettings, MPCConfig, VehicleConfig)
+    return run_settings()
 
 
 # ------------------------------------------------------------------ resolving a configuration

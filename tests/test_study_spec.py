@@ -90,6 +90,12 @@ BAD = [
     ('"mpc.N" = []', "grid 'mpc.N' must be a non-empty list"),
     ('"duration.x" = [1]', "'duration' is a value, not a table"),
     ('"run.mode" = ["ideal", "fast"]', "mode must be one of"),
+    # a declared setting that applies to no run (quadmpc.settings.applies): one run per level
+    (
+        '"run.controller" = ["px4"]\n"mpc.N" = [20, 40]',
+        "factor 'mpc.N' does not apply to controller px4 (a setting of the built-in MPC) in any",
+    ),
+    ('"mpc.constraint" = ["cone"]\n"mpc.facets" = [4, 8]', "factor 'mpc.facets' does not apply"),
 ]
 BAD_RANDOM = [
     ('"mpc.phi_max_deg" = { uniform = [10, 6] }', "low <= high"),
@@ -99,6 +105,15 @@ BAD_RANDOM = [
     ('"mpc.phi_max_deg" = { uniform = [60, 95] }', "run 0 (mpc.phi_max_deg = "),
     ('"run.rotor_lag_tau" = { uniform = [0.01, 0.02] }', "rotor_lag_tau applies to mode full"),
 ]
+
+
+def test_a_factor_that_applies_to_some_runs_is_fine(tmp_path):
+    """mpc.N applies to the MPC's runs of a grid over controllers: no error."""
+    p = _file(tmp_path, grid='"run.controller" = ["px4", "mpc"]\n"mpc.N" = [20, 40]')
+    runs = spec.expand(runner.load(str(p)))
+    assert {(r.settings.controller, r.scenario.mpc.N) for r in runs} == {
+        (c, n) for c in ("px4", "mpc") for n in (20, 40)
+    }
 
 
 def _file(tmp_path, grid="", random="", extra=""):

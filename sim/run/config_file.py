@@ -103,9 +103,18 @@ _SHAPES = {
 _POINTS_KEY = {"steps": "steps", "waypoints": "waypoints", "minsnap": "waypoints"}
 """The key of the timed-point list of the shapes that have one."""
 _FILE_KEYS = {"path", "smoothing_m"}
+
+
 # mass and g come from the MJCF, preview from [run]; the tilt limit is given in degrees
 # mass and g are the MPC's own model (default: the MJCF's nominal values), preview from [run];
 # the tilt limit is given in degrees
+def run_settings() -> tuple[Setting, ...]:
+    """The declared settings of a run (:mod:`quadmpc.settings`): RunSettings', the MPC's and
+    the vehicle's, in that order (the run options among them are ``quadmpc run``'s options and
+    ``quadmpc.run``'s keywords; a study's factors address them by their TOML paths)."""
+    return declared(RunSettings, MPCConfig, VehicleConfig)
+
+
 SOURCE = "config"
 """The field of an error about the scenario file itself (it cannot be read): ``--config`` on
 the command line, ``scenario`` from Python."""

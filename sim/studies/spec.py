@@ -863,7 +863,32 @@ def expand(
             progress.update(len(todo), check.checked)
     finally:
         progress.close()
+    if indices is None:
+        _check_factors_apply(study, out)
     return out
+
+
+def _check_factors_apply(study: Study, runs: list[RunSpec]) -> None:
+    """A grid or random factor that is a declared setting (:mod:`quadmpc.settings`, by its TOML
+    path) and applies to none of the runs (an MPC option when every run flies PX4's
+    controller, ``mpc.facets`` when every run has the cone) is a StudyError: its levels would
+    all be the same run."""
+    from quadmpc.settings import applies, by_toml, not_applied_because
+    from quadmpc.sim.run.config_file import run_settings
+
+    declared = by_toml(run_settings())
+    for path in (*study.grid, *study.random):
+        s = declared.get(path)
+        if s is None or not runs:
+            continue
+        if any(applies(s, r.settings.controller, r.scenario.mpc.constraint) for r in runs):
+            continue
+        r = runs[0]
+        why = not_applied_because(s, r.settings.controller, r.scenario.mpc.constraint)
+        raise StudyError(
+            f"study {study.name}: factor {path!r} does not apply to {why} in any run: its "
+            "levels would all be the same run; leave it out"
+        )
 
 
 EAGER_RUNS = 1_000
@@ -934,18 +959,22 @@ class Runs:
 def check_first(study: Study, stream: TextIO | None = None, limit: int | None = None) -> _Checker:
     """Check one run per grid level, then the first ``limit`` runs (default
     :data:`EAGER_RUNS`; with progress on a terminal); a StudyError (nothing has run). The
-    checker returned remembers what it read."""
+    checker returned remembers what it read. When that is every run, a factor that applies to
+    none of them is a StudyError too (:func:`_check_factors_apply`)."""
     n = min(study.total, EAGER_RUNS if limit is None else limit)
     progress = _Progress(n, stream)
     check = _Checker(study, _Reader(study.folder))
+    runs = []
     try:
         for i in first_runs_of_each_level(study):
             check.run(i)
         for i in range(n):
-            check.run(i)
+            runs.append(check.run(i))
             if i % 64 == 0:
                 progress.update(i + 1, check.checked)
         progress.update(n, check.checked)
     finally:
         progress.close()
+    if n == study.total:  # every run seen (a bigger study's later runs may use a factor)
+        _check_factors_apply(study, runs)
     return check
