@@ -4,8 +4,10 @@ A page holds a marker line ``<!-- quadmpc:options -->`` (every ``quadmpc`` comma
 or ``<!-- quadmpc:scenario-keys -->`` (every key a scenario file accepts); the hook replaces
 it with Markdown tables. Each table comes from one small function below (``cli_options``,
 ``scenario_keys``) that reads the declarations the code itself uses (the argparse parsers,
-the config file's key sets and the frozen dataclasses behind them), so that the reference
-cannot disagree with the command; each can be repointed at the settings' declarations alone.
+whose run options are built from the settings' declarations, and for every table of a
+settings owner -- ``[mpc]``, ``[run]``, ``[vehicle]``, the conditions -- the declarations
+themselves, :func:`quadmpc.settings.reference_rows`: key, default, what, range, unit, what it
+applies to), so that the reference cannot disagree with the command.
 """
 
 from __future__ import annotations
@@ -78,44 +80,53 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     from quadmpc.sim.run import config_file as cf
     from quadmpc.sim.run.cascade import RunSettings
 
-    def field_defaults(cls: Any) -> dict[str, Any]:
-        d = {}
-        for f in dataclasses.fields(cls):
-            if f.default is not dataclasses.MISSING:
-                d[f.name] = f.default
-            elif f.default_factory is not dataclasses.MISSING:
-                d[f.name] = f.default_factory()
-        return d
-
     def table(keys: set[str], defaults: dict[str, Any]) -> list[dict[str, str]]:
         return [{"key": k, "default": _toml(defaults.get(k, ""))} for k in sorted(keys)]
 
-    mpc_defaults = field_defaults(MPCConfig)
-    mpc_defaults["phi_max_deg"] = math.degrees(mpc_defaults.pop("phi_max"))
-    run_defaults = field_defaults(RunSettings)
     shapes = []
     for shape in cf._SHAPES:
         shapes.append({"key": f"shape = {_toml(shape)}", "default": "", "keys": _shape_keys(shape)})
-    wind_keys = ({f.name for f in dataclasses.fields(wind.WindConfig)} - {"gusts"}) | {"gust"}
-    est_keys = ({f.name for f in dataclasses.fields(estimator.KalmanConfig)} - {"enabled"}) | {
-        "kind"
-    }
-    est_defaults = field_defaults(estimator.KalmanConfig) | {"kind": "none"}
+    kind = {"key": "kind", "default": '"none"', "what": '`"none"` or `"kalman"`: the filter on'}
     return [
         ("top level", table(cf._TOP, {})),
         ("[reference] (its keys by shape)", shapes),
         ("[[disturbance]]", table({"t_start", "t_end", "force"}, {})),
-        ("[mpc]", table(cf._MPC_KEYS, mpc_defaults)),
-        ("[run]", table(cf._RUN_KEYS, run_defaults)),
+        ("[mpc]", _declared(MPCConfig)),
+        ("[run]", _declared(RunSettings)),
         ("[attitude]", table(cf._ATT_KEYS, {})),
         ("[controller]", [{"key": "(any)", "default": "the factory's keyword arguments"}]),
-        ("[vehicle]", _fields_table(vehicle.VehicleConfig)),
-        ("[wind]", table(wind_keys, field_defaults(wind.WindConfig))),
+        ("[vehicle]", _declared(vehicle.VehicleConfig)),
+        ("[wind]", _declared(wind.WindConfig)),
         ("[[wind.gust]]", table(set(cf._GUST_KEYS), {})),
-        ("[aero]", _fields_table(aero.AeroConfig)),
-        ("[sensors]", _fields_table(sensors.SensorConfig)),
-        ("[estimator]", table(est_keys, est_defaults)),
+        ("[aero]", _declared(aero.AeroConfig)),
+        ("[sensors]", _declared(sensors.SensorConfig)),
+        ("[estimator]", [kind, *_declared(estimator.KalmanConfig)]),
     ]
+
+
+def _declared(cls: Any) -> list[dict[str, str]]:
+    """The keys of a settings owner's table, from its declarations (:mod:`quadmpc.settings`):
+    each key with its default and what it is (doc, unit, range, what it applies to)."""
+    from quadmpc.settings import declared, reference_rows, toml_key
+
+    settings = declared(cls)
+    rows = []
+    for s, r in zip(settings, reference_rows(settings), strict=True):
+        key = toml_key(s)
+        if key is None:
+            continue
+        default, unit = s.default, r["unit"]
+        if key.endswith("_deg") and unit == "rad":  # a file gives the angle in degrees
+            default, unit = round(math.degrees(default), 9), ""
+        what = r["doc"]
+        if unit or r["range"]:
+            what += " (" + ", ".join(x for x in (r["range"], unit) if x) + ")"
+        if r["applies"] != "all":
+            what += f"; {r['applies']} only"
+        if r["option"]:
+            what += f"; `{r['option']}`"
+        rows.append({"key": key, "default": _toml(default), "what": what})
+    return rows
 
 
 def _shape_keys(shape: str) -> str:
@@ -194,10 +205,13 @@ def scenario_keys_markdown() -> str:
                 parts.append(f"| `{r['key']}` | `{_cell(r['keys'])}` |")
             parts.append("")
             continue
-        parts.append("| key | default |\n| --- | --- |")
+        what = any("what" in r for r in rows)
+        head = "| key | default | what |\n| --- | --- | --- |"
+        parts.append(head if what else "| key | default |\n| --- | --- |")
         for r in rows:
             default = f"`{r['default']}`" if r["default"] else ""
-            parts.append(f"| `{r['key']}` | {default} |")
+            tail = f" {_cell(r.get('what', ''))} |" if what else ""
+            parts.append(f"| `{r['key']}` | {default} |{tail}")
         parts.append("")
     return "\n".join(parts)
 
