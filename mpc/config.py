@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.constraints import CONSTRAINT_SETS, largest_tilt
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number as _finite
-from quadmpc.mpc.validate import whole_number
 from quadmpc.settings import declare, owner
+from quadmpc.validate import finite_number as _finite
+from quadmpc.validate import whole_number
 
 
 def _bad(name: str, detail: str, value: object = None, allowed: str | None = None) -> ConfigError:

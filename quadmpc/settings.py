@@ -19,7 +19,7 @@ declarations, never written a second time:
 - :func:`tags` -- the run-name tags of a run's values;
 - :func:`reference_rows` -- the option reference of the docs, one row per setting.
 
-A :class:`~quadmpc.mpc.errors.ConfigError` raised by an owner's validation carries the field it
+A :class:`~quadmpc.errors.ConfigError` raised by an owner's validation carries the field it
 is about (``exc.field``, ``exc.owner``); :func:`reworded` names that field in the caller's
 words (an option, a keyword, a TOML key) by building the message from its parts, never by
 editing a message's text.
@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING
 from typing import Any, Literal
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 
 __all__ = [
     "Setting",

@@ -17,8 +17,8 @@ import pickle
 import pytest
 
 from quadmpc import settings as S  # noqa: N812 (short, read often)
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.mpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 
 

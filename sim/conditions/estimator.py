@@ -106,7 +106,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from quadmpc.mpc.errors import ConfigError
+from quadmpc.errors import ConfigError
 from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import at_most, nonnegative, positive
 

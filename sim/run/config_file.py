@@ -54,9 +54,8 @@ from typing import Any
 import tomli_w
 
 from quadmpc.attitude.control import AttitudeGains
+from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import G_RANGE, MASS_RANGE, MPCConfig
-from quadmpc.mpc.errors import ConfigError
-from quadmpc.mpc.validate import finite_number
 from quadmpc.settings import Setting, declared, reworded, toml_key
 from quadmpc.sim.conditions.aero import AeroConfig
 from quadmpc.sim.conditions.bundle import Conditions
@@ -66,7 +65,7 @@ from quadmpc.sim.conditions.vehicle import VehicleConfig
 from quadmpc.sim.conditions.wind import WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
-from quadmpc.sim.run.cascade import RunSettings
+from quadmpc.sim.run.model import nominal_params
 from quadmpc.sim.run.paths import resolve_path
 from quadmpc.sim.run.scenarios import (
     FileTrajectory,
@@ -80,6 +79,8 @@ from quadmpc.sim.run.scenarios import (
     Steps,
     Waypoints,
 )
+from quadmpc.sim.run.settings import RunSettings
+from quadmpc.validate import finite_number
 
 _TOP = {"name", "base", "duration", "initial_position", "settle_time", "description"}
 _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller"} | {
@@ -108,13 +109,6 @@ _FILE_KEYS = {"path", "smoothing_m"}
 # mass and g come from the MJCF, preview from [run]; the tilt limit is given in degrees
 # mass and g are the MPC's own model (default: the MJCF's nominal values), preview from [run];
 # the tilt limit is given in degrees
-def run_settings() -> tuple[Setting, ...]:
-    """The declared settings of a run (:mod:`quadmpc.settings`): RunSettings', the MPC's and
-    the vehicle's, in that order (the run options among them are ``quadmpc run``'s options and
-    ``quadmpc.run``'s keywords; a study's factors address them by their TOML paths)."""
-    return declared(RunSettings, MPCConfig, VehicleConfig)
-
-
 SOURCE = "config"
 """The field of an error about the scenario file itself (it cannot be read): ``--config`` on
 the command line, ``scenario`` from Python."""
@@ -364,7 +358,6 @@ def from_dict(
         model = changes["conditions"].vehicle.model
         if model is not None and "mass" not in mc:
             # the file's limits are checked against the vehicle it names, not the paper's 1 kg
-            from quadmpc.sim.run.model import nominal_params
 
             vp = nominal_params(model=model)
             mc.setdefault("mass", vp.mass)
