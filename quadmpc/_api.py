@@ -12,7 +12,7 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
 from quadmpc.settings import (
@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from quadmpc.sim.run.result import RunResult
     from quadmpc.sim.run.scenarios import Scenario
     from quadmpc.sim.run.settings import RunSettings
+    from quadmpc.sim.run.validate import Plan
     from quadmpc.sim.studies.runner import Outcome
     from quadmpc.sim.studies.spec import Study
 
@@ -87,9 +88,16 @@ def _source(
     )
 
 
-def plan(
-    scenario: Any, given: Mapping[str, Any], caller: Caller = "python"
-) -> tuple[tuple[Scenario, ...], RunSettings, list[str]]:
+class RunPlan(NamedTuple):
+    """The runs of a configuration, resolved once (:func:`plan`)."""
+
+    scenarios: tuple[Scenario, ...]
+    settings: RunSettings
+    ignored: list[str]  # one line per setting of a scenario file that the runs ignore
+    plans: tuple[Plan, ...]  # each scenario's Plan: vehicle, MPC settings, steps, controller
+
+
+def plan(scenario: Any, given: Mapping[str, Any], caller: Caller = "python") -> RunPlan:
     """The runs of a configuration and their settings, validated, without running anything.
 
     Parameters
@@ -107,8 +115,11 @@ def plan(
 
     Returns
     -------
-    scenarios, settings, ignored
-        ``ignored``: one line per setting of a scenario file that the run ignores.
+    RunPlan
+        ``scenarios, settings, ignored, plans``: ``ignored`` one line per setting of a scenario
+        file that the run ignores (and the vehicle contract's notices), ``plans`` each
+        scenario's :class:`~quadmpc.sim.run.validate.Plan`, resolved once (vehicle read, MPC
+        settings and limits, step counts, the controller made), for :func:`simulate`.
 
     Raises
     ------
@@ -162,9 +173,10 @@ def plan(
             f"{settings.controller} does not have (its runs would all be the same); run pulse "
             "instead"
         )
-    for s in todo:  # every configuration checked before anything runs
+    plans = []
+    for s in todo:  # every configuration checked before anything runs, resolved once
         try:
-            validate(s, settings)
+            plans.append(validate(s, settings))
         except QuadmpcError as exc:
             if isinstance(exc, SimulationError):
                 raise
@@ -175,7 +187,8 @@ def plan(
         for key, value in naming.not_applicable(s.mpc, settings):
             value = list(value) if isinstance(value, tuple) else value
             lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
-    return todo, settings, list(lines.values()) + _vehicle_notices(todo, settings)
+    notices = dict.fromkeys(line for p in plans for line in p.vehicle.notices)
+    return RunPlan(todo, settings, list(lines.values()) + list(notices), tuple(plans))
 
 
 def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
@@ -188,18 +201,6 @@ def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
     except ConfigError as exc:
         raise (exc.named(word) if exc.field == "vehicle.model" else exc) from None
     return replace(sc, conditions=replace(sc.conditions, vehicle=v))
-
-
-def _vehicle_notices(todo: tuple[Scenario, ...], settings: RunSettings) -> list[str]:
-    """The vehicle contract's notices (drag scaled, step changed, ...), once per vehicle."""
-    # imported on use, for import cost: mujoco, numpy
-    from quadmpc.sim.run.model import nominal_params
-
-    lines: dict[str, None] = {}
-    for s in todo:
-        vp = nominal_params(timestep=settings.physics_dt, model=s.conditions.vehicle.model)
-        lines.update(dict.fromkeys(vp.notices))
-    return list(lines)
 
 
 def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
@@ -332,20 +333,25 @@ class Result:
 
 
 def simulate(
-    scenario: Scenario, settings: RunSettings, observer: Callable[[Any], None] | None = None
+    scenario: Scenario,
+    settings: RunSettings,
+    observer: Callable[[Any], None] | None = None,
+    plan: Plan | None = None,
 ) -> Result:
-    """Run one resolved configuration (from :func:`plan`); ``observer`` gets every MPC sample."""
+    """Run one resolved configuration (from :func:`plan`, whose ``plans`` item for it is
+    ``plan``: the run then resolves nothing again); ``observer`` gets every MPC sample."""
     # imported on use, for import cost: mujoco, numpy
     from quadmpc.sim.run.cascade import run as cascade_run
 
-    return Result(cascade_run(scenario, settings, observer=observer))
+    return Result(cascade_run(scenario, settings, observer=observer, plan=plan))
 
 
-def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, RunSettings]:
-    """:func:`plan` for one run from :func:`run`'s arguments; the file's ignored settings are
-    warnings; ConfigError for bad input and for a sweep (many runs)."""
+def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, RunSettings, Plan]:
+    """:func:`plan` for one run from :func:`run`'s arguments: its scenario, settings and
+    :class:`~quadmpc.sim.run.validate.Plan`; the file's ignored settings are warnings;
+    ConfigError for bad input and for a sweep (many runs)."""
     try:
-        todo, resolved, ignored = plan(scenario, _given(settings))
+        todo, resolved, ignored, plans = plan(scenario, _given(settings))
     except QuadmpcError as exc:
         raise _as_config_error(exc) from None
     if len(todo) > 1:
@@ -355,7 +361,7 @@ def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, R
         )
     for line in ignored:
         warnings.warn(line, stacklevel=3)
-    return todo[0], resolved
+    return todo[0], resolved, plans[0]
 
 
 def run(scenario: Any, **settings: Any) -> Result:
@@ -387,7 +393,8 @@ def run(scenario: Any, **settings: Any) -> Result:
         Bad input, before anything runs; the message is one line naming the parameter and its
         allowed range. A run that diverges is not an error: its ``status`` is "diverged".
     """
-    return simulate(*resolve_one(scenario, settings))
+    sc, resolved, p = resolve_one(scenario, settings)
+    return simulate(sc, resolved, plan=p)
 
 
 # ------------------------------------------------------------------ studies

@@ -177,11 +177,11 @@ def quadmpc_run(request: pytest.FixtureRequest) -> Callable[..., Result]:
 
     def run(scenario: Any, **settings: Any) -> Result:
         __tracebackhide__ = True
-        sc, resolved = _api.resolve_one(scenario, settings)
+        sc, resolved, plan = _api.resolve_one(scenario, settings)
         key = _key((sc,), resolved)
         res = _RUNS.get(key)
         if res is None:
-            res = _api.simulate(sc, resolved)
+            res = _api.simulate(sc, resolved, plan=plan)
             _RUNS[key] = res
         request.node.stash.setdefault(_USED, []).append(res)
         return res

@@ -78,7 +78,7 @@ def add_parser(sub: Any) -> None:
     add_video_options(run)
 
 
-def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[str]]:
+def plan_run(args: argparse.Namespace) -> _api.RunPlan:
     """The runs of ``quadmpc run`` and their settings, resolved from the scenario (or file) and
     the options, and validated, without running anything; QuadmpcError (exit 2) for bad input.
     The third item: one warning line per setting of a scenario file that the run ignores.
@@ -109,7 +109,7 @@ def plan_run(args: argparse.Namespace) -> tuple[tuple[Scenario, ...], Any, list[
 def cmd_run(args: argparse.Namespace) -> int:
     check_out_folder(args.out)
     # every configuration validated before running anything (what each run checks first)
-    todo, settings, ignored = plan_run(args)
+    todo, settings, ignored, plans = plan_run(args)
     for line in ignored:
         warnings.warn(line, stacklevel=1)
     serve = serve_options_of(args)
@@ -141,7 +141,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         remove_stale_temps(args.record.parent)
     server = None if serve is None else start_server(serve)
     try:
-        code = _run_all(args, todo, settings, live, video)
+        code = _run_all(args, todo, settings, live, video, plans)
         if server is None:
             return code
         return keep_serving(server, serve, code, "the finished run", announce)
@@ -156,11 +156,13 @@ def _run_all(
     settings: Any,
     live: dict[str, Any] | None,
     video: Any,
+    plans: tuple[Any, ...],
 ) -> int:
-    """The runs of ``quadmpc run``: each run's folder, recording and video; the exit code."""
+    """The runs of ``quadmpc run`` (each with its Plan, resolved once by :func:`plan_run`):
+    each run's folder, recording and video; the exit code."""
     diverged = failed = 0
     done = {}
-    for i, s in enumerate(todo):
+    for i, (s, plan) in enumerate(zip(todo, plans, strict=True)):
         record_to = args.record
         if record_to is not None and len(todo) > 1:  # a sweep: one file per run
             record_to = record_to.with_name(
@@ -174,6 +176,7 @@ def _run_all(
             plot=args.plot,
             record_to=record_to,
             live=live,
+            plan=plan,
         )
         if video is not None:
             execute.write_video(res, video, len(todo) > 1, Path(metrics["folder"]))

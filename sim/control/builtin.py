@@ -12,7 +12,7 @@ from typing import Any
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
-from quadmpc.mpc.controller import MPC, MPCResult
+from quadmpc.mpc.controller import MPC, SOLVERS, MPCResult
 from quadmpc.sim.baselines import px4 as px4_port
 from quadmpc.sim.baselines.se3 import SE3Control
 from quadmpc.sim.control.interface import Observation, RunInfo, ThrustCommand
@@ -33,7 +33,10 @@ def _thrust_command(res: MPCResult) -> ThrustCommand:
 
 
 def _limited(cfg: MPCConfig, info: RunInfo) -> MPCConfig:
+    """The MPC's settings with the run's limits (``cfg`` itself when they are its own)."""
     lim = info.limits
+    if (cfg.mass, cfg.g, cfg.preview) == (lim.mass, lim.g, info.preview):
+        return cfg
     return replace(cfg, mass=lim.mass, g=lim.g, preview=info.preview)
 
 
@@ -45,8 +48,8 @@ class MPCController:
     name = "mpc"
 
     def __init__(self, solver: str | None = None) -> None:
-        if solver is not None and solver not in ("piqp", "daqp", "clarabel"):
-            raise ConfigError(f"solver must be one of piqp, daqp, clarabel, got {solver!r}")
+        if solver is not None and solver not in SOLVERS:
+            raise ConfigError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         self.solver = solver
         self.mpc: MPC | None = None
         self.preview = False

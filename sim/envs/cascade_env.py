@@ -363,6 +363,9 @@ class CascadeEnv(gymnasium.Env):
         sc, file_keys = load_scenario(scenario)
         self.settings = _settings(settings, file_keys, run_options)
         plan = validate(sc, self.settings)  # a configuration the run refuses fails here
+        # every episode flies this plan (its seeds are drawn per episode; they change no part
+        # of it: the vehicle, the MPC's settings and limits, the step counts)
+        self._plan = plan._replace(controller=None)  # the agent is the controller
         cfg = plan.cfg
         if isinstance(window, bool) or not isinstance(window, int) or not 0 <= window <= cfg.N:
             raise ConfigError(f"window must be an integer in [0, N = {cfg.N}], got {window!r}")
@@ -454,7 +457,7 @@ class CascadeEnv(gymnasium.Env):
             wind_seed = int(wind_ss.generate_state(1)[0])
             sensors_seed = int(sensors_ss.generate_state(1)[0])
         self._episode = _seeded(sc, wind_seed, sensors_seed)
-        sim = Simulation(self._episode, self.settings)
+        sim = Simulation(self._episode, self.settings, plan=self._plan)
         scale = sim.plant.real["rotor_thrust_scale"]
         if len(scale) != 4:
             raise ConfigError(

@@ -54,6 +54,7 @@ def run(
     settings: RunSettings | None = None,
     observer: Observer | None = None,
     seed: int = 0,
+    plan: Plan | None = None,
 ) -> RunResult:
     """Run a scenario in MuJoCo and return its time series (no files are written).
 
@@ -61,11 +62,14 @@ def run(
     run's :class:`RunInfo` and called at its period; a controller that raises ends the run
     with status ``"error"`` (``RunResult.error`` names the exception, file and line).
     ``observer``, if given, is called after every MPC step with an :class:`MPCSample` (a live
-    recorder streams these); it runs inside the timed loop, so it should be quick.
+    recorder streams these); it runs inside the timed loop, so it should be quick. ``plan``:
+    the run as :func:`validate` resolved it for this scenario and these settings (vehicle, MPC
+    settings, step counts, the controller its factory made), so that nothing is resolved twice.
     """
     settings = settings if settings is not None else RunSettings()
-    sim = Simulation(scenario, settings, observer=observer)
-    ctrl = make_controller(settings)
+    sim = Simulation(scenario, settings, observer=observer, plan=plan)
+    # the controller the plan's factory call made (validate makes it once), else a new one
+    ctrl = sim.plan.controller if sim.plan.controller is not None else make_controller(settings)
     try:
         reset = getattr(ctrl, "reset", None)
         if callable(reset):

@@ -27,10 +27,12 @@ def run_one(
     record_in_folder: bool = False,
     live: dict[str, Any] | None = None,
     quiet: bool = False,
+    plan: Any = None,
 ) -> tuple[dict[str, Any], Any]:
     """Run, write the run folder (and figures) in one atomic step, then the recording.
 
     ``quiet``: no line per run (``reproduce`` shows progress instead); warnings still go out.
+    ``plan``: the run's :class:`~quadmpc.sim.run.validate.Plan` when it is resolved already.
 
     ``record_to``: save a Rerun recording there; ``record_in_folder``: save it as
     ``recording.rrd`` inside the run folder; ``live``: keyword arguments of
@@ -45,7 +47,7 @@ def run_one(
         from quadmpc.sim.output.recorder import LiveRecorder
 
         with LiveRecorder(scenario=sc, path=record_to, **live) as rec:
-            result = simulate(sc, settings, observer=rec.on_sample)
+            result = simulate(sc, settings, observer=rec.on_sample, plan=plan)
             res = result.raw
             try:
                 rec.finish(res)
@@ -54,7 +56,7 @@ def run_one(
                     raise
                 recording_error = (record_to, exc)
     else:
-        result = simulate(sc, settings)
+        result = simulate(sc, settings, plan=plan)
         res = result.raw
     folder = result.save(out, plot=plot)
     metrics = dict(result.metrics)

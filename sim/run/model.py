@@ -207,6 +207,8 @@ def load_model(
         model = vehicle.model
     if vehicle is not None and vehicle.model != model:
         vehicle = replace(vehicle, model=model)
+    if vehicle is not None and not vehicle.enabled:
+        vehicle = None  # the MJCF as it is: one compiled model (and one read) for both
     # A study or a sweep compiles the same model again and again (about 20 ms each time); the
     # compiled model is cached per set of arguments and every caller gets its own copy.
     args = (rotor_lag_tau, scene, timestep, vehicle, model)
@@ -215,6 +217,11 @@ def load_model(
     except TypeError:  # a bad (unhashable) value: validated, and refused, uncached
         return _compiled.__wrapped__(*args)
     return copy.copy(_compiled(*args))
+
+
+_FILE_OPTION: dict[str, tuple[float, int]] = {}
+"""A vehicle file's own ``<option>`` step and integrator, as :func:`_compiled` parsed it (the
+contract's replace them): :func:`_file_notices` reports them without reading the file again."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -229,6 +236,8 @@ def _compiled(
     vxml, sxml = vehicle_files(model)
     path = sxml if scene else vxml
     spec = _spec(path)
+    if model not in (None, DEFAULT_VEHICLE):  # the file's own step, before the contract's
+        _FILE_OPTION.setdefault(str(path), (spec.option.timestep, int(spec.option.integrator)))
     if timestep is not None:
         if (
             isinstance(timestep, bool)
@@ -955,13 +964,17 @@ def _file_notices(model_name: str | None) -> tuple[str, ...]:
     """What compiling a user's file changed: its step and integrator (:data:`CONTRACT_TIMESTEP`)."""
     if model_name in (None, DEFAULT_VEHICLE):
         return ()
-    spec = _spec(vehicle_files(model_name)[1])
-    o = spec.option
-    if o.timestep == CONTRACT_TIMESTEP and o.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+    path = vehicle_files(model_name)[1]
+    option = _FILE_OPTION.get(str(path))
+    if option is None:  # not compiled in this process yet
+        o = _spec(path).option
+        option = (o.timestep, int(o.integrator))
+    timestep, integrator_id = option
+    if timestep == CONTRACT_TIMESTEP and integrator_id == int(mujoco.mjtIntegrator.mjINT_RK4):
         return ()
-    integrator = mujoco.mjtIntegrator(o.integrator).name.removeprefix("mjINT_")
+    integrator = mujoco.mjtIntegrator(integrator_id).name.removeprefix("mjINT_")
     return (
-        f"vehicle {vehicle_label(model_name)!r}: the file's step {o.timestep:g} s "
+        f"vehicle {vehicle_label(model_name)!r}: the file's step {timestep:g} s "
         f"({integrator}) runs at {CONTRACT_TIMESTEP:g} s, RK4 (the 1 kHz inner loop)",
     )
 

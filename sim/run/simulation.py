@@ -18,7 +18,7 @@ from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.result import Observer, RunResult
 from quadmpc.sim.run.scenarios import Scenario
 from quadmpc.sim.run.settings import RunSettings
-from quadmpc.sim.run.validate import validate
+from quadmpc.sim.run.validate import Plan, validate
 
 
 class Simulation:
@@ -33,7 +33,11 @@ class Simulation:
     """
 
     def __init__(
-        self, scenario: Scenario, settings: RunSettings, observer: Observer | None = None
+        self,
+        scenario: Scenario,
+        settings: RunSettings,
+        observer: Observer | None = None,
+        plan: Plan | None = None,
     ) -> None:
         self.scenario, self.settings = scenario, settings
         self.plant = Plant(
@@ -41,7 +45,10 @@ class Simulation:
             timestep=settings.physics_dt,
             vehicle=scenario.conditions.vehicle,
         )
-        self.cfg, _, spm, self.ipp, K, cpp = validate(scenario, settings, self.plant.params)
+        if plan is None:  # not resolved yet (a Plan from validate is the run's, resolved once)
+            plan = validate(scenario, settings, self.plant.params)
+        self.plan = plan
+        self.cfg, spm, self.ipp, K, cpp = plan.cfg, plan.spm, plan.ipp, plan.K, plan.cpp
         self.plant.reset(scenario.r0)
         loop = Loop(self.plant, scenario, self.cfg, K, spm, settings)
         loop.schedule(cpp)

@@ -5,16 +5,25 @@ have, the MPC's settings against the vehicle, the rates; :func:`validate` return
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MPCConfig
+from quadmpc.settings import declared
 from quadmpc.sim.run.model import VehicleParams, nominal_params
 from quadmpc.sim.run.parts import controller_period, make_controller
 from quadmpc.sim.run.scenarios import Scenario
 from quadmpc.sim.run.settings import RunSettings, whole_multiple
+
+_PAPER = {s.name: s.default for s in declared(MPCConfig)}
+
+
+PAPER_WEIGHT = _PAPER["mass"] * _PAPER["g"]
+"""The weight m_0 g_0 [N] of the paper's vehicle (1 kg, 9.81 m/s^2: MPCConfig's declared
+defaults, which the default MJCF's mass and gravity equal), for which its thrust limits are
+given (:func:`vehicle_limits`)."""
 
 
 def check_run(scenario: Scenario, settings: RunSettings) -> None:
@@ -52,14 +61,17 @@ def mpc_config_for(scenario: Scenario, settings: RunSettings, vp: VehicleParams)
     check_run(scenario, settings)
     check_vehicle(scenario, settings, vp)
     f_min, f_max = vehicle_limits(scenario, vp)
-    return replace(
-        scenario.mpc,
-        mass=vp.mass if scenario.mpc_mass is None else scenario.mpc_mass,
-        g=vp.gravity if scenario.mpc_g is None else scenario.mpc_g,
-        preview=settings.preview,
-        f_min=f_min,
-        f_max=f_max,
-    )
+    changes = {
+        "mass": vp.mass if scenario.mpc_mass is None else scenario.mpc_mass,
+        "g": vp.gravity if scenario.mpc_g is None else scenario.mpc_g,
+        "preview": settings.preview,
+        "f_min": f_min,
+        "f_max": f_max,
+    }
+    m = scenario.mpc
+    if all(getattr(m, k) == v and type(getattr(m, k)) is type(v) for k, v in changes.items()):
+        return m  # the scenario's settings are the run's (the default vehicle, no preview)
+    return replace(m, **changes)
 
 
 def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]:
@@ -74,8 +86,7 @@ def vehicle_limits(scenario: Scenario, vp: VehicleParams) -> tuple[float, float]
     f_min, f_max = scenario.mpc.f_min, scenario.mpc.f_max
     # the default vehicle is model None (a file named quadrotor.xml is another vehicle)
     if scenario.conditions.vehicle.model is not None and not scenario.mpc_limits_given:
-        ref = nominal_params()
-        w = (vp.mass * vp.gravity) / (ref.mass * ref.gravity)
+        w = (vp.mass * vp.gravity) / PAPER_WEIGHT
         f_min, f_max = f_min * w, f_max * w
     weight = vp.mass * vp.gravity
     what = f"vehicle {vp.label!r}"
@@ -127,7 +138,10 @@ def check_vehicle(scenario: Scenario, settings: RunSettings, vp: VehicleParams) 
 
 
 class Plan(NamedTuple):
-    """What :func:`validate` found a run needs: its MPC settings and its step counts."""
+    """What :func:`validate` found a run needs: its MPC settings, its step counts, the
+    vehicle's nominal parameters and the controller its factory made (not yet reset): one
+    immutable record of the run, resolved once, that :class:`~quadmpc.sim.run.simulation.
+    Simulation` and :func:`~quadmpc.sim.run.cascade.run` take instead of resolving again."""
 
     cfg: MPCConfig
     dt: float
@@ -135,6 +149,8 @@ class Plan(NamedTuple):
     ipp: int  # physics steps per inner-loop period
     K: int  # MPC periods
     cpp: int  # physics steps per outer-controller step (spm for the MPC; PX4: its period)
+    vehicle: VehicleParams | None = None  # the MJCF's nominal vehicle (what controllers know)
+    controller: Any = None  # made once by the factory; reset by the run
 
 
 def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None = None) -> Plan:
@@ -183,4 +199,4 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
             f"{what} {period:.6g} s must be a whole multiple of the inner-loop period "
             f"{settings.inner_dt:g} s and the physics step {dt:g} s"
         ) from None
-    return Plan(cfg, dt, spm, ipp, K, cpp)
+    return Plan(cfg, dt, spm, ipp, K, cpp, vp, ctrl)
