@@ -157,9 +157,16 @@ def plan(scenario: Any, given: Mapping[str, Any], caller: Caller = "python") -> 
             _with_vehicle(s, vehicle, word(declared_["vehicle.model"], caller)) for s in todo
         )
     try:
+        settings = make_settings(dict(base_run) | by_owner["run"])
+    except QuadmpcError as exc:
+        raise worded(exc) from None
+    for s in named:  # an option of another controller is refused before its value is checked
+        why = not_applied_because(s, settings.controller)
+        if why is not None:
+            raise ConfigError(f"{word(s, caller)} does not apply to {why}; leave it out")
+    try:
         if by_owner["mpc"]:
             todo = tuple(s.with_mpc(**by_owner["mpc"]) for s in todo)
-        settings = make_settings(dict(base_run) | by_owner["run"])
     except QuadmpcError as exc:
         raise worded(exc) from None
     for s in named:  # a run option that does not apply is refused: it would have no effect

@@ -283,3 +283,59 @@ def test_the_mpc_settings_apply_to_the_mpc_and_facets_not_to_the_cone():
         assert S.applies(m[name], "px4", "pyramid"), name
     assert not S.applies(m["facets"], "mpc", "cone")
     assert S.applies(m["tilt_margin_deg"], "mpc", "cone")
+
+
+# ------------------------------------------------------------------ the run's settings, end to end
+def _other_value(s: S.Setting):
+    """A valid value of a run option other than its default (from its declaration)."""
+    if s.spec.kind == "choice":
+        return [c for c in s.spec.choices if c != s.default][-1]  # cone: any pulse holds it
+    if s.spec.kind in ("int", "float"):
+        return s.default + 1
+    raise AssertionError(s.key)
+
+
+def _mpc_options():
+    from quadmpc.sim.run.settings import run_settings
+
+    return [
+        s
+        for s in S.run_options(run_settings())
+        if s.spec.controllers == ("mpc",) and s.spec.kind in ("int", "float", "choice")
+    ]
+
+
+def test_every_mpc_option_is_refused_with_another_controller():
+    """The one applicability rule, for every option the declarations give to the MPC alone:
+    quadmpc.run refuses it with PX4's controller, naming its keyword (nothing is run)."""
+    import quadmpc
+
+    options = _mpc_options()
+    assert {S.keyword_of(s) for s in options} >= {"N", "M", "facets", "tilt_margin", "solver"}
+    for s in options:
+        kw = S.keyword_of(s)
+        with pytest.raises(ConfigError, match=rf"^{kw} does not apply to controller px4 "):
+            quadmpc.run("pulse", controller="px4", **{kw: _other_value(s)})
+
+
+def test_the_keyword_the_file_key_and_the_option_set_the_same_field():
+    """Each MPC option given as quadmpc.run's keyword, as its TOML key in a scenario table and
+    as its command-line option resolves to the same value of the same field."""
+    from quadmpc import _api
+    from quadmpc.sim.cli import _parser
+    from quadmpc.sim.cli.run import plan_run
+
+    for s in _mpc_options():
+        if s.key == "run.solver":
+            continue  # the solver is RunSettings', checked below
+        v = _other_value(s)
+        by_kw = _api.resolve_one("pulse", {S.keyword_of(s): v, "mode": "ideal"})[0]
+        table = {"base": "pulse", "mpc": {S.toml_path(s).split(".", 1)[1]: v}}
+        by_file = _api.resolve_one(table, {"mode": "ideal"})[0]
+        args = _parser().parse_args(["run", "pulse", S.option_of(s), str(v)])
+        by_cli = plan_run(args).scenarios[0]
+        got = {getattr(x.mpc, s.name) for x in (by_kw, by_file, by_cli)}
+        assert got == {v}, (s.key, got)
+    solver = {x.key: x for x in _mpc_options()}["run.solver"]
+    args = _parser().parse_args(["run", "pulse", "--solver", _other_value(solver)])
+    assert plan_run(args).settings.solver == _other_value(solver)
