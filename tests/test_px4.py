@@ -632,9 +632,9 @@ def test_px4_rate_and_feed_forward_in_toml_and_cli(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--px4-rate", "600"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got 600.0"),
-        (["--px4-rate", "nan"], "px4_rate_hz (--px4-rate) must be in [20, 500] Hz, got nan"),
-        (["--px4-rate", "30"], "px4_rate_hz (--px4-rate) = 30 Hz: its period 0.0333333 s must"),
+        (["--px4-rate", "600"], "--px4-rate must be in [20, 500] Hz, got 600.0"),
+        (["--px4-rate", "nan"], "--px4-rate must be in [20, 500] Hz, got nan"),
+        (["--px4-rate", "30"], "--px4-rate = 30 Hz: its period 0.0333333 s must"),
         (["--px4-rate", "fast"], "argument --px4-rate: --px4-rate must be a number, got 'fast'"),
     ],
 )
@@ -656,11 +656,11 @@ def test_bad_px4_rate_is_one_line_exit_2_and_keeps_earlier_results(tmp_path, arg
 @pytest.mark.parametrize(
     ("run_table", "message"),
     [
-        ("controller = 'px4'\npx4_rate_hz = 1000", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
-        ("controller = 'px4'\npx4_rate_hz = '50'", "px4_rate_hz (--px4-rate) must be in [20, 500]"),
-        ("controller = 'px4'\npx4_feedforward = 1", "px4_feedforward must be true or false"),
-        ("px4_rate_hz = 100", "px4_rate_hz (--px4-rate) applies to controller px4 only"),
-        ("px4_feedforward = true", "(--px4-feedforward) applies to controller px4 only"),
+        ("controller = 'px4'\npx4_rate_hz = 1000", "run.px4_rate_hz must be in [20, 500]"),
+        ("controller = 'px4'\npx4_rate_hz = '50'", "run.px4_rate_hz must be in [20, 500]"),
+        ("controller = 'px4'\npx4_feedforward = 1", "run.px4_feedforward must be true or false"),
+        ("px4_rate_hz = 100", "run.px4_rate_hz applies to controller px4 only"),
+        ("px4_feedforward = true", "run.px4_feedforward applies to controller px4 only"),
         ("controller = 'px4'\ninner_dt = 0.025\npx4_rate_hz = 50", "whole multiple of the inner"),
     ],
 )

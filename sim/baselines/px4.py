@@ -108,14 +108,23 @@ def check_rate(rate: object) -> float:
     """PX4's rate [Hz] as a float, or a ConfigError naming ``px4_rate_hz`` and its range."""
     lo, hi = RATE_RANGE
     if not is_real(rate) or not lo <= rate <= hi:  # type: ignore[operator]  # NaN fails too
-        raise ConfigError(f"px4_rate_hz (--px4-rate) must be in [{lo:g}, {hi:g}] Hz, got {rate!r}")
+        allowed = f"[{lo:g}, {hi:g}] Hz"
+        raise ConfigError(
+            f"must be in {allowed}, got {rate!r}",
+            field="px4_rate_hz",
+            owner="run",
+            value=rate,
+            allowed=allowed,
+        )
     return as_float(rate)  # type: ignore[arg-type]
 
 
 def check_feedforward(ff: object) -> bool | None:
     """``px4_feedforward``: True, False or None (as the preview), else a ConfigError."""
     if ff is not None and not isinstance(ff, bool):
-        raise ConfigError(f"px4_feedforward must be true or false, got {ff!r}")
+        raise ConfigError(
+            f"must be true or false, got {ff!r}", field="px4_feedforward", owner="run", value=ff
+        )
     return ff
 
 

@@ -397,7 +397,10 @@ def from_dict(
         _unknown("[attitude]", a, _ATT_KEYS)
         ga = {k: (tuple(v) if isinstance(v, list) else v) for k, v in a.items()}
         overrides["gains"] = AttitudeGains(**ga)
-    make_settings(overrides)  # validate [run] and [attitude] now, with the file's name on it
+    try:  # validate [run] and [attitude] now, naming a [run] key as the file does (run.mode)
+        make_settings(overrides)
+    except ConfigError as exc:
+        raise reworded(exc, declared(RunSettings), "file") from None
     return sc, overrides
 
 

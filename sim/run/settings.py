@@ -203,12 +203,8 @@ class RunSettings:
             object.__setattr__(self, "px4_rate_hz", px4_port.check_rate(rate))
         px4_port.check_feedforward(ff)
         if self.controller != "px4" and (rate is not None or ff is not None):
-            given = (
-                "px4_rate_hz (--px4-rate)"
-                if rate is not None
-                else "px4_feedforward (--px4-feedforward)"
-            )
-            raise ConfigError(f"{given} applies to controller px4 only (--controller px4)")
+            given = "px4_rate_hz" if rate is not None else "px4_feedforward"
+            raise _bad(given, "applies to controller px4 only")
 
     @property
     def px4_rate(self) -> float:

@@ -190,13 +190,13 @@ def validate(scenario: Scenario, settings: RunSettings, vp: VehicleParams | None
         cpp = whole_multiple("controller period", period, dt)
         whole_multiple("controller period", period, settings.inner_dt)
     except ConfigError:
-        what = (
-            f"px4_rate_hz (--px4-rate) = {1.0 / period:g} Hz: its period"
-            if settings.controller == "px4"
-            else f"controller {settings.controller_label}: its period"
-        )
-        raise ConfigError(
-            f"{what} {period:.6g} s must be a whole multiple of the inner-loop period "
+        must = (
+            f"{period:.6g} s must be a whole multiple of the inner-loop period "
             f"{settings.inner_dt:g} s and the physics step {dt:g} s"
-        ) from None
+        )
+        if settings.controller == "px4":
+            raise ConfigError(
+                f"= {1.0 / period:g} Hz: its period {must}", field="px4_rate_hz", owner="run"
+            ) from None
+        raise ConfigError(f"controller {settings.controller_label}: its period {must}") from None
     return Plan(cfg, dt, spm, ipp, K, cpp, vp, ctrl)
