@@ -222,22 +222,28 @@ def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _as_config_error(exc: QuadmpcError) -> QuadmpcError:
-    """Bad input as the one documented class, ConfigError (same one-line message); a
-    SimulationError (a run that could not go on) stays what it is."""
+    """Bad input as the one documented class, ConfigError (the same message, the same field);
+    a SimulationError (a run that could not go on) stays what it is."""
     if isinstance(exc, ConfigError | SimulationError):
         return exc
-    return ConfigError(str(exc))
+    return ConfigError(
+        exc.detail,
+        field=exc.field,
+        owner=exc.owner,
+        index=exc.index,
+        value=exc.value,
+        allowed=exc.allowed,
+        name=exc.name,
+    )
 
 
 def _as_keyword(exc: QuadmpcError) -> QuadmpcError:
-    """A study's option error as :func:`study`'s keyword names it (``--engine must be ...`` ->
-    ``engine must be ...``; ``--run-timeout`` -> ``run_timeout``)."""
-    message = str(exc)
-    head = message.split(" ", 1)[0]
-    if not head.startswith("--") or isinstance(exc, SimulationError):
+    """A study's option error as :func:`study`'s keyword names it: the error's field is the
+    command's option (``--run-timeout``), the keyword is its name (``run_timeout``)."""
+    field = exc.field
+    if field is None or not field.startswith("--") or isinstance(exc, SimulationError):
         return exc
-    word = head[2:].rstrip(":").replace("-", "_")
-    return ConfigError(word + message[len(head.rstrip(":")) :])
+    return exc.named(field[2:].replace("-", "_"))
 
 
 # ------------------------------------------------------------------ one run

@@ -2,27 +2,26 @@
 
 from __future__ import annotations
 
-from typing import Any
+import copy
+from typing import Any, Self
 
 
 class QuadmpcError(Exception):
-    """Base class of every error the project raises on purpose."""
+    """Base class of every error the project raises on purpose.
 
-
-class ConfigError(QuadmpcError, ValueError):
-    """A parameter is outside its allowed range; the message names the parameter and the range.
-
-    An error about one field of a settings dataclass carries it: ``ConfigError("must be in
-    [3, 64], got 2", field="facets", owner="mpc")`` reads ``facets must be in [3, 64], got 2``,
-    and :meth:`named` gives the same error with the field named as a caller names it
+    An error about one setting carries it: ``ConfigError("must be in [3, 64], got 2",
+    field="facets", owner="mpc")`` reads ``facets must be in [3, 64], got 2``, and
+    :meth:`named` gives the same error with the field named as a caller names it
     (``--facets must be in [3, 64], got 2``), so that no message is ever edited as text.
 
     Parameters
     ----------
     message : str
-        The whole line; with ``field``, the words after the field's name.
+        The whole line; with ``field``, the words after the field's name (a leading ``":"``
+        follows the name directly: ``vehicle.model: no such file``).
     field : str or None
-        The field the error is about (``"facets"``), None for an error about no one field.
+        The field the error is about (``"facets"``; a command's option, ``"--engine"``), None
+        for an error about no one field.
     owner : str or None
         The TOML table of the dataclass that owns ``field`` (``"mpc"``;
         :func:`quadmpc.settings.owner`).
@@ -32,6 +31,8 @@ class ConfigError(QuadmpcError, ValueError):
         The value refused (None when not given).
     allowed : str or None
         The allowed values as text (``"[3, 64]"``), when the message states a range.
+    name : str or None
+        How the message names the field (default: ``field``).
     """
 
     def __init__(
@@ -48,22 +49,28 @@ class ConfigError(QuadmpcError, ValueError):
         self.detail, self.field, self.owner, self.index = message, field, owner, index
         self.value, self.allowed = value, allowed
         self.name = name if name is not None else field
-        sep = "" if message.startswith(":") else " "  # "vehicle.model: no such file"
-        super().__init__(message if field is None else f"{self.name}{index}{sep}{message}")
+        super().__init__(self._text())
 
-    def named(self, name: str) -> ConfigError:
-        """The same error with its field named ``name`` (``--tilt-margin``, ``mpc.facets``)."""
+    def _text(self) -> str:
+        if self.field is None:
+            return self.detail
+        sep = "" if self.detail.startswith(":") else " "  # "vehicle.model: no such file"
+        return f"{self.name}{self.index}{sep}{self.detail}"
+
+    def named(self, name: str) -> Self:
+        """The same error (of the same class) with its field named ``name``
+        (``--tilt-margin``, ``mpc.facets``); itself when it is about no one field."""
         if self.field is None:
             return self
-        return ConfigError(
-            self.detail,
-            field=self.field,
-            owner=self.owner,
-            index=self.index,
-            value=self.value,
-            allowed=self.allowed,
-            name=name,
-        )
+        new = copy.copy(self)
+        new.name = name
+        new.args = (new._text(),)
+        return new
+
+
+class ConfigError(QuadmpcError, ValueError):
+    """A parameter is outside its allowed range; the message names the parameter and the range
+    (and the error carries the field, :class:`QuadmpcError`)."""
 
 
 class SolverError(QuadmpcError, RuntimeError):

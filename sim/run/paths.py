@@ -72,5 +72,5 @@ def check_out(out: str | os.PathLike[str], name: str = "--out") -> Path:
     out = Path(out)
     resolve_path(name, out)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"{name}: {out} exists and is not a folder")
+        raise ConfigError(f": {out} exists and is not a folder", field=name)
     return out

@@ -163,8 +163,10 @@ def check_jobs(value: Any) -> int | None:
         return None
     try:
         return whole_number("--jobs", value, lo=1)
-    except ConfigError as exc:
-        raise QuadmpcError(str(exc)) from None
+    except ConfigError as exc:  # the same error, as the engines' other option errors
+        raise QuadmpcError(
+            exc.detail, field=exc.field, value=exc.value, allowed=exc.allowed
+        ) from None
 
 
 RUN_TIMEOUT_MAX_S = 86_400.0
@@ -179,8 +181,8 @@ def check_run_timeout(value: Any) -> float | None:
     ok = not isinstance(value, bool) and isinstance(value, int | float)
     if not ok or not 0.0 < value <= RUN_TIMEOUT_MAX_S:  # NaN fails the comparison too
         raise QuadmpcError(
-            f"--run-timeout must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], "
-            f"got {value!r}"
+            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {value!r}",
+            field="--run-timeout",
         )
     return float(value)
 
@@ -290,8 +292,8 @@ def run_serial(
 
     if run_timeout is not None and threading.current_thread() is not threading.main_thread():
         raise QuadmpcError(
-            "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
-            "use --engine local"
+            "with --engine serial needs the main thread (it uses SIGALRM); use --engine local",
+            field="--run-timeout",
         )
 
     before = jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the study
@@ -678,14 +680,16 @@ def start_ray(jobs: int | None, address: str | None) -> None:
         except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
             msg = " ".join(str(exc).split())[:300]
             raise QuadmpcError(
-                f"--engine ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}"
+                f"ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}",
+                field="--engine",
             ) from None
         return
     where = f"join the Ray cluster at {address}"
     if address.startswith("ray://") and not ray_client_available():
         raise QuadmpcError(
-            f"--address {address}: ray:// needs Ray Client, which is not installed; "
-            "pip install 'quadmpc[ray]' (it brings ray[client])"
+            f"{address}: ray:// needs Ray Client, which is not installed; "
+            "pip install 'quadmpc[ray]' (it brings ray[client])",
+            field="--address",
         )
     timeout = _join_timeout()
     if address != "auto":
@@ -718,7 +722,9 @@ def start_ray(jobs: int | None, address: str | None) -> None:
     if failure:
         exc = failure[0]
         msg = " ".join(str(exc).split())[:300]
-        raise QuadmpcError(f"--engine ray: cannot {where}: {type(exc).__name__}: {msg}") from None
+        raise QuadmpcError(
+            f"ray: cannot {where}: {type(exc).__name__}: {msg}", field="--engine"
+        ) from None
 
 
 _H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
@@ -741,7 +747,9 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")
     if not sep or not host or not port.isdigit():
-        raise QuadmpcError(f"--address must be auto, host:port or ray://host:port, got {address!r}")
+        raise QuadmpcError(
+            f"must be auto, host:port or ray://host:port, got {address!r}", field="--address"
+        )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout) as sock:
             if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
@@ -755,14 +763,16 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
                 answer += part
     except TimeoutError:
         raise QuadmpcError(
-            f"--engine ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)"
+            f"ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)",
+            field="--engine",
         ) from None
     except OSError as exc:
-        raise QuadmpcError(f"--engine ray: cannot {where}: {exc}") from None
+        raise QuadmpcError(f"ray: cannot {where}: {exc}", field="--engine") from None
     if len(answer) < 9 or answer[3] != 4:
         raise QuadmpcError(
-            f"--engine ray: cannot {where}: the server there is not a Ray cluster "
-            "(it does not answer as gRPC)"
+            f"ray: cannot {where}: the server there is not a Ray cluster "
+            "(it does not answer as gRPC)",
+            field="--engine",
         )
 
 

@@ -235,7 +235,7 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     if not folder.exists():
         return table
     if not folder.is_dir():
-        raise QuadmpcError(f"--out: {folder} exists and is not a folder")
+        raise QuadmpcError(f": {folder} exists and is not a folder", field="--out")
     meta = folder / "study.json"
     if not meta.exists():
         if any(not _bookkeeping(e) for e in folder.iterdir()):
@@ -253,21 +253,23 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     try:
         old = json.loads(meta.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise QuadmpcError(f"--resume: cannot read {meta}: {exc}") from None
+        raise QuadmpcError(f": cannot read {meta}: {exc}", field="--resume") from None
     if not isinstance(old, dict) or old.get("digest") != study.digest:
         changed = specs_mod.changed_file(
             old.get("files") if isinstance(old, dict) else None, study.files
         )
         if changed is not None:
             raise QuadmpcError(
-                f"--resume: {changed} changed since {folder} was started (the rows there were "
+                f": {changed} changed since {folder} was started (the rows there were "
                 "computed with its earlier content); restore that file to resume, or run the "
-                "study into another --out (nothing was changed)"
+                "study into another --out (nothing was changed)",
+                field="--resume",
             )
         raise QuadmpcError(
-            f"--resume: the study (its file, or the scenario, controller or data files it "
+            f": the study (its file, or the scenario, controller or data files it "
             f"names) changed since {folder} was started (its digest differs); resume only with "
-            "the same files, or use another --out (nothing was changed)"
+            "the same files, or use another --out (nothing was changed)",
+            field="--resume",
         )
     table.load(study.total)
     return table
@@ -280,8 +282,9 @@ def _lock_error(folder: Path, fd: int) -> QuadmpcError:
         pid = ""
     who = f" (process {pid})" if pid.isdigit() else ""
     return QuadmpcError(
-        f"--out: {folder} is in use by another quadmpc study{who}; wait for it to end, or give "
-        "another --out (nothing was changed)"
+        f": {folder} is in use by another quadmpc study{who}; wait for it to end, or give "
+        "another --out (nothing was changed)",
+        field="--out",
     )
 
 
@@ -455,9 +458,11 @@ def run(
     """
     t_start = time.perf_counter()
     if engine not in engines.ENGINES:
-        raise QuadmpcError(f"--engine must be one of {', '.join(engines.ENGINES)}, got {engine!r}")
+        raise QuadmpcError(
+            f"must be one of {', '.join(engines.ENGINES)}, got {engine!r}", field="--engine"
+        )
     if address is not None and engine != "ray":
-        raise QuadmpcError("--address is for --engine ray")
+        raise QuadmpcError("is for --engine ray", field="--address")
     run_timeout = engines.check_run_timeout(run_timeout)
     jobs = engines.check_jobs(jobs)
     if run_timeout is not None and engine == "serial":
@@ -465,11 +470,11 @@ def run(
 
         if threading.current_thread() is not threading.main_thread():
             raise QuadmpcError(
-                "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
-                "use --engine local"
+                "with --engine serial needs the main thread (it uses SIGALRM); use --engine local",
+                field="--run-timeout",
             )
     if engine == "ray" and not engines.ray_available():
-        raise QuadmpcError("--engine ray needs Ray: pip install 'quadmpc[ray]'")
+        raise QuadmpcError("ray needs Ray: pip install 'quadmpc[ray]'", field="--engine")
     out = check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
     folder = out / study.name
     _check_unlocked(folder)

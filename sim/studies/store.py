@@ -355,8 +355,9 @@ class Table:
             indices = t.column("index")
         except _ForeignError as exc:
             raise TableError(
-                f"--resume: {exc.file} holds the rows of another study (its digest is not "
-                f"this study's, which study.json names); {what}"
+                f": {exc.file} holds the rows of another study (its digest is not "
+                f"this study's, which study.json names); {what}",
+                field="--resume",
             ) from None
         except _DamagedError as exc:
             why = " ".join(str(exc.error).split())[:200] or type(exc.error).__name__
@@ -368,26 +369,30 @@ class Table:
             else:
                 todo = what
             raise TableError(
-                f"--resume: cannot read {exc.file} ({why}): it is damaged or not a part of a "
-                f"study table; {todo}"
+                f": cannot read {exc.file} ({why}): it is damaged or not a part of a "
+                f"study table; {todo}",
+                field="--resume",
             ) from None
         except (pa.ArrowException, OSError, ValueError) as exc:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
             raise TableError(
-                f"--resume: cannot read {where} ({why}): it is damaged or not a study table; {what}"
+                f": cannot read {where} ({why}): it is damaged or not a study table; {what}",
+                field="--resume",
             ) from None
         idx = np.asarray(indices.fill_null(-1).to_numpy(zero_copy_only=False))
         if total is not None and len(idx):
             bad = idx[(idx < 0) | (idx >= total)]
             if len(bad):
                 raise TableError(
-                    f"--resume: {where} has a row with index {int(bad[0])!r}, outside this "
-                    f"study's 0..{total - 1}; {what}"
+                    f": {where} has a row with index {int(bad[0])!r}, outside this "
+                    f"study's 0..{total - 1}; {what}",
+                    field="--resume",
                 )
             u, counts = np.unique(idx, return_counts=True)
             if np.any(counts > 1):
                 raise TableError(
-                    f"--resume: {where} has two rows with index {int(u[counts > 1][0])}; {what}"
+                    f": {where} has two rows with index {int(u[counts > 1][0])}; {what}",
+                    field="--resume",
                 )
         self.done = set(idx.tolist())
         if "scenario" in cols:
