@@ -606,8 +606,9 @@ duration = 1.0
     monkeypatch.setattr(spec._Reader, "__call__", real)
     with spec._Reader() as reader:
         for r in runs[::7]:
-            sc, settings = reader(st.run_table(r.index))  # each run's own table, read alone
+            sc, settings, plan = reader(st.run_table(r.index))  # each run's table, alone
             assert r.scenario == sc and r.settings == settings
+            assert r.plan.cfg == plan.cfg and r.plan.controller is None  # resolved, shared
             assert r.scenario.name == f"rep-{r.index:06d}"
 
 

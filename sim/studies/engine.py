@@ -77,7 +77,7 @@ def simulate(spec: RunSpec) -> Any:
     # imported on use, for import cost: mujoco
     from quadmpc.sim.run.cascade import run
 
-    return run(spec.scenario, spec.settings)
+    return run(spec.scenario, spec.settings, plan=getattr(spec, "plan", None))
 
 
 def run_folder_name(index: int) -> str:

@@ -247,6 +247,10 @@ class RunSpec:
     invalid: str = ""
     """Why the run's configuration is not valid (found when the run was expanded during the
     study, past :data:`EAGER_RUNS`); "": valid. Such a run is an ``invalid`` row."""
+    plan: Any = field(default=None, repr=False, compare=False)
+    """The configuration as its check resolved it (:class:`~quadmpc.sim.run.validate.Plan`,
+    without a controller: each run makes its own), which the run flies without resolving it
+    again; None: the run resolves it."""
 
 
 @dataclass(frozen=True)
@@ -725,8 +729,8 @@ class _Reader:
 
         sc, over = from_dict(table, "scenario", str(table.get("name", "run")), self.folder)
         settings = make_settings(over)
-        cascade.validate(sc, settings)
-        return sc, settings
+        plan = cascade.validate(sc, settings)
+        return sc, settings, plan._replace(controller=None)  # a controller per run
 
 
 MEMO_SIZE = 65_536
@@ -800,7 +804,7 @@ class _Checker:
 
     def __init__(self, study: Study, reader: _Reader) -> None:
         self.study, self.reader = study, reader
-        self.memo: dict[str, tuple[Any, Any]] = {}
+        self.memo: dict[str, tuple[Any, Any, Any]] = {}
         self.checked = 0
 
     def run_or_invalid(self, i: int) -> RunSpec:
@@ -819,10 +823,10 @@ class _Checker:
         key = _config_key(study, factors, draw)
         hit = self.memo.get(key)
         if hit is not None:
-            sc, settings = replace(hit[0], name=f"{study.name}-{i:06d}"), hit[1]
+            sc, settings, plan = replace(hit[0], name=f"{study.name}-{i:06d}"), hit[1], hit[2]
         else:
             try:
-                sc, settings = self.reader(study.run_table(i))
+                sc, settings, plan = self.reader(study.run_table(i))
             except StudyError as exc:
                 raise StudyError(f"study {study.name}: {_one_line(exc)}") from None
             except (QuadmpcError, TypeError, ValueError) as exc:
@@ -832,8 +836,8 @@ class _Checker:
                 raise StudyError(f"study {study.name}: {what}: {_one_line(exc)}") from None
             self.checked += 1
             if len(self.memo) < MEMO_SIZE:
-                self.memo[key] = (sc, settings)
-        return RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings)
+                self.memo[key] = (sc, settings, plan)
+        return RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings, plan=plan)
 
 
 def expand(
