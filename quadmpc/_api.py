@@ -12,9 +12,18 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.settings import (
+    Caller,
+    Setting,
+    by_keyword,
+    not_applied_because,
+    reworded,
+    run_options,
+    word,
+)
 from quadmpc.sim.run.paths import check_out
 
 if TYPE_CHECKING:
@@ -23,47 +32,25 @@ if TYPE_CHECKING:
     from quadmpc.sim.run.result import RunResult
     from quadmpc.sim.run.scenarios import Scenario
     from quadmpc.sim.run.settings import RunSettings
+    from quadmpc.sim.run.validate import Plan
     from quadmpc.sim.studies.runner import Outcome
     from quadmpc.sim.studies.spec import Study
 
 PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
 SWEEPS = ("sweep-N", "sweep-M")
 
-SETTINGS = {
-    "mode": "mode",
-    "preview": "preview",
-    "N": "N",
-    "M": "M",
-    "solver": "solver",
-    "constraint": "constraint",
-    "facets": "facets",
-    "tilt_margin": "tilt_margin_deg",
-    "controller": "controller",
-    "px4_rate": "px4_rate_hz",
-    "px4_feedforward": "px4_feedforward",
-    "rotor_lag": "rotor_lag_tau",
-    "vehicle": "vehicle",
-}
-"""The keywords of :func:`run` (``quadmpc run``'s options, ``--tilt-margin`` as ``tilt_margin``)
--> the field each sets (of the scenario's MPCConfig or of RunSettings)."""
 
-KEYWORDS = {field: kw for kw, field in SETTINGS.items()}
-"""How messages name a field for a Python caller: the keyword of :func:`run`."""
+def run_settings() -> tuple[Setting, ...]:
+    """The declared settings of a run (:func:`quadmpc.sim.run.settings.run_settings`): the
+    run options among them are :func:`run`'s keywords and ``quadmpc run``'s options."""
+    from quadmpc.sim.run.settings import run_settings
 
-MPC_FIELDS = ("N", "M", "constraint", "facets", "tilt_margin_deg")
-"""The fields that change the scenario's MPC (the rest are run settings)."""
-
-NAMED_FIELDS = (*MPC_FIELDS, "solver", "rotor_lag_tau", "mode")
-"""Fields whose errors are reworded to name the caller's option or keyword."""
-
-MPC_ONLY_FIELDS = (*MPC_FIELDS, "solver")
-"""Settings of the built-in MPC alone (its horizon, thrust set and QP solver): refused with any
-other controller."""
+    return run_settings()
 
 
 # ------------------------------------------------------------------ resolving a configuration
 def _source(
-    scenario: Any, words: Mapping[str, str] = KEYWORDS
+    scenario: Any, caller: Caller = "python"
 ) -> tuple[tuple[Scenario, ...], dict[str, Any], str | None]:
     """The scenarios ``scenario`` names, the ``[run]`` keys it sets and the sweep it names."""
     # imported on use, for import cost: mujoco, numpy, tomli_w
@@ -83,10 +70,8 @@ def _source(
         try:
             sc, base_run = config_file.load(Path(scenario))
         except ConfigError as exc:  # the file's own errors name the file: keep them
-            word = words.get("config", "scenario")
-            message = str(exc)
-            if message.startswith("--config: ") and word != "--config":
-                raise ConfigError(f"{word}: {message.removeprefix('--config: ')}") from None
+            if exc.field == config_file.SOURCE:  # the file itself: --config, or scenario
+                raise exc.named("--config" if caller == "cli" else "scenario") from None
             raise
         return (sc,), base_run, None
     if isinstance(scenario, str):
@@ -103,20 +88,16 @@ def _source(
     )
 
 
-def _reworded(exc: QuadmpcError, given: Mapping[str, Any], words: Mapping[str, str]) -> Exception:
-    """A configuration error whose message starts with a field the caller gave, with the field
-    named as the caller named it (``tilt_margin_deg must be ...`` -> ``--tilt-margin must be
-    ...`` on the command line, ``tilt_margin must be ...`` from Python)."""
-    message = str(exc)
-    head = message.split(" ", 1)[0]
-    if head in given and head in words:
-        return ConfigError(words[head] + message[len(head) :])
-    return exc
+class RunPlan(NamedTuple):
+    """The runs of a configuration, resolved once (:func:`plan`)."""
+
+    scenarios: tuple[Scenario, ...]
+    settings: RunSettings
+    ignored: list[str]  # one line per setting of a scenario file that the runs ignore
+    plans: tuple[Plan, ...]  # each scenario's Plan: vehicle, MPC settings, steps, controller
 
 
-def plan(
-    scenario: Any, given: Mapping[str, Any], words: Mapping[str, str] = KEYWORDS
-) -> tuple[tuple[Scenario, ...], RunSettings, list[str]]:
+def plan(scenario: Any, given: Mapping[str, Any], caller: Caller = "python") -> RunPlan:
     """The runs of a configuration and their settings, validated, without running anything.
 
     Parameters
@@ -125,15 +106,20 @@ def plan(
         A paper scenario's or sweep's name, a TOML file (a path), a ``Scenario``, or a dict in
         the TOML's shape.
     given
-        The settings the caller gave, by field (:data:`SETTINGS`' values); None = not given.
-        They override the file's ``[run]`` keys and the scenario's MPC settings.
-    words
-        How messages name each field (:data:`KEYWORDS` from Python; the CLI's options).
+        The run options the caller gave, by setting key (``"mpc.tilt_margin_deg"``,
+        :func:`run_settings`); None = not given. They override the file's ``[run]`` keys, the
+        scenario's MPC settings and its vehicle.
+    caller
+        Who gave them, for the words of messages: ``"python"`` (:func:`run`'s keywords) or
+        ``"cli"`` (``quadmpc run``'s options).
 
     Returns
     -------
-    scenarios, settings, ignored
-        ``ignored``: one line per setting of a scenario file that the run ignores.
+    RunPlan
+        ``scenarios, settings, ignored, plans``: ``ignored`` one line per setting of a scenario
+        file that the run ignores (and the vehicle contract's notices), ``plans`` each
+        scenario's :class:`~quadmpc.sim.run.validate.Plan`, resolved once (vehicle read, MPC
+        settings and limits, step counts, the controller made), for :func:`simulate`.
 
     Raises
     ------
@@ -145,113 +131,119 @@ def plan(
     from quadmpc.sim.run.config_file import make_settings
     from quadmpc.sim.run.validate import validate
 
+    declared_ = {s.key: s for s in run_options(run_settings())}
     given = {k: v for k, v in given.items() if v is not None}
-    todo, base_run, swept_name = _source(scenario, words)
-    swept = {"sweep-N": "N", "sweep-M": "M"}.get(swept_name or "")
+    named = [declared_[k] for k in given]
+
+    def worded(exc: QuadmpcError) -> Exception:
+        """A configuration error about a setting the caller gave, in the caller's words."""
+        if isinstance(exc, ConfigError):
+            return reworded(exc, named, caller)
+        return exc
+
+    todo, base_run, swept_name = _source(scenario, caller)
+    swept = {"sweep-N": "mpc.N", "sweep-M": "mpc.M"}.get(swept_name or "")
     if swept is not None and swept in given:
+        s = declared_[swept]
         raise ConfigError(
-            f"{words.get(swept, swept)}: {swept_name} sweeps {swept} itself; give only the other"
+            f"{word(s, caller)}: {swept_name} sweeps {s.name} itself; give only the other"
         )
-    named = {k: v for k, v in given.items() if k in NAMED_FIELDS}
-    vehicle = given.pop("vehicle", None)
+    by_owner: dict[str, dict[str, Any]] = {"run": {}, "mpc": {}, "vehicle": {}}
+    for key, v in given.items():
+        by_owner[declared_[key].owner][declared_[key].name] = v
+    vehicle = by_owner["vehicle"].pop("model", None)
     if vehicle is not None:
-        todo = tuple(_with_vehicle(s, vehicle, words.get("vehicle", "vehicle")) for s in todo)
+        todo = tuple(
+            _with_vehicle(s, vehicle, word(declared_["vehicle.model"], caller)) for s in todo
+        )
     try:
-        mpc_changes = {k: given[k] for k in MPC_FIELDS if k in given}
-        if mpc_changes:
-            todo = tuple(s.with_mpc(**mpc_changes) for s in todo)
-        over = dict(base_run) | {k: v for k, v in given.items() if k not in MPC_FIELDS}
-        settings = make_settings(over)
+        settings = make_settings(dict(base_run) | by_owner["run"])
     except QuadmpcError as exc:
-        raise _reworded(exc, named, words) from None
-    if settings.controller != "mpc":
-        bad = [k for k in MPC_ONLY_FIELDS if k in given]
-        if bad:
-            raise ConfigError(
-                f"{words.get(bad[0], bad[0])} does not apply to controller {settings.controller} "
-                "(the horizon, thrust set and QP solver are the built-in MPC's); leave it out"
-            )
-        if swept is not None:
-            raise ConfigError(
-                f"{swept_name} sweeps the MPC's horizon {swept}, which controller "
-                f"{settings.controller} does not have (its runs would all be the same); run "
-                "pulse instead"
-            )
-    for s in todo:
-        if settings.controller == "mpc" and s.mpc.constraint == "cone":
-            for key, why in (("facets", "has no facets"), ("solver", "runs on Clarabel")):
-                if key in given:
-                    raise ConfigError(
-                        f"{words.get(key, key)} does not apply to constraint cone (the cone "
-                        f"{why}); leave it out"
-                    )
-    for s in todo:  # every configuration checked before anything runs
+        raise worded(exc) from None
+    for s in named:  # an option of another controller is refused before its value is checked
+        why = not_applied_because(s, settings.controller)
+        if why is not None:
+            raise ConfigError(f"{word(s, caller)} does not apply to {why}; leave it out")
+    try:
+        if by_owner["mpc"]:
+            todo = tuple(s.with_mpc(**by_owner["mpc"]) for s in todo)
+    except QuadmpcError as exc:
+        raise worded(exc) from None
+    for s in named:  # a run option that does not apply is refused: it would have no effect
+        for sc in todo:
+            why = not_applied_because(s, settings.controller, sc.mpc.constraint)
+            if why is not None:
+                raise ConfigError(f"{word(s, caller)} does not apply to {why}; leave it out")
+    if swept is not None and settings.controller != "mpc":
+        raise ConfigError(
+            f"{swept_name} sweeps the MPC's horizon {declared_[swept].name}, which controller "
+            f"{settings.controller} does not have (its runs would all be the same); run pulse "
+            "instead"
+        )
+    plans = []
+    for s in todo:  # every configuration checked before anything runs, resolved once
         try:
-            validate(s, settings)
+            plans.append(validate(s, settings))
         except QuadmpcError as exc:
             if isinstance(exc, SimulationError):
                 raise
-            raise _reworded(exc, named, words) from None
+            raise worded(exc) from None
     where = f"controller {settings.controller}" if settings.controller != "mpc" else "the cone"
     lines: dict[str, str] = {}
     for s in todo:
         for key, value in naming.not_applicable(s.mpc, settings):
             value = list(value) if isinstance(value, tuple) else value
             lines[key] = f"{key} = {value!r} does not apply to {where}: ignored"
-    return todo, settings, list(lines.values()) + _vehicle_notices(todo, settings)
+    notices = dict.fromkeys(line for p in plans for line in p.vehicle.notices)
+    return RunPlan(todo, settings, list(lines.values()) + list(notices), tuple(plans))
 
 
 def _with_vehicle(sc: Scenario, model: str, word: str) -> Scenario:
     """The scenario flown on vehicle ``model`` (a built-in's name or an MJCF file; replaces
-    the scenario's ``[vehicle] model``)."""
+    the scenario's ``[vehicle] model``); an error about it names it ``word``."""
     from dataclasses import replace
 
     try:
         v = replace(sc.conditions.vehicle, model=model)
-    except QuadmpcError as exc:
-        raise ConfigError(str(exc).replace("vehicle.model", word, 1)) from None
+    except ConfigError as exc:
+        raise (exc.named(word) if exc.field == "vehicle.model" else exc) from None
     return replace(sc, conditions=replace(sc.conditions, vehicle=v))
 
 
-def _vehicle_notices(todo: tuple[Scenario, ...], settings: RunSettings) -> list[str]:
-    """The vehicle contract's notices (drag scaled, step changed, ...), once per vehicle."""
-    # imported on use, for import cost: mujoco, numpy
-    from quadmpc.sim.run.model import nominal_params
-
-    lines: dict[str, None] = {}
-    for s in todo:
-        vp = nominal_params(timestep=settings.physics_dt, model=s.conditions.vehicle.model)
-        lines.update(dict.fromkeys(vp.notices))
-    return list(lines)
-
-
 def _given(settings: Mapping[str, Any]) -> dict[str, Any]:
-    """:func:`run`'s keywords as fields; an unknown keyword is a ConfigError listing them."""
-    unknown = sorted(set(settings) - set(SETTINGS))
+    """:func:`run`'s keywords by setting key; an unknown keyword is a ConfigError listing them."""
+    keywords = by_keyword(run_settings())
+    unknown = sorted(set(settings) - set(keywords))
     if unknown:
         raise ConfigError(
-            f"run() got an unknown setting {unknown[0]!r}; the settings are " + ", ".join(SETTINGS)
+            f"run() got an unknown setting {unknown[0]!r}; the settings are " + ", ".join(keywords)
         )
-    return {SETTINGS[k]: v for k, v in settings.items()}
+    return {keywords[k].key: v for k, v in settings.items()}
 
 
 def _as_config_error(exc: QuadmpcError) -> QuadmpcError:
-    """Bad input as the one documented class, ConfigError (same one-line message); a
-    SimulationError (a run that could not go on) stays what it is."""
+    """Bad input as the one documented class, ConfigError (the same message, the same field);
+    a SimulationError (a run that could not go on) stays what it is."""
     if isinstance(exc, ConfigError | SimulationError):
         return exc
-    return ConfigError(str(exc))
+    return ConfigError(
+        exc.detail,
+        field=exc.field,
+        owner=exc.owner,
+        index=exc.index,
+        value=exc.value,
+        allowed=exc.allowed,
+        name=exc.name,
+    )
 
 
 def _as_keyword(exc: QuadmpcError) -> QuadmpcError:
-    """A study's option error as :func:`study`'s keyword names it (``--engine must be ...`` ->
-    ``engine must be ...``; ``--run-timeout`` -> ``run_timeout``)."""
-    message = str(exc)
-    head = message.split(" ", 1)[0]
-    if not head.startswith("--") or isinstance(exc, SimulationError):
+    """A study's option error as :func:`study`'s keyword names it: the error's field is the
+    command's option (``--run-timeout``), the keyword is its name (``run_timeout``)."""
+    field = exc.field
+    if field is None or not field.startswith("--") or isinstance(exc, SimulationError):
         return exc
-    word = head[2:].rstrip(":").replace("-", "_")
-    return ConfigError(word + message[len(head.rstrip(":")) :])
+    return exc.named(field[2:].replace("-", "_"))
 
 
 # ------------------------------------------------------------------ one run
@@ -354,20 +346,25 @@ class Result:
 
 
 def simulate(
-    scenario: Scenario, settings: RunSettings, observer: Callable[[Any], None] | None = None
+    scenario: Scenario,
+    settings: RunSettings,
+    observer: Callable[[Any], None] | None = None,
+    plan: Plan | None = None,
 ) -> Result:
-    """Run one resolved configuration (from :func:`plan`); ``observer`` gets every MPC sample."""
+    """Run one resolved configuration (from :func:`plan`, whose ``plans`` item for it is
+    ``plan``: the run then resolves nothing again); ``observer`` gets every MPC sample."""
     # imported on use, for import cost: mujoco, numpy
     from quadmpc.sim.run.cascade import run as cascade_run
 
-    return Result(cascade_run(scenario, settings, observer=observer))
+    return Result(cascade_run(scenario, settings, observer=observer, plan=plan))
 
 
-def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, RunSettings]:
-    """:func:`plan` for one run from :func:`run`'s arguments; the file's ignored settings are
-    warnings; ConfigError for bad input and for a sweep (many runs)."""
+def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, RunSettings, Plan]:
+    """:func:`plan` for one run from :func:`run`'s arguments: its scenario, settings and
+    :class:`~quadmpc.sim.run.validate.Plan`; the file's ignored settings are warnings;
+    ConfigError for bad input and for a sweep (many runs)."""
     try:
-        todo, resolved, ignored = plan(scenario, _given(settings))
+        todo, resolved, ignored, plans = plan(scenario, _given(settings))
     except QuadmpcError as exc:
         raise _as_config_error(exc) from None
     if len(todo) > 1:
@@ -377,7 +374,7 @@ def resolve_one(scenario: Any, settings: Mapping[str, Any]) -> tuple[Scenario, R
         )
     for line in ignored:
         warnings.warn(line, stacklevel=3)
-    return todo[0], resolved
+    return todo[0], resolved, plans[0]
 
 
 def run(scenario: Any, **settings: Any) -> Result:
@@ -409,7 +406,8 @@ def run(scenario: Any, **settings: Any) -> Result:
         Bad input, before anything runs; the message is one line naming the parameter and its
         allowed range. A run that diverges is not an error: its ``status`` is "diverged".
     """
-    return simulate(*resolve_one(scenario, settings))
+    sc, resolved, p = resolve_one(scenario, settings)
+    return simulate(sc, resolved, plan=p)
 
 
 # ------------------------------------------------------------------ studies

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.config import MASS_RANGE
+from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import Vec3, vec3
 from quadmpc.sim.run.paths import resolve_path
 from quadmpc.sim.run.vehicle_files import BUILTIN_VEHICLES, DEFAULT_VEHICLE, vehicle_files
@@ -40,6 +41,7 @@ ROTOR_SCALE_RANGE = (0.0, 1.5)
 """Rotor thrust factors lie in [0, 1.5]: 0 is a lost rotor (where the allocation keeps rank 4)."""
 
 
+@owner("vehicle")
 @dataclass(frozen=True)
 class VehicleConfig:
     """How the simulated vehicle differs from the MJCF (TOML table ``[vehicle]``).
@@ -69,11 +71,38 @@ class VehicleConfig:
         quadrotor. A file is resolved to an absolute path (config.toml names it so).
     """
 
-    mass_kg: float | None = None
-    inertia_scale: float | Vec3 = 1.0
-    com_offset_m: Vec3 = (0.0, 0.0, 0.0)
-    rotor_thrust_scale: tuple[float, ...] | None = None
-    model: str | None = None
+    mass_kg: float | None = declare(
+        None, doc="the real vehicle's mass (None: the MJCF's)", unit="kg", range="[0.01, 1000]"
+    )
+    inertia_scale: float | Vec3 = declare(
+        1.0,
+        doc="factors on the MJCF's principal moments of inertia (x, y, z)",
+        kind="vector",
+        range="[0.1, 10] each",
+    )
+    com_offset_m: Vec3 = declare(
+        (0.0, 0.0, 0.0),
+        doc="the centre of mass moved in the body frame",
+        kind="vector",
+        unit="m",
+        range="+-0.2 per axis",
+    )
+    rotor_thrust_scale: tuple[float, ...] | None = declare(
+        None,
+        doc="rotor i gives scale_i times its command (0: a lost rotor); one per rotor",
+        kind="vector",
+        range="[0, 1.5] each",
+    )
+    model: str | None = declare(
+        None,
+        doc="the vehicle: a built-in (quadrotor, x2, cf2, hexa) or an MJCF file",
+        kind="str",
+        option="vehicle",
+        tag_order=0,
+        metavar="NAME|FILE.xml",
+        help="the vehicle: quadrotor (default), x2, cf2, hexa, or an MJCF file keeping the "
+        "vehicle contract (see 'quadmpc vehicle')",
+    )
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -152,8 +181,8 @@ def _resolve_model(model: object) -> str | None:
         model = os.fspath(model)
     if not isinstance(model, str) or not model:
         raise ConfigError(
-            f"vehicle.model must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file "
-            f"FILE.xml, got {model!r}"
+            f"must be one of {', '.join(BUILTIN_VEHICLES)} or an MJCF file FILE.xml, got {model!r}",
+            field="vehicle.model",
         )
     if model == DEFAULT_VEHICLE:
         return None

@@ -191,14 +191,16 @@ def start_ray(jobs: int | None, address: str | None) -> None:
         except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
             msg = " ".join(str(exc).split())[:300]
             raise QuadmpcError(
-                f"--engine ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}"
+                f"ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}",
+                field="--engine",
             ) from None
         return
     where = f"join the Ray cluster at {address}"
     if address.startswith("ray://") and not ray_client_available():
         raise QuadmpcError(
-            f"--address {address}: ray:// needs Ray Client, which is not installed; "
-            "pip install 'quadmpc[ray]' (it brings ray[client])"
+            f"{address}: ray:// needs Ray Client, which is not installed; "
+            "pip install 'quadmpc[ray]' (it brings ray[client])",
+            field="--address",
         )
     timeout = _join_timeout()
     if address != "auto":
@@ -231,7 +233,9 @@ def start_ray(jobs: int | None, address: str | None) -> None:
     if failure:
         exc = failure[0]
         msg = " ".join(str(exc).split())[:300]
-        raise QuadmpcError(f"--engine ray: cannot {where}: {type(exc).__name__}: {msg}") from None
+        raise QuadmpcError(
+            f"ray: cannot {where}: {type(exc).__name__}: {msg}", field="--engine"
+        ) from None
 
 
 _H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
@@ -254,7 +258,9 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     hostport = address.removeprefix("ray://")
     host, sep, port = hostport.rpartition(":")
     if not sep or not host or not port.isdigit():
-        raise QuadmpcError(f"--address must be auto, host:port or ray://host:port, got {address!r}")
+        raise QuadmpcError(
+            f"must be auto, host:port or ray://host:port, got {address!r}", field="--address"
+        )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout) as sock:
             if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
@@ -268,12 +274,14 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
                 answer += part
     except TimeoutError:
         raise QuadmpcError(
-            f"--engine ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)"
+            f"ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)",
+            field="--engine",
         ) from None
     except OSError as exc:
-        raise QuadmpcError(f"--engine ray: cannot {where}: {exc}") from None
+        raise QuadmpcError(f"ray: cannot {where}: {exc}", field="--engine") from None
     if len(answer) < 9 or answer[3] != 4:
         raise QuadmpcError(
-            f"--engine ray: cannot {where}: the server there is not a Ray cluster "
-            "(it does not answer as gRPC)"
+            f"ray: cannot {where}: the server there is not a Ray cluster "
+            "(it does not answer as gRPC)",
+            field="--engine",
         )
