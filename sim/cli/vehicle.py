@@ -6,7 +6,7 @@ import argparse
 import warnings
 from typing import Any
 
-from quadmpc.errors import QuadmpcError
+from quadmpc.errors import ConfigError
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 
 
@@ -31,8 +31,8 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
 
     try:
         model = VehicleConfig(model=args.vehicle).model
-    except QuadmpcError as exc:  # name the command's argument, not the scenario key
-        raise QuadmpcError(str(exc).replace("vehicle.model", "the vehicle", 1)) from None
+    except ConfigError as exc:  # name the command's argument, not the scenario key
+        raise (exc.named("the vehicle") if exc.field == "vehicle.model" else exc) from None
     vp = nominal_params(model=model)
     for line in vp.notices:
         warnings.warn(line, stacklevel=1)

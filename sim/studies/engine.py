@@ -78,7 +78,7 @@ def simulate(spec: RunSpec) -> Any:
     # imported on use, for import cost: mujoco
     from quadmpc.sim.run.cascade import run
 
-    return run(spec.scenario, spec.settings)
+    return run(spec.scenario, spec.settings, plan=getattr(spec, "plan", None))
 
 
 def run_folder_name(index: int) -> str:
@@ -164,8 +164,10 @@ def check_jobs(value: Any) -> int | None:
         return None
     try:
         return whole_number("--jobs", value, lo=1)
-    except ConfigError as exc:
-        raise QuadmpcError(str(exc)) from None
+    except ConfigError as exc:  # the same error, as the engines' other option errors
+        raise QuadmpcError(
+            exc.detail, field=exc.field, value=exc.value, allowed=exc.allowed
+        ) from None
 
 
 RUN_TIMEOUT_MAX_S = 86_400.0
@@ -180,8 +182,8 @@ def check_run_timeout(value: Any) -> float | None:
     ok = not isinstance(value, bool) and isinstance(value, int | float)
     if not ok or not 0.0 < value <= RUN_TIMEOUT_MAX_S:  # NaN fails the comparison too
         raise QuadmpcError(
-            f"--run-timeout must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], "
-            f"got {value!r}"
+            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {value!r}",
+            field="--run-timeout",
         )
     return float(value)
 
@@ -291,8 +293,8 @@ def run_serial(
 
     if run_timeout is not None and threading.current_thread() is not threading.main_thread():
         raise QuadmpcError(
-            "--run-timeout with --engine serial needs the main thread (it uses SIGALRM); "
-            "use --engine local"
+            "with --engine serial needs the main thread (it uses SIGALRM); use --engine local",
+            field="--run-timeout",
         )
 
     before = jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the study

@@ -247,6 +247,10 @@ class RunSpec:
     invalid: str = ""
     """Why the run's configuration is not valid (found when the run was expanded during the
     study, past :data:`EAGER_RUNS`); "": valid. Such a run is an ``invalid`` row."""
+    plan: Any = field(default=None, repr=False, compare=False)
+    """The configuration as its check resolved it (:class:`~quadmpc.sim.run.validate.Plan`,
+    without a controller: each run makes its own), which the run flies without resolving it
+    again; None: the run resolves it."""
 
 
 @dataclass(frozen=True)
@@ -725,8 +729,8 @@ class _Reader:
 
         sc, over = from_dict(table, "scenario", str(table.get("name", "run")), self.folder)
         settings = make_settings(over)
-        cascade.validate(sc, settings)
-        return sc, settings
+        plan = cascade.validate(sc, settings)
+        return sc, settings, plan._replace(controller=None)  # a controller per run
 
 
 MEMO_SIZE = 65_536
@@ -800,7 +804,7 @@ class _Checker:
 
     def __init__(self, study: Study, reader: _Reader) -> None:
         self.study, self.reader = study, reader
-        self.memo: dict[str, tuple[Any, Any]] = {}
+        self.memo: dict[str, tuple[Any, Any, Any]] = {}
         self.checked = 0
 
     def run_or_invalid(self, i: int) -> RunSpec:
@@ -819,10 +823,10 @@ class _Checker:
         key = _config_key(study, factors, draw)
         hit = self.memo.get(key)
         if hit is not None:
-            sc, settings = replace(hit[0], name=f"{study.name}-{i:06d}"), hit[1]
+            sc, settings, plan = replace(hit[0], name=f"{study.name}-{i:06d}"), hit[1], hit[2]
         else:
             try:
-                sc, settings = self.reader(study.run_table(i))
+                sc, settings, plan = self.reader(study.run_table(i))
             except StudyError as exc:
                 raise StudyError(f"study {study.name}: {_one_line(exc)}") from None
             except (QuadmpcError, TypeError, ValueError) as exc:
@@ -832,8 +836,8 @@ class _Checker:
                 raise StudyError(f"study {study.name}: {what}: {_one_line(exc)}") from None
             self.checked += 1
             if len(self.memo) < MEMO_SIZE:
-                self.memo[key] = (sc, settings)
-        return RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings)
+                self.memo[key] = (sc, settings, plan)
+        return RunSpec(i, point, draw, study.run_seed(draw), factors, sc, settings, plan=plan)
 
 
 def expand(
@@ -864,7 +868,32 @@ def expand(
             progress.update(len(todo), check.checked)
     finally:
         progress.close()
+    if indices is None:
+        _check_factors_apply(study, out)
     return out
+
+
+def _check_factors_apply(study: Study, runs: list[RunSpec]) -> None:
+    """A grid or random factor that is a declared setting (:mod:`quadmpc.settings`, by its TOML
+    path) and applies to none of the runs (an MPC option when every run flies PX4's
+    controller, ``mpc.facets`` when every run has the cone) is a StudyError: its levels would
+    all be the same run."""
+    from quadmpc.settings import applies, by_toml, not_applied_because
+    from quadmpc.sim.run.settings import run_settings
+
+    declared = by_toml(run_settings())
+    for path in (*study.grid, *study.random):
+        s = declared.get(path)
+        if s is None or not runs:
+            continue
+        if any(applies(s, r.settings.controller, r.scenario.mpc.constraint) for r in runs):
+            continue
+        r = runs[0]
+        why = not_applied_because(s, r.settings.controller, r.scenario.mpc.constraint)
+        raise StudyError(
+            f"study {study.name}: factor {path!r} does not apply to {why} in any run: its "
+            "levels would all be the same run; leave it out"
+        )
 
 
 EAGER_RUNS = 1_000
@@ -935,18 +964,22 @@ class Runs:
 def check_first(study: Study, stream: TextIO | None = None, limit: int | None = None) -> _Checker:
     """Check one run per grid level, then the first ``limit`` runs (default
     :data:`EAGER_RUNS`; with progress on a terminal); a StudyError (nothing has run). The
-    checker returned remembers what it read."""
+    checker returned remembers what it read. When that is every run, a factor that applies to
+    none of them is a StudyError too (:func:`_check_factors_apply`)."""
     n = min(study.total, EAGER_RUNS if limit is None else limit)
     progress = _Progress(n, stream)
     check = _Checker(study, _Reader(study.folder))
+    runs = []
     try:
         for i in first_runs_of_each_level(study):
             check.run(i)
         for i in range(n):
-            check.run(i)
+            runs.append(check.run(i))
             if i % 64 == 0:
                 progress.update(i + 1, check.checked)
         progress.update(n, check.checked)
     finally:
         progress.close()
+    if n == study.total:  # every run seen (a bigger study's later runs may use a factor)
+        _check_factors_apply(study, runs)
     return check
