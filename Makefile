@@ -39,7 +39,7 @@ setup: $(RL_STAMP) $(DOCS_STAMP) system-deps
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/
 
-# The browser test (tests/test_web_viewer.py) drives Debian's chromium, the video tests render
+# The browser test (tests/output/test_web_viewer.py) drives Debian's chromium, the video tests render
 # with Mesa's EGL on the CPU: installed with apt-get when missing (needs root, as on CI; about
 # 90 s for chromium). Where that cannot be done, say so and go on: under CI=true those tests
 # then fail, never skip.

@@ -19,19 +19,19 @@ rad/s, ``zeta = 1``). So the filter's input is the known command through that la
 ``a_m = u / (1 + tau s)^2`` on x and y with ``tau = 1 / wn`` (40 ms), and ``a_m = u`` on z
 (``attitude_lag_s``; 0 turns it off, ideal mode has none). It is a deterministic function of the
 commands, so it adds no state to the covariance. Measured on the nominal pulse in full mode
-(``tests/test_conditions_run.py``): the real x acceleration differs from ``u`` by 0.26 m/s^2 RMS
-and from the lagged ``u`` by 0.002 m/s^2. Without it (``attitude_lag_s = 0``) that mismatch, far
-above ``sigma_a = 0.1``, made the filter overconfident: on the README's kalman example (1 cm
-noise at 100 Hz, full mode, 20 seeds) the NEES of (p, v) averaged 34 instead of 2, with it 1.6
-(ideal mode 1.1), and the filter's own position error fell from 11.9 to 4.8 mm.
+(``tests/conditions/test_conditions_run.py``): the real x acceleration differs from ``u`` by
+0.26 m/s^2 RMS and from the lagged ``u`` by 0.002 m/s^2. Without it (``attitude_lag_s = 0``) that
+mismatch, far above ``sigma_a = 0.1``, made the filter overconfident: on the README's kalman
+example (1 cm noise at 100 Hz, full mode, 20 seeds) the NEES of (p, v) averaged 34 instead of 2,
+with it 1.6 (ideal mode 1.1), and the filter's own position error fell from 11.9 to 4.8 mm.
 
-The bias is what the command does not explain for long: the MPC computes ``u`` with *its*
-mass, so a heavier vehicle ([vehicle] mass_kg) or a steady push (wind, a disturbance force)
-accelerates it differently from ``u``, and a filter that trusts ``u`` (the two-state filter,
+The bias is what the command does not explain for long: the MPC computes ``u`` with *its* mass, so
+a heavier vehicle ([vehicle] mass_kg) or a steady push (wind, a disturbance force) accelerates it
+differently from ``u``, and a filter that trusts ``u`` (the two-state filter,
 ``bias_drift_mps2 = initial_bias_std_mps2 = 0``) then carries a position offset that the MPC
-cannot see. Measured (``tests/test_conditions_run.py`` settings; 1 cm noise at 100 Hz, RMS
-error): the spiral with preview and a 1.2 kg vehicle gave 19 cm with the two-state filter and
-0.8 cm with the bias state. ``sigma_b`` (``bias_drift_mps2``) trades noise against how fast a
+cannot see. Measured (``tests/conditions/test_conditions_run.py`` settings; 1 cm noise at 100 Hz,
+RMS error): the spiral with preview and a 1.2 kg vehicle gave 19 cm with the two-state filter
+and 0.8 cm with the bias state. ``sigma_b`` (``bias_drift_mps2``) trades noise against how fast a
 *new* bias is learnt: on the abrupt run (the 4 N step at 30 s) and the pulse, sigma_b = 0 /
 0.01 / 0.03 / 0.1 m/s^2/sqrt(s) gave a pulse error of 0.8 / 1.3 / 2.7 / 8.6 cm and, after the
 4 N step, a worst altitude error of 0.86 (never settling: 20 cm at 55-60 s) / 0.66 / 0.51 m

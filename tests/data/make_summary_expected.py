@@ -6,8 +6,8 @@ the ``summary.md`` that the driver wrote for them and what its figures showed (`
 texts, ticks, the boxes' lines, the scatter points, the bars). The ``summary.md`` and
 ``figures.json`` files in the repository were written by this script run ONCE on the
 row-by-row summary (git commit e4c0443, before the summary was computed over Arrow columns);
-``tests/test_study_summary_columns.py`` checks that the current code writes the same text byte
-for byte and draws the same figures. Running it again on newer code overwrites the files with
+``tests/studies/test_study_summary_columns.py`` checks that the current code writes the same text
+byte for byte and draws the same figures. Running it again on newer code overwrites the files with
 that code's output, which is only right if a change to them is meant (say so in the commit).
 
     .venv/bin/python tests/data/make_summary_expected.py

@@ -24,7 +24,7 @@ from quadmpc.sim.run.cascade import RunSettings, run
 # make test, not make test-fast: closed-loop runs of whole scenarios
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "pd_controller.py"
 
 

@@ -34,7 +34,7 @@ from quadmpc.sim.run.vehicle_files import BUILTIN_VEHICLES, vehicle_files
 pytestmark = pytest.mark.slow
 
 QUADMPC = Path(sys.executable).with_name("quadmpc")
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 MENAGERIE_LIKE = DATA / "menagerie_like" / "x2like.xml"
 
 

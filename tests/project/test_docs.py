@@ -35,7 +35,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
 RUN = {"bash", "console", "toml", "python", "text"}
@@ -48,10 +48,10 @@ EXEMPT = {
     "ssh -L": "needs a remote machine to forward its ports from",
     "ray start --head": "starts a Ray cluster, and `ray stop` ends every Ray process of the "
     "machine;"
-    " tests/test_study_cluster.py runs the same commands on a private cluster",
+    " tests/studies/test_study_cluster.py runs the same commands on a private cluster",
     'ds.dataset("results/robust-pulse/runs.parts"': "reads a study while it runs (the parts "
-    "folder is gone once it ends); tests/test_readme.py runs it on parts as a running study "
-    "leaves them",
+    "folder is gone once it ends); tests/project/test_readme.py runs it on parts as a running "
+    "study leaves them",
     "import polars": "polars is not a dependency of quadmpc (the page says so)",
 }
 """A block holding the key (a substring) is not run, for the reason given."""

@@ -28,7 +28,7 @@ from quadmpc.sim.run.metrics import compute
 # make test, not make test-fast: builds, make, the lock, the plugin, the env
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ID = "quadmpc/Cascade-v0"
 
 
@@ -395,7 +395,7 @@ def test_step_violations_add_up_to_the_run_metrics(kw, vehicle):
     )
 
 
-MENAGERIE_CF2 = Path(__file__).parent / "data" / "menagerie_cf2" / "cf2.xml"
+MENAGERIE_CF2 = Path(__file__).parents[1] / "data" / "menagerie_cf2" / "cf2.xml"
 
 
 def test_a_body_wrench_vehicles_real_thrust_is_its_thrust_actuators():

@@ -25,7 +25,7 @@ import pytest
 
 pytest.importorskip("grimp")
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 SOLVER_REGISTRY = [
     "quadmpc.mpc.qp",

@@ -350,7 +350,7 @@ def test_the_readme_kalman_example_reports_an_honest_nees(tmp_path):
     import tomllib
     from pathlib import Path
 
-    page = (Path(__file__).resolve().parent.parent / "docs" / "conditions.md").read_text()
+    page = (Path(__file__).resolve().parents[2] / "docs" / "conditions.md").read_text()
     (text,) = [
         t
         for t in re.findall(r"```toml\n(.*?)```", page, flags=re.S)
@@ -526,7 +526,7 @@ def test_the_readme_nees_study_file_is_valid_and_runs():
 
     from quadmpc.sim.studies import engine, runner, spec
 
-    study = runner.load(str(Path(__file__).resolve().parent.parent / "docs" / "kalman_nees.toml"))
+    study = runner.load(str(Path(__file__).resolve().parents[2] / "docs" / "kalman_nees.toml"))
     assert study.total == 200 and "estimation_nees" in study.metrics
     assert study.grid["estimator.attitude_lag_s"] == [0.0, 0.04]
     assert 1.0 / RunSettings().gains.wn[0] == 0.04  # the grid's 0.04 is the default's lag

@@ -11,7 +11,7 @@ import pytest
 # make test, not make test-fast: builds, make, the lock, the plugin, the env
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

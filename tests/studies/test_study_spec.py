@@ -305,7 +305,7 @@ def test_readme_study_example_runs(tmp_path, capsys):
     import re
     from pathlib import Path
 
-    page = (Path(__file__).resolve().parent.parent / "docs" / "studies.md").read_text()
+    page = (Path(__file__).resolve().parents[2] / "docs" / "studies.md").read_text()
     (text,) = re.findall(r"~~~toml\n(.*?)~~~", page, flags=re.S)
     p = tmp_path / "robust.toml"
     p.write_text(text)

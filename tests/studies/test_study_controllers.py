@@ -398,7 +398,7 @@ def test_ray_cancels_a_run_past_the_timeout(tmp_path, quadmpc_cli):
 def test_the_readme_controller_study_runs_as_written(tmp_path, capsys):
     """The docs' study over controllers (shortened to 2 s runs), with a PD in my_pd.py in place
     of the example controller the page names."""
-    page = (Path(__file__).resolve().parent.parent / "docs" / "studies.md").read_text()
+    page = (Path(__file__).resolve().parents[2] / "docs" / "studies.md").read_text()
     (text,) = [b for b in re.findall(r"```toml\n(.*?)```", page, re.S) if "controllers" in b]
     short = text.replace("duration = 4.0", "duration = 2.0").replace(
         "settle_time = 2.0", "settle_time = 1.0"

@@ -15,7 +15,7 @@ from quadmpc.sim.studies.store import Table
 # make test, not make test-fast: studies, controllers and vehicles end to end
 pytestmark = pytest.mark.slow
 
-DATA = Path(__file__).parent / "data" / "summary"
+DATA = Path(__file__).parents[1] / "data" / "summary"
 CASES = sorted(p.name for p in DATA.iterdir() if (p / "summary.md").is_file())
 
 
@@ -154,7 +154,7 @@ def test_summary_bench_runs(tmp_path):
     import subprocess
     import sys
 
-    script = Path(__file__).resolve().parent.parent / "bench" / "bench_study_summary.py"
+    script = Path(__file__).resolve().parents[2] / "bench" / "bench_study_summary.py"
     out = tmp_path / "s.json"
     cmd = [sys.executable, str(script), "--rows", "3000", "--out", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)

@@ -24,7 +24,7 @@ from quadmpc.sim.conditions.wind import (
     wind_series,
 )
 
-CONDITIONS = Path(__file__).resolve().parents[1] / "sim" / "conditions"
+CONDITIONS = Path(__file__).resolve().parents[2] / "sim" / "conditions"
 
 
 def test_conditions_modules_import_neither_mujoco_nor_rerun():

@@ -17,7 +17,7 @@ from quadmpc.errors import ConfigError
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.cascade import RunSettings, run
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _short(name: str = "pulse", duration: float = 1.0):

@@ -14,7 +14,7 @@ import pytest
 # make test, not make test-fast: builds, make, the lock, the plugin, the env
 pytestmark = pytest.mark.slow
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "test_my_tuning.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "test_my_tuning.py"
 
 
 def _pytest(cwd: Path, *args: str) -> subprocess.CompletedProcess:

@@ -16,7 +16,7 @@ from quadmpc.sim.run.cascade import RunSettings, run
 # make test, not make test-fast: closed-loop runs of whole scenarios
 pytestmark = pytest.mark.slow
 
-SCRIPT = Path(__file__).resolve().parent.parent / "docs" / "conditions_figure.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "docs" / "conditions_figure.py"
 
 
 def _script():

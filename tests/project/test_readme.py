@@ -1,5 +1,5 @@
 """The documentation's examples (README.md and the site's pages, docs/*.md) do what the text
-around them says (tests/test_docs.py runs every block; here, what they claim)."""
+around them says (tests/project/test_docs.py runs every block; here, what they claim)."""
 
 import json
 import re
@@ -13,7 +13,7 @@ from quadmpc.sim.cli import main
 # make test, not make test-fast: the command, recordings and viewers
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 GUIDE = (ROOT / "README.md").read_text()
 README = "\n".join(
     p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -117,9 +117,7 @@ def test_model_readme_rotor_drag_matches_the_mjcf():
     from quadmpc.sim.conditions.aero import DEFAULT_DRAG
     from quadmpc.sim.run.model import load_model, vehicle_params
 
-    text = (
-        Path(__file__).resolve().parent.parent / "models" / "quadrotor" / "README.md"
-    ).read_text()
+    text = (Path(__file__).resolve().parents[2] / "models" / "quadrotor" / "README.md").read_text()
     k = vehicle_params(load_model()).rotor_drag
     assert tuple(k) == DEFAULT_DRAG
     assert f'data="{k[0]:g} {k[1]:g} {k[2]:g}"' in text
@@ -210,7 +208,7 @@ def test_readme_robustness_line_names_what_the_study_draws():
 
 def test_readme_controller_example_is_the_example_file():
     """The README shows examples/pd_controller.py whole; the file is what the tests fly."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     code = _python_block("class PD:")
     assert code == (root / "examples" / "pd_controller.py").read_text()
 
@@ -236,12 +234,10 @@ def test_readme_python_api_snippets_run(tmp_path, monkeypatch, capsys):
 
 
 def test_readme_pytest_snippet_is_the_example():
-    """The test shown is examples/test_my_tuning.py's own (tests/test_pytest_plugin.py runs
+    """The test shown is examples/test_my_tuning.py's own (tests/api/test_pytest_plugin.py runs
     that file through the installed plugin)."""
     (code,) = [b for b in _blocks("python") if "def test_" in b]
-    example = (
-        Path(__file__).resolve().parent.parent / "examples" / "test_my_tuning.py"
-    ).read_text()
+    example = (Path(__file__).resolve().parents[2] / "examples" / "test_my_tuning.py").read_text()
     assert code in example
 
 

@@ -15,7 +15,7 @@ from packaging.version import Version
 # make test, not make test-fast: builds, make, the lock, the plugin, the env
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 LOCK = ROOT / "constraints.txt"
 
 
