@@ -14,7 +14,7 @@ UV_VERSION := 0.13.15
 # PIP_CONSTRAINT (not only -c) so that pip's isolated build environment (setuptools) is locked too.
 export PIP_CONSTRAINT := $(abspath $(LOCK))
 
-.PHONY: setup run test system-deps lint lint-imports format bench docs docs-figures lock clean
+.PHONY: setup run test test-fast system-deps lint lint-imports format bench docs docs-figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -39,7 +39,7 @@ setup: $(RL_STAMP) $(DOCS_STAMP) system-deps
 run: $(STAMP)
 	$(BIN)/quadmpc reproduce --out results/
 
-# The browser test (tests/test_web_viewer.py) drives Debian's chromium, the video tests render
+# The browser test (tests/output/test_web_viewer.py) drives Debian's chromium, the video tests render
 # with Mesa's EGL on the CPU: installed with apt-get when missing (needs root, as on CI; about
 # 90 s for chromium). Where that cannot be done, say so and go on: under CI=true those tests
 # then fail, never skip.
@@ -79,6 +79,14 @@ test: setup
 	# the signal method cannot interrupt a thread blocked in native code). Given here, not in
 	# pyproject.toml, where pytest without the plugin would warn about an unknown option.
 	$(BIN)/python -m pytest -q -n auto --dist loadfile --timeout 600 --timeout-method thread
+
+# The fast tier, for the edit-test loop: the pure math (mpc/, attitude/), the configuration's
+# errors and short runs through the Python API; what is marked slow (whole scenarios, studies,
+# the command in fresh processes, recordings, builds) runs in `make test` only. Under a minute
+# on two cores; in one process: each xdist worker would collect (import) the whole suite again.
+test-fast: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q -m "not slow" --durations=25 --timeout 600 --timeout-method thread
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
