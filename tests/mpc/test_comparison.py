@@ -112,7 +112,6 @@ def test_a_tilt_margin_keeps_the_real_vehicle_inside_phi_max():
 
 def test_the_thrust_set_flags_of_quadmpc_run(tmp_path, capsys):
     import json
-    from contextlib import nullcontext
 
     from quadmpc.sim.cli import main
 
@@ -132,7 +131,9 @@ def test_the_thrust_set_flags_of_quadmpc_run(tmp_path, capsys):
         (["--tilt-margin", "20"], "--tilt-margin must be in [0, phi_max)"),
         (["--constraint", "ball"], "invalid choice"),
     ):
-        with pytest.raises(SystemExit) if bad[0] != "--tilt-margin" else nullcontext():
+        try:  # argparse's own refusal (an unknown choice) exits; a setting's check returns
             code = main(["run", "--config", str(toml), *bad, "--out", str(out)])
-            assert code == 2
+        except SystemExit as exc:
+            code = exc.code
+        assert code == 2, bad
         assert match in capsys.readouterr().err
