@@ -27,14 +27,14 @@ convergence from large errors is not proven here, only observed in the tests.
 
 from __future__ import annotations
 
-import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from quadmpc.attitude.mrp import Vec3, mrp_error
 from quadmpc.errors import ConfigError
-from quadmpc.validate import finite_number
+from quadmpc.settings import declare, owner
+from quadmpc.validate import finite_float
 
 __all__ = ["WN_MAX", "ZETA_MAX", "AttitudeController", "AttitudeGains"]
 
@@ -44,38 +44,41 @@ ZETA_MAX = 10.0
 """Largest damping ratio."""
 
 
+def _bad(name: str, detail: str, index: str = "", value: object = None) -> ConfigError:
+    """The error about AttitudeGains' field ``name`` (its entry ``index``, ``"[1]"``): ``detail``
+    follows the name; the edge names the field in its caller's words (``attitude.wn``)."""
+    return ConfigError(detail, field=name, owner="attitude", index=index, value=value)
+
+
 def _per_axis(name: str, value: object, unit: str) -> tuple[float, float, float]:
     """One finite positive value or three (body x, y, z), as a tuple of 3 floats."""
     if isinstance(value, bool | str | bytes):
-        raise ConfigError(
-            f"{name} must be a finite number > 0 {unit} (or 3 of them), got {value!r}"
-        )
+        raise _bad(name, f"must be a finite number > 0 {unit} (or 3 of them), got {value!r}")
     if isinstance(value, numbers.Real):
         items: tuple[object, ...] = (value,) * 3
     else:
         try:
             items = tuple(value)  # type: ignore[call-overload]
         except TypeError:
-            raise ConfigError(
-                f"{name} must be a finite number > 0 {unit} (or 3 of them), got {value!r}"
+            raise _bad(
+                name, f"must be a finite number > 0 {unit} (or 3 of them), got {value!r}"
             ) from None
         if len(items) != 3:
-            raise ConfigError(f"{name} must have 1 or 3 entries (body x, y, z), got {len(items)}")
-    a, b, c = (_positive(f"{name}[{i}]", v, unit) for i, v in enumerate(items))
+            raise _bad(name, f"must have 1 or 3 entries (body x, y, z), got {len(items)}")
+    a, b, c = (_positive(name, v, unit, f"[{i}]") for i, v in enumerate(items))
     return (a, b, c)
 
 
-def _positive(name: str, value: object, unit: str) -> float:
-    """A finite number > 0, or a ConfigError naming ``name`` and the range."""
-    try:
-        x = finite_number(name, value)
-    except ConfigError:
-        x = math.nan
-    if not x > 0.0:
-        raise ConfigError(f"{name} must be finite and > 0 {unit}, got {value!r}")
+def _positive(name: str, value: object, unit: str, index: str = "") -> float:
+    """A finite number > 0, or a ConfigError about field ``name`` (entry ``index``) and the
+    range."""
+    x = finite_float(value)
+    if x is None or not x > 0.0:
+        raise _bad(name, f"must be finite and > 0 {unit}, got {value!r}", index, value)
     return x
 
 
+@owner("attitude")
 @dataclass(frozen=True)
 class AttitudeGains:
     """Gains of the MRP PD attitude loop.
@@ -117,9 +120,22 @@ class AttitudeGains:
       roll/pitch arm, and the heading does not enter the position loop.
     """
 
-    wn: float | tuple[float, float, float] = (25.0, 25.0, 10.0)
-    zeta: float | tuple[float, float, float] = 1.0
-    gyro_compensation: bool = True
+    wn: float | tuple[float, float, float] = declare(
+        (25.0, 25.0, 10.0),
+        doc="natural frequency of the attitude loop per body axis (one value: all three)",
+        kind="vector",
+        unit="rad/s",
+        range=f"(0, {WN_MAX:g}] each",
+    )
+    zeta: float | tuple[float, float, float] = declare(
+        1.0,
+        doc="damping ratio of the attitude loop per body axis (one value: all three)",
+        kind="vector",
+        range=f"(0, {ZETA_MAX:g}] each",
+    )
+    gyro_compensation: bool = declare(
+        True, doc="cancel the gyroscopic torque omega x (J omega)", kind="bool"
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "wn", _per_axis("wn", self.wn, "rad/s"))
@@ -130,11 +146,10 @@ class AttitudeGains:
         ):
             for i, v in enumerate(getattr(self, name)):
                 if v > top:
-                    raise ConfigError(f"{name}[{i}] must be <= {top:g} ({why}), got {v!r}")
+                    raise _bad(name, f"must be <= {top:g} ({why}), got {v!r}", f"[{i}]", v)
         if not isinstance(self.gyro_compensation, bool):
-            raise ConfigError(
-                f"gyro_compensation must be a bool (True or False), got {self.gyro_compensation!r}"
-            )
+            g = self.gyro_compensation
+            raise _bad("gyro_compensation", f"must be a bool (True or False), got {g!r}", value=g)
 
 
 def _inertia(value: object) -> tuple[float, float, float]:
@@ -146,7 +161,7 @@ def _inertia(value: object) -> tuple[float, float, float]:
         ) from None
     if len(items) != 3:
         raise ConfigError(f"inertia must have 3 entries (J_xx, J_yy, J_zz), got {len(items)}")
-    jx, jy, jz = (_positive(f"inertia[{i}]", v, "kg m^2") for i, v in enumerate(items))
+    jx, jy, jz = (_moment(f"inertia[{i}]", v) for i, v in enumerate(items))
     tol = 1e-9 * (jx + jy + jz)
     if jx + jy < jz - tol or jy + jz < jx - tol or jz + jx < jy - tol:
         raise ConfigError(
@@ -154,6 +169,15 @@ def _inertia(value: object) -> tuple[float, float, float]:
             f"(J_a + J_b >= J_c for every axis), got {(jx, jy, jz)}"
         )
     return (jx, jy, jz)
+
+
+def _moment(name: str, value: object) -> float:
+    """A principal moment of inertia: a finite number > 0 [kg m^2], or a ConfigError naming
+    ``name`` (an argument of :class:`AttitudeController`, not a setting)."""
+    x = finite_float(value)
+    if x is None or not x > 0.0:
+        raise ConfigError(f"{name} must be finite and > 0 kg m^2, got {value!r}")
+    return x
 
 
 class AttitudeController:

@@ -339,3 +339,39 @@ def test_the_keyword_the_file_key_and_the_option_set_the_same_field():
     solver = {x.key: x for x in _mpc_options()}["run.solver"]
     args = _parser().parse_args(["run", "pulse", "--solver", _other_value(solver)])
     assert plan_run(args).settings.solver == _other_value(solver)
+
+
+# ------------------------------------------------------------------ [attitude]: AttitudeGains
+def test_the_attitude_table_is_the_declaration_of_attitude_gains():
+    """[attitude]'s keys are AttitudeGains' declarations: the reader accepts each declared key
+    (and sets that field), refuses any other naming the declared ones, and an error names the
+    field in the caller's words (wn[0] from Python, attitude.wn[0] in a file)."""
+    from quadmpc.attitude.control import AttitudeGains
+    from quadmpc.sim.run import config_file as cf
+
+    d = S.declared(AttitudeGains)
+    assert [S.toml_path(s) for s in d] == [
+        "attitude.wn",
+        "attitude.zeta",
+        "attitude.gyro_compensation",
+    ]
+    other = {"wn": [20.0, 21.0, 9.0], "zeta": [0.9, 0.8, 0.7], "gyro_compensation": False}
+    for s in d:
+        key = S.toml_path(s).split(".", 1)[1]
+        _, over = cf.from_dict({"base": "pulse", "attitude": {key: other[key]}}, "t", "t")
+        got = getattr(over["gains"], s.name)
+        assert got == (tuple(other[key]) if isinstance(other[key], list) else other[key])
+    with pytest.raises(ConfigError) as info:
+        cf.from_dict({"base": "pulse", "attitude": {"wn_z": 3.0}}, "t", "t")
+    assert str(info.value).endswith("allowed keys: gyro_compensation, wn, zeta")
+    with pytest.raises(ConfigError) as py:
+        AttitudeGains(wn=(25.0, 0.0, 10.0))
+    assert (py.value.field, py.value.owner, py.value.index) == ("wn", "attitude", "[1]")
+    assert str(py.value) == "wn[1] must be finite and > 0 rad/s, got 0.0"
+    with pytest.raises(ConfigError) as file:
+        cf.from_dict({"base": "pulse", "attitude": {"wn": [25.0, 0.0, 10.0]}}, "t", "t")
+    assert str(file.value) == "attitude.wn[1] must be finite and > 0 rad/s, got 0.0"
+    rows = {r["toml"]: r for r in S.reference_rows(d)}
+    assert (
+        rows["attitude.wn"]["unit"] == "rad/s" and rows["attitude.zeta"]["range"] == "(0, 10] each"
+    )

@@ -75,6 +75,7 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     sets it checks a file against, and the fields of the dataclasses it builds); a default is
     the dataclass field's.
     """
+    from quadmpc.attitude.control import AttitudeGains
     from quadmpc.mpc.config import MPCConfig
     from quadmpc.sim.conditions import aero, estimator, sensors, vehicle, wind
     from quadmpc.sim.run import config_file as cf
@@ -93,7 +94,7 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[[disturbance]]", table({"t_start", "t_end", "force"}, {})),
         ("[mpc]", _declared(MPCConfig)),
         ("[run]", _declared(RunSettings)),
-        ("[attitude]", table(cf._ATT_KEYS, {})),
+        ("[attitude]", _declared(AttitudeGains)),
         ("[controller]", [{"key": "(any)", "default": "the factory's keyword arguments"}]),
         ("[vehicle]", _declared(vehicle.VehicleConfig)),
         ("[wind]", _declared(wind.WindConfig)),

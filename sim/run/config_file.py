@@ -121,7 +121,7 @@ def _keys(owner: type) -> dict[str, Setting]:
 
 _MPC_KEYS = _keys(MPCConfig)  # mpc.phi_max_deg in degrees; preview comes from [run]
 _RUN_KEYS = _keys(RunSettings)  # px4_rate_hz, px4_feedforward: controller px4 only
-_ATT_KEYS = {"wn", "zeta", "gyro_compensation"}
+_ATT_KEYS = _keys(AttitudeGains)  # wn, zeta, gyro_compensation
 
 
 def _unknown(where: str, got: dict[str, Any], allowed: set[str]) -> None:
@@ -394,9 +394,12 @@ def from_dict(
         a = d["attitude"]
         if not isinstance(a, dict):
             raise ConfigError("[attitude] must be a table")
-        _unknown("[attitude]", a, _ATT_KEYS)
-        ga = {k: (tuple(v) if isinstance(v, list) else v) for k, v in a.items()}
-        overrides["gains"] = AttitudeGains(**ga)
+        _unknown("[attitude]", a, set(_ATT_KEYS))
+        ga = {_ATT_KEYS[k].name: (tuple(v) if isinstance(v, list) else v) for k, v in a.items()}
+        try:
+            overrides["gains"] = AttitudeGains(**ga)
+        except ConfigError as exc:  # AttitudeGains names its field; the file's key attitude.<key>
+            raise reworded(exc, declared(AttitudeGains), "file") from None
     try:  # validate [run] and [attitude] now, naming a [run] key as the file does (run.mode)
         make_settings(overrides)
     except ConfigError as exc:
@@ -624,11 +627,7 @@ def as_table(
     table["run"] = run
     if settings.controller_options:
         table["controller"] = {k: _plain(v) for k, v in settings.controller_options}
-    table["attitude"] = {
-        "wn": list(g.wn),
-        "zeta": list(g.zeta),
-        "gyro_compensation": g.gyro_compensation,
-    }
+    table["attitude"] = {k: _plain(getattr(g, s.name)) for k, s in _ATT_KEYS.items()}
     return table
 
 
