@@ -33,6 +33,10 @@ class QuadmpcError(Exception):
         The allowed values as text (``"[3, 64]"``), when the message states a range.
     name : str or None
         How the message names the field (default: ``field``).
+    inner : QuadmpcError or None
+        The error of the entry ``index`` of a field that is a list of tables (a gust of
+        ``wind.gusts``): its text follows the name (``wind.gusts[0]: wind.gusts.duration must
+        be > 0``), and the edge names its field too (:func:`quadmpc.settings.reworded`).
     """
 
     def __init__(
@@ -45,25 +49,30 @@ class QuadmpcError(Exception):
         value: Any = None,
         allowed: str | None = None,
         name: str | None = None,
+        inner: QuadmpcError | None = None,
     ) -> None:
         self.detail, self.field, self.owner, self.index = message, field, owner, index
-        self.value, self.allowed = value, allowed
+        self.value, self.allowed, self.inner = value, allowed, inner
         self.name = name if name is not None else field
         super().__init__(self._text())
 
     def _text(self) -> str:
+        detail = self.detail if self.inner is None else f": {self.inner}"
         if self.field is None:
-            return self.detail
-        sep = "" if self.detail.startswith(":") else " "  # "vehicle.model: no such file"
-        return f"{self.name}{self.index}{sep}{self.detail}"
+            return detail
+        sep = "" if detail.startswith(":") else " "  # "vehicle.model: no such file"
+        return f"{self.name}{self.index}{sep}{detail}"
 
-    def named(self, name: str) -> Self:
+    def named(self, name: str, inner: QuadmpcError | None = None) -> Self:
         """The same error (of the same class) with its field named ``name``
-        (``--tilt-margin``, ``mpc.facets``); itself when it is about no one field."""
+        (``--tilt-margin``, ``mpc.facets``), and its entry's error ``inner`` when given (that
+        error named as the same caller names it); itself when it is about no one field."""
         if self.field is None:
             return self
         new = copy.copy(self)
         new.name = name
+        if inner is not None:
+            new.inner = inner
         new.args = (new._text(),)
         return new
 

@@ -340,9 +340,17 @@ def _parse_number(option: str, kind: str) -> Callable[[str], Any]:
 # ------------------------------------------------------------------ errors at the edge
 def reworded(exc: ConfigError, settings: Iterable[Setting], caller: Caller) -> ConfigError:
     """``exc`` with its field named in ``caller``'s words when it is about one of
-    ``settings`` (``exc.owner``, ``exc.field``); otherwise ``exc`` itself."""
+    ``settings`` (``exc.owner``, ``exc.field``); otherwise ``exc`` itself. An error about an
+    entry of a list of tables (``exc.inner``: a gust's) has that entry's field named too, when
+    ``settings`` hold the entry's declarations (``declared(WindConfig, Gust)``)."""
+    settings = tuple(settings)
     s = setting_of(exc, settings)
-    return exc if s is None else exc.named(word(s, caller))
+    if s is None:
+        return exc
+    inner = getattr(exc, "inner", None)
+    if inner is not None:
+        inner = reworded(inner, settings, caller)
+    return exc.named(word(s, caller), inner)
 
 
 def setting_of(exc: ConfigError, settings: Iterable[Setting]) -> Setting | None:

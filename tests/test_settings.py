@@ -375,3 +375,55 @@ def test_the_attitude_table_is_the_declaration_of_attitude_gains():
     assert (
         rows["attitude.wn"]["unit"] == "rad/s" and rows["attitude.zeta"]["range"] == "(0, 10] each"
     )
+
+
+# ------------------------------------------------------------------ [[wind.gust]]: Gust
+def test_a_gust_table_is_the_declaration_of_gust_and_its_error_is_named_at_the_edge():
+    """[[wind.gust]]'s keys are Gust's declarations (each required: none has a default), the
+    [wind] key gust is WindConfig's field gusts; a gust's error carries both fields (the
+    list's entry and the gust's own), named by Python (wind.gusts[0]: wind.gusts.duration) and
+    by the file (wind.gust[0]: wind.gust.duration) from the structured error."""
+    from quadmpc.sim.conditions.wind import Gust, WindConfig
+    from quadmpc.sim.run import config_file as cf
+
+    d = S.declared(WindConfig, Gust)
+    gust = [s for s in d if s.owner == "wind.gust"]
+    assert [S.toml_path(s) for s in gust] == [
+        "wind.gust.t_start",
+        "wind.gust.duration",
+        "wind.gust.amplitude",
+    ]
+    assert all(s.default is dataclasses.MISSING for s in gust)
+    assert S.by_toml(d)["wind.gust"].name == "gusts"
+    table = {"t_start": 0.5, "duration": 1.0, "amplitude": [0.0, 1.0, 0.0]}
+    sc, _ = cf.from_dict({"base": "pulse", "wind": {"gust": [table]}}, "t", "t")
+    assert sc.conditions.wind.gusts == (Gust(0.5, 1.0, (0.0, 1.0, 0.0)),)
+    for s in gust:  # each declared key is required, and the message lists them all
+        partial = {k: v for k, v in table.items() if k != s.name}
+        with pytest.raises(
+            ConfigError, match=rf"needs t_start, duration and amplitude; missing: {s.name}$"
+        ):
+            cf.from_dict({"base": "pulse", "wind": {"gust": [partial]}}, "t", "t")
+    bad = {"t_start": 0.5, "duration": -1.0, "amplitude": (0.0, 1.0, 0.0)}
+    with pytest.raises(ConfigError) as py:
+        WindConfig(gusts=(bad,))
+    e = py.value
+    assert (e.field, e.owner, e.index) == ("gusts", "wind", "[0]")
+    assert (e.inner.field, e.inner.owner) == ("duration", "wind.gust")
+    assert str(e) == "wind.gusts[0]: wind.gusts.duration must be > 0 [s], got -1.0"
+    assert str(S.reworded(e, d, "file")) == (
+        "wind.gust[0]: wind.gust.duration must be > 0 [s], got -1.0"
+    )
+    with pytest.raises(ConfigError) as file:
+        cf.from_dict(
+            {"base": "pulse", "wind": {"gust": [bad | {"amplitude": [0, 0, 101]}]}}, "t", "t"
+        )
+    assert str(file.value) == ("wind.gust[0]: wind.gust.duration must be > 0 [s], got -1.0")
+    with pytest.raises(ConfigError) as amp:
+        cf.from_dict(
+            {"base": "pulse", "wind": {"gust": [table | {"amplitude": [0, 0, 101]}]}}, "t", "t"
+        )
+    assert str(amp.value) == (
+        "wind.gust[0]: wind.gust.amplitude must be within +-100 m/s, got (0.0, 0.0, 101.0)"
+    )
+    assert pickle.loads(pickle.dumps(e)).inner.field == "duration"  # a study's worker sends it

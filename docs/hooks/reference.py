@@ -98,7 +98,7 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[controller]", [{"key": "(any)", "default": "the factory's keyword arguments"}]),
         ("[vehicle]", _declared(vehicle.VehicleConfig)),
         ("[wind]", _declared(wind.WindConfig)),
-        ("[[wind.gust]]", table(set(cf._GUST_KEYS), {})),
+        ("[[wind.gust]]", _declared(wind.Gust)),
         ("[aero]", _declared(aero.AeroConfig)),
         ("[sensors]", _declared(sensors.SensorConfig)),
         ("[estimator]", [kind, *_declared(estimator.KalmanConfig)]),
@@ -117,6 +117,8 @@ def _declared(cls: Any) -> list[dict[str, str]]:
         if key is None:
             continue
         default, unit = s.default, r["unit"]
+        if default is dataclasses.MISSING:  # a key every table must give (a gust's)
+            default = ""
         if key.endswith("_deg") and unit == "rad":  # a file gives the angle in degrees
             default, unit = round(math.degrees(default), 9), ""
         what = r["doc"]

@@ -48,15 +48,49 @@ from quadmpc.validate import finite_number
 Vec3 = tuple[float, float, float]
 
 
-def nonnegative(name: str, value: object, unit: str = "") -> float:
-    """A finite number >= 0, or a ConfigError naming ``name`` (a TOML key path) and the range."""
-    x = finite_number(name, value, unit)
+def _parts(name: str, owner: str | None) -> tuple[str, str, str, str | None]:
+    """``name`` (a TOML key path, ``wind.sigma[1]``) as ``(path, index, field, owner)``:
+    ``("wind.sigma", "[1]", "sigma", "wind")``; ``owner`` given: the owner's table instead of
+    the path's head (a gust's ``wind.gusts.t_start`` is a field of ``wind.gust``)."""
+    path, bracket, rest = name.partition("[")
+    head, _, field = path.rpartition(".")
+    return path, bracket + rest, field, owner if owner is not None else (head or None)
+
+
+def bad(name: str, detail: str, value: object = None, owner: str | None = None) -> ConfigError:
+    """The error about the field ``name`` names (``wind.sigma[1]``: the entry 1 of field
+    ``sigma`` of ``[wind]``), ``detail`` what follows the name: the message reads ``name
+    detail`` and the error carries the field, so that the edge can name it in its caller's
+    words (:func:`quadmpc.settings.reworded`)."""
+    path, index, field, own = _parts(name, owner)
+    return ConfigError(detail, field=field, owner=own, index=index, value=value, name=path)
+
+
+def _finite(name: str, value: object, unit: str = "", owner: str | None = None) -> float:
+    """:func:`quadmpc.validate.finite_number`, its error about the field ``name`` names."""
+    path, index, field, own = _parts(name, owner)
+    try:
+        return finite_number(field, value, unit, owner=own, index=index)
+    except ConfigError as exc:
+        raise exc.named(path) from None
+
+
+def nonnegative(name: str, value: object, unit: str = "", owner: str | None = None) -> float:
+    """A finite number >= 0, or a ConfigError naming ``name`` (a TOML key path) and the range
+    (about the field it names, of ``owner``'s table when given: :func:`bad`)."""
+    x = _finite(name, value, unit, owner)
     if x < 0.0:
-        raise ConfigError(f"{name} must be >= 0" + (f" [{unit}]" if unit else "") + f", got {x!r}")
+        raise bad(name, "must be >= 0" + (f" [{unit}]" if unit else "") + f", got {x!r}", x, owner)
     return x
 
 
-def at_most(name: str, value: float | tuple[float, ...], hi: float, unit: str = "") -> None:
+def at_most(
+    name: str,
+    value: float | tuple[float, ...],
+    hi: float,
+    unit: str = "",
+    owner: str | None = None,
+) -> None:
     """ConfigError naming ``name`` unless every entry of ``value`` lies within +-``hi``.
 
     The conditions' bounds are wide (no real vehicle, sensor or wind comes near them); they
@@ -65,33 +99,35 @@ def at_most(name: str, value: float | tuple[float, ...], hi: float, unit: str = 
     for v in value if isinstance(value, tuple) else (value,):
         if abs(v) > hi:
             u = f" {unit}" if unit else ""
-            raise ConfigError(f"{name} must be within +-{hi:g}{u}, got {value!r}")
+            raise bad(name, f"must be within +-{hi:g}{u}, got {value!r}", value, owner)
 
 
-def positive(name: str, value: object, unit: str = "") -> float:
+def positive(name: str, value: object, unit: str = "", owner: str | None = None) -> float:
     """A finite number > 0, or a ConfigError naming ``name`` and the range."""
-    x = finite_number(name, value, unit)
+    x = _finite(name, value, unit, owner)
     if not x > 0.0:
-        raise ConfigError(f"{name} must be > 0" + (f" [{unit}]" if unit else "") + f", got {x!r}")
+        raise bad(name, "must be > 0" + (f" [{unit}]" if unit else "") + f", got {x!r}", x, owner)
     return x
 
 
-def vec3(name: str, value: object, unit: str = "", *, nonneg: bool = False) -> Vec3:
+def vec3(
+    name: str, value: object, unit: str = "", *, nonneg: bool = False, owner: str | None = None
+) -> Vec3:
     """Three finite numbers (x, y, z) as a tuple of floats; ``nonneg`` also asks each >= 0."""
     if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
-        raise ConfigError(f"{name} must be 3 finite numbers (x, y, z) [{unit}], got {value!r}")
+        raise bad(name, f"must be 3 finite numbers (x, y, z) [{unit}], got {value!r}", value, owner)
     items = tuple(value)  # type: ignore[call-overload]
     if len(items) != 3:
-        raise ConfigError(f"{name} must have 3 entries (x, y, z), got {len(items)}: {value!r}")
-    check = nonnegative if nonneg else finite_number
-    a, b, c = (check(f"{name}[{i}]", v, unit) for i, v in enumerate(items))
+        raise bad(name, f"must have 3 entries (x, y, z), got {len(items)}: {value!r}", value, owner)
+    check = nonnegative if nonneg else _finite
+    a, b, c = (check(f"{name}[{i}]", v, unit, owner) for i, v in enumerate(items))
     return (a, b, c)
 
 
 def seed_value(name: str, value: object) -> int:
     """A seed for ``numpy.random.SeedSequence``: an integer >= 0 (bools refused)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-        raise ConfigError(f"{name} must be an integer >= 0, got {value!r}")
+        raise bad(name, f"must be an integer >= 0, got {value!r}", value)
     return int(value)
 
 
@@ -130,6 +166,7 @@ def steps_count(n: object) -> int:
 __all__ = [
     "Vec3",
     "at_most",
+    "bad",
     "child_generators",
     "nonnegative",
     "positive",

@@ -80,7 +80,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import MappingProxyType
 
 import numpy as np
@@ -90,6 +90,7 @@ from quadmpc.settings import declare, owner
 from quadmpc.sim.conditions import (
     Vec3,
     at_most,
+    bad,
     child_generators,
     nonnegative,
     positive,
@@ -140,6 +141,7 @@ def dryden_intensities(level: str, altitude_m: float) -> Vec3:
     return (sigma_u, sigma_u, sigma_w)
 
 
+@owner("wind.gust")
 @dataclass(frozen=True)
 class Gust:
     """One full 1-cosine gust (module docstring).
@@ -154,17 +156,23 @@ class Gust:
         Peak wind velocity added at ``t_start + duration / 2`` [m/s], world frame.
     """
 
-    t_start: float
-    duration: float
-    amplitude: Vec3
+    t_start: float = declare(doc="start of the gust", unit="s", range=">= 0")
+    duration: float = declare(doc="length of the whole rise and fall", unit="s", range="> 0")
+    amplitude: Vec3 = declare(
+        doc="peak wind velocity added at mid-duration, world frame",
+        kind="vector",
+        unit="m/s",
+        range="+-100 each",
+    )
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "t_start", nonnegative("wind.gusts.t_start", self.t_start, "s"))
-        object.__setattr__(self, "duration", positive("wind.gusts.duration", self.duration, "s"))
-        object.__setattr__(
-            self, "amplitude", vec3("wind.gusts.amplitude", self.amplitude, "m/s, world frame")
-        )
-        at_most("wind.gust.amplitude", self.amplitude, 100.0, "m/s")
+        # named wind.gusts.<field> (the list WindConfig holds them in); of the table wind.gust
+        s, own = object.__setattr__, "wind.gust"
+        s(self, "t_start", nonnegative("wind.gusts.t_start", self.t_start, "s", own))
+        s(self, "duration", positive("wind.gusts.duration", self.duration, "s", own))
+        amp = vec3("wind.gusts.amplitude", self.amplitude, "m/s, world frame", owner=own)
+        at_most("wind.gusts.amplitude", amp, 100.0, "m/s", own)
+        s(self, "amplitude", amp)
 
 
 @owner("wind")
@@ -249,21 +257,24 @@ class WindConfig:
             )
         object.__setattr__(self, "seed", seed_value("wind.seed", self.seed))
         if isinstance(self.gusts, str | bytes | Mapping) or not hasattr(self.gusts, "__iter__"):
-            raise ConfigError(f"wind.gusts must be a list of gusts, got {self.gusts!r}")
+            raise bad("wind.gusts", f"must be a list of gusts, got {self.gusts!r}", self.gusts)
         gusts = []
+        keys = {f.name for f in fields(Gust)}
         for i, g in enumerate(self.gusts):
             try:
                 if isinstance(g, Mapping):
-                    extra = set(g) - {"t_start", "duration", "amplitude"}
+                    extra = set(g) - keys
                     if extra:
                         raise ConfigError(f"unknown key(s) {sorted(extra)}")
                     g = Gust(**g)
                 elif not isinstance(g, Gust):
                     raise ConfigError(f"must be a Gust or a table, got {g!r}")
             except TypeError as exc:  # a missing key
-                raise ConfigError(f"wind.gusts[{i}]: {exc}") from None
-            except ConfigError as exc:
-                raise ConfigError(f"wind.gusts[{i}]: {exc}") from None
+                raise bad(f"wind.gusts[{i}]", f": {exc}", g) from None
+            except ConfigError as exc:  # the gust's own error, its field named at the edge too
+                raise ConfigError(
+                    "", field="gusts", owner="wind", index=f"[{i}]", name="wind.gusts", inner=exc
+                ) from None
             gusts.append(g)
         object.__setattr__(self, "gusts", tuple(gusts))
 

@@ -62,7 +62,7 @@ from quadmpc.sim.conditions.bundle import Conditions
 from quadmpc.sim.conditions.estimator import KalmanConfig
 from quadmpc.sim.conditions.sensors import SensorConfig
 from quadmpc.sim.conditions.vehicle import VehicleConfig
-from quadmpc.sim.conditions.wind import WindConfig
+from quadmpc.sim.conditions.wind import Gust, WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.model import nominal_params
@@ -91,7 +91,6 @@ _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller"}
     "estimator",
 }
 _ESTIMATORS = ("none", "kalman")
-_GUST_KEYS = ("t_start", "duration", "amplitude")  # every key of a [[wind.gust]] is required
 _SHAPES = {
     "pulse": Pulse,
     "helix": Helix,
@@ -122,6 +121,8 @@ def _keys(owner: type) -> dict[str, Setting]:
 _MPC_KEYS = _keys(MPCConfig)  # mpc.phi_max_deg in degrees; preview comes from [run]
 _RUN_KEYS = _keys(RunSettings)  # px4_rate_hz, px4_feedforward: controller px4 only
 _ATT_KEYS = _keys(AttitudeGains)  # wn, zeta, gyro_compensation
+_WIND_KEYS = _keys(WindConfig)  # gust: the [[wind.gust]] tables, WindConfig's gusts
+_GUST_KEYS = tuple(_keys(Gust))  # t_start, duration, amplitude: each required (no default)
 
 
 def _unknown(where: str, got: dict[str, Any], allowed: set[str]) -> None:
@@ -451,9 +452,9 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
             VehicleConfig, "vehicle", _table(d, "vehicle", _fields(VehicleConfig))
         )
     if "wind" in d:
-        allowed = (_fields(WindConfig) - {"gusts"}) | {"gust"}
-        w = _table(d, "wind", allowed)
-        gusts = w.pop("gust", ())
+        w = _table(d, "wind", set(_WIND_KEYS))
+        w = {_WIND_KEYS[k].name: v for k, v in w.items()}  # the file's gust is the field gusts
+        gusts = w.pop("gusts", ())
         if isinstance(gusts, dict) or not isinstance(gusts, tuple):
             raise ConfigError("wind.gust must be an array of tables [[wind.gust]]")
         for i, g in enumerate(gusts):
@@ -471,8 +472,8 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
         )
         try:
             changes["wind"] = _build(WindConfig, "wind", w)
-        except ConfigError as exc:  # WindConfig's field is `gusts`, the file's table wind.gust
-            raise ConfigError(str(exc).replace("wind.gusts", "wind.gust")) from None
+        except ConfigError as exc:  # named as the file names it: wind.gust[0]: wind.gust.<key>
+            raise reworded(exc, declared(WindConfig, Gust), "file") from None
     if "aero" in d:
         changes["aero"] = _build(AeroConfig, "aero", _table(d, "aero", _fields(AeroConfig)))
     if "sensors" in d:
