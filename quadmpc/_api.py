@@ -19,6 +19,7 @@ from quadmpc.settings import (
     Caller,
     Setting,
     by_keyword,
+    declared,
     not_applied_because,
     reworded,
     run_options,
@@ -238,12 +239,27 @@ def _as_config_error(exc: QuadmpcError) -> QuadmpcError:
 
 
 def _as_keyword(exc: QuadmpcError) -> QuadmpcError:
-    """A study's option error as :func:`study`'s keyword names it: the error's field is the
-    command's option (``--run-timeout``), the keyword is its name (``run_timeout``)."""
+    """A study's option error as :func:`study`'s keyword names it: a field of
+    :class:`~quadmpc.sim.studies.options.StudyOptions` by its declared keyword (``run_timeout``);
+    an error whose field is still the command's option (``--resume``, from the study's store),
+    by that option's name."""
+    # imported on use, for import cost: the studies' package
+    from quadmpc.sim.studies.options import StudyOptions
+
+    if isinstance(exc, SimulationError):
+        return exc
+    if exc.owner == "study":
+        return reworded(exc, declared(StudyOptions), "python")
     field = exc.field
-    if field is None or not field.startswith("--") or isinstance(exc, SimulationError):
+    if field is None or not field.startswith("--"):
         return exc
     return exc.named(field[2:].replace("-", "_"))
+
+
+def study_keywords(opts: Any) -> dict[str, Any]:
+    """The keywords of :func:`carry_out` (the study runner's) from a
+    :class:`~quadmpc.sim.studies.options.StudyOptions`: every declared option but ``out``."""
+    return {s.name: getattr(opts, s.name) for s in declared(type(opts)) if s.name != "out"}
 
 
 # ------------------------------------------------------------------ one run
@@ -546,16 +562,25 @@ def study(
     # imported on use, for import cost: pyarrow
     import pyarrow.parquet as pq
 
+    # imported on use, for import cost: the studies' package
+    from quadmpc.sim.studies.options import StudyOptions
+
+    given = dict(
+        out=out,
+        engine=engine,
+        jobs=jobs,
+        address=address,
+        resume=resume,
+        keep_runs=keep_runs,
+        record=record,
+        run_timeout=run_timeout,
+    )
+    try:  # the options' one check (their declarations), before the study is read
+        opts = StudyOptions(**given)
+    except QuadmpcError as exc:
+        raise _as_keyword(_as_config_error(exc)) from None
     st = load_study(study)
-    options = {
-        "engine": engine,
-        "jobs": jobs,
-        "address": address,
-        "resume": resume,
-        "keep_runs": keep_runs,
-        "record": record,
-        "run_timeout": run_timeout,
-    }
+    options = study_keywords(opts)
     try:
         if out is None:
             with tempfile.TemporaryDirectory(prefix="quadmpc-study-") as tmp:

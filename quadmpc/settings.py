@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING
 from typing import Any, Literal
 
-from quadmpc.errors import ConfigError
+from quadmpc.errors import ConfigError, QuadmpcError
 
 __all__ = [
     "Setting",
@@ -74,7 +74,7 @@ class Spec:
     ----------
     doc : str
         One line: what the setting does.
-    kind : {"int", "float", "bool", "choice", "str", "vector"}
+    kind : {"int", "float", "bool", "choice", "str", "path", "vector", "tables"}
         Its type as a user gives it.
     unit : str
         SI unit ("s", "deg", "Hz", "N"), "" for none.
@@ -103,6 +103,12 @@ class Spec:
         What the command line's help shows for the value (``DEG``).
     help : str or None
         The command line's help when it is not ``doc`` (the default shown there).
+    check : callable or None
+        The field's rule, ``value -> value`` (normalised), raising a
+        :class:`~quadmpc.errors.QuadmpcError` about the field: the owner applies it, and the
+        command line applies it as the text is read (bad input is an argparse error, exit 2).
+    parse : callable or None
+        How the command line reads the text (an argparse ``type``) when not by ``kind``.
     """
 
     doc: str
@@ -118,6 +124,8 @@ class Spec:
     tag_order: int = 0
     metavar: str | None = None
     help: str | None = None
+    check: Callable[[Any], Any] | None = None
+    parse: Callable[[str], Any] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,8 +310,11 @@ def tags(
 def add_arguments(parser: Any, settings: Iterable[Setting]) -> None:
     """Add each run option among ``settings`` to an argparse parser: ``--<option>``, its
     value parsed by kind (a ``choice`` among its choices, a ``bool`` a flag; ``bool`` with a
-    None default ``--x/--no-x``), default None (not given: the scenario's or the field's)."""
+    None default ``--x/--no-x``; a ``path`` a :class:`~pathlib.Path`) or by the declaration's
+    ``parse``, then checked by its ``check`` when it has one; default None (not given: the
+    scenario's or the field's)."""
     import argparse
+    from pathlib import Path
 
     for s in run_options(settings):
         sp = s.spec
@@ -314,10 +325,16 @@ def add_arguments(parser: Any, settings: Iterable[Setting]) -> None:
             else:
                 kw["action"] = "store_true"
         else:
-            if sp.kind == "choice":
+            if sp.parse is not None:
+                kw["type"] = sp.parse
+            elif sp.kind == "choice":
                 kw["choices"] = sp.choices
+            elif sp.check is not None:
+                kw["type"] = _checked(option_of(s), sp.kind, sp.check)  # type: ignore[arg-type]
             elif sp.kind in ("int", "float"):
                 kw["type"] = _parse_number(option_of(s), sp.kind)  # type: ignore[arg-type]
+            elif sp.kind == "path":
+                kw["type"] = Path
             if sp.metavar is not None:
                 kw["metavar"] = sp.metavar
         parser.add_argument(option_of(s), **kw)
@@ -333,6 +350,26 @@ def _parse_number(option: str, kind: str) -> Callable[[str], Any]:
         except ValueError:
             what = "an integer" if kind == "int" else "a number"
             raise argparse.ArgumentTypeError(f"{option} must be {what}, got {text!r}") from None
+
+    return conv
+
+
+def _checked(option: str, kind: str, check: Callable[[Any], Any]) -> Callable[[str], Any]:
+    """An argparse type: the text read by kind (a text that is no number of that kind is
+    given to the check as it is, which refuses it naming its rule), then the declaration's
+    check; its error, named ``option``, is argparse's message."""
+    import argparse
+
+    def conv(text: str) -> Any:
+        value: Any = text
+        try:
+            value = int(text) if kind == "int" else float(text) if kind == "float" else text
+        except ValueError:
+            pass
+        try:
+            return check(value)
+        except QuadmpcError as exc:
+            raise argparse.ArgumentTypeError(str(exc.named(option))) from None
 
     return conv
 

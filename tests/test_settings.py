@@ -427,3 +427,122 @@ def test_a_gust_table_is_the_declaration_of_gust_and_its_error_is_named_at_the_e
         "wind.gust[0]: wind.gust.amplitude must be within +-100 m/s, got (0.0, 0.0, 101.0)"
     )
     assert pickle.loads(pickle.dumps(e)).inner.field == "duration"  # a study's worker sends it
+
+
+# ------------------------------------------------------------------ a check and a path
+def test_a_declared_check_is_applied_as_the_command_line_reads_the_text():
+    def at_least_two(v):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 2:
+            raise ConfigError(f"must be an integer >= 2, got {v!r}", field="workers", owner="job")
+        return v
+
+    @S.owner("job")
+    @dataclasses.dataclass(frozen=True)
+    class Job:
+        workers: int | None = S.declare(
+            None, doc="w", kind="int", option="workers", check=at_least_two
+        )
+        out: object = S.declare(None, doc="o", kind="path", option="out")
+
+    class Quiet(argparse.ArgumentParser):
+        def error(self, message):
+            raise ValueError(message)
+
+    p = Quiet()
+    S.add_arguments(p, S.declared(Job))
+    got = p.parse_args(["--workers", "3", "--out", "a/b"])
+    assert got.workers == 3 and got.out == __import__("pathlib").Path("a/b")
+    with pytest.raises(ValueError, match=r"--workers must be an integer >= 2, got 1$"):
+        p.parse_args(["--workers", "1"])
+    with pytest.raises(ValueError, match=r"--workers must be an integer >= 2, got 'x'$"):
+        p.parse_args(["--workers", "x"])  # the text that is no integer, refused by the check
+
+
+# ------------------------------------------------------------------ the study's options
+def _study_parser():
+    from quadmpc.sim.cli import _parser
+
+    return _parser()
+
+
+def test_the_study_option_and_the_keyword_set_the_same_field():
+    """Each of StudyOptions' declarations is one option of `quadmpc study` and one keyword of
+    quadmpc.study; given either way, the same value reaches the same field."""
+    import inspect
+    from pathlib import Path
+
+    import quadmpc
+    from quadmpc.sim.studies.options import StudyOptions
+
+    d = S.declared(StudyOptions)
+    assert {S.keyword_of(s) for s in d} == {
+        "out", "engine", "jobs", "address", "resume", "keep_runs", "record", "run_timeout"
+    }  # fmt: skip
+    params = inspect.signature(quadmpc.study).parameters
+    assert set(params) - {"study"} == set(S.by_keyword(d))
+    for s in d:  # the keyword's default is the declaration's
+        assert params[S.keyword_of(s)].default == s.default, s.name
+    other = {
+        "out": Path("o"),
+        "engine": "serial",
+        "jobs": 3,
+        "address": None,
+        "resume": True,
+        "keep_runs": True,
+        "record": True,
+        "run_timeout": 5.0,
+    }
+    argv = ["study", "facets"]
+    for s in d:
+        v = other[s.name]
+        if v is True:
+            argv.append(S.option_of(s))
+        elif v is not None:
+            argv += [S.option_of(s), str(v)]
+    by_cli = StudyOptions.given(vars(_study_parser().parse_args(argv)))
+    by_kw = StudyOptions(**{S.keyword_of(s): other[s.name] for s in d})
+    assert by_cli == by_kw
+    assert [getattr(by_cli, s.name) for s in d] == [other[s.name] for s in d]
+    ray = StudyOptions.given(
+        vars(_study_parser().parse_args(["study", "x", "--engine", "ray", "--address", "auto"]))
+    )
+    assert (ray.engine, ray.address) == ("ray", "auto")
+
+
+@pytest.mark.parametrize(
+    ("argv", "kwargs", "cli", "python"),
+    [
+        (["--jobs", "0"], {"jobs": 0}, "--jobs must be >= 1, got 0", "jobs must be >= 1, got 0"),
+        (
+            ["--address", "auto"],
+            {"address": "auto"},
+            "--address is for --engine ray",
+            "address is for --engine ray",
+        ),
+        (
+            ["--run-timeout", "0"],
+            {"run_timeout": 0},
+            "--run-timeout: must be a number of seconds in (0, 86400], got '0'",
+            "run_timeout must be a number of seconds in (0, 86400], got 0",
+        ),
+    ],
+)
+def test_a_study_option_error_names_the_option_or_the_keyword(
+    tmp_path, capsys, argv, kwargs, cli, python
+):
+    """The same declared check refuses the value from both callers, each naming the field in
+    its words (--jobs on the command line, jobs from Python); nothing is written."""
+    import quadmpc
+    from quadmpc.sim.cli import main
+
+    with pytest.raises(ConfigError) as py:
+        quadmpc.study("facets", tmp_path / "py", **kwargs)
+    assert str(py.value) == python and py.value.owner == "study"
+    try:
+        rc = main(["study", "facets", "--out", str(tmp_path / "cli"), *argv])
+    except SystemExit as exc:  # refused as argparse reads the text
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert cli in err and err.count("\n") == 1, err
+    assert not (tmp_path / "py").exists() and not (tmp_path / "cli").exists()

@@ -4,19 +4,18 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
 from quadmpc import _api
 from quadmpc.errors import QuadmpcError
+from quadmpc.settings import add_arguments, declared
 from quadmpc.sim.cli._common import (
     add_serve_options,
     add_video_options,
     announcer,
     keep_serving,
-    positive_int,
     serve_options_of,
     start_server,
     video_plan,
@@ -24,7 +23,7 @@ from quadmpc.sim.cli._common import (
 from quadmpc.sim.output.serve import check_ports
 from quadmpc.sim.studies import spec
 from quadmpc.sim.studies.builtin import BUILTIN
-from quadmpc.sim.studies.engine import RUN_TIMEOUT_MAX_S, check_run_timeout
+from quadmpc.sim.studies.options import StudyOptions
 
 
 def add_parser(sub: Any) -> None:
@@ -35,54 +34,13 @@ def add_parser(sub: Any) -> None:
         "them) and write OUT/<study>/: runs.parquet, summary.md, figures/.",
     )
     st.add_argument("study", metavar="FILE.toml|NAME|list", help="a study file, a name, or list")
-    st.add_argument(
-        "--out", type=Path, default=Path("results"), help="output folder (default: results)"
-    )
-    st.add_argument(
-        "--engine",
-        choices=("local", "serial", "ray"),
-        default="local",
-        help="where runs run (default: local, a process pool)",
-    )
-    st.add_argument("--jobs", type=positive_int("--jobs"), help="workers (default: cores)")
-    st.add_argument(
-        "--address",
-        help="Ray cluster to join: auto, host:port or ray://host:port (default: start a local one)",
-    )
-    st.add_argument("--resume", action="store_true", help="continue a study; skip runs done")
-    st.add_argument(
-        "--keep-runs", action="store_true", help="also write every run's folder (time series)"
-    )
-    st.add_argument(
-        "--record", action="store_true", help="rerun the worst runs in full into worst/"
-    )
+    add_arguments(st, declared(StudyOptions))  # --out, --engine, --jobs, ... --run-timeout
     add_serve_options(
         st,
         "with --record: serve the worst runs' recordings in Rerun's web viewer on PORT "
         "(default: 9090) once the study is done, until Ctrl-C (or --serve-for)",
     )
     add_video_options(st, "with --record: also a video.mp4 in each worst run's folder")
-    st.add_argument(
-        "--run-timeout",
-        type=run_timeout_arg,
-        metavar="SECONDS",
-        help="a run that takes longer (wall time) is a 'timeout' row, (0, 86400] s (default: none)",
-    )
-
-
-def run_timeout_arg(text: str) -> float:
-    """``--run-timeout SECONDS`` for argparse: a number in (0, 86400], else one line naming
-    the option and the range (exit 2)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    try:
-        return float(check_run_timeout(value) or math.nan)
-    except QuadmpcError:
-        raise argparse.ArgumentTypeError(
-            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {text!r}"
-        ) from None
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -103,26 +61,21 @@ def cmd_study(args: argparse.Namespace) -> int:
     video = video_plan(args, 0, isolated=True)  # the local engine forks workers after it
     if serve is not None:
         check_ports(serve)  # a taken port is bad input before the study, not after it
+    opts = StudyOptions.given(vars(args))  # the options' one check (their declarations)
     # the same two calls as quadmpc.study (quadmpc/_api.py): load, then carry out
     study = _api.load_study(args.study)
     res = _api.carry_out(
         study,
-        args.out,
-        engine=args.engine,
-        jobs=args.jobs,
-        address=args.address,
-        resume=args.resume,
-        keep_runs=args.keep_runs,
-        record=args.record,
+        opts.out if opts.out is not None else Path("results"),
+        **_api.study_keywords(opts),
         stream=sys.stderr,
-        run_timeout=getattr(args, "run_timeout", None),
         video=video,
     )
     rate = res.ran / res.wall_s if res.wall_s > 0 else 0.0
     skipped = f", {res.skipped} already done" if res.skipped else ""
     print(
         f"study {study.name}: {res.total} runs ({res.ran} run now{skipped}), {res.failed} failed, "
-        f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {args.engine} ({res.workers} "
+        f"{res.wall_s:.1f} s, {rate:.2f} runs/s on {opts.engine} ({res.workers} "
         f"worker{'s' * (res.workers > 1)}) -> {res.folder}/summary.md"
     )
     if res.unwritten:  # --keep-runs: the runs are in the table, some of their folders are not

@@ -45,12 +45,16 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from quadmpc.errors import ConfigError, QuadmpcError, SimulationError
+from quadmpc.errors import SimulationError
 from quadmpc.sim.run import jit
+from quadmpc.sim.studies.options import (  # noqa: F401 (the engines' names, here too)
+    ENGINES,
+    RUN_TIMEOUT_MAX_S,
+    check_jobs,
+    check_run_timeout,
+    option_error,
+)
 from quadmpc.sim.studies.spec import RunRef, RunSpec
-from quadmpc.validate import whole_number
-
-ENGINES = ("local", "serial", "ray")
 
 Row = dict[str, Any]
 """What a run gives back: index, status, error, run_wall_s and ``metric.<name>`` values (and
@@ -154,38 +158,6 @@ def _one_line_text(text: str) -> str:
 
 def killed_row(spec: RunSpec, why: str) -> Row:
     return {"index": spec.index, "status": "killed", "error": why, "run_wall_s": math.nan}
-
-
-def check_jobs(value: Any) -> int | None:
-    """``--jobs`` (``jobs=`` from Python): None (the cores) or an integer >= 1 (numpy's too),
-    else a QuadmpcError naming the option; the command line's parser applies the same rule
-    (:func:`quadmpc.validate.whole_number`)."""
-    if value is None:
-        return None
-    try:
-        return whole_number("--jobs", value, lo=1)
-    except ConfigError as exc:  # the same error, as the engines' other option errors
-        raise QuadmpcError(
-            exc.detail, field=exc.field, value=exc.value, allowed=exc.allowed
-        ) from None
-
-
-RUN_TIMEOUT_MAX_S = 86_400.0
-"""The longest ``--run-timeout`` [s] (a day); the range is (0, RUN_TIMEOUT_MAX_S]."""
-
-
-def check_run_timeout(value: Any) -> float | None:
-    """``--run-timeout`` as seconds (None: no timeout), or a QuadmpcError naming the option
-    and its range (0, :data:`RUN_TIMEOUT_MAX_S`] s."""
-    if value is None:
-        return None
-    ok = not isinstance(value, bool) and isinstance(value, int | float)
-    if not ok or not 0.0 < value <= RUN_TIMEOUT_MAX_S:  # NaN fails the comparison too
-        raise QuadmpcError(
-            f"must be a number of seconds in (0, {RUN_TIMEOUT_MAX_S:g}], got {value!r}",
-            field="--run-timeout",
-        )
-    return float(value)
 
 
 def timeout_row(spec: RunSpec, seconds: float, wall_s: float) -> Row:
@@ -292,9 +264,9 @@ def run_serial(
     import threading
 
     if run_timeout is not None and threading.current_thread() is not threading.main_thread():
-        raise QuadmpcError(
+        raise option_error(
+            "run_timeout",
             "with --engine serial needs the main thread (it uses SIGALRM); use --engine local",
-            field="--run-timeout",
         )
 
     before = jit.expect(_expect(run_steps, len(specs), 1))  # this process flies the study

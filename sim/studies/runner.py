@@ -35,6 +35,7 @@ from quadmpc.sim.studies import ray_engine, store, summary
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies.builtin import BUILTIN
 from quadmpc.sim.studies.columns import arrow_type, factor_columns, factor_types
+from quadmpc.sim.studies.options import StudyOptions, option_error
 from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
@@ -464,24 +465,20 @@ def run(
     this study, and a study run again into another ``--out`` reruns them.
     """
     t_start = time.perf_counter()
-    if engine not in engines.ENGINES:
-        raise QuadmpcError(
-            f"must be one of {', '.join(engines.ENGINES)}, got {engine!r}", field="--engine"
-        )
-    if address is not None and engine != "ray":
-        raise QuadmpcError("is for --engine ray", field="--address")
-    run_timeout = engines.check_run_timeout(run_timeout)
-    jobs = engines.check_jobs(jobs)
+    opts = StudyOptions(  # the options' one check (their declarations)
+        engine=engine, jobs=jobs, address=address, run_timeout=run_timeout
+    )
+    run_timeout, jobs = opts.run_timeout, opts.jobs
     if run_timeout is not None and engine == "serial":
         import threading
 
         if threading.current_thread() is not threading.main_thread():
-            raise QuadmpcError(
+            raise option_error(
+                "run_timeout",
                 "with --engine serial needs the main thread (it uses SIGALRM); use --engine local",
-                field="--run-timeout",
             )
     if engine == "ray" and not ray_engine.ray_available():
-        raise QuadmpcError("ray needs Ray: pip install 'quadmpc[ray]'", field="--engine")
+        raise option_error("engine", "ray needs Ray: pip install 'quadmpc[ray]'", engine)
     out = check_out(out)  # a folder, or nothing yet (not a file, not a loop of links)
     folder = out / study.name
     _check_unlocked(folder)
