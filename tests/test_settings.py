@@ -546,3 +546,40 @@ def test_a_study_option_error_names_the_option_or_the_keyword(
     err = capsys.readouterr().err
     assert cli in err and err.count("\n") == 1, err
     assert not (tmp_path / "py").exists() and not (tmp_path / "cli").exists()
+
+
+# ------------------------------------------------------------------ the conditions' validators
+@pytest.mark.parametrize(
+    ("make", "field", "index", "text"),
+    [
+        (lambda: _wind(sigma=(1.0, -0.5, 1.0)), "sigma", "[1]", "wind.sigma[1] must be >= 0"),
+        (lambda: _wind(mean=3.0), "mean", "", "wind.mean must be 3 finite numbers"),
+        (lambda: _wind(mean=(1.0, math.inf, 0.0)), "mean", "[1]", "wind.mean[1] must be a fin"),
+        (lambda: _wind(mean=(200.0, 0, 0)), "mean", "", "wind.mean must be within +-100 m/s"),
+        (lambda: _wind(seed=-1), "seed", "", "wind.seed must be an integer >= 0"),
+        (lambda: _wind(reference_speed_mps=0.0), "reference_speed_mps", "", "wind.reference_"),
+        (lambda: VehicleConfig(com_offset_m=(0, 0)), "com_offset_m", "", "vehicle.com_offset_m"),
+    ],
+)
+def test_the_conditions_validators_carry_their_field(make, field, index, text):
+    """The conditions' shared validators (quadmpc.sim.conditions: vec3, nonnegative, positive,
+    at_most, seed_value) raise an error about the field their name gives (owner, field, entry),
+    whose words are the file's (a condition's name is its TOML path): the edge names it from the
+    declaration, not from the text."""
+    from quadmpc.sim.conditions.wind import WindConfig
+
+    with pytest.raises(ConfigError) as info:
+        make()
+    e = info.value
+    assert (e.field, e.index) == (field, index) and str(e).startswith(text)
+    owner = text.split(".", 1)[0]
+    assert e.owner == owner
+    d = S.declared(WindConfig, VehicleConfig)
+    assert S.setting_of(e, d) is not None
+    assert str(S.reworded(e, d, "file")) == str(e)  # the file's words: its TOML path
+
+
+def _wind(**kw):
+    from quadmpc.sim.conditions.wind import WindConfig
+
+    return WindConfig(**kw)

@@ -136,9 +136,11 @@ def whole_steps(name: str, seconds: float, dt: float) -> int:
     dt = positive("dt (physics step)", dt, "s")
     k = round(seconds / dt)
     if abs(k * dt - seconds) > 1e-9 * max(dt, abs(seconds)):
-        raise ConfigError(
-            f"{name} = {seconds:g} s must be a whole number of physics steps of {dt:g} s "
-            f"(nearest: {k} steps = {k * dt:g} s)"
+        raise bad(
+            name,
+            f"= {seconds:g} s must be a whole number of physics steps of {dt:g} s "
+            f"(nearest: {k} steps = {k * dt:g} s)",
+            seconds,
         )
     return int(k)
 
