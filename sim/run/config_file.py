@@ -541,11 +541,8 @@ def _condition_tables(c: Conditions) -> dict[str, Any]:
     if c.vehicle.enabled or c.vehicle.model is not None:
         out["vehicle"] = _plain(c.vehicle)
     if c.wind.enabled:
-        w = _plain(c.wind)
-        gusts = w.pop("gusts")
-        if gusts:
-            w["gust"] = gusts
-        out["wind"] = w
+        w = _plain(c.wind)  # by the file's keys (the gusts as [[wind.gust]], when any)
+        out["wind"] = {k: w[st.name] for k, st in _WIND_KEYS.items() if w.get(st.name, []) != []}
     if c.aero is not None:
         out["aero"] = _plain(c.aero)
     if c.sensors.enabled:
