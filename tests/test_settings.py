@@ -583,3 +583,22 @@ def _wind(**kw):
     from quadmpc.sim.conditions.wind import WindConfig
 
     return WindConfig(**kw)
+
+
+def test_the_studys_store_errors_name_their_option_or_keyword(tmp_path, capsys):
+    """An error the study's store raises about --resume carries the declared field (resume,
+    owner study): the command line says --resume, quadmpc.study says resume."""
+    import quadmpc
+    from quadmpc.sim.cli import main
+
+    folder = tmp_path / "out" / "facets"
+    folder.mkdir(parents=True)
+    (folder / "study.json").write_text("{not json")
+    (folder / "runs.parquet").write_bytes(b"")  # a study computed there: resume reads its json
+    with pytest.raises(ConfigError) as py:
+        quadmpc.study("facets", tmp_path / "out", resume=True)
+    assert (py.value.field, py.value.owner) == ("resume", "study")
+    assert str(py.value).startswith("resume: cannot read ")
+    assert main(["study", "facets", "--out", str(tmp_path / "out"), "--resume"]) == 2
+    assert "--resume: cannot read " in capsys.readouterr().err
+    assert (folder / "study.json").read_text() == "{not json"  # nothing was changed

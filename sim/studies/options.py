@@ -26,6 +26,7 @@ __all__ = [
     "ENGINES",
     "RUN_TIMEOUT_MAX_S",
     "StudyOptions",
+    "about",
     "check_jobs",
     "check_run_timeout",
     "option_error",
@@ -41,11 +42,18 @@ TABLE = "study"
 """The owner's table of the study's options (they are not read from a file)."""
 
 
+def about(field: str) -> dict[str, Any]:
+    """The keywords of an error about StudyOptions' field ``field`` (``QuadmpcError(detail,
+    **about("resume"))``): the field, its owner and its name on the command line (``--resume``,
+    from its declaration), so that ``quadmpc.study`` names it by its keyword."""
+    (s,) = [s for s in declared(StudyOptions) if s.name == field]
+    return {"field": field, "owner": TABLE, "name": option_of(s)}
+
+
 def option_error(field: str, detail: str, value: Any = None) -> QuadmpcError:
     """The error about StudyOptions' field ``field``, named as the command line names it
     (``--run-timeout``, from its declaration); ``detail`` is what follows the name."""
-    (s,) = [s for s in declared(StudyOptions) if s.name == field]
-    return QuadmpcError(detail, field=field, owner=TABLE, value=value, name=option_of(s))
+    return QuadmpcError(detail, value=value, **about(field))
 
 
 def check_jobs(value: Any) -> int | None:

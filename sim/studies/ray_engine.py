@@ -26,6 +26,7 @@ from quadmpc.sim.studies.engine import (
     killed_row,
     timeout_row,
 )
+from quadmpc.sim.studies.options import about
 from quadmpc.sim.studies.spec import RunSpec
 
 
@@ -192,7 +193,7 @@ def start_ray(jobs: int | None, address: str | None) -> None:
             msg = " ".join(str(exc).split())[:300]
             raise QuadmpcError(
                 f"ray: cannot start a local Ray cluster: {type(exc).__name__}: {msg}",
-                field="--engine",
+                **about("engine"),
             ) from None
         return
     where = f"join the Ray cluster at {address}"
@@ -200,7 +201,7 @@ def start_ray(jobs: int | None, address: str | None) -> None:
         raise QuadmpcError(
             f"{address}: ray:// needs Ray Client, which is not installed; "
             "pip install 'quadmpc[ray]' (it brings ray[client])",
-            field="--address",
+            **about("address"),
         )
     timeout = _join_timeout()
     if address != "auto":
@@ -234,7 +235,7 @@ def start_ray(jobs: int | None, address: str | None) -> None:
         exc = failure[0]
         msg = " ".join(str(exc).split())[:300]
         raise QuadmpcError(
-            f"ray: cannot {where}: {type(exc).__name__}: {msg}", field="--engine"
+            f"ray: cannot {where}: {type(exc).__name__}: {msg}", **about("engine")
         ) from None
 
 
@@ -259,7 +260,7 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     host, sep, port = hostport.rpartition(":")
     if not sep or not host or not port.isdigit():
         raise QuadmpcError(
-            f"must be auto, host:port or ray://host:port, got {address!r}", field="--address"
+            f"must be auto, host:port or ray://host:port, got {address!r}", **about("address")
         )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout) as sock:
@@ -275,13 +276,13 @@ def _check_reachable(address: str, where: str, timeout: float = RAY_PROBE_TIMEOU
     except TimeoutError:
         raise QuadmpcError(
             f"ray: cannot {where}: no answer within {timeout:g} s (is it a Ray cluster?)",
-            field="--engine",
+            **about("engine"),
         ) from None
     except OSError as exc:
-        raise QuadmpcError(f"ray: cannot {where}: {exc}", field="--engine") from None
+        raise QuadmpcError(f"ray: cannot {where}: {exc}", **about("engine")) from None
     if len(answer) < 9 or answer[3] != 4:
         raise QuadmpcError(
             f"ray: cannot {where}: the server there is not a Ray cluster "
             "(it does not answer as gRPC)",
-            field="--engine",
+            **about("engine"),
         )

@@ -35,7 +35,7 @@ from quadmpc.sim.studies import ray_engine, store, summary
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies.builtin import BUILTIN
 from quadmpc.sim.studies.columns import arrow_type, factor_columns, factor_types
-from quadmpc.sim.studies.options import StudyOptions, option_error
+from quadmpc.sim.studies.options import StudyOptions, about, option_error
 from quadmpc.sim.studies.spec import Study, StudyError
 from quadmpc.sim.studies.store import Table
 
@@ -237,7 +237,7 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     if not folder.exists():
         return table
     if not folder.is_dir():
-        raise QuadmpcError(f": {folder} exists and is not a folder", field="--out")
+        raise QuadmpcError(f": {folder} exists and is not a folder", **about("out"))
     meta = folder / "study.json"
     if not meta.exists():
         if any(not _bookkeeping(e) for e in folder.iterdir()):
@@ -255,7 +255,7 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
     try:
         old = json.loads(meta.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise QuadmpcError(f": cannot read {meta}: {exc}", field="--resume") from None
+        raise QuadmpcError(f": cannot read {meta}: {exc}", **about("resume")) from None
     if not isinstance(old, dict) or old.get("digest") != study.digest:
         changed = specs_mod.changed_file(
             old.get("files") if isinstance(old, dict) else None, study.files
@@ -265,13 +265,13 @@ def _prepare(folder: Path, study: Study, resume: bool) -> Table:
                 f": {changed} changed since {folder} was started (the rows there were "
                 "computed with its earlier content); restore that file to resume, or run the "
                 "study into another --out (nothing was changed)",
-                field="--resume",
+                **about("resume"),
             )
         raise QuadmpcError(
             f": the study (its file, or the scenario, controller or data files it "
             f"names) changed since {folder} was started (its digest differs); resume only with "
             "the same files, or use another --out (nothing was changed)",
-            field="--resume",
+            **about("resume"),
         )
     table.load(study.total)
     return table
@@ -286,7 +286,7 @@ def _lock_error(folder: Path, fd: int) -> QuadmpcError:
     return QuadmpcError(
         f": {folder} is in use by another quadmpc study{who}; wait for it to end, or give "
         "another --out (nothing was changed)",
-        field="--out",
+        **about("out"),
     )
 
 

@@ -60,6 +60,7 @@ import pyarrow.parquet as pq
 
 from quadmpc.errors import QuadmpcError
 from quadmpc.sim.studies.columns import _column, factor_columns
+from quadmpc.sim.studies.options import about
 from quadmpc.sim.studies.parquet_files import (
     _concat,
     _remove_folder,
@@ -210,7 +211,7 @@ class Table:
             raise TableError(
                 f": {exc.file} holds the rows of another study (its digest is not "
                 f"this study's, which study.json names); {what}",
-                field="--resume",
+                **about("resume"),
             ) from None
         except _DamagedError as exc:
             why = " ".join(str(exc.error).split())[:200] or type(exc.error).__name__
@@ -224,13 +225,13 @@ class Table:
             raise TableError(
                 f": cannot read {exc.file} ({why}): it is damaged or not a part of a "
                 f"study table; {todo}",
-                field="--resume",
+                **about("resume"),
             ) from None
         except (pa.ArrowException, OSError, ValueError) as exc:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
             raise TableError(
                 f": cannot read {where} ({why}): it is damaged or not a study table; {what}",
-                field="--resume",
+                **about("resume"),
             ) from None
         idx = np.asarray(indices.fill_null(-1).to_numpy(zero_copy_only=False))
         if total is not None and len(idx):
@@ -239,13 +240,13 @@ class Table:
                 raise TableError(
                     f": {where} has a row with index {int(bad[0])!r}, outside this "
                     f"study's 0..{total - 1}; {what}",
-                    field="--resume",
+                    **about("resume"),
                 )
             u, counts = np.unique(idx, return_counts=True)
             if np.any(counts > 1):
                 raise TableError(
                     f": {where} has two rows with index {int(u[counts > 1][0])}; {what}",
-                    field="--resume",
+                    **about("resume"),
                 )
         self.done = set(idx.tolist())
         if "scenario" in cols:
