@@ -75,6 +75,7 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     sets it checks a file against, and the fields of the dataclasses it builds); a default is
     the dataclass field's.
     """
+    from quadmpc.attitude.control import AttitudeGains
     from quadmpc.mpc.config import MPCConfig
     from quadmpc.sim.conditions import aero, estimator, sensors, vehicle, wind
     from quadmpc.sim.run import config_file as cf
@@ -93,11 +94,11 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[[disturbance]]", table({"t_start", "t_end", "force"}, {})),
         ("[mpc]", _declared(MPCConfig)),
         ("[run]", _declared(RunSettings)),
-        ("[attitude]", table(cf._ATT_KEYS, {})),
+        ("[attitude]", _declared(AttitudeGains)),
         ("[controller]", [{"key": "(any)", "default": "the factory's keyword arguments"}]),
         ("[vehicle]", _declared(vehicle.VehicleConfig)),
         ("[wind]", _declared(wind.WindConfig)),
-        ("[[wind.gust]]", table(set(cf._GUST_KEYS), {})),
+        ("[[wind.gust]]", _declared(wind.Gust)),
         ("[aero]", _declared(aero.AeroConfig)),
         ("[sensors]", _declared(sensors.SensorConfig)),
         ("[estimator]", [kind, *_declared(estimator.KalmanConfig)]),
@@ -116,6 +117,8 @@ def _declared(cls: Any) -> list[dict[str, str]]:
         if key is None:
             continue
         default, unit = s.default, r["unit"]
+        if default is dataclasses.MISSING:  # a key every table must give (a gust's)
+            default = ""
         if key.endswith("_deg") and unit == "rad":  # a file gives the angle in degrees
             default, unit = round(math.degrees(default), 9), ""
         what = r["doc"]

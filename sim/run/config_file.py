@@ -62,7 +62,7 @@ from quadmpc.sim.conditions.bundle import Conditions
 from quadmpc.sim.conditions.estimator import KalmanConfig
 from quadmpc.sim.conditions.sensors import SensorConfig
 from quadmpc.sim.conditions.vehicle import VehicleConfig
-from quadmpc.sim.conditions.wind import WindConfig
+from quadmpc.sim.conditions.wind import Gust, WindConfig
 from quadmpc.sim.control.loader import resolve_spec
 from quadmpc.sim.run import scenarios
 from quadmpc.sim.run.model import nominal_params
@@ -91,7 +91,6 @@ _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller"}
     "estimator",
 }
 _ESTIMATORS = ("none", "kalman")
-_GUST_KEYS = ("t_start", "duration", "amplitude")  # every key of a [[wind.gust]] is required
 _SHAPES = {
     "pulse": Pulse,
     "helix": Helix,
@@ -121,7 +120,9 @@ def _keys(owner: type) -> dict[str, Setting]:
 
 _MPC_KEYS = _keys(MPCConfig)  # mpc.phi_max_deg in degrees; preview comes from [run]
 _RUN_KEYS = _keys(RunSettings)  # px4_rate_hz, px4_feedforward: controller px4 only
-_ATT_KEYS = {"wn", "zeta", "gyro_compensation"}
+_ATT_KEYS = _keys(AttitudeGains)  # wn, zeta, gyro_compensation
+_WIND_KEYS = _keys(WindConfig)  # gust: the [[wind.gust]] tables, WindConfig's gusts
+_GUST_KEYS = tuple(_keys(Gust))  # t_start, duration, amplitude: each required (no default)
 
 
 def _unknown(where: str, got: dict[str, Any], allowed: set[str]) -> None:
@@ -394,9 +395,12 @@ def from_dict(
         a = d["attitude"]
         if not isinstance(a, dict):
             raise ConfigError("[attitude] must be a table")
-        _unknown("[attitude]", a, _ATT_KEYS)
-        ga = {k: (tuple(v) if isinstance(v, list) else v) for k, v in a.items()}
-        overrides["gains"] = AttitudeGains(**ga)
+        _unknown("[attitude]", a, set(_ATT_KEYS))
+        ga = {_ATT_KEYS[k].name: (tuple(v) if isinstance(v, list) else v) for k, v in a.items()}
+        try:
+            overrides["gains"] = AttitudeGains(**ga)
+        except ConfigError as exc:  # AttitudeGains names its field; the file's key attitude.<key>
+            raise reworded(exc, declared(AttitudeGains), "file") from None
     try:  # validate [run] and [attitude] now, naming a [run] key as the file does (run.mode)
         make_settings(overrides)
     except ConfigError as exc:
@@ -448,9 +452,9 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
             VehicleConfig, "vehicle", _table(d, "vehicle", _fields(VehicleConfig))
         )
     if "wind" in d:
-        allowed = (_fields(WindConfig) - {"gusts"}) | {"gust"}
-        w = _table(d, "wind", allowed)
-        gusts = w.pop("gust", ())
+        w = _table(d, "wind", set(_WIND_KEYS))
+        w = {_WIND_KEYS[k].name: v for k, v in w.items()}  # the file's gust is the field gusts
+        gusts = w.pop("gusts", ())
         if isinstance(gusts, dict) or not isinstance(gusts, tuple):
             raise ConfigError("wind.gust must be an array of tables [[wind.gust]]")
         for i, g in enumerate(gusts):
@@ -468,8 +472,8 @@ def _conditions(d: dict[str, Any], base: Conditions) -> Conditions:
         )
         try:
             changes["wind"] = _build(WindConfig, "wind", w)
-        except ConfigError as exc:  # WindConfig's field is `gusts`, the file's table wind.gust
-            raise ConfigError(str(exc).replace("wind.gusts", "wind.gust")) from None
+        except ConfigError as exc:  # named as the file names it: wind.gust[0]: wind.gust.<key>
+            raise reworded(exc, declared(WindConfig, Gust), "file") from None
     if "aero" in d:
         changes["aero"] = _build(AeroConfig, "aero", _table(d, "aero", _fields(AeroConfig)))
     if "sensors" in d:
@@ -537,11 +541,8 @@ def _condition_tables(c: Conditions) -> dict[str, Any]:
     if c.vehicle.enabled or c.vehicle.model is not None:
         out["vehicle"] = _plain(c.vehicle)
     if c.wind.enabled:
-        w = _plain(c.wind)
-        gusts = w.pop("gusts")
-        if gusts:
-            w["gust"] = gusts
-        out["wind"] = w
+        w = _plain(c.wind)  # by the file's keys (the gusts as [[wind.gust]], when any)
+        out["wind"] = {k: w[st.name] for k, st in _WIND_KEYS.items() if w.get(st.name, []) != []}
     if c.aero is not None:
         out["aero"] = _plain(c.aero)
     if c.sensors.enabled:
@@ -624,11 +625,7 @@ def as_table(
     table["run"] = run
     if settings.controller_options:
         table["controller"] = {k: _plain(v) for k, v in settings.controller_options}
-    table["attitude"] = {
-        "wn": list(g.wn),
-        "zeta": list(g.zeta),
-        "gyro_compensation": g.gyro_compensation,
-    }
+    table["attitude"] = {k: _plain(getattr(g, s.name)) for k, s in _ATT_KEYS.items()}
     return table
 
 

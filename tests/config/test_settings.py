@@ -339,3 +339,266 @@ def test_the_keyword_the_file_key_and_the_option_set_the_same_field():
     solver = {x.key: x for x in _mpc_options()}["run.solver"]
     args = _parser().parse_args(["run", "pulse", "--solver", _other_value(solver)])
     assert plan_run(args).settings.solver == _other_value(solver)
+
+
+# ------------------------------------------------------------------ [attitude]: AttitudeGains
+def test_the_attitude_table_is_the_declaration_of_attitude_gains():
+    """[attitude]'s keys are AttitudeGains' declarations: the reader accepts each declared key
+    (and sets that field), refuses any other naming the declared ones, and an error names the
+    field in the caller's words (wn[0] from Python, attitude.wn[0] in a file)."""
+    from quadmpc.attitude.control import AttitudeGains
+    from quadmpc.sim.run import config_file as cf
+
+    d = S.declared(AttitudeGains)
+    assert [S.toml_path(s) for s in d] == [
+        "attitude.wn",
+        "attitude.zeta",
+        "attitude.gyro_compensation",
+    ]
+    other = {"wn": [20.0, 21.0, 9.0], "zeta": [0.9, 0.8, 0.7], "gyro_compensation": False}
+    for s in d:
+        key = S.toml_path(s).split(".", 1)[1]
+        _, over = cf.from_dict({"base": "pulse", "attitude": {key: other[key]}}, "t", "t")
+        got = getattr(over["gains"], s.name)
+        assert got == (tuple(other[key]) if isinstance(other[key], list) else other[key])
+    with pytest.raises(ConfigError) as info:
+        cf.from_dict({"base": "pulse", "attitude": {"wn_z": 3.0}}, "t", "t")
+    assert str(info.value).endswith("allowed keys: gyro_compensation, wn, zeta")
+    with pytest.raises(ConfigError) as py:
+        AttitudeGains(wn=(25.0, 0.0, 10.0))
+    assert (py.value.field, py.value.owner, py.value.index) == ("wn", "attitude", "[1]")
+    assert str(py.value) == "wn[1] must be finite and > 0 rad/s, got 0.0"
+    with pytest.raises(ConfigError) as file:
+        cf.from_dict({"base": "pulse", "attitude": {"wn": [25.0, 0.0, 10.0]}}, "t", "t")
+    assert str(file.value) == "attitude.wn[1] must be finite and > 0 rad/s, got 0.0"
+    rows = {r["toml"]: r for r in S.reference_rows(d)}
+    assert (
+        rows["attitude.wn"]["unit"] == "rad/s" and rows["attitude.zeta"]["range"] == "(0, 10] each"
+    )
+
+
+# ------------------------------------------------------------------ [[wind.gust]]: Gust
+def test_a_gust_table_is_the_declaration_of_gust_and_its_error_is_named_at_the_edge():
+    """[[wind.gust]]'s keys are Gust's declarations (each required: none has a default), the
+    [wind] key gust is WindConfig's field gusts; a gust's error carries both fields (the
+    list's entry and the gust's own), named by Python (wind.gusts[0]: wind.gusts.duration) and
+    by the file (wind.gust[0]: wind.gust.duration) from the structured error."""
+    from quadmpc.sim.conditions.wind import Gust, WindConfig
+    from quadmpc.sim.run import config_file as cf
+
+    d = S.declared(WindConfig, Gust)
+    gust = [s for s in d if s.owner == "wind.gust"]
+    assert [S.toml_path(s) for s in gust] == [
+        "wind.gust.t_start",
+        "wind.gust.duration",
+        "wind.gust.amplitude",
+    ]
+    assert all(s.default is dataclasses.MISSING for s in gust)
+    assert S.by_toml(d)["wind.gust"].name == "gusts"
+    table = {"t_start": 0.5, "duration": 1.0, "amplitude": [0.0, 1.0, 0.0]}
+    sc, _ = cf.from_dict({"base": "pulse", "wind": {"gust": [table]}}, "t", "t")
+    assert sc.conditions.wind.gusts == (Gust(0.5, 1.0, (0.0, 1.0, 0.0)),)
+    for s in gust:  # each declared key is required, and the message lists them all
+        partial = {k: v for k, v in table.items() if k != s.name}
+        with pytest.raises(
+            ConfigError, match=rf"needs t_start, duration and amplitude; missing: {s.name}$"
+        ):
+            cf.from_dict({"base": "pulse", "wind": {"gust": [partial]}}, "t", "t")
+    bad = {"t_start": 0.5, "duration": -1.0, "amplitude": (0.0, 1.0, 0.0)}
+    with pytest.raises(ConfigError) as py:
+        WindConfig(gusts=(bad,))
+    e = py.value
+    assert (e.field, e.owner, e.index) == ("gusts", "wind", "[0]")
+    assert (e.inner.field, e.inner.owner) == ("duration", "wind.gust")
+    assert str(e) == "wind.gusts[0]: wind.gusts.duration must be > 0 [s], got -1.0"
+    assert str(S.reworded(e, d, "file")) == (
+        "wind.gust[0]: wind.gust.duration must be > 0 [s], got -1.0"
+    )
+    with pytest.raises(ConfigError) as file:
+        cf.from_dict(
+            {"base": "pulse", "wind": {"gust": [bad | {"amplitude": [0, 0, 101]}]}}, "t", "t"
+        )
+    assert str(file.value) == ("wind.gust[0]: wind.gust.duration must be > 0 [s], got -1.0")
+    with pytest.raises(ConfigError) as amp:
+        cf.from_dict(
+            {"base": "pulse", "wind": {"gust": [table | {"amplitude": [0, 0, 101]}]}}, "t", "t"
+        )
+    assert str(amp.value) == (
+        "wind.gust[0]: wind.gust.amplitude must be within +-100 m/s, got (0.0, 0.0, 101.0)"
+    )
+    assert pickle.loads(pickle.dumps(e)).inner.field == "duration"  # a study's worker sends it
+
+
+# ------------------------------------------------------------------ a check and a path
+def test_a_declared_check_is_applied_as_the_command_line_reads_the_text():
+    def at_least_two(v):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 2:
+            raise ConfigError(f"must be an integer >= 2, got {v!r}", field="workers", owner="job")
+        return v
+
+    @S.owner("job")
+    @dataclasses.dataclass(frozen=True)
+    class Job:
+        workers: int | None = S.declare(
+            None, doc="w", kind="int", option="workers", check=at_least_two
+        )
+        out: object = S.declare(None, doc="o", kind="path", option="out")
+
+    class Quiet(argparse.ArgumentParser):
+        def error(self, message):
+            raise ValueError(message)
+
+    p = Quiet()
+    S.add_arguments(p, S.declared(Job))
+    got = p.parse_args(["--workers", "3", "--out", "a/b"])
+    assert got.workers == 3 and got.out == __import__("pathlib").Path("a/b")
+    with pytest.raises(ValueError, match=r"--workers must be an integer >= 2, got 1$"):
+        p.parse_args(["--workers", "1"])
+    with pytest.raises(ValueError, match=r"--workers must be an integer >= 2, got 'x'$"):
+        p.parse_args(["--workers", "x"])  # the text that is no integer, refused by the check
+
+
+# ------------------------------------------------------------------ the study's options
+def _study_parser():
+    from quadmpc.sim.cli import _parser
+
+    return _parser()
+
+
+def test_the_study_option_and_the_keyword_set_the_same_field():
+    """Each of StudyOptions' declarations is one option of `quadmpc study` and one keyword of
+    quadmpc.study; given either way, the same value reaches the same field."""
+    import inspect
+    from pathlib import Path
+
+    import quadmpc
+    from quadmpc.sim.studies.options import StudyOptions
+
+    d = S.declared(StudyOptions)
+    assert {S.keyword_of(s) for s in d} == {
+        "out", "engine", "jobs", "address", "resume", "keep_runs", "record", "run_timeout"
+    }  # fmt: skip
+    params = inspect.signature(quadmpc.study).parameters
+    assert set(params) - {"study"} == set(S.by_keyword(d))
+    for s in d:  # the keyword's default is the declaration's
+        assert params[S.keyword_of(s)].default == s.default, s.name
+    other = {
+        "out": Path("o"),
+        "engine": "serial",
+        "jobs": 3,
+        "address": None,
+        "resume": True,
+        "keep_runs": True,
+        "record": True,
+        "run_timeout": 5.0,
+    }
+    argv = ["study", "facets"]
+    for s in d:
+        v = other[s.name]
+        if v is True:
+            argv.append(S.option_of(s))
+        elif v is not None:
+            argv += [S.option_of(s), str(v)]
+    by_cli = StudyOptions.given(vars(_study_parser().parse_args(argv)))
+    by_kw = StudyOptions(**{S.keyword_of(s): other[s.name] for s in d})
+    assert by_cli == by_kw
+    assert [getattr(by_cli, s.name) for s in d] == [other[s.name] for s in d]
+    ray = StudyOptions.given(
+        vars(_study_parser().parse_args(["study", "x", "--engine", "ray", "--address", "auto"]))
+    )
+    assert (ray.engine, ray.address) == ("ray", "auto")
+
+
+@pytest.mark.parametrize(
+    ("argv", "kwargs", "cli", "python"),
+    [
+        (["--jobs", "0"], {"jobs": 0}, "--jobs must be >= 1, got 0", "jobs must be >= 1, got 0"),
+        (
+            ["--address", "auto"],
+            {"address": "auto"},
+            "--address is for --engine ray",
+            "address is for --engine ray",
+        ),
+        (
+            ["--run-timeout", "0"],
+            {"run_timeout": 0},
+            "--run-timeout: must be a number of seconds in (0, 86400], got '0'",
+            "run_timeout must be a number of seconds in (0, 86400], got 0",
+        ),
+    ],
+)
+def test_a_study_option_error_names_the_option_or_the_keyword(
+    tmp_path, capsys, argv, kwargs, cli, python
+):
+    """The same declared check refuses the value from both callers, each naming the field in
+    its words (--jobs on the command line, jobs from Python); nothing is written."""
+    import quadmpc
+    from quadmpc.sim.cli import main
+
+    with pytest.raises(ConfigError) as py:
+        quadmpc.study("facets", tmp_path / "py", **kwargs)
+    assert str(py.value) == python and py.value.owner == "study"
+    try:
+        rc = main(["study", "facets", "--out", str(tmp_path / "cli"), *argv])
+    except SystemExit as exc:  # refused as argparse reads the text
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert cli in err and err.count("\n") == 1, err
+    assert not (tmp_path / "py").exists() and not (tmp_path / "cli").exists()
+
+
+# ------------------------------------------------------------------ the conditions' validators
+@pytest.mark.parametrize(
+    ("make", "field", "index", "text"),
+    [
+        (lambda: _wind(sigma=(1.0, -0.5, 1.0)), "sigma", "[1]", "wind.sigma[1] must be >= 0"),
+        (lambda: _wind(mean=3.0), "mean", "", "wind.mean must be 3 finite numbers"),
+        (lambda: _wind(mean=(1.0, math.inf, 0.0)), "mean", "[1]", "wind.mean[1] must be a fin"),
+        (lambda: _wind(mean=(200.0, 0, 0)), "mean", "", "wind.mean must be within +-100 m/s"),
+        (lambda: _wind(seed=-1), "seed", "", "wind.seed must be an integer >= 0"),
+        (lambda: _wind(reference_speed_mps=0.0), "reference_speed_mps", "", "wind.reference_"),
+        (lambda: VehicleConfig(com_offset_m=(0, 0)), "com_offset_m", "", "vehicle.com_offset_m"),
+    ],
+)
+def test_the_conditions_validators_carry_their_field(make, field, index, text):
+    """The conditions' shared validators (quadmpc.sim.conditions: vec3, nonnegative, positive,
+    at_most, seed_value) raise an error about the field their name gives (owner, field, entry),
+    whose words are the file's (a condition's name is its TOML path): the edge names it from the
+    declaration, not from the text."""
+    from quadmpc.sim.conditions.wind import WindConfig
+
+    with pytest.raises(ConfigError) as info:
+        make()
+    e = info.value
+    assert (e.field, e.index) == (field, index) and str(e).startswith(text)
+    owner = text.split(".", 1)[0]
+    assert e.owner == owner
+    d = S.declared(WindConfig, VehicleConfig)
+    assert S.setting_of(e, d) is not None
+    assert str(S.reworded(e, d, "file")) == str(e)  # the file's words: its TOML path
+
+
+def _wind(**kw):
+    from quadmpc.sim.conditions.wind import WindConfig
+
+    return WindConfig(**kw)
+
+
+def test_the_studys_store_errors_name_their_option_or_keyword(tmp_path, capsys):
+    """An error the study's store raises about --resume carries the declared field (resume,
+    owner study): the command line says --resume, quadmpc.study says resume."""
+    import quadmpc
+    from quadmpc.sim.cli import main
+
+    folder = tmp_path / "out" / "facets"
+    folder.mkdir(parents=True)
+    (folder / "study.json").write_text("{not json")
+    (folder / "runs.parquet").write_bytes(b"")  # a study computed there: resume reads its json
+    with pytest.raises(ConfigError) as py:
+        quadmpc.study("facets", tmp_path / "out", resume=True)
+    assert (py.value.field, py.value.owner) == ("resume", "study")
+    assert str(py.value).startswith("resume: cannot read ")
+    assert main(["study", "facets", "--out", str(tmp_path / "out"), "--resume"]) == 2
+    assert "--resume: cannot read " in capsys.readouterr().err
+    assert (folder / "study.json").read_text() == "{not json"  # nothing was changed
