@@ -222,7 +222,7 @@ def main() -> int:
     diff = differences(ours, theirs)
     n_runs = len(ours["runs"])
     verdict = {
-        "ref": args.ref,
+        "against_ref": args.ref,  # (the docs leave the revision out of their table)
         "runs": n_runs,
         "study_columns": len(ours["study"]),
         "identical": not diff,
