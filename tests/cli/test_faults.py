@@ -269,7 +269,7 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
 # temporary file is a pipe whose reader opens it and never reads, so the writer blocks once the
 # pipe is full. The command runs as main() in a fresh process (`-c` below).
 STALLED_WRITER = """
-import os, sys
+import os, sys, threading
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.recorder import live, writer
 
@@ -279,11 +279,7 @@ held = []
 def pipe_nobody_reads(path):
     p = path.with_name(f".{path.name}.pipe.tmp")
     os.mkfifo(p)
-    # the read end opened here, at once (O_NONBLOCK), and never read: Rerun's open of the write
-    # end then returns, and its writes stop once the pipe is full. (A reader opened in a thread
-    # deadlocked now and then: rr.save() holds the GIL while it opens the write end, and a
-    # thread not yet at its open() could never get there.)
-    held.append(os.open(p, os.O_RDONLY | os.O_NONBLOCK))
+    threading.Thread(target=lambda: held.append(open(p, "rb")), daemon=True).start()
     return p
 
 writer._temp_path = live._temp_path = pipe_nobody_reads  # record() and LiveRecorder
