@@ -266,23 +266,39 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
 # request still queued, and then flush() (timeout 1e38 by default) waits forever: seen in about 1
 # of 30 runs of `quadmpc run spiral --mode ideal --record` onto a 2 MB tmpfs (its stack: the main
 # thread in RecordingStream.flush). The same wait is made certain here: the recording's
-# temporary file is a pipe whose reader opens it and never reads, so the writer blocks once the
-# pipe is full. The command runs as main() in a fresh process (`-c` below).
+# temporary file is a pipe drained by a `cat` of its own until Rerun has opened its sink (`save`,
+# `set_sinks`), then stopped (SIGSTOP), so the writer blocks once the pipe is full. The reader is
+# a process, not a thread of this one: Rerun holds the GIL while it opens the sink, and a thread
+# not yet at its open() then never gets there (that deadlock hung about 1 run in 15 under load).
+# The command runs as main() in a fresh process (`-c` below).
 STALLED_WRITER = """
-import os, sys, threading
+import atexit, os, signal, subprocess, sys
+import rerun as rr
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.recorder import live, writer
 
 writer.WRITE_STALL_S = float(os.environ["STALL_S"])
-held = []
+readers = []
 
-def pipe_nobody_reads(path):
+def pipe_read_until_open(path):
     p = path.with_name(f".{path.name}.pipe.tmp")
     os.mkfifo(p)
-    threading.Thread(target=lambda: held.append(open(p, "rb")), daemon=True).start()
+    readers.append(subprocess.Popen(["cat", str(p)], stdout=subprocess.DEVNULL))
     return p
 
-writer._temp_path = live._temp_path = pipe_nobody_reads  # record() and LiveRecorder
+def stop_reading():
+    for r in readers:
+        r.send_signal(signal.SIGSTOP)
+
+for name in ("save", "set_sinks"):
+    def opened(self, *a, _open=getattr(rr.RecordingStream, name), **k):
+        out = _open(self, *a, **k)
+        stop_reading()
+        return out
+    setattr(rr.RecordingStream, name, opened)
+
+atexit.register(lambda: [r.kill() for r in readers])
+writer._temp_path = live._temp_path = pipe_read_until_open  # record() and LiveRecorder
 sys.exit(main(sys.argv[1:]))
 """
 
