@@ -272,7 +272,7 @@ def test_rerun_file_writer_failure_is_reported_as_the_disk_error(tmp_path, monke
 # not yet at its open() then never gets there (that deadlock hung about 1 run in 15 under load).
 # The command runs as main() in a fresh process (`-c` below).
 STALLED_WRITER = """
-import atexit, os, signal, subprocess, sys
+import os, signal, subprocess, sys
 import rerun as rr
 from quadmpc.sim.cli import main
 from quadmpc.sim.output.recorder import live, writer
@@ -283,7 +283,13 @@ readers = []
 def pipe_read_until_open(path):
     p = path.with_name(f".{path.name}.pipe.tmp")
     os.mkfifo(p)
-    readers.append(subprocess.Popen(["cat", str(p)], stdout=subprocess.DEVNULL))
+    quiet = dict.fromkeys(("stdin", "stdout", "stderr"), subprocess.DEVNULL)
+    cat = subprocess.Popen(["cat", str(p)], **quiet)  # (none holds the test's pipes open)
+    readers.append(cat)
+    # cat outlives nothing: killed once this process has ended (killing it before, at exit,
+    # broke the pipe under Rerun's blocked writer thread, which then aborted the process)
+    watch = f"while kill -0 {os.getpid()} 2>/dev/null; do sleep 0.2; done; kill -9 {cat.pid}"
+    subprocess.Popen(["sh", "-c", watch], **quiet)
     return p
 
 def stop_reading():
@@ -297,7 +303,6 @@ for name in ("save", "set_sinks"):
         return out
     setattr(rr.RecordingStream, name, opened)
 
-atexit.register(lambda: [r.kill() for r in readers])
 writer._temp_path = live._temp_path = pipe_read_until_open  # record() and LiveRecorder
 sys.exit(main(sys.argv[1:]))
 """
