@@ -14,6 +14,7 @@ fresh interpreter.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -68,39 +69,17 @@ def import_graph(dest: Path) -> dict[str, list[str]]:
     return json.loads(res.stdout)
 
 
+def _bench_imports():
+    """bench/imports.py as a module (its Tarjan's components: one implementation for both)."""
+    spec = importlib.util.spec_from_file_location("bench_imports", ROOT / "bench" / "imports.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def cycles(graph: dict[str, list[str]]) -> list[list[str]]:
     """The strongly connected components of more than one module (Tarjan), each sorted."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    found: list[list[str]] = []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in graph.get(v, ()):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            component = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                component.append(w)
-                if w == v:
-                    break
-            if len(component) > 1:
-                found.append(sorted(component))
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
-    return sorted(found)
+    return _bench_imports().strongly_connected(graph)
 
 
 def test_cycles_finds_a_cycle_and_only_cycles():
