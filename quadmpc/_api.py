@@ -39,6 +39,8 @@ if TYPE_CHECKING:
 
 PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
 SWEEPS = ("sweep-N", "sweep-M")
+SKY = ("corridor", "gates", "swap4", "swap8", "field")
+"""The shared sky's built-in scenarios (:data:`quadmpc.sim.sky.builtin.SKY_SCENARIOS`)."""
 
 
 def run_settings() -> tuple[Setting, ...]:
@@ -80,8 +82,11 @@ def _source(
             return scenarios.sweep(scenario), {}, scenario
         if scenario in PAPER:
             return (scenarios.get(scenario),), {}, None
+        if scenario in SKY:  # a built-in shared-sky scenario: its shipped TOML table
+            sc, base_run = config_file.from_dict({"base": scenario}, scenario, scenario)
+            return (sc,), base_run, None
         raise ConfigError(
-            f"unknown scenario {scenario!r}; choose one of {', '.join(PAPER + SWEEPS)}"
+            f"unknown scenario {scenario!r}; choose one of {', '.join(PAPER + SWEEPS + SKY)}"
         )
     raise ConfigError(
         "scenario must be a scenario name, a TOML file path, a Scenario or a dict in the TOML's "

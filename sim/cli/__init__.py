@@ -29,10 +29,10 @@ from typing import Any, NoReturn
 
 from quadmpc.errors import OutputError, QuadmpcError, SimulationError, Terminated
 from quadmpc.sim.cli import codegen, listing, reproduce, run, study, vehicle, view
-from quadmpc.sim.cli._common import CONTROLLER_FAILED, DIVERGED, Parser
+from quadmpc.sim.cli._common import COLLIDED, CONTROLLER_FAILED, DIVERGED, Parser
 from quadmpc.sim.run import jit
 
-__all__ = ["BROKEN_PIPE_EXIT", "CONTROLLER_FAILED", "DIVERGED", "main"]
+__all__ = ["BROKEN_PIPE_EXIT", "COLLIDED", "CONTROLLER_FAILED", "DIVERGED", "main"]
 
 
 def _parser() -> argparse.ArgumentParser:

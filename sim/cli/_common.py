@@ -155,6 +155,10 @@ DIVERGED = 3
 CONTROLLER_FAILED = 4
 """Exit code of a command in which a controller failed during a run (its files are written)."""
 
+COLLIDED = 5
+"""Exit code of a command in which a vehicle touched an obstacle, the ground or another vehicle
+(status ``collision``; its files are written, up to the contact)."""
+
 
 def serve_options_of(args: argparse.Namespace) -> Any:
     """The :class:`ServeOptions` of ``--serve`` (None without it); the other serve options

@@ -12,6 +12,7 @@ from quadmpc import _api
 from quadmpc.errors import QuadmpcError
 from quadmpc.settings import add_arguments, keyword_of, run_options
 from quadmpc.sim.cli._common import (
+    COLLIDED,
     CONTROLLER_FAILED,
     DIVERGED,
     add_serve_options,
@@ -27,6 +28,7 @@ from quadmpc.sim.cli._common import (
 from quadmpc.sim.run import execute
 from quadmpc.sim.run.naming import run_name
 from quadmpc.sim.run.reproduce import PAPER, SWEEPS
+from quadmpc.sim.sky.builtin import SKY_SCENARIOS
 from quadmpc.sim.run.scenarios import Scenario
 
 
@@ -41,7 +43,7 @@ def add_parser(sub: Any) -> None:
     run.add_argument(
         "scenario",
         nargs="?",
-        help="one of: " + ", ".join(PAPER + SWEEPS) + " (optional with --config)",
+        help="one of: " + ", ".join(PAPER + SWEEPS + SKY_SCENARIOS) + " (optional with --config)",
     )
     # the run options, from the settings' declarations (quadmpc.settings); None defaults: the
     # TOML file's [run] value wins over the built-in default, the command line over both; the
@@ -96,10 +98,9 @@ def plan_run(args: argparse.Namespace) -> _api.RunPlan:
         source: Any = Path(args.config)
     elif args.scenario is None:
         raise QuadmpcError("give a scenario name (see 'quadmpc list') or --config FILE.toml")
-    elif args.scenario not in PAPER + SWEEPS:
-        raise QuadmpcError(
-            f"unknown scenario {args.scenario!r}; choose one of {', '.join(PAPER + SWEEPS)}"
-        )
+    elif args.scenario not in PAPER + SWEEPS + SKY_SCENARIOS:
+        names = ", ".join(PAPER + SWEEPS + SKY_SCENARIOS)
+        raise QuadmpcError(f"unknown scenario {args.scenario!r}; choose one of {names}")
     else:
         source = args.scenario
     given = {s.key: getattr(args, keyword_of(s)) for s in run_options(_api.run_settings())}
@@ -160,7 +161,7 @@ def _run_all(
 ) -> int:
     """The runs of ``quadmpc run`` (each with its Plan, resolved once by :func:`plan_run`):
     each run's folder, recording and video; the exit code."""
-    diverged = failed = 0
+    diverged = failed = collided = 0
     done = {}
     for i, (s, plan) in enumerate(zip(todo, plans, strict=True)):
         record_to = args.record
@@ -182,10 +183,13 @@ def _run_all(
             execute.write_video(res, video, len(todo) > 1, Path(metrics["folder"]))
         diverged += metrics["status"] == "diverged"
         failed += metrics["status"] == "error"
+        collided += metrics["status"] == "collision"
         done[res.name] = res
     if args.plot and args.scenario in SWEEPS:
         _sweep_figure(args.scenario, done, args.out)
-    return CONTROLLER_FAILED if failed else DIVERGED if diverged else 0
+    if failed:
+        return CONTROLLER_FAILED
+    return DIVERGED if diverged else COLLIDED if collided else 0
 
 
 SWEEP_FIGURES = {"sweep-N": "fig6a", "sweep-M": "fig6b"}

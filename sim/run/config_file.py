@@ -85,6 +85,8 @@ from quadmpc.sim.run.scenarios import (
     Waypoints,
 )
 from quadmpc.sim.run.settings import RunSettings
+from quadmpc.sim.sky import builtin as sky_builtin
+from quadmpc.sim.sky.world import parse_world
 from quadmpc.validate import finite_number
 
 _TOP = {"name", "base", "duration", "initial_position", "settle_time", "description"}
@@ -94,7 +96,7 @@ _SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller",
     "aero",
     "sensors",
     "estimator",
-}
+} | set(sky_builtin.SKY_KEYS)
 _ESTIMATORS = ("none", "kalman")
 _SHAPES = {
     "pulse": Pulse,
@@ -275,13 +277,13 @@ def from_dict(
     plus the factor values of one run, and their study file's folder.
     """
     path = source
+    d = sky_builtin.expand(d)  # base = "corridor": the built-in sky scenario's table under d's
     _unknown(str(path), d, _TOP | _SECTIONS)
     base_name = d.get("base")
     if base_name is not None:
         if not isinstance(base_name, str) or base_name not in scenarios.SCENARIOS:
-            raise ConfigError(
-                f"base must be one of {', '.join(scenarios.SCENARIOS)}, got {base_name!r}"
-            )
+            names = (*scenarios.SCENARIOS, *sky_builtin.SKY_SCENARIOS)
+            raise ConfigError(f"base must be one of {', '.join(names)}, got {base_name!r}")
         sc = _paper_scenario(base_name)
     else:
         if "reference" not in d:
@@ -372,6 +374,10 @@ def from_dict(
             changes["mpc"] = replace(sc.mpc, **mc)
         except ConfigError as exc:  # MPCConfig names its field; the file's key is mpc.<key>
             raise reworded(exc, declared(MPCConfig), "file") from None
+    ref_dir = Path(folder) if folder is not None else _base_dir(source)
+    world = parse_world(d, lambda t, where: _reference(t, ref_dir), ref_dir)
+    if world is not None:  # obstacles, gates or [[vehicles]]: a run in the shared sky
+        changes["world"] = world
     # the file's stem, made a valid folder name, unless the file names the run
     name = d["name"] if "name" in d else re.sub(r"[^A-Za-z0-9._-]", "-", stem)
     if not isinstance(name, str):
@@ -641,6 +647,8 @@ def as_table(
     if settings.inner_options:
         table["inner"] = {k: _plain(v) for k, v in settings.inner_options}
     table["attitude"] = {k: _plain(getattr(g, s.name)) for k, s in _ATT_KEYS.items()}
+    if sc.world is not None:  # the shared sky's tables (world, obstacles, gates, vehicles, avoid)
+        table |= sc.world.to_tables()
     return table
 
 

@@ -60,16 +60,31 @@ def run_one(
         res = result.raw
     folder = result.save(out, plot=plot)
     metrics = dict(result.metrics)
+    sky = getattr(res, "sky", None)  # a run in the shared sky (sim/sky)
     if res.error is not None:
         who = "the inner loop" if res.error.startswith("inner loop ") else "the controller"
         line = (
             f"{label} {res.name}: {who} failed at t = {res.t_phys.size * res.dt:.3f} s "
             f"({res.error}); files up to then -> {folder}"
         )
+    elif sky is not None and sky.collision is not None:
+        c = sky.collision
+        line = (
+            f"{label} {res.name}: collision at t = {c.t:.3f} s ({c.vehicle} hit {c.other}); "
+            f"files up to then -> {folder}"
+        )
     elif res.divergence is not None:
         line = (
             f"{label} {res.name}: diverged at t = {res.divergence.t:.3f} s "
             f"({res.divergence.cause}); files up to then -> {folder}"
+        )
+    elif sky is not None:
+        line = (
+            f"{label} {res.name}: {metrics['reached_goals']}/{metrics['vehicles']} vehicles at "
+            f"their goals, min clearance {fmt(metrics['min_clearance_m'], '.2f')} m, min "
+            f"separation {fmt(metrics['min_separation_m'], '.2f')} m, max final error "
+            f"{fmt(metrics['max_final_error_m'], '.2f', 100)} cm, "
+            f"{fmt(metrics['real_time_factor'], '.1f')}x real time -> {folder}"
         )
     else:
         line = (

@@ -51,7 +51,8 @@ def run_figures(run: RunResult, out_dir: Path) -> list[Path]:
         ``position.png`` (x, y, z against time with the command, disturbances shaded, events
         dotted), ``constraints.png`` (tilt and thrust magnitude, commanded and real, with
         phi_max and f_min, f_max in red) and ``path3d.png`` (the 3D path with the command),
-        in the order of :data:`RUN_FIGURES`.
+        in the order of :data:`RUN_FIGURES`; for a run in the shared sky also ``sky.png``
+        (:func:`~quadmpc.sim.output.figures.sky.sky_figure`).
     """
     out_dir = Path(out_dir)
     sc = run.scenario
@@ -96,4 +97,8 @@ def run_figures(run: RunResult, out_dir: Path) -> list[Path]:
     ax3.legend(loc="upper left", fontsize=9)
     fig.suptitle(_title(run, "path"), fontsize=11)
     paths.append(_save(fig, out_dir / "path3d.png"))
+    if getattr(run, "sky", None) is not None:  # obstacles, gates, other vehicles (sim/sky)
+        from quadmpc.sim.output.figures.sky import sky_figure
+
+        paths.append(sky_figure(run, out_dir))
     return paths

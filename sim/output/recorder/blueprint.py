@@ -31,7 +31,9 @@ def scene_eye(reference: np.ndarray) -> rrb.EyeControls3D:
     )
 
 
-def default_blueprint(reference: np.ndarray | None = None) -> rrb.Blueprint:
+def default_blueprint(
+    reference: np.ndarray | None = None, trails: tuple[str, ...] = ()
+) -> rrb.Blueprint:
     """The default layout: the 3D scene (left, 1/2 of the width) beside stacked time series.
 
     Right column, top to bottom: position with the reference [m]; the position error
@@ -40,7 +42,8 @@ def default_blueprint(reference: np.ndarray | None = None) -> rrb.Blueprint:
     next to QP iterations. Legends sit in the right-hand corners, clear of the start of the
     run. The 3D view shows ``world/trajectory`` from the start up to the time cursor (the
     flown path grows) and everything else at the cursor; with ``reference`` its camera frames
-    the whole path (:func:`scene_eye`). The time panel follows the newest data, so a file
+    the whole path (:func:`scene_eye`); ``trails``: more paths drawn like
+    ``world/trajectory`` (the other vehicles' of a shared sky). The time panel follows the newest data, so a file
     opens at the end of the run with the whole flown path drawn.
     """
     trail = rrb.VisibleTimeRanges(
@@ -53,7 +56,7 @@ def default_blueprint(reference: np.ndarray | None = None) -> rrb.Blueprint:
     scene = rrb.Spatial3DView(
         name="scene: flown path (orange), reference (pale blue), MPC prediction (magenta)",
         origin="world",
-        overrides={"world/trajectory": trail},
+        overrides={"world/trajectory": trail, **{p: trail for p in trails}},
         eye_controls=scene_eye(reference) if reference is not None else None,
     )
     right_bottom = rrb.PlotLegend(corner=rrb.Corner2D.RightBottom)

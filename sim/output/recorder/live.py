@@ -439,6 +439,10 @@ class LiveRecorder:
         live_seg[[k for k in self._seg_done if 0 < k < K]] = True
         ks = np.flatnonzero(~live_seg[1:]) + 1
         _send_trajectory(rec, *_trajectory_rows(result, ks))
+        if getattr(result, "sky", None) is not None:  # obstacles, other vehicles (sim/sky)
+            from quadmpc.sim.output.recorder.sky import send_sky
+
+            send_sky(rec, result.sky)
 
     def close(self) -> None:
         """Close the stream without finishing: the temporary file is removed, nothing moved."""

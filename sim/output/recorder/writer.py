@@ -92,7 +92,12 @@ def record(
     scene = _scene_of(model if model is not None else _vehicle_of(result.scenario))
     rec = rr.RecordingStream(app_id, send_properties=True)
     try:
-        rec.save(tmp, default_blueprint=default_blueprint(result.r_d))
+        trails = ()
+        if getattr(result, "sky", None) is not None:
+            from quadmpc.sim.output.recorder.sky import sky_trail_paths
+
+            trails = tuple(sky_trail_paths(result.sky))
+        rec.save(tmp, default_blueprint=default_blueprint(result.r_d, trails))
         rec.send_recording_name(result.name)
         with _strict():
             _send_result(rec, result, scene)
