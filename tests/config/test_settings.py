@@ -18,6 +18,7 @@ import pytest
 
 from quadmpc import settings as S  # noqa: N812 (short, read often)
 from quadmpc.errors import ConfigError
+from quadmpc.mpc.avoid import AvoidConfig
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.sim.conditions.vehicle import VehicleConfig
 
@@ -255,7 +256,7 @@ def test_an_error_about_no_one_field_is_left_as_it_is():
 
 
 # ------------------------------------------------------------------ the project's owners
-OWNERS = (VehicleConfig, MPCConfig)
+OWNERS = (VehicleConfig, MPCConfig, AvoidConfig)
 
 
 def test_the_project_declares_each_setting_once_with_its_default():
