@@ -65,8 +65,14 @@ def run(
     recorder streams these); it runs inside the timed loop, so it should be quick. ``plan``:
     the run as :func:`validate` resolved it for this scenario and these settings (vehicle, MPC
     settings, step counts, the controller its factory made), so that nothing is resolved twice.
+    A scenario with a ``world`` (obstacles, gates, several vehicles) is flown by
+    :func:`quadmpc.sim.sky.run.run_sky` (``plan`` unused).
     """
     settings = settings if settings is not None else RunSettings()
+    if scenario.world is not None:  # the shared sky: every vehicle's cascade in one model
+        from quadmpc.sim.sky.run import run_sky
+
+        return run_sky(scenario, settings, seed=seed, observer=observer)
     sim = Simulation(scenario, settings, observer=observer, plan=plan, seed=seed)
     # the controller the plan's factory call made (validate makes it once), else a new one
     ctrl = sim.plan.controller if sim.plan.controller is not None else make_controller(settings)

@@ -118,6 +118,17 @@ class Metrics(TypedDict):
     wind_beyond_limits: bool | None
     attitude_error_rms_deg: float | None
     attitude_error_max_deg: float | None
+    collision: NotRequired[bool]
+    collision_t_s: NotRequired[float | None]
+    collision_vehicle: NotRequired[str | None]
+    collision_with: NotRequired[str | None]
+    min_clearance_m: NotRequired[float | None]
+    time_below_margin_s: NotRequired[float]
+    min_separation_m: NotRequired[float | None]
+    max_slack_m: NotRequired[float]
+    vehicles: NotRequired[int]
+    reached_goals: NotRequired[int]
+    max_final_error_m: NotRequired[float | None]
 
 
 def metric_types(declared: Any = Metrics, prefix: str = "") -> dict[str, Any]:
@@ -495,6 +506,10 @@ def compute(run: RunResult) -> Metrics:
     out |= worst_step(out["steps"])
     out |= condition_metrics(run)
     out |= attitude_metrics(run)
+    if run.sky is not None:  # the shared sky: collision, clearance, separation, goals
+        from quadmpc.sim.sky.metrics import sky_metrics
+
+        out |= sky_metrics(run.sky)
     return out
 
 

@@ -57,8 +57,12 @@ class RunResult:
     of eq. 48 as a quaternion; what an inner loop's :class:`~quadmpc.sim.inner.interface.
     SetPoint` carries), for the inner loop's tracking error (:mod:`.metrics`).
 
-    ``status`` is ``"ok"``, ``"diverged"`` or ``"error"``; a diverged run's arrays end where it
-    diverged (``divergence`` says when and why), a failed controller's where it failed
+    ``sky``: a run in the shared sky (:func:`quadmpc.sim.sky.run.run_sky`), its
+    :class:`~quadmpc.sim.sky.result.SkyResult` (every vehicle, clearance, separation, the
+    first contact); None for a run in empty space.
+
+    ``status`` is ``"ok"``, ``"collision"``, ``"diverged"`` or ``"error"``; a diverged (or
+    collided) run's arrays end where it diverged (``divergence`` says when and why), a failed controller's where it failed
     (``error``: the exception's type, message, file and line, or what was wrong with the
     command), so they can be shorter than the scenario.
     """
@@ -97,13 +101,18 @@ class RunResult:
     ctrl_time_row: np.ndarray | None = None
     error: str | None = None
     q_ref_ctrl: np.ndarray | None = None
+    sky: Any = None
 
     @property
     def status(self) -> str:
         """``"ok"``; ``"error"`` when the controller failed (``error`` says how; the run ended
-        there); ``"diverged"`` when the vehicle did (see ``divergence``)."""
+        there); ``"collision"`` when a vehicle of the shared sky touched something
+        (``sky.collision``; the run ended there); ``"diverged"`` when the vehicle did (see
+        ``divergence``)."""
         if self.error is not None:
             return "error"
+        if self.sky is not None and self.sky.collision is not None:
+            return "collision"
         return "ok" if self.divergence is None else "diverged"
 
     @property

@@ -116,6 +116,10 @@ class Scenario:
         all off by default.
     heading : Heading or None
         Heading command psi_d(t) (full mode only); None: no heading change (decision 12).
+    world : World or None
+        The shared sky (:class:`quadmpc.sim.sky.world.World`: obstacles, gates, a ground,
+        several vehicles); None: one vehicle in empty space. A run with one flies
+        :func:`quadmpc.sim.sky.run.run_sky`.
     mpc_limits_given : bool
         The scenario gives its own thrust limits (a file's ``[mpc] f_min`` / ``f_max``): they
         are used as they are on every vehicle; otherwise the limits, newtons for the paper's
@@ -139,6 +143,7 @@ class Scenario:
     mpc_mass: float | None = None
     mpc_g: float | None = None
     mpc_limits_given: bool = False
+    world: Any = None
 
     def __post_init__(self) -> None:
         duration = finite_number("duration", self.duration)
@@ -172,6 +177,11 @@ class Scenario:
             raise ConfigError("conditions must be a Conditions")
         if self.heading is not None and not isinstance(self.heading, Heading):
             raise ConfigError("heading must be a Heading or None")
+        if self.world is not None:
+            from quadmpc.sim.sky.world import World  # the sky's (which imports this module)
+
+            if not isinstance(self.world, World):
+                raise ConfigError("world must be a World (quadmpc.sim.sky.world) or None")
         for name, (lo, hi), unit in (("mpc_mass", MASS_RANGE, "kg"), ("mpc_g", G_RANGE, "m/s^2")):
             v = getattr(self, name)
             if v is not None:

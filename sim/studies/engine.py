@@ -126,6 +126,9 @@ def execute(spec: RunSpec | RunRef, keep_dir: str | None = None) -> Row:
         if m.get("status") == "error":  # the controller raised or returned a bad command:
             row["status"] = "error"  # the run ended there (RunResult.error says how)
             row["error"] = _one_line_text(m.get("error") or "controller failed")
+        elif m.get("status") == "collision":  # a vehicle of the shared sky touched something
+            row["status"] = "collision"  # the run ended there (SkyResult.collision)
+            row["error"] = res.sky.describe() if res.sky is not None else "collision"
         elif m.get("status") == "diverged":  # the run ended early: a failure row with the cause
             row["status"] = "diverged"
             row["error"] = f"at t = {m['diverged_at_s']:.3f} s: {m['diverged_cause']}"
