@@ -62,9 +62,9 @@ class RunResult:
     first contact); None for a run in empty space.
 
     ``status`` is ``"ok"``, ``"collision"``, ``"diverged"`` or ``"error"``; a diverged (or
-    collided) run's arrays end where it diverged (``divergence`` says when and why), a failed controller's where it failed
-    (``error``: the exception's type, message, file and line, or what was wrong with the
-    command), so they can be shorter than the scenario.
+    collided) run's arrays end where it diverged (``divergence`` says when and why), a failed
+    controller's where it failed (``error``: the exception's type, message, file and line, or
+    what was wrong with the command), so they can be shorter than the scenario.
     """
 
     scenario: Scenario
