@@ -8,8 +8,8 @@ prefix ``<name>/``. Its geoms are made to collide (``contype = conaffinity = 1``
 obstacles, the ground and the other vehicles, never with another body of the same vehicle
 (MuJoCo never collides geoms of one body; an ``<exclude>`` per pair of the vehicle's bodies
 covers vehicles of several bodies). Each obstacle and gate bar is a geom named after it, the
-ground a plane named ``ground`` at z = 0. The world takes the first vehicle's step and
-integrator.
+ground a plane named ``ground`` at z = 0. Each vehicle is attached at its start (the model's
+``qpos0``). The world takes the first vehicle's step and integrator.
 """
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ def build(
         for g in _subtree_geoms(body):
             g.contype, g.conaffinity = 1, 1
         bodies = [body, *_subtree_bodies(body)]
-        frame = top.worldbody.add_frame()
+        frame = top.worldbody.add_frame(pos=list(v.start))  # qpos0: the start
         top.attach(spec, prefix=f"{v.name}/", frame=frame)
         for a, b in itertools.combinations(bodies, 2):
             top.add_exclude(bodyname1=f"{v.name}/{a.name}", bodyname2=f"{v.name}/{b.name}")
