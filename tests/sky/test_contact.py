@@ -87,7 +87,8 @@ def test_a_study_row_of_a_collision() -> None:
     sc = _scenario()
     row = execute(RunSpec(0, 0, 0, 0, {}, sc, RunSettings()))
     assert row["status"] == "collision"
-    assert row["error"].startswith("t = 3.") and row["error"].endswith("vehicle hit obstacles[0] 'wall'")
+    assert row["error"].startswith("t = 3.")
+    assert row["error"].endswith("vehicle hit obstacles[0] 'wall'")
     assert row["metric.collision_with"] == "wall"
 
 

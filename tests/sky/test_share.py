@@ -80,7 +80,9 @@ def _world_scenario(**kw: object) -> Scenario:
         ),
     ],
 )
-def test_what_a_world_cannot_fly_is_refused(scenario: Scenario, settings: RunSettings, what: str) -> None:
+def test_what_a_world_cannot_fly_is_refused(
+    scenario: Scenario, settings: RunSettings, what: str
+) -> None:
     with pytest.raises(ConfigError) as exc:
         run(scenario, settings)
     text = str(exc.value)
