@@ -16,6 +16,26 @@ With ``constraint = "cone"`` the same cost and variable are kept and the M block
 become the exact set of Problem 1 per move (a tilt cone SOC3, a thrust ball SOC4 and
 f_z >= f_min), solved as a second-order-cone program by Clarabel; per step only the gradient
 Psi and the cones' offsets b (which move with u(k-1)) change.
+
+Position rows (issue 28: obstacles and other vehicles, :mod:`quadmpc.mpc.obstacles`). With
+``position_rows = R > 0`` the decision variable becomes z = [Du; s] with one slack s_j >= 0 per
+prediction step j = 1..N, and each step carries R rows on the predicted position
+y(k+j) = G_j Du + Phi_j xi(k) (eq. 31, block row j):
+
+    a_jr' G_j Du - s_j <= b_jr - a_jr' Phi_j xi(k),      r = 1..R,
+
+with the cost 0.5 Du' Gamma Du + Psi' Du + penalty sum_j s_j + 0.5 w sum_j s_j^2. This is
+an exact L1 penalty (Fletcher, Practical Methods of Optimization, 2nd ed., Sec. 12.3; the
+soft constraints of Kerrigan and Maciejowski, 2000): when the hard rows are feasible and
+``penalty`` exceeds, at every step j, the sum of the hard rows' Lagrange multipliers at that
+step, the soft problem's solution is the hard problem's, with s = 0 (the tiny quadratic has
+zero gradient at s = 0, so it does not change that condition). When the rows cannot all hold
+(the vehicle is already inside an inflated obstacle), the solve still succeeds and s_j is
+the least violation the thrust set allows, weighed against the tracking cost. w =
+:data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it); its
+effect on a violation of s metres is a relative 1e-6 s. The rows' normals change each step
+(a_jr' G_j), so the backends are given the new constraint matrix each step; with
+``position_rows = 0`` none of this exists and the QP is the paper's, bit for bit.
 """
 
 from __future__ import annotations
@@ -36,7 +56,15 @@ from quadmpc.mpc.constraints import (
     thrust_pyramid,
 )
 from quadmpc.mpc.model import discrete_model, incremental_model, prediction_matrices
-from quadmpc.mpc.qp import QP_SOLVERS, ConeBackend, QPBackend, make_backend, make_cone_backend
+from quadmpc.mpc.obstacles import FREE
+from quadmpc.mpc.qp import (
+    QP_SOLVERS,
+    ConeBackend,
+    QPBackend,
+    QPSolution,
+    make_backend,
+    make_cone_backend,
+)
 
 SOLVERS = (*QP_SOLVERS, "clarabel")
 """Backend names: PIQP and DAQP solve the pyramids' QPs, Clarabel the cone's SOCP."""
@@ -70,6 +98,16 @@ def _pick_solver(constraint: str, solver: str | None) -> str:
     return "piqp" if solver is None else solver
 
 
+SLACK_QUADRATIC = 1e-6
+"""The slacks' quadratic weight w relative to the penalty (w = 1e-6 penalty per m^2)."""
+POSITION_ROWS_MAX = 64
+"""Largest number of position rows per prediction step."""
+PENALTY_RANGE = (0.0, 1e8)
+"""Allowed exact-penalty weights: (0, 1e8]."""
+_UNUSED_BOUND = 1.0
+"""The bound of an unused row (a = 0, b = FREE): -s_j <= 1 never binds (s_j >= 0), and stays
+finite (PIQP zeroes a row whose both bounds are infinite; Clarabel takes finite offsets)."""
+
 INPUT_LIMIT = 1e6
 """Largest state or command entry [m, m/s] a step accepts; beyond it (finite, but absurd for a
 multirotor) the step falls back with status ``"input_out_of_range"``."""
@@ -97,6 +135,10 @@ class MPCResult:
         Wall time [s] of the bound/gradient update, the solve and reading u.
     y_pred : (N, 3) array
         Predicted outputs y(k+1..k+N) [m] (eq. 31) for the applied increments.
+    slack : float
+        With position rows: the largest slack max_j s_j, the most a row of the plan is
+        violated, in the rows' units (metres for the unit normals of obstacle rows and of
+        buffered Voronoi cells with scale 1); 0 without rows or when the step fell back.
     """
 
     u: np.ndarray
@@ -106,6 +148,7 @@ class MPCResult:
     iterations: int
     solve_time: float
     y_pred: np.ndarray
+    slack: float = 0.0
 
 
 class MPC:
@@ -120,11 +163,42 @@ class MPC:
         DAQP is an optional extra for the pyramids. With ``constraint = "cone"``, "piqp" is
         taken as "the default" and also gives Clarabel; "daqp" raises ConfigError.
         ``backend.name`` says which solver runs.
+    position_rows : int
+        Rows per prediction step on the predicted positions (obstacles, other vehicles), in
+        [0, POSITION_ROWS_MAX]; 0: the paper's QP, unchanged. ``step(..., halfspaces=(A, b))``
+        passes them, A (N, R, 3) and b (N, R): a . y(k+j) <= b per row (unused rows a = 0,
+        b = :data:`~quadmpc.mpc.obstacles.FREE`). Soft, with one slack per step and an exact
+        penalty (module docstring).
+    penalty : float
+        The exact-penalty weight on the slacks [cost per metre], in (0, 1e8].
     """
 
-    def __init__(self, config: MPCConfig | None = None, solver: str | None = None) -> None:
+    def __init__(
+        self,
+        config: MPCConfig | None = None,
+        solver: str | None = None,
+        position_rows: int = 0,
+        penalty: float = 1e4,
+    ) -> None:
         cfg = config if config is not None else MPCConfig()
         self.config = cfg
+        if (
+            isinstance(position_rows, bool)
+            or not isinstance(position_rows, int | np.integer)
+            or not 0 <= position_rows <= POSITION_ROWS_MAX
+        ):
+            raise ConfigError(
+                f"position_rows must be an integer in [0, {POSITION_ROWS_MAX}], "
+                f"got {position_rows!r}"
+            )
+        if (
+            isinstance(penalty, bool)
+            or not isinstance(penalty, int | float)
+            or not PENALTY_RANGE[0] < penalty <= PENALTY_RANGE[1]
+        ):
+            raise ConfigError(f"penalty must be a number in (0, 1e8], got {penalty!r}")
+        self.position_rows = int(position_rows)
+        self.penalty = float(penalty)
         N, M = cfg.N, cfg.M
         self.Ad, self.Bd, self.Cd = discrete_model(cfg.ts)
         self.A_t, self.B_t, self.C_t = incremental_model(self.Ad, self.Bd, self.Cd)
@@ -196,6 +270,9 @@ class MPC:
         self._h_l = np.full(n_qp, -np.inf)
         self._bounds = self._split
         h_l0, h_u0 = self._split(K @ self._v)
+        if self.position_rows:
+            self._setup_rows(solver, A_qp, h_l0, h_u0)
+            return
         self.backend: QPBackend | ConeBackend = make_backend(solver, self.Gamma, A_qp, h_l0, h_u0)
 
     def _setup_cone(self, solver: str) -> None:
@@ -224,7 +301,117 @@ class MPC:
         self._n = n
         self._bounds = self._cone_offsets
         b_init = self._cone_offsets(K @ self._v)[0]
+        if self.position_rows:
+            self._setup_rows(solver, A_c, None, b_init, cones)
+            return
         self.backend = make_cone_backend(solver, self.Gamma, A_c, b_init, cones)
+
+    def _setup_rows(
+        self,
+        solver: str,
+        A_thrust: np.ndarray,
+        lower: np.ndarray | None,
+        upper: np.ndarray,
+        cones: list[tuple[str, int]] | None = None,
+    ) -> None:
+        """The QP (or SOCP) with position rows and slacks, z = [Du; s] (module docstring).
+
+        Rows in order: the thrust set's (as without position rows), the N R position rows
+        (step-major), then the N slack rows s_j >= 0. For the QP backends every row is
+        two-sided, h_l <= A z <= h_u; for Clarabel, A z + s = b with the position and slack
+        rows one nonnegative cone after the thrust set's cones.
+        """
+        cfg = self.config
+        N, R = cfg.N, self.position_rows
+        n_du = 3 * cfg.M
+        n = n_du + N
+        k_t = A_thrust.shape[0]
+        n_pos = N * R
+        P = np.zeros((n, n))
+        P[:n_du, :n_du] = self.Gamma
+        P[n_du:, n_du:] = np.eye(N) * (SLACK_QUADRATIC * self.penalty)
+        A = np.zeros((k_t + n_pos + N, n), order="F")
+        A[:k_t, :n_du] = A_thrust
+        steps = np.repeat(np.arange(N), R)
+        A[k_t + np.arange(n_pos), n_du + steps] = -1.0
+        cone = cones is not None
+        A[k_t + n_pos + np.arange(N), n_du + np.arange(N)] = -1.0 if cone else 1.0
+        self._rows_A = A
+        self._rows_k = k_t
+        self._rows_n_du = n_du
+        self._rows_G = self.G.reshape(N, 3, n_du)
+        self._rows_c = np.full(n, self.penalty)
+        self._rows_active = False  # whether A holds rows (else every row is unused)
+        if cone:
+            b = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.zeros(N)])
+            pattern = np.zeros(A.shape, dtype=bool)
+            pattern[k_t : k_t + n_pos, :n_du] = True
+            self._rows_b = b
+            self.backend = make_cone_backend(
+                solver, P, A, b, [*cones, ("nonneg", n_pos + N)], pattern=pattern
+            )
+        else:
+            h_l = np.concatenate([lower, np.full(n_pos, -np.inf), np.zeros(N)])
+            h_u = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.full(N, np.inf)])
+            self._rows_h_l, self._rows_h_u = h_l, h_u
+            self.backend = make_backend(solver, P, A, h_l, h_u)
+
+    def _solve_rows(
+        self, c: np.ndarray, cb: np.ndarray, xi: np.ndarray, rows: tuple | None
+    ) -> QPSolution:
+        """One solve of the problem with position rows (``_setup_rows``): the thrust set's
+        bounds from K v, the position rows' normals a' G_j and bounds b - a' Phi_j xi."""
+        k_t, n_du = self._rows_k, self._rows_n_du
+        n_pos = self.config.N * self.position_rows
+        A = self._rows_A
+        zc = self._rows_c
+        zc[:n_du] = c
+        if rows is None:
+            new_A = self._rows_active
+            if new_A:
+                A[k_t : k_t + n_pos, :n_du] = 0.0
+            bound = _UNUSED_BOUND
+            self._rows_active = False
+        else:
+            a, b = rows
+            aG = np.einsum("jra,jam->jrm", a, self._rows_G)
+            A[k_t : k_t + n_pos, :n_du] = aG.reshape(n_pos, n_du)
+            free = (b >= FREE) & ~a.any(axis=2)
+            y0 = (self.Phi @ xi).reshape(-1, 3)
+            bound = np.where(free, _UNUSED_BOUND, b - np.einsum("jra,ja->jr", a, y0)).reshape(-1)
+            new_A = True
+            self._rows_active = True
+        if self.config.constraint == "cone":
+            zb = self._rows_b
+            zb[:k_t] = self._cone_offsets(cb)[0]
+            zb[k_t : k_t + n_pos] = bound
+            return self.backend.solve(zc, zb, A=A if new_A else None)  # type: ignore[call-arg]
+        h_l, h_u = self._rows_h_l, self._rows_h_u
+        lo, up = self._split(cb)
+        h_l[:k_t] = lo
+        h_u[:k_t] = up
+        h_u[k_t : k_t + n_pos] = bound
+        return self.backend.solve(zc, h_l, h_u, A=A if new_A else None)  # type: ignore[call-arg]
+
+    def _check_rows(self, halfspaces: object) -> tuple[np.ndarray, np.ndarray] | None:
+        """``halfspaces`` as (A (N, R, 3), b (N, R)) float arrays, or None (no rows this step)."""
+        if halfspaces is None:
+            return None
+        try:
+            a, b = halfspaces  # type: ignore[misc]
+        except (TypeError, ValueError):
+            raise ValueError("halfspaces must be None or a pair (A, b)") from None
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        N, R = self.config.N, self.position_rows
+        if a.shape != (N, R, 3) or b.shape != (N, R):
+            raise ValueError(
+                f"halfspaces must be A of shape (N, R, 3) = ({N}, {R}, 3) and b of shape "
+                f"({N}, {R}) (R = position_rows), got {a.shape} and {b.shape}"
+            )
+        if R == 0:
+            return None
+        return a, b
 
     def _cone_offsets(self, cb: np.ndarray) -> tuple[np.ndarray]:
         """The cones' offsets b from the rows of K v past the gradient."""
@@ -244,7 +431,12 @@ class MPC:
         return h_l, cb[n : n + n_qp]
 
     # ------------------------------------------------------------------- step
-    def step(self, x: np.ndarray, r_d: np.ndarray) -> MPCResult:
+    def step(
+        self,
+        x: np.ndarray,
+        r_d: np.ndarray,
+        halfspaces: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> MPCResult:
         """One MPC sample: solve the QP of eq. (39), (44) and return u(k).
 
         Parameters
@@ -254,6 +446,11 @@ class MPC:
         r_d : (3,) or (N, 3) array
             The current command r_d(k) [m] (paper mode, stacked N times as in eq. 36), or,
             with ``preview=True``, the future commands r_d(k+1..k+N).
+        halfspaces : None or (A (N, R, 3), b (N, R))
+            With ``position_rows = R``: the rows a . y(k+j) <= b on the predicted positions
+            y(k+1..k+N) [m] (from :mod:`quadmpc.mpc.obstacles`; unused rows a = 0,
+            b = FREE); None: every row unused. A non-finite entry falls back with status
+            ``"non_finite_input"``.
 
         A failed solve (any status but solved, or a non-finite state, command or solution)
         never raises: Delta u = 0 is applied, so u(k) = u(k-1), which satisfies the
@@ -264,6 +461,7 @@ class MPC:
         r_d = np.asarray(r_d, dtype=float)
         if x.shape != (6,):
             raise ValueError(f"x must have shape (6,), got {x.shape}")
+        rows = self._check_rows(halfspaces) if halfspaces is not None else None
         v = self._v  # [x, x_prev, r_d, u(k-1), 1]; x_prev was written by the last step
         v[:6] = x
         if self.x_prev is None:
@@ -293,11 +491,21 @@ class MPC:
             return self._fallback(None, "non_finite_input", 0, t0)
         if big > INPUT_LIMIT:
             return self._fallback(None, "input_out_of_range", 0, t0)
+        if rows is not None and not (np.isfinite(rows[0]).all() and np.isfinite(rows[1]).all()):
+            return self._fallback(None, "non_finite_input", 0, t0)
         cb = self._K @ v
         c = cb[: self._n]
         if preview is not None:
             c -= self._Psi_r @ preview
-        sol = self.backend.solve(c, *self._bounds(cb))
+        slack = 0.0
+        if self.position_rows:
+            xi_now = np.concatenate([x - v[6:12], self.Cd @ x])
+            sol = self._solve_rows(c, cb, xi_now, rows)
+            if sol.ok:
+                slack = max(float(sol.z[self._rows_n_du :].max()), 0.0)
+                sol = sol._replace(z=sol.z[: self._rows_n_du])
+        else:
+            sol = self.backend.solve(c, *self._bounds(cb))
         if not sol.ok:
             return self._fallback(self._store_x(x), sol.status, sol.iterations, t0)
         du = sol.z
@@ -315,6 +523,7 @@ class MPC:
             iterations=sol.iterations,
             solve_time=elapsed,
             y_pred=(self.G @ du + self.Phi @ xi).reshape(self.config.N, 3),
+            slack=slack,
         )
 
     def _store_x(self, x: np.ndarray) -> np.ndarray:

@@ -4,6 +4,8 @@
 
 P and A are fixed at set-up; per solve only c, h_l and h_u change (eq. 39 and 44 of the paper:
 the Hessian Gamma and the constraint matrix S are constant, the gradient Psi and the bound b move).
+With position rows (obstacles, other vehicles: ``MPC(position_rows=R)``) the rows' normals move
+too, and ``solve`` is given the new A (same shape) as well.
 Each backend lives in its own module (``quadmpc.mpc.solver_piqp``, ``quadmpc.mpc.solver_daqp``)
 and is the only place that imports its solver.
 
@@ -42,7 +44,9 @@ class QPBackend(Protocol):
 
     name: str
 
-    def solve(self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray) -> QPSolution: ...
+    def solve(
+        self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, A: np.ndarray | None = None
+    ) -> QPSolution: ...
 
 
 class ConeBackend(Protocol):
@@ -50,7 +54,7 @@ class ConeBackend(Protocol):
 
     name: str
 
-    def solve(self, c: np.ndarray, b: np.ndarray) -> QPSolution: ...
+    def solve(self, c: np.ndarray, b: np.ndarray, A: np.ndarray | None = None) -> QPSolution: ...
 
 
 def check_qp_data(P: np.ndarray, A: np.ndarray, h_l: np.ndarray, h_u: np.ndarray) -> None:
@@ -101,11 +105,19 @@ def make_backend(
 
 
 def make_cone_backend(
-    name: str, P: np.ndarray, A: np.ndarray, b: np.ndarray, cones: list[tuple[str, int]]
+    name: str,
+    P: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    cones: list[tuple[str, int]],
+    pattern: np.ndarray | None = None,
 ) -> ConeBackend:
-    """Set up the named conic backend (only "clarabel") on the constant SOCP data."""
+    """Set up the named conic backend (only "clarabel") on the SOCP data; ``pattern`` (k, n
+    bools): the entries of A a later solve may change (None: A is constant)."""
     if name == "clarabel":
         from quadmpc.mpc.solver_clarabel import ClarabelBackend
 
-        return ClarabelBackend(P, A, b, cones)
+        if pattern is None:
+            return ClarabelBackend(P, A, b, cones)
+        return ClarabelBackend(P, A, b, cones, pattern=pattern)
     raise SolverError(f"cone solver must be 'clarabel', got {name!r}")

@@ -57,6 +57,21 @@ def _cone(kind: str, dim: int):
     raise SolverError(f"clarabel: cone kind must be 'nonneg' or 'soc', got {kind!r}")
 
 
+def _csc_with_pattern(
+    A: np.ndarray, pattern: np.ndarray
+) -> tuple[sp.csc_matrix, tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """A as a CSC matrix storing every entry of ``pattern`` (zeros too), and where its stored
+    entries are: (rows, cols) in CSC order, and the flat indices of the entries outside the
+    pattern (None when there are none), which must stay zero."""
+    cols, rows = np.nonzero(pattern.T)  # column-major order: CSC's
+    k, n = A.shape
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=n), out=indptr[1:])
+    csc = sp.csc_matrix((A[rows, cols], rows, indptr), shape=(k, n))
+    outside = np.flatnonzero(~pattern.ravel())
+    return csc, (rows, cols, outside if outside.size else None)
+
+
 class ClarabelBackend:
     """Clarabel set up once on (P, A, cones); each ``solve`` updates q and b only.
 
@@ -74,6 +89,9 @@ class ClarabelBackend:
         Clarabel's iteration limit (default 200).
     polish : bool
         Refine Clarabel's point to the exact optimum on its active cones (see above).
+    pattern : (k, n) bool array, optional
+        The entries of A that a later ``solve(c, b, A=...)`` may change (stored in Clarabel's
+        matrix even where zero now); None: A stays as set up.
 
     Presolve is turned off so that no row is ever removed and ``update(b=)`` stays allowed
     (checked once at set-up with ``is_data_update_allowed``). Clarabel has no warm start.
@@ -127,6 +145,7 @@ class ClarabelBackend:
         *,
         max_iter: int | None = None,
         polish: bool = True,
+        pattern: np.ndarray | None = None,
     ) -> None:
         P = np.asarray(P, dtype=np.float64)
         A = np.asarray(A, dtype=np.float64)
@@ -151,10 +170,15 @@ class ClarabelBackend:
         settings.presolve_enable = False
         if max_iter is not None:
             settings.max_iter = int(max_iter)
+        if pattern is None:
+            A_csc = sp.csc_matrix(A)
+            self._where = None
+        else:  # every entry that may change later is stored, zero or not
+            A_csc, self._where = _csc_with_pattern(A, np.asarray(pattern, dtype=bool) | (A != 0))
         self._solver = clarabel.DefaultSolver(
             sp.csc_matrix(np.triu(P)),
             np.zeros(n),
-            sp.csc_matrix(A),
+            A_csc,
             b,
             [_cone(kind, d) for kind, d in cones],
             settings,
@@ -182,13 +206,29 @@ class ClarabelBackend:
         for rows in soc.values():
             self._groups.append(("soc", np.array(rows)))
 
-    def solve(self, c: np.ndarray, b: np.ndarray) -> QPSolution:
-        """Solve with a new gradient c (n,) and offsets b (k,); never raises on failure."""
+    def solve(self, c: np.ndarray, b: np.ndarray, A: np.ndarray | None = None) -> QPSolution:
+        """Solve with a new gradient c (n,) and offsets b (k,); never raises on failure.
+
+        ``A`` (k, n), when given, replaces the constraint matrix; it may differ from the last
+        only in the entries of ``pattern`` given at set-up (Clarabel keeps its sparsity
+        pattern: ``update(A=values)``).
+        """
         if c.shape != (self.n,) or b.shape != (self.k,):
             raise SolverError(
                 f"clarabel: expected q ({self.n},), b ({self.k},), got {c.shape}, {b.shape}"
             )
-        self._solver.update(q=c, b=b)
+        if A is not None:
+            if self._where is None:
+                raise SolverError("clarabel: a new A needs the pattern of its entries at set-up")
+            if A.shape != (self.k, self.n) or not np.isfinite(A).all():
+                raise SolverError(f"clarabel: A must be finite of shape ({self.k}, {self.n})")
+            rows, cols, outside = self._where
+            if outside is not None and np.any(A.ravel().take(outside)):
+                raise SolverError("clarabel: A has entries outside the pattern given at set-up")
+            self._A = np.ascontiguousarray(A, dtype=np.float64)
+            self._solver.update(q=c, b=b, A=self._A[rows, cols])
+        else:
+            self._solver.update(q=c, b=b)
         sol = self._solver.solve()
         z = np.asarray(sol.x, dtype=np.float64)
         raw = _STATUS.get(sol.status, str(sol.status))

@@ -45,15 +45,26 @@ class DaqpBackend:
         self._model = daqp.Model()
         self._model.setup(P, np.zeros(self.n), A, h_u, h_l, np.zeros(self.k, dtype=np.int32))
 
-    def solve(self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray) -> QPSolution:
-        """Solve with a new gradient c (n,) and bounds h_l, h_u (k,); never raises on failure."""
+    def solve(
+        self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, A: np.ndarray | None = None
+    ) -> QPSolution:
+        """Solve with a new gradient c (n,) and bounds h_l, h_u (k,); never raises on failure.
+
+        ``A`` (k, n), when given, replaces the constraint matrix (DAQP's ``update(A=)``, which
+        recomputes its factor of the rows; the warm start keeps the last active set).
+        """
         if c.shape != self._shape_c or h_l.shape != self._shape_h or h_u.shape != self._shape_h:
             raise SolverError(
                 f"daqp: expected c ({self.n},), h_l/h_u ({self.k},), got "
                 f"{c.shape}, {h_l.shape}, {h_u.shape}"
             )
         model = self._model
-        model.update(f=c, bupper=h_u, blower=h_l)
+        if A is not None:
+            if A.shape != (self.k, self.n) or not np.isfinite(A).all():
+                raise SolverError(f"daqp: A must be finite of shape ({self.k}, {self.n})")
+            model.update(A=np.ascontiguousarray(A, dtype=np.float64), f=c, bupper=h_u, blower=h_l)
+        else:
+            model.update(f=c, bupper=h_u, blower=h_l)
         z, _fval, flag, info = model.solve()
         if flag == 1 or flag == 2:
             if math.isfinite(z @ z):

@@ -107,6 +107,8 @@ class PiqpBackend:
             self._solver = self._workspace(eps_abs, eps_rel)
         self._fallback: piqp.DenseSolver | None = None  # the tight workspace, on first use
         self._A = np.ascontiguousarray(A)
+        self._A_f = A
+        self._dynamic = False  # True once solve() has been given a new matrix
         self._Pinv = np.linalg.inv(P)
         self._PinvAt = self._Pinv @ self._A.T
         self._APA = self._A @ self._PinvAt
@@ -134,15 +136,27 @@ class PiqpBackend:
         solver.setup(P=P, c=np.zeros(self.n), G=A, h_l=h_l, h_u=h_u)
         return solver
 
-    def solve(self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray) -> QPSolution:
-        """Solve with a new gradient c (n,) and bounds h_l, h_u (k,); never raises on failure."""
+    def solve(
+        self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, A: np.ndarray | None = None
+    ) -> QPSolution:
+        """Solve with a new gradient c (n,) and bounds h_l, h_u (k,); never raises on failure.
+
+        ``A`` (k, n), when given, replaces the constraint matrix from this solve on (PIQP's
+        ``update(G=)``; the polish then builds its Schur complement from the active rows of the
+        new matrix, see :meth:`_polish`). Rows whose both bounds are infinite must not be
+        passed (PIQP zeroes such a row of its matrix and prints a warning).
+        """
         if c.shape != (self.n,) or h_l.shape != (self.k,) or h_u.shape != (self.k,):
             raise SolverError(
                 f"piqp: expected c ({self.n},), h_l/h_u ({self.k},), got "
                 f"{c.shape}, {h_l.shape}, {h_u.shape}"
             )
         solver = self._solver
-        solver.update(c=c, h_l=h_l, h_u=h_u)
+        if A is not None:
+            self._new_matrix(A)
+            solver.update(G=self._A_f, c=c, h_l=h_l, h_u=h_u)
+        else:
+            solver.update(c=c, h_l=h_l, h_u=h_u)
         status = solver.solve()
         res = solver.result
         z = res.x
@@ -168,7 +182,10 @@ class PiqpBackend:
         if self._fallback is None:
             self._fallback = self._workspace(*self._tight)
         solver = self._fallback
-        solver.update(c=c, h_l=h_l, h_u=h_u)
+        if self._dynamic:
+            solver.update(G=self._A_f, c=c, h_l=h_l, h_u=h_u)
+        else:
+            solver.update(c=c, h_l=h_l, h_u=h_u)
         status = solver.solve()
         res = solver.result
         z = res.x
@@ -183,6 +200,16 @@ class PiqpBackend:
                 return QPSolution(z, True, "solved", iters, raw)
         name = "non_finite" if status == _SOLVED else raw
         return QPSolution(z, False, name, iters, raw)
+
+    def _new_matrix(self, A: np.ndarray) -> None:
+        """Take A (k, n) as the constraint matrix from now on (checked: shape, finite)."""
+        if A.shape != (self.k, self.n):
+            raise SolverError(f"piqp: A must have shape ({self.k}, {self.n}), got {A.shape}")
+        if not np.isfinite(A).all():
+            raise SolverError("piqp: A has non-finite entries")
+        self._A_f = np.asfortranarray(A, dtype=np.float64)  # no copy when it is one already
+        self._A = self._A_f  # the polish reads rows (take) and products: any order serves
+        self._dynamic = True
 
     def _polish(
         self,
@@ -223,13 +250,18 @@ class PiqpBackend:
                     break
                 up = act_u.take(idx)
                 ba = np.where(up, h_u.take(idx), h_l.take(idx))
+                if self._dynamic:  # the matrix moves: the Schur complement of these rows only
+                    A_a = A.take(idx, 0)
+                    PinvAt_a = self._Pinv @ A_a.T
+                    APA_a = A_a @ PinvAt_a
+                else:
+                    APA_a = self._APA.take(idx, 0).take(idx, 1)
+                    PinvAt_a = self._PinvAt[:, idx]  # F-ordered (take: other bits)
                 try:
-                    y = np.linalg.solve(
-                        self._APA.take(idx, 0).take(idx, 1), A.take(idx, 0) @ z0 - ba
-                    )
+                    y = np.linalg.solve(APA_a, A.take(idx, 0) @ z0 - ba)
                 except np.linalg.LinAlgError:
                     break
-                zp = z0 - self._PinvAt[:, idx] @ y  # F-ordered (take: other bits)
+                zp = z0 - PinvAt_a @ y
                 # rows active at the upper bound need y >= 0, at the lower bound y <= 0
                 wrong = np.where(up, y, -y) < -1e-9
                 bad_dual = bool(count(wrong))
