@@ -86,7 +86,9 @@ def bench_world_size() -> list[dict]:
         shapes = tuple(
             Cylinder((float(x), float(y), 1.5), float(r), 2.0)
             for x, y, r in zip(
-                rng.uniform(0, 50, n), rng.uniform(-25, 25, n), rng.uniform(0.1, 0.5, n),
+                rng.uniform(0, 50, n),
+                rng.uniform(-25, 25, n),
+                rng.uniform(0.1, 0.5, n),
                 strict=True,
             )
         )

@@ -19,6 +19,7 @@ __all__ = [
     "RIGHT_HAND_RANGE",
     "ROWS_RANGE",
     "SEPARATION_MAX",
+    "VERTICAL_RANGE",
     "AvoidConfig",
 ]
 
@@ -32,6 +33,8 @@ RIGHT_HAND_RANGE = (0.0, 45.0)
 """Allowed turns of the buffered Voronoi cells' normals [deg]."""
 SEPARATION_MAX = 100.0
 """Largest stated distance between vehicles' centres [m]."""
+VERTICAL_RANGE = (1.0, 10.0)
+"""Allowed vertical stretch of the separation ellipsoid."""
 
 _OWNER = "avoid"
 
@@ -92,6 +95,12 @@ class AvoidConfig:
     separation_m : float or None
         Least distance between two vehicles' centres [m], in (0, 100]; None: the sum of the two
         bounding radii plus margin_m.
+    vertical_scale : float
+        The separation as an ellipsoid stretched this many times along z, in [1, 10]: two
+        vehicles one above the other keep vertical_scale x the separation, for the rotor
+        downwash a vehicle beneath meets. The default 2.5 is the Crazyswarm's ellipsoid
+        (radii 0.12, 0.12, 0.3 m: Preiss, Hoenig, Sukhatme and Ayanian, ICRA 2017); 1 is a
+        sphere. The downwash force itself is not simulated.
     """
 
     enabled: bool = declare(True, doc="obstacle and separation rows in the MPC's QP", kind="bool")
@@ -120,6 +129,12 @@ class AvoidConfig:
         range="(0, 100] or unset",
     )
 
+    vertical_scale: float = declare(
+        2.5,
+        doc="vertical stretch of the separation ellipsoid (downwash; Crazyswarm: 0.3 / 0.12)",
+        range="[1, 10]",
+    )
+
     def __post_init__(self) -> None:
         s = object.__setattr__
         if not isinstance(self.enabled, bool):
@@ -144,6 +159,9 @@ class AvoidConfig:
             allowed = f"(0, {SEPARATION_MAX:g}] m"
             sep = _number("separation_m", self.separation_m, allowed, 0.0, SEPARATION_MAX, True)
             s(self, "separation_m", sep)
+        lo, hi = VERTICAL_RANGE
+        allowed = f"[{lo:g}, {hi:g}]"
+        s(self, "vertical_scale", _number("vertical_scale", self.vertical_scale, allowed, lo, hi))
 
     @property
     def position_rows(self) -> int:

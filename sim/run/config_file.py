@@ -90,13 +90,17 @@ from quadmpc.sim.sky.world import parse_world
 from quadmpc.validate import finite_number
 
 _TOP = {"name", "base", "duration", "initial_position", "settle_time", "description"}
-_SECTIONS = {"reference", "disturbance", "mpc", "run", "attitude", "controller", "inner"} | {
-    "vehicle",
-    "wind",
-    "aero",
-    "sensors",
-    "estimator",
-} | set(sky_builtin.SKY_KEYS)
+_SECTIONS = (
+    {"reference", "disturbance", "mpc", "run", "attitude", "controller", "inner"}
+    | {
+        "vehicle",
+        "wind",
+        "aero",
+        "sensors",
+        "estimator",
+    }
+    | set(sky_builtin.SKY_KEYS)
+)
 _ESTIMATORS = ("none", "kalman")
 _SHAPES = {
     "pulse": Pulse,

@@ -125,6 +125,7 @@ class Metrics(TypedDict):
     min_clearance_m: NotRequired[float | None]
     time_below_margin_s: NotRequired[float]
     min_separation_m: NotRequired[float | None]
+    separation_stated_m: NotRequired[float | None]
     max_slack_m: NotRequired[float]
     vehicles: NotRequired[int]
     reached_goals: NotRequired[int]

@@ -20,6 +20,16 @@ def _finite_min(a: np.ndarray) -> float | None:
     return float(a.min()) if a.size else None
 
 
+def _stated(sky: SkyResult) -> float | None:
+    """The centre distance the world states between its vehicles (the largest pairwise
+    :func:`~quadmpc.sim.sky.world.separation`); None for one vehicle."""
+    from quadmpc.sim.sky.world import separation
+
+    r = [float(v) for v in sky.radius]
+    pairs = [separation(sky.world.avoid, a, b) for i, a in enumerate(r) for b in r[i + 1 :]]
+    return max(pairs) if pairs else None
+
+
 def sky_metrics(sky: SkyResult) -> dict[str, Any]:
     """The world's metrics of a run (SI units; None where there is nothing to measure).
 
@@ -28,7 +38,8 @@ def sky_metrics(sky: SkyResult) -> dict[str, Any]:
     vehicles and the MPC samples; None without obstacles), ``time_below_margin_s`` (MPC
     samples with some vehicle's clearance below ``avoid.margin_m``, times Ts);
     ``min_separation_m`` (least centre distance between two vehicles at the physics rate; None
-    for one vehicle); ``max_slack_m`` (largest slack of the MPC's position rows);
+    for one vehicle), ``separation_stated_m`` (the distance the world states, which the MPC's
+    rows keep plus the margin); ``max_slack_m`` (largest slack of the MPC's position rows);
     ``vehicles``; ``reached_goals`` (vehicles within :data:`GOAL_TOLERANCE` of their goal at the
     end); ``max_final_error_m`` (the largest distance from a goal at the end).
     """
@@ -49,6 +60,7 @@ def sky_metrics(sky: SkyResult) -> dict[str, Any]:
         "min_clearance_m": _finite_min(sky.clearance),
         "time_below_margin_s": float(below.sum() * ts),
         "min_separation_m": _finite_min(sky.separation),
+        "separation_stated_m": _stated(sky),
         "max_slack_m": float(sky.slack.max()) if sky.slack.size else 0.0,
         "vehicles": len(sky.names),
         "reached_goals": int(sum(e <= GOAL_TOLERANCE for e in final)),

@@ -45,12 +45,15 @@ import numpy as np
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.avoid import AvoidConfig
-from quadmpc.sim.run.scenarios import MAX_POSITION, Reference, Steps
+from quadmpc.sim.run.scenarios import MAX_POSITION, Reference, Steps, Waypoints
 from quadmpc.validate import finite_number
 
 MAX_SIZE = 100.0
 """Largest size [m] of an obstacle, a gate or a field region's side (a radius, a half-extent, a
 height): larger is a unit mistake, not a wall."""
+
+SWAP_SPEED_MAX = 20.0
+"""Fastest straight line of a swap [m/s]."""
 
 MAX_VEHICLES = 64
 """Most vehicles in one world (each flies its own MPC at every sample)."""
@@ -69,7 +72,7 @@ GROUND = "ground"
 
 _WORLD_KEYS = ("ground", "field", "swap")
 _FIELD_KEYS = ("count", "seed", "low", "high", "radius", "height")
-_SWAP_KEYS = ("count", "radius", "altitude", "model")
+_SWAP_KEYS = ("count", "radius", "altitude", "model", "speed")
 _OBSTACLE_KEYS = ("kind", "position", "size", "radius", "height", "yaw_deg", "name")
 _GATE_KEYS = ("position", "yaw_deg", "width", "height", "bar", "name")
 _VEHICLE_KEYS = ("name", "model", "start", "goal", "reference")
@@ -551,7 +554,8 @@ def _vehicle(
 
 def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
     """``count`` vehicles on a circle of ``radius`` at ``altitude``, each flying to its
-    antipode (a held goal): vehicle i at angle 2 pi i / count."""
+    antipode: vehicle i at angle 2 pi i / count, its reference the straight line to the antipode
+    at ``speed`` [m/s] (default 1; 0: the goal held from t = 0, a step)."""
     t = _table("world.swap", t, _SWAP_KEYS)
     for k in ("count", "radius"):
         if k not in t:
@@ -564,11 +568,18 @@ def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
     model = t.get("model", default_model)
     if not isinstance(model, str) or not model:
         raise _err("world.swap.model", f"must be a vehicle name or an MJCF file, got {model!r}")
+    speed = finite_number("world.swap.speed", t.get("speed", 1.0), "m/s")
+    if not 0.0 <= speed <= SWAP_SPEED_MAX:
+        raise _err("world.swap.speed", f"must be in [0, {SWAP_SPEED_MAX:g}] m/s, got {speed}")
     out = []
     for i in range(n):
         a = 2.0 * math.pi * i / n
         x, y = r * math.cos(a), r * math.sin(a)
-        out.append(SkyVehicle(f"v{i}", model, (x, y, alt), held((-x, -y, alt))))
+        if speed > 0.0:
+            ref: Reference = Waypoints(((0.0, (x, y, alt)), (2.0 * r / speed, (-x, -y, alt))))
+        else:
+            ref = held((-x, -y, alt))
+        out.append(SkyVehicle(f"v{i}", model, (x, y, alt), ref))
     return tuple(out)
 
 

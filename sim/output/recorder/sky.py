@@ -140,9 +140,7 @@ def send_sky(rec: rr.RecordingStream, sky: Any) -> None:
         rec.send_columns(
             f"world/sky/{name}/body",
             indexes=_index(run.t_phys),
-            columns=rr.Transform3D.columns(
-                translation=run.pos, quaternion=wxyz_to_xyzw(run.quat)
-            ),
+            columns=rr.Transform3D.columns(translation=run.pos, quaternion=wxyz_to_xyzw(run.quat)),
             strict=True,
         )
         rec.log(
