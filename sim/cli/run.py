@@ -28,8 +28,8 @@ from quadmpc.sim.cli._common import (
 from quadmpc.sim.run import execute
 from quadmpc.sim.run.naming import run_name
 from quadmpc.sim.run.reproduce import PAPER, SWEEPS
-from quadmpc.sim.sky.builtin import SKY_SCENARIOS
 from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.sky.builtin import SKY_SCENARIOS
 
 
 def add_parser(sub: Any) -> None:

@@ -43,8 +43,8 @@ def default_blueprint(
     run. The 3D view shows ``world/trajectory`` from the start up to the time cursor (the
     flown path grows) and everything else at the cursor; with ``reference`` its camera frames
     the whole path (:func:`scene_eye`); ``trails``: more paths drawn like
-    ``world/trajectory`` (the other vehicles' of a shared sky). The time panel follows the newest data, so a file
-    opens at the end of the run with the whole flown path drawn.
+    ``world/trajectory`` (the other vehicles' of a shared sky). The time panel follows the
+    newest data, so a file opens at the end of the run with the whole flown path drawn.
     """
     trail = rrb.VisibleTimeRanges(
         rrb.VisibleTimeRange(
