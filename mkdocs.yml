@@ -86,6 +86,7 @@ nav:
   - Vehicles: vehicles.md
   - Controllers: controllers.md
   - Inner loops: inner.md
+  - The shared sky: sky.md
   - Recordings and the viewer: recordings.md
   - Gymnasium environment: gym.md
   - Python API: api.md
