@@ -29,6 +29,13 @@ CAPTIONS: dict[str, tuple[str, str, str]] = {
         "time per MPC step against the facet count, with the cone's as a line.",
         "",
     ),
+    "sky_overview": (
+        "The shared sky: corridor, gates, a swap of 4",
+        "the built-in worlds from above (not in the paper): the corridor with the MPC's "
+        "obstacle rows and without them (a red star at the contact), the gate course and the "
+        "4-vehicle swap, obstacles dotted grown by the vehicle's radius plus the margin.",
+        "",
+    ),
     "inner_loops": (
         "Inner loops: MRP PD and Betaflight",
         "the paper's pulse (x against t) and spiral with preview (from above) flown by the same "
@@ -280,6 +287,7 @@ def render(
     out_dir: Path,
     comparison: str | None = None,
     inner_loops: str | None = None,
+    sky: str | None = None,
 ) -> str:
     """The text of ``report.md`` (see :func:`write_report`)."""
     lines = [INTRO, _summary(rows), "", "## Metrics", ""]
@@ -297,6 +305,8 @@ def render(
         lines += ["", "## Constraint sets", "", COMPARISON_INTRO, "", comparison]
     if inner_loops:  # its intro and table (inner_loops.section: the text lives with the table)
         lines += ["", "## Inner loops", "", inner_loops]
+    if sky:  # the shared sky (sky_report.section: its intro and table)
+        lines += ["", "## The shared sky", "", sky]
     keys = _figure_keys(figures)
     if keys:
         lines += ["", "## Figures"]
@@ -330,6 +340,7 @@ def write_report(
     out_dir: Path,
     comparison: str | None = None,
     inner_loops: str | None = None,
+    sky: str | None = None,
 ) -> Path:
     """Write ``out_dir/report.md``: intro, the metrics table, the step-response table (when a run
     has steps), the figures with captions.
@@ -352,6 +363,8 @@ def write_report(
     inner_loops : str or None
         The inner-loop comparison's markdown table
         (:func:`quadmpc.sim.output.inner_loops.section`: its intro and table; a section after it).
+    sky : str or None
+        The shared sky's section (:func:`quadmpc.sim.output.sky_report.section`), after that.
 
     Returns
     -------
@@ -362,5 +375,5 @@ def write_report(
     out_dir = Path(out_dir)
     # through a temporary file and a rename: a failure never leaves half a report in place
     return write_file_atomically(
-        out_dir / REPORT_NAME, render(rows, figures, out_dir, comparison, inner_loops)
+        out_dir / REPORT_NAME, render(rows, figures, out_dir, comparison, inner_loops, sky)
     )

@@ -212,6 +212,8 @@ _FIG_CASES: list[Any] = []
 
 _FIG_INNER: list[Any] = []
 
+_FIG_SKY: list[Any] = []
+
 
 def _draw_figure(job: tuple[str, str]) -> tuple[str, str | None]:
     """Draw one figure of ``reproduce`` (in a forked worker: the runs are inherited, not sent)."""
@@ -222,6 +224,10 @@ def _draw_figure(job: tuple[str, str]) -> tuple[str, str | None]:
     key, folder = job
     if key == "constraint_sets":
         path = comparison.comparison_figure(_FIG_CASES, _FIG_RUNS, Path(folder) / f"{key}.png")
+    elif key == "sky_overview":
+        from quadmpc.sim.output.sky_report import sky_overview_figure
+
+        path = sky_overview_figure(_FIG_SKY, _FIG_RUNS, Path(folder) / f"{key}.png")
     elif key == "inner_loops":
         from quadmpc.sim.output.inner_loops import inner_loops_figure
 
@@ -237,6 +243,7 @@ def draw_figures(
     folder: Path,
     jobs: int | None = None,
     inner: list[Any] | None = None,
+    sky: list[Any] | None = None,
 ) -> dict[str, Path]:
     """The paper's figures, the comparison figure and (with ``inner``, the inner-loop
     comparison's runs) the inner-loop figure, drawn by ``jobs`` forked processes (each figure
@@ -250,11 +257,13 @@ def draw_figures(
         list(PAPER_FIGURES)
         + (["constraint_sets"] if cases else [])
         + (["inner_loops"] if inner else [])
+        + (["sky_overview"] if sky else [])
     )
     _FIG_RUNS.clear()
     _FIG_RUNS.update(runs)
     _FIG_CASES[:] = cases
     _FIG_INNER[:] = inner or []
+    _FIG_SKY[:] = sky or []
     jobs = jobs or default_jobs()
     try:
         if jobs > 1 and "fork" in mp.get_all_start_methods():
@@ -273,6 +282,7 @@ def draw_figures(
         _FIG_RUNS.clear()
         _FIG_CASES.clear()
         _FIG_INNER.clear()
+        _FIG_SKY.clear()
     return {k: Path(p) for k, p in done if p is not None}
 
 
@@ -310,7 +320,7 @@ def reproduce(
         report [s].
     """
     # imported on use, for import cost: mujoco, matplotlib, tomli_w
-    from quadmpc.sim.output import comparison, inner_loops
+    from quadmpc.sim.output import comparison, inner_loops, sky_report
     from quadmpc.sim.output.folders import write_atomically
     from quadmpc.sim.output.report import write_report
 
@@ -318,9 +328,16 @@ def reproduce(
     inner = inner_plan(plan)
     names = {run_name(sc, st) for sc, st in plan + extra}
     inner_extra = [c.run for c in inner if c.name not in names]
+    sky = sky_report.sky_plan()
+    sky_runs = [(c.scenario, c.settings) for c in sky]
     t0 = time.perf_counter()
     rows, runs = run_plan(
-        plan + extra + inner_extra, out, record=record, jobs=jobs, video=video, videos=len(plan)
+        plan + extra + inner_extra + sky_runs,
+        out,
+        record=record,
+        jobs=jobs,
+        video=video,
+        videos=len(plan),
     )
     paper_rows = rows[: len(plan)]
     by_name = {m["name"]: m for m in rows}
@@ -328,7 +345,7 @@ def reproduce(
     figures: dict[str, Path] = {}
 
     def draw(folder: Path) -> None:
-        figures.update(draw_figures(runs, cases, folder, jobs, inner))
+        figures.update(draw_figures(runs, cases, folder, jobs, inner, sky))
 
     fig_dir = write_atomically(out / "figures", draw)
     figures = {k: fig_dir / p.name for k, p in figures.items()}
@@ -338,5 +355,6 @@ def reproduce(
         out,
         comparison=comparison.markdown_table(cases, by_name),
         inner_loops=inner_loops.section(inner, by_name) if inner else None,
+        sky=sky_report.section(sky, by_name),
     )
     return paper_rows, extra, report, time.perf_counter() - t0

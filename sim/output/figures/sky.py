@@ -63,28 +63,8 @@ def sky_figure(run: Any, out_dir: Path) -> Path:
     ax = fig.add_subplot(grid[:, 0])
     ax_c = fig.add_subplot(grid[0, 1])
     ax_s = fig.add_subplot(grid[1, 1], sharex=ax_c)
-    grow = float(sky.radius[0]) + avoid.margin_m
-    parts = [(ob, _OBSTACLE) for ob in world.obstacles]
-    parts += [(p, _GATE) for g in world.gates for p in g.parts()]
-    for ob, style in parts:
-        _draw(ax, ob, style)
-        _draw(ax, ob, _INFLATED, grow)
-    for i, (name, r) in enumerate(zip(sky.names, sky.runs, strict=True)):
-        color = vehicle_color(i)
-        p = r.pos[:: max(1, r.pos.shape[0] // 3000)]
-        ax.plot(p[:, 0], p[:, 1], color=color, lw=1.6, label=name if len(sky.names) <= 8 else None)
-        ax.plot(r.pos[0, 0], r.pos[0, 1], "o", color=color, ms=6, mfc="white")
-        ax.plot(sky.goals[i, 0], sky.goals[i, 1], "x", color=color, ms=8, mew=2)
+    draw_top_view(ax, run)
     c = sky.collision
-    if c is not None and c.vehicle in sky.names:
-        q = sky.runs[sky.names.index(c.vehicle)].pos[-1]
-        ax.plot(q[0], q[1], "*", color="red", ms=18, label=f"contact: {c.vehicle} / {c.other}")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("paths from above (dotted: obstacles grown by radius + margin)", fontsize=9)
 
     t = np.asarray(sky.t_sample, dtype=float)
     finite = np.isfinite(sky.clearance)
@@ -119,3 +99,35 @@ def sky_figure(run: Any, out_dir: Path) -> Path:
     status = "collision" if c is not None else run.status
     fig.suptitle(f"{run.name}: the shared sky ({status})", fontsize=11)
     return _save(fig, Path(out_dir) / f"{SKY_FIGURE}.png")
+
+
+def draw_top_view(ax: Any, run: Any, legend: bool = True) -> None:
+    """The paths from above among the obstacles on ``ax`` (the left panel of :func:`sky_figure`)."""
+    from quadmpc.sim.output.recorder.sky import vehicle_color
+
+    sky = run.sky
+    world = sky.world
+    avoid = world.avoid
+    grow = float(sky.radius[0]) + avoid.margin_m
+    parts = [(ob, _OBSTACLE) for ob in world.obstacles]
+    parts += [(p, _GATE) for g in world.gates for p in g.parts()]
+    for ob, style in parts:
+        _draw(ax, ob, style)
+        _draw(ax, ob, _INFLATED, grow)
+    for i, (name, r) in enumerate(zip(sky.names, sky.runs, strict=True)):
+        color = vehicle_color(i)
+        p = r.pos[:: max(1, r.pos.shape[0] // 3000)]
+        ax.plot(p[:, 0], p[:, 1], color=color, lw=1.6, label=name if len(sky.names) <= 8 else None)
+        ax.plot(r.pos[0, 0], r.pos[0, 1], "o", color=color, ms=6, mfc="white")
+        ax.plot(sky.goals[i, 0], sky.goals[i, 1], "x", color=color, ms=8, mew=2)
+    c = sky.collision
+    if c is not None and c.vehicle in sky.names:
+        q = sky.runs[sky.names.index(c.vehicle)].pos[-1]
+        ax.plot(q[0], q[1], "*", color="red", ms=18, label=f"contact: {c.vehicle} / {c.other}")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(loc="best", fontsize=8)
+    ax.set_title("paths from above (dotted: obstacles grown by radius + margin)", fontsize=9)

@@ -19,6 +19,7 @@ FIGSIZE: dict[str, tuple[float, float]] = {
     "path3d": (7.6, 7.0),
     "inner_loops": (12.0, 8.6),
     "sky": (13.0, 7.4),
+    "sky_overview": (12.0, 10.0),
 }
 """Size [in] of each figure (width, height); the PNG is ``round(size * DPI)`` pixels."""
 
