@@ -21,15 +21,18 @@ All vehicles solve at the same samples t_k = k Ts. At sample k, vehicle i knows:
   solve, and the others use it at the next sample. Before the first plan (k = 0) a vehicle's
   plan is its position held.
 
-Position rows of the QP (``avoid.enabled``; :mod:`quadmpc.mpc.obstacles`): per prediction step,
-``avoid.obstacle_rows`` tangent half-spaces of the nearest obstacles grown by the vehicle's
-bounding radius + ``avoid.margin_m``, taken at the vehicle's own shifted plan; and
-``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et al., RA-L 2017) between the own
-shifted plan and each other's, for the distance ``avoid.separation_m`` (None: the largest sum of
-two bounding radii + the margin), turned by ``avoid.right_hand_deg`` about z. Both vehicles of
-a pair build their rows from the same two plans, so their two half-spaces are one plane
-(opposite normals, the distance between them). The rows are soft (an exact penalty on one slack
-per step, ``avoid.penalty``); the largest slack is logged.
+Position rows of the QP (``avoid.enabled``; :mod:`quadmpc.mpc.obstacles`), on the prediction
+steps 1 .. min(N, :data:`ROW_REACH` M): ``avoid.obstacle_rows`` tangent half-spaces of the
+nearest obstacles grown by the vehicle's bounding radius + ``avoid.margin_m``, taken at the
+vehicle's own shifted plan; and ``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et
+al., RA-L 2017) between the own shifted plan and each other's, turned by
+``avoid.right_hand_deg`` about z, for the distance ``avoid.separation_m`` (None: the largest sum
+of two bounding radii + the margin) plus twice the largest distance any vehicle is from where its
+last plan put it now (the plans hold at their samples; the vehicles stray from them by their
+tracking error, a few millimetres, which would otherwise come off the separation). Both vehicles
+of a pair build their rows from the same two plans and the same distance, so their two
+half-spaces are one plane (opposite normals, the distance between them). The rows are soft (an
+exact penalty on one slack per step, ``avoid.penalty``); the largest slack is logged.
 
 Contacts: after every physics step the model's contacts (``d.contact[:d.ncon]``) are looked
 at; the first that touches a vehicle geom ends the run there (the arrays up to that step, as a
@@ -72,6 +75,14 @@ from quadmpc.sim.sky.world import SkyVehicle, World, separation
 DISTMAX = 5.0
 """Farthest clearance [m] measured (``mj_geomDistance``'s ``distmax``); beyond it the clearance
 is this value."""
+
+ROW_REACH = 2
+"""The position rows constrain the prediction steps 1 .. min(N, ROW_REACH * M): the M moves
+and as many steps again. Beyond, the plan is the last input held, whose positions drift away
+quadratically; rows there can often be met only with slack, and a plan that carries that slack
+to the neighbours (shared plans) pushes theirs away in turn (measured on the 8-vehicle swap:
+with rows on all 40 steps slacks of 5-19 m and separations down to 0.4 m, with PIQP and DAQP
+answering differently; with 20 of 40 steps slack below 0.2 m and the same 0.868 m from both)."""
 
 REFUSED = (
     "a run with obstacles or [[vehicles]] flies full mode with the mpc controller and the "
@@ -195,6 +206,12 @@ class _Vehicle:
         self.plan_prev: np.ndarray | None = None  # y_pred of the last sample (N, 3)
         self.slack: list[float] = []
 
+    def stray(self) -> float:
+        """How far [m] the vehicle is now from where its last plan put it (0 before one)."""
+        if self.plan_prev is None:
+            return 0.0
+        return float(np.linalg.norm(self.plant.position() - self.plan_prev[0]))
+
     def command(self, obs: Any, halfspaces: Any) -> ThrustCommand:
         """The MPC's step on the observation, with the position rows."""
         ref = obs.reference.position
@@ -237,8 +254,10 @@ def halfspaces(
     radii: np.ndarray,
     i: int,
     distance: float,
+    reach: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b."""
+    """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b;
+    rows on the steps 1 .. ``reach`` only (None: all N)."""
     a = world.avoid
     own = plans[i]
     blocks_A, blocks_b = [], []
@@ -261,7 +280,11 @@ def halfspaces(
             b = np.full((own.shape[0], a.neighbour_rows), ob.FREE)
         blocks_A.append(A)
         blocks_b.append(b)
-    return np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
+    A, b = np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
+    if reach is not None:  # the held-input tail: no rows (ROW_REACH)
+        A[reach:] = 0.0
+        b[reach:] = ob.FREE
+    return A, b
 
 
 def clearance(m: mujoco.MjModel, d: mujoco.MjData, sky: SkyModel, i: int, radius: float) -> float:
@@ -351,6 +374,7 @@ def run_sky(
     t0 = time.perf_counter()
     n = 0
     N = fleet_v[0].cfg.N
+    reach = min(N, ROW_REACH * fleet_v[0].cfg.M)
     step = mujoco.mj_step
     loops = [f.loop for f in fleet_v]
     io = [f.plant.fast_io() for f in fleet_v]
@@ -373,8 +397,11 @@ def run_sky(
                 break
         clear.append([clearance(m, d, sky, i, float(radii[i])) for i in range(V)])
         plans = [shared_plan(f, N) for f in fleet_v] if rows else []
+        # the pair distance plus what the vehicles strayed from their plans (shared, so the
+        # two rows of a pair stay one plane)
+        stray = 2.0 * max(f.stray() for f in fleet_v) if rows else 0.0
         for i, f in enumerate(fleet_v):
-            hs = halfspaces(world, shapes, plans, radii, i, dist) if rows else None
+            hs = halfspaces(world, shapes, plans, radii, i, dist + stray, reach) if rows else None
             gen: Generator[Any, Any, Any] = f.loop._mpc_step(k, n)
             obs = next(gen)
             try:

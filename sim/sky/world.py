@@ -18,7 +18,9 @@ Read from a scenario file's top-level keys (:func:`parse_world`):
   cylinders standing on z = 0, centres uniform in the box ``low``..``high`` (x, y) and radii
   uniform in ``radius``, drawn with ``numpy.random.default_rng(seed)`` and drawn again (at most
   :data:`FIELD_TRIES` times) until none overlaps a start or a goal; ``swap = {count, radius,
-  altitude, model}`` puts ``count`` vehicles on a circle, each flying to its antipode.
+  altitude, model, speed}`` puts ``count`` vehicles on a circle, each flying to its antipode
+  (a goal held from t = 0; with ``speed`` [m/s], a command moving along the diameter at that
+  speed, then held).
 - ``avoid`` -- :class:`~quadmpc.mpc.avoid.AvoidConfig`'s keys.
 
 Without ``vehicles`` or ``world.swap`` the one vehicle is the scenario's own (its
@@ -45,7 +47,7 @@ import numpy as np
 
 from quadmpc.errors import ConfigError
 from quadmpc.mpc.avoid import AvoidConfig
-from quadmpc.sim.run.scenarios import MAX_POSITION, Reference, Steps
+from quadmpc.sim.run.scenarios import MAX_POSITION, Reference, Steps, Waypoints
 from quadmpc.validate import finite_number
 
 MAX_SIZE = 100.0
@@ -69,7 +71,7 @@ GROUND = "ground"
 
 _WORLD_KEYS = ("ground", "field", "swap")
 _FIELD_KEYS = ("count", "seed", "low", "high", "radius", "height")
-_SWAP_KEYS = ("count", "radius", "altitude", "model")
+_SWAP_KEYS = ("count", "radius", "altitude", "model", "speed")
 _OBSTACLE_KEYS = ("kind", "position", "size", "radius", "height", "yaw_deg", "name")
 _GATE_KEYS = ("position", "yaw_deg", "width", "height", "bar", "name")
 _VEHICLE_KEYS = ("name", "model", "start", "goal", "reference")
@@ -564,11 +566,20 @@ def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
     model = t.get("model", default_model)
     if not isinstance(model, str) or not model:
         raise _err("world.swap.model", f"must be a vehicle name or an MJCF file, got {model!r}")
+    speed = None
+    if "speed" in t:
+        speed = finite_number("world.swap.speed", t["speed"], "m/s")
+        if not 0.0 < speed <= MAX_SIZE:
+            raise _err("world.swap.speed", f"must be in (0, {MAX_SIZE:g}] m/s, got {t['speed']!r}")
     out = []
     for i in range(n):
         a = 2.0 * math.pi * i / n
         x, y = r * math.cos(a), r * math.sin(a)
-        out.append(SkyVehicle(f"v{i}", model, (x, y, alt), held((-x, -y, alt))))
+        start, goal = (x, y, alt), (-x, -y, alt)
+        ref: Reference = held(goal)
+        if speed is not None:  # along the diameter at that speed, then held
+            ref = Waypoints(((0.0, start), (2.0 * r / speed, goal)))
+        out.append(SkyVehicle(f"v{i}", model, start, ref))
     return tuple(out)
 
 
