@@ -27,12 +27,11 @@ nearest obstacles grown by the vehicle's bounding radius + ``avoid.margin_m``, t
 vehicle's own shifted plan; and ``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et
 al., RA-L 2017) between the own shifted plan and each other's, turned by
 ``avoid.right_hand_deg`` about z, for the distance ``avoid.separation_m`` (None: the largest sum
-of two bounding radii + the margin) plus twice the largest distance any vehicle is from where its
-last plan put it now (the plans hold at their samples; the vehicles stray from them by their
-tracking error, a few millimetres, which would otherwise come off the separation). Both vehicles
-of a pair build their rows from the same two plans and the same distance, so their two
-half-spaces are one plane (opposite normals, the distance between them). The rows are soft (an
-exact penalty on one slack per step, ``avoid.penalty``); the largest slack is logged.
+of two bounding radii + the margin). Both vehicles of a pair build their rows from the same two
+plans and the same distance, so their two half-spaces are one plane (opposite normals, the
+distance between them). The rows are soft (an exact penalty on one slack per step,
+``avoid.penalty``); the largest slack is logged. The rows hold at the prediction samples; the
+vehicles fly them within their tracking error (millimetres in the swaps here).
 
 Contacts: after every physics step the model's contacts (``d.contact[:d.ncon]``) are looked
 at; the first that touches a vehicle geom ends the run there (the arrays up to that step, as a
@@ -205,12 +204,6 @@ class _Vehicle:
         self.preview = plan.cfg.preview
         self.plan_prev: np.ndarray | None = None  # y_pred of the last sample (N, 3)
         self.slack: list[float] = []
-
-    def stray(self) -> float:
-        """How far [m] the vehicle is now from where its last plan put it (0 before one)."""
-        if self.plan_prev is None:
-            return 0.0
-        return float(np.linalg.norm(self.plant.position() - self.plan_prev[0]))
 
     def command(self, obs: Any, halfspaces: Any) -> ThrustCommand:
         """The MPC's step on the observation, with the position rows."""
@@ -397,11 +390,8 @@ def run_sky(
                 break
         clear.append([clearance(m, d, sky, i, float(radii[i])) for i in range(V)])
         plans = [shared_plan(f, N) for f in fleet_v] if rows else []
-        # the pair distance plus what the vehicles strayed from their plans (shared, so the
-        # two rows of a pair stay one plane)
-        stray = 2.0 * max(f.stray() for f in fleet_v) if rows else 0.0
         for i, f in enumerate(fleet_v):
-            hs = halfspaces(world, shapes, plans, radii, i, dist + stray, reach) if rows else None
+            hs = halfspaces(world, shapes, plans, radii, i, dist, reach) if rows else None
             gen: Generator[Any, Any, Any] = f.loop._mpc_step(k, n)
             obs = next(gen)
             try:

@@ -113,6 +113,14 @@ def test_swap_puts_vehicles_on_a_circle_flying_to_the_antipode() -> None:
         np.testing.assert_allclose(v.goal(1.0), [-v.start[0], -v.start[1], 1.5], atol=1e-12)
 
 
+def test_swap_with_a_speed_moves_along_the_diameter() -> None:
+    w = parse({"world": {"swap": {"count": 2, "radius": 2.0, "altitude": 1.0, "speed": 0.5}}})
+    assert w is not None
+    v = w.vehicles[1]  # from (-2, 0, 1) to (2, 0, 1) in 4 / 0.5 = 8 s
+    np.testing.assert_allclose(v.reference(np.array([0.0, 4.0, 8.0, 9.0])),
+                               [[-2, 0, 1], [0, 0, 1], [2, 0, 1], [2, 0, 1]], atol=1e-12)  # fmt: skip
+
+
 def test_random_field_is_drawn_from_the_seed_and_keeps_clear() -> None:
     doc = {
         **TWO,
@@ -185,8 +193,10 @@ BAD = [
     ({"world": {"ground": 1}}, r"^world\.ground must be true or false, got 1$"),
     ({"world": {"swap": {"count": 1, "radius": 3}}},
      r"^world\.swap\.count must be a whole number in \[2, 64\], got 1$"),
-    ({"world": {"swap": {"count": 4, "radius": 3, "speed": 1}}},
-     r"^world\.swap\.speed is not a key"),
+    ({"world": {"swap": {"count": 4, "radius": 3, "velocity": 1}}},
+     r"^world\.swap\.velocity is not a key of world\.swap \(allowed: count, radius, altitude"),
+    ({"world": {"swap": {"count": 4, "radius": 3, "speed": 0}}},
+     r"^world\.swap\.speed must be in \(0, 100\] m/s, got 0$"),
     ({"world": {"swap": {"count": 4, "radius": -3}}},
      r"^world\.swap\.radius must be in \(0, 100\] m, got -3$"),
     ({"world": {"field": {"count": 3, "low": [0, 0], "high": [0, 5]}}},
