@@ -70,7 +70,9 @@ def test_corridor_with_rows_keeps_the_margin_and_without_them_hits() -> None:
 
 
 @pytest.mark.parametrize(("count", "radius", "duration"), [(4, 3.0, 10.0), (8, 4.0, 12.0)])
-def test_antipodal_swap_reaches_every_goal_apart(count: int, radius: float, duration: float) -> None:
+def test_antipodal_swap_reaches_every_goal_apart(
+    count: int, radius: float, duration: float
+) -> None:
     res = run(_swap(count, radius, duration), RunSettings())
     m = compute(res)
     sep = 2 * bounding_radius("quadrotor") + MARGIN

@@ -117,8 +117,8 @@ def test_swap_with_a_speed_moves_along_the_diameter() -> None:
     w = parse({"world": {"swap": {"count": 2, "radius": 2.0, "altitude": 1.0, "speed": 0.5}}})
     assert w is not None
     v = w.vehicles[1]  # from (-2, 0, 1) to (2, 0, 1) in 4 / 0.5 = 8 s
-    np.testing.assert_allclose(v.reference(np.array([0.0, 4.0, 8.0, 9.0])),
-                               [[-2, 0, 1], [0, 0, 1], [2, 0, 1], [2, 0, 1]], atol=1e-12)  # fmt: skip
+    want = [[-2, 0, 1], [0, 0, 1], [2, 0, 1], [2, 0, 1]]
+    np.testing.assert_allclose(v.reference(np.array([0.0, 4.0, 8.0, 9.0])), want, atol=1e-12)
 
 
 def test_random_field_is_drawn_from_the_seed_and_keeps_clear() -> None:
