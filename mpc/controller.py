@@ -105,8 +105,9 @@ POSITION_ROWS_MAX = 64
 PENALTY_RANGE = (0.0, 1e8)
 """Allowed exact-penalty weights: (0, 1e8]."""
 _UNUSED_BOUND = 1.0
-"""The bound of an unused row (a = 0, b = FREE): -s_j <= 1 never binds (s_j >= 0), and stays
-finite (PIQP zeroes a row whose both bounds are infinite; Clarabel takes finite offsets)."""
+"""The bound of an unused row (a = 0, b = FREE), whose matrix row is all zero (0 <= 1): finite
+(PIQP zeroes a row whose both bounds are infinite, and says so; Clarabel takes finite
+offsets)."""
 
 INPUT_LIMIT = 1e6
 """Largest state or command entry [m, m/s] a step accepts; beyond it (finite, but absurd for a
@@ -333,7 +334,8 @@ class MPC:
         A = np.zeros((k_t + n_pos + N, n), order="F")
         A[:k_t, :n_du] = A_thrust
         steps = np.repeat(np.arange(N), R)
-        A[k_t + np.arange(n_pos), n_du + steps] = -1.0
+        # a used row's slack entry is -1, an unused row is all zero (0 <= 1): set per step
+        self._rows_slack = (k_t + np.arange(n_pos), n_du + steps)
         cone = cones is not None
         A[k_t + n_pos + np.arange(N), n_du + np.arange(N)] = -1.0 if cone else 1.0
         self._rows_A = A
@@ -346,6 +348,7 @@ class MPC:
             b = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.zeros(N)])
             pattern = np.zeros(A.shape, dtype=bool)
             pattern[k_t : k_t + n_pos, :n_du] = True
+            pattern[self._rows_slack] = True
             self._rows_b = b
             self.backend = make_cone_backend(
                 solver, P, A, b, [*cones, ("nonneg", n_pos + N)], pattern=pattern
@@ -354,7 +357,7 @@ class MPC:
             h_l = np.concatenate([lower, np.full(n_pos, -np.inf), np.zeros(N)])
             h_u = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.full(N, np.inf)])
             self._rows_h_l, self._rows_h_u = h_l, h_u
-            self.backend = make_backend(solver, P, A, h_l, h_u)
+            self.backend = make_backend(solver, P, A, h_l, h_u, moving=True)
 
     def _solve_rows(
         self, c: np.ndarray, cb: np.ndarray, xi: np.ndarray, rows: tuple | None
@@ -370,15 +373,17 @@ class MPC:
             new_A = self._rows_active
             if new_A:
                 A[k_t : k_t + n_pos, :n_du] = 0.0
+                A[self._rows_slack] = 0.0
             bound = _UNUSED_BOUND
             self._rows_active = False
         else:
             a, b = rows
             aG = np.einsum("jra,jam->jrm", a, self._rows_G)
             A[k_t : k_t + n_pos, :n_du] = aG.reshape(n_pos, n_du)
-            free = (b >= FREE) & ~a.any(axis=2)
+            free = ((b >= FREE) & ~a.any(axis=2)).reshape(-1)
+            A[self._rows_slack] = np.where(free, 0.0, -1.0)
             y0 = (self.Phi @ xi).reshape(-1, 3)
-            bound = np.where(free, _UNUSED_BOUND, b - np.einsum("jra,ja->jr", a, y0)).reshape(-1)
+            bound = np.where(free, _UNUSED_BOUND, (b - np.einsum("jra,ja->jr", a, y0)).reshape(-1))
             new_A = True
             self._rows_active = True
         if self.config.constraint == "cone":

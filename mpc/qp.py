@@ -85,12 +85,21 @@ QP_SOLVERS = ("piqp", "daqp")
 
 
 def make_backend(
-    name: str, P: np.ndarray, A: np.ndarray, h_l: np.ndarray, h_u: np.ndarray
+    name: str,
+    P: np.ndarray,
+    A: np.ndarray,
+    h_l: np.ndarray,
+    h_u: np.ndarray,
+    moving: bool = False,
 ) -> QPBackend:
-    """Set up the named backend ("piqp" or "daqp") on the constant QP data."""
+    """Set up the named backend ("piqp" or "daqp") on the QP data; ``moving``: A changes
+    between solves (``solve(..., A=)``), which PIQP solves at its own tolerances before its
+    polish (:class:`~quadmpc.mpc.solver_piqp.PiqpBackend`)."""
     if name == "piqp":
         from quadmpc.mpc.solver_piqp import PiqpBackend
 
+        if moving:
+            return PiqpBackend(P, A, h_l, h_u, moving=True)
         return PiqpBackend(P, A, h_l, h_u)
     if name == "daqp":
         try:

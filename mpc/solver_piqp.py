@@ -85,6 +85,7 @@ class PiqpBackend:
         eps_abs: float | None = None,
         eps_rel: float | None = None,
         polish: bool = True,
+        moving: bool = False,
     ) -> None:
         P = np.asfortranarray(P, dtype=np.float64)
         A = np.asfortranarray(A, dtype=np.float64)
@@ -96,7 +97,11 @@ class PiqpBackend:
         self.polish = polish
         self.polish_failures = 0
         self._setup = (P, A, h_l, h_u)
-        if polish:
+        self._moving = moving
+        if moving:
+            # rows that move (a matrix per solve): PIQP's own settings, then the polish
+            self._solver = self._workspace(eps_abs, eps_rel, plain=True)
+        elif polish:
             self._tight = (
                 1e-5 if eps_abs is None else eps_abs,
                 1e-6 if eps_rel is None else eps_rel,
@@ -114,11 +119,11 @@ class PiqpBackend:
         self._APA = self._A @ self._PinvAt
 
     def _workspace(
-        self, eps_abs: float | None, eps_rel: float | None, gap: bool = True
+        self, eps_abs: float | None, eps_rel: float | None, gap: bool = True, plain: bool = False
     ) -> piqp.DenseSolver:
-        """A PIQP workspace on (P, A) at these tolerances (None: PIQP's own); with the polish,
-        no preconditioner and the duality gap at the same tolerances (``gap=False``: no
-        duality-gap test)."""
+        """A PIQP workspace on (P, A) at these tolerances (None: PIQP's own); with the polish
+        (and not ``plain``), no preconditioner and the duality gap at the same tolerances
+        (``gap=False``: no duality-gap test)."""
         P, A, h_l, h_u = self._setup
         solver = piqp.DenseSolver()
         s = solver.settings
@@ -126,7 +131,7 @@ class PiqpBackend:
             s.eps_abs = eps_abs
         if eps_rel is not None:
             s.eps_rel = eps_rel
-        if self.polish:
+        if self.polish and not plain:
             s.preconditioner_iter = 0
             s.eps_duality_gap_abs = s.eps_abs
             s.eps_duality_gap_rel = s.eps_rel
@@ -152,6 +157,8 @@ class PiqpBackend:
                 f"{c.shape}, {h_l.shape}, {h_u.shape}"
             )
         solver = self._solver
+        if self._moving:
+            return self._solve_moving(c, h_l, h_u, A)
         if A is not None:
             self._new_matrix(A)
             solver.update(G=self._A_f, c=c, h_l=h_l, h_u=h_u)
@@ -201,6 +208,44 @@ class PiqpBackend:
         name = "non_finite" if status == _SOLVED else raw
         return QPSolution(z, False, name, iters, raw)
 
+    def _solve_moving(
+        self, c: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, A: np.ndarray | None
+    ) -> QPSolution:
+        """A solve of a QP whose rows move (``moving=True``): PIQP at its own tolerances, then
+        the polish; PIQP's point where the polish does not verify one (counted in
+        ``polish_failures``).
+
+        The screening solve at 1e-3 of the constant QP names the active set too poorly here
+        (position rows with slacks: a penalty of 1e4 against gradients of 1e2), so a solve at
+        PIQP's own tolerances (eps_abs 1e-8, eps_rel 1e-9) is needed anyway. Its point is the
+        answer where the polish cannot verify one, which is the rule when a plan rests on an
+        obstacle: position rows are then active in linearly dependent groups (a plan resting
+        on a wall beyond the control horizon touches it along a straight line; 65 active rows
+        of rank 6 were seen), the Schur system of the polish is singular, and the multipliers
+        are not unique. Measured on a closed loop flying into a wall (80 steps), 46 of 80
+        answers were PIQP's own, each keeping the rows to 4e-9 m.
+        """
+        solver = self._solver
+        if A is not None:
+            self._new_matrix(A)
+            solver.update(G=self._A_f, c=c, h_l=h_l, h_u=h_u)
+        else:
+            solver.update(c=c, h_l=h_l, h_u=h_u)
+        status = solver.solve()
+        res = solver.result
+        z = res.x
+        iters = res.info.iter
+        raw = _word(status)
+        finite = math.isfinite(z @ z)
+        if finite and (status == _SOLVED or status in _CANDIDATES) and self.polish:
+            zp = self._polish(z, res.z_l, res.z_u, c, h_l, h_u)
+            if zp is not None:
+                return QPSolution(zp, True, "solved", iters, raw)
+        if finite and status == _SOLVED:
+            return QPSolution(z, True, "solved", iters, raw)
+        name = "non_finite" if status == _SOLVED else raw
+        return QPSolution(z, False, name, iters, raw)
+
     def _new_matrix(self, A: np.ndarray) -> None:
         """Take A (k, n) as the constraint matrix from now on (checked: shape, finite)."""
         if A.shape != (self.k, self.n):
@@ -210,6 +255,24 @@ class PiqpBackend:
         self._A_f = np.asfortranarray(A, dtype=np.float64)  # no copy when it is one already
         self._A = self._A_f  # the polish reads rows (take) and products: any order serves
         self._dynamic = True
+
+    def _schur_rows(
+        self, A_a: np.ndarray, z0: np.ndarray, ba: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray]:
+        """Multipliers y of the active rows A_a (the matrix given to ``solve``) from the Schur
+        system (A_a P^-1 A_a') y = A_a z0 - b_a, and P^-1 A_a' (built per solve from the rows
+        of the new matrix); y is None when the system is singular (a residual above 1e-9 of
+        its right-hand side)."""
+        PinvAt_a = self._Pinv @ A_a.T
+        S = A_a @ PinvAt_a
+        rhs = A_a @ z0 - ba
+        try:
+            y = np.linalg.solve(S, rhs)
+        except np.linalg.LinAlgError:
+            return None, PinvAt_a
+        if np.abs(S @ y - rhs).max(initial=0.0) <= 1e-9 * (1.0 + np.abs(rhs).max(initial=0.0)):
+            return y, PinvAt_a
+        return None, PinvAt_a
 
     def _polish(
         self,
@@ -252,15 +315,16 @@ class PiqpBackend:
                 ba = np.where(up, h_u.take(idx), h_l.take(idx))
                 if self._dynamic:  # the matrix moves: the Schur complement of these rows only
                     A_a = A.take(idx, 0)
-                    PinvAt_a = self._Pinv @ A_a.T
-                    APA_a = A_a @ PinvAt_a
+                    y, PinvAt_a = self._schur_rows(A_a, z0, ba)
+                    if y is None:  # dependent rows (see _solve_moving): PIQP's point
+                        break
                 else:
                     APA_a = self._APA.take(idx, 0).take(idx, 1)
                     PinvAt_a = self._PinvAt[:, idx]  # F-ordered (take: other bits)
-                try:
-                    y = np.linalg.solve(APA_a, A.take(idx, 0) @ z0 - ba)
-                except np.linalg.LinAlgError:
-                    break
+                    try:
+                        y = np.linalg.solve(APA_a, A.take(idx, 0) @ z0 - ba)
+                    except np.linalg.LinAlgError:
+                        break
                 zp = z0 - PinvAt_a @ y
                 # rows active at the upper bound need y >= 0, at the lower bound y <= 0
                 wrong = np.where(up, y, -y) < -1e-9
