@@ -23,15 +23,16 @@ All vehicles solve at the same samples t_k = k Ts. At sample k, vehicle i knows:
 
 Position rows of the QP (``avoid.enabled``; :mod:`quadmpc.mpc.obstacles`), on the prediction
 steps 1 .. min(N, :data:`ROW_REACH` M): ``avoid.obstacle_rows`` tangent half-spaces of the
-nearest obstacles grown by the vehicle's bounding radius + ``avoid.margin_m``, taken at the
-vehicle's own shifted plan; and ``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et
-al., RA-L 2017) between the own shifted plan and each other's, turned by
-``avoid.right_hand_deg`` about z, for the distance ``avoid.separation_m`` (None: the largest sum
-of two bounding radii + the margin). Both vehicles of a pair build their rows from the same two
-plans and the same distance, so their two half-spaces are one plane (opposite normals, the
-distance between them). The rows are soft (an exact penalty on one slack per step,
-``avoid.penalty``); the largest slack is logged. The rows hold at the prediction samples; the
-vehicles fly them within their tracking error (millimetres in the swaps here).
+nearest obstacles (the ground among them, :data:`GROUND_BOX`) grown by the vehicle's bounding
+radius + ``avoid.margin_m``, taken at the vehicle's own shifted plan; and
+``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et al., RA-L 2017) between the own
+shifted plan and each other's, turned by ``avoid.right_hand_deg`` about z, for the distance
+``avoid.separation_m`` (None: the largest sum of two bounding radii + the margin). Both
+vehicles of a pair build their rows from the same two plans and the same distance, so their two
+half-spaces are one plane (opposite normals, the distance between them). The rows are soft (an
+exact penalty on one slack per step, ``avoid.penalty``); the largest slack is logged. The rows
+hold at the prediction samples; the vehicles fly them within their tracking error (millimetres
+in the swaps here).
 
 Contacts: after every physics step the model's contacts (``d.contact[:d.ncon]``) are looked
 at; the first that touches a vehicle geom ends the run there (the arrays up to that step, as a
@@ -63,7 +64,7 @@ from quadmpc.sim.run.model import VehicleParams
 from quadmpc.sim.run.parts import inner_loop_for
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.result import Divergence, Observer, RunResult
-from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.scenarios import MAX_POSITION, Scenario
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.run.validate import Plan, validate
 from quadmpc.sim.run.vehicle_files import DEFAULT_VEHICLE
@@ -82,6 +83,11 @@ quadratically; rows there can often be met only with slack, and a plan that carr
 to the neighbours (shared plans) pushes theirs away in turn (measured on the 8-vehicle swap:
 with rows on all 40 steps slacks of 5-19 m and separations down to 0.4 m, with PIQP and DAQP
 answering differently; with 20 of 40 steps slack below 0.2 m and the same 0.868 m from both)."""
+
+GROUND_BOX = ob.Box((0.0, 0.0, -1.0), (2.0 * MAX_POSITION, 2.0 * MAX_POSITION, 1.0))
+"""The ground (z <= 0) as an obstacle of the position rows: a slab whose top is the plane z = 0
+over the whole +-1e6 m a run may reach (:data:`~quadmpc.sim.run.scenarios.MAX_POSITION`), so
+that its row is the plane itself, z >= radius + margin."""
 
 REFUSED = (
     "a run with obstacles or [[vehicles]] flies full mode with the mpc controller and the "
@@ -356,7 +362,7 @@ def run_sky(
     spm, ipp, K, dt = spms.pop()
     mujoco.mj_forward(m, d)
     fleet_v[0].loop.observer = observer
-    shapes = world.shapes() if rows else ()
+    shapes = world.shapes() + ((GROUND_BOX,) if world.ground else ()) if rows else ()
     dist = max(
         (separation(a, radii[i], radii[j]) for i in range(len(vehicles)) for j in range(i)),
         default=0.0,

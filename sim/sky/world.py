@@ -30,7 +30,7 @@ Every refusal is one :class:`~quadmpc.errors.ConfigError` line naming the key's 
 (``obstacles[2].radius must be in (0, 100] m, got -1``): unknown keys, sizes outside
 (0, :data:`MAX_SIZE`] m, non-finite numbers, an obstacle that (grown by the vehicle's bounding
 radius and the margin) overlaps a start or a goal, a vehicle that starts within the separation of
-another, a start below the ground.
+another, a start or a goal below the ground.
 """
 
 from __future__ import annotations
@@ -349,8 +349,8 @@ class World:
         """Refuse starts and goals the world cannot have (ConfigError, one line): a part that,
         grown by the vehicle's bounding radius plus ``avoid.margin_m``, overlaps a vehicle's
         start or goal; a vehicle starting within the separation of another (the
-        ``avoid.separation_m``, or the two radii plus the margin); a start whose vehicle would
-        reach below the ground."""
+        ``avoid.separation_m``, or the two radii plus the margin); a start or a goal whose
+        vehicle would reach below the ground."""
         where = _vehicle_paths(vehicles, self.vehicles)
         bad = _overlap(self.parts(), vehicles, radii, self.avoid.margin_m, duration)
         if bad is not None:
@@ -362,12 +362,15 @@ class World:
                 f"{radii[j]:.3g} m + margin {self.avoid.margin_m:g} m",
             )
         for j, v in enumerate(vehicles):
-            if self.ground and v.start[2] < radii[j]:
-                raise _err(
-                    f"{where[j]}.start",
-                    f"z = {v.start[2]:g} m is below the ground plus the vehicle's bounding "
-                    f"radius ({radii[j]:.3g} m)",
-                )
+            if not self.ground:
+                continue
+            for what, p in (("start", v.start), ("goal", v.goal(duration))):
+                if p[2] < radii[j]:
+                    raise _err(
+                        f"{where[j]}.{what}",
+                        f"z = {p[2]:g} m is below the ground plus the vehicle's bounding "
+                        f"radius ({radii[j]:.3g} m)",
+                    )
         for a in range(len(vehicles)):
             for b in range(a):
                 sep = separation(self.avoid, radii[a], radii[b])

@@ -22,7 +22,7 @@ from quadmpc.mpc.avoid import AvoidConfig
 from quadmpc.mpc.config import MPCConfig
 from quadmpc.sim.run.cascade import run
 from quadmpc.sim.run.metrics import compute
-from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.scenarios import Scenario, Waypoints
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.sky.mjcf import bounding_radius
 from quadmpc.sim.sky.world import Obstacle, World, held, parse_world
@@ -97,3 +97,25 @@ def test_antipodal_swap_without_rows_collides() -> None:
     # vehicles' closing speed, under 1 cm, before)
     assert res.sky.separation.min() <= 2 * bounding_radius("quadrotor") + 0.01
     assert res.sky.separation.min() > 0.0
+
+
+def _dip(enabled: bool) -> Scenario:
+    """A command that dips 0.5 m into the ground and climbs back (its start and goal at
+    1 m): the rows keep the vehicle above the ground, the paper's MPC flies into it. The agile
+    thrust set: with the paper's a descent cannot be stopped (0.04 m/s^2 upwards)."""
+    dip = Waypoints(((0.0, (0.0, 0.0, 1.0)), (2.0, (2.0, 0.0, -0.5)), (4.0, (4.0, 0.0, 1.0))))
+    world = World(ground=True, avoid=AvoidConfig(enabled=enabled, margin_m=MARGIN))
+    return Scenario(
+        name="dip", duration=6.0, r0=(0.0, 0.0, 1.0), reference=dip, mpc=AGILE,
+        world=world,
+    )  # fmt: skip
+
+
+def test_the_ground_is_a_row_too() -> None:
+    on = run(_dip(True), RunSettings())
+    m = compute(on)
+    assert on.status == "ok" and m["min_clearance_m"] >= MARGIN
+    # the body origin kept radius + margin above z = 0 at the samples, nearly so between them
+    assert on.x[:, 4].min() >= bounding_radius("quadrotor") + MARGIN - 0.01
+    off = run(_dip(False), RunSettings())
+    assert off.status == "collision" and off.sky.collision.other == "ground"

@@ -234,6 +234,9 @@ BAD = [
     ({**TWO, "world": {"ground": True}, "vehicles": [
         {"name": "a", "start": [0, 0, 0.2], "goal": [5, 0, 1]}]},
      r"^vehicles\[0\]\.start z = 0.2 m is below the ground plus the vehicle's bounding radius"),
+    ({**TWO, "world": {"ground": True}, "vehicles": [
+        {"name": "a", "start": [0, 0, 1], "goal": [5, 0, 0.1]}]},
+     r"^vehicles\[0\]\.goal z = 0.1 m is below the ground plus the vehicle's bounding radius"),
     ({**TWO, "world": {"field": {"count": 400, "low": [0, -1], "high": [5, 3],
                                  "radius": [0.3, 0.5]}}},
      rf"^world\.field no draw of 400 cylinders in {FIELD_TRIES} tries keeps clear"),
