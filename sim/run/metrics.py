@@ -448,7 +448,9 @@ def compute(run: RunResult) -> Metrics:
     say when and why, and every other metric covers the run up to that moment). A metric
     that has no value (no samples, or not finite) is None. ``steps`` holds the step-response
     metrics (:func:`step_metrics`; an empty list for a continuous command); an undefined value
-    there is None, never NaN.
+    there is None, never NaN. A run in the shared sky (``run.sky``) adds the world's metrics
+    (:func:`quadmpc.sim.sky.metrics.sky_metrics`: collision, clearance, separation, slack,
+    goals); its ``status`` is ``"collision"`` when a vehicle touched something.
     """
     sc, cfg = run.scenario, run.mpc_config
     ref = sc.reference(run.t_phys)
