@@ -6,6 +6,8 @@
 - Antipodal swaps of 4 (radius 3 m) and 8 (radius 4 m) vehicles: every vehicle within 0.2 m of
   its goal at the end, no collision, minimum centre distance at least the separation (two
   bounding radii + the margin); without the rows, a collision.
+- A gate course (two gates off the straight line) and a command into the ground: with the rows,
+  through the openings / above the ground by the margin; without them, a contact.
 
 Choices (for time, on 2 cores): N = 40 (not the paper's 70), M = 10. The swaps fly the thrust
 set f_max = 15 N, phi_max = 20 deg: the paper's 10 N / 10 deg for its 1 kg vehicle leaves
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from quadmpc.mpc.avoid import AvoidConfig
@@ -25,7 +28,7 @@ from quadmpc.sim.run.metrics import compute
 from quadmpc.sim.run.scenarios import Scenario, Waypoints
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.sky.mjcf import bounding_radius
-from quadmpc.sim.sky.world import Obstacle, World, held, parse_world
+from quadmpc.sim.sky.world import Gate, Obstacle, World, held, parse_world
 
 MARGIN = 0.1
 AGILE = MPCConfig(N=40, f_max=15.0, phi_max=math.radians(20.0))
@@ -119,3 +122,35 @@ def test_the_ground_is_a_row_too() -> None:
     assert on.x[:, 4].min() >= bounding_radius("quadrotor") + MARGIN - 0.01
     off = run(_dip(False), RunSettings())
     assert off.status == "collision" and off.sky.collision.other == "ground"
+
+
+def _gates(enabled: bool) -> Scenario:
+    """Two 1.2 m gates 0.3 m either side of a straight ramp (the second turned 20 deg): the
+    rows take the vehicle through both openings, the paper's MPC flies the line into a bar."""
+    gates = (
+        Gate((3.0, 0.3, 1.5), width=1.2, height=1.2, name="g1"),
+        Gate((6.0, -0.3, 1.5), yaw_deg=20.0, width=1.2, height=1.2, name="g2"),
+    )
+    world = World(gates=gates, ground=True, avoid=AvoidConfig(enabled=enabled, margin_m=MARGIN))
+    ramp = Waypoints(((0.0, (0.0, 0.0, 1.5)), (8.0, (8.0, 0.0, 1.5))))
+    return Scenario(
+        name="gates", duration=10.0, r0=(0.0, 0.0, 1.5), reference=ramp, mpc=AGILE, world=world
+    )
+
+
+def test_a_gate_course_through_both_openings() -> None:
+    on = run(_gates(True), RunSettings())
+    m = compute(on)
+    assert on.status == "ok" and m["min_clearance_m"] >= MARGIN
+    assert m["reached_goals"] == 1
+    # it went through the openings: at each gate's plane, within its opening
+    for g in on.sky.world.gates:
+        yaw = math.radians(g.yaw_deg)
+        n = np.array([math.cos(yaw), math.sin(yaw), 0.0])  # the gate's x axis
+        side = (on.pos - np.array(g.position)) @ n
+        i = int(np.argmax(side >= 0.0))  # the first step past the plane
+        lateral = on.pos[i] - np.array(g.position)
+        assert abs(lateral @ np.array([-n[1], n[0], 0.0])) < g.width / 2
+        assert abs(lateral[2]) < g.height / 2
+    off = run(_gates(False), RunSettings())
+    assert off.status == "collision" and off.sky.collision.other.startswith("g")
