@@ -33,7 +33,10 @@ class SkyResult:
     names : tuple of str
         The vehicles' names, in order (V of them).
     runs : tuple of RunResult
-        Each vehicle's own result (vehicle 0's is the one ``run_sky`` returns).
+        Each vehicle's own result, its arrays ending where the run ended for all (a contact,
+        or any vehicle's divergence, which only the diverged vehicle's result records).
+        ``run_sky`` returns vehicle 0's with ``sky`` set and, when another vehicle diverged,
+        that divergence (``vehicle 'b': <cause>``); ``runs[0]`` is the same without them.
     t_sample : (K,) array
         The MPC sample times [s] (K samples, up to the run's end).
     clearance : (K, V) array

@@ -19,7 +19,7 @@ from quadmpc.sim.run.metrics import compute
 from quadmpc.sim.run.scenarios import Scenario, Waypoints
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.sky.mjcf import bounding_radius
-from quadmpc.sim.sky.world import Obstacle, World
+from quadmpc.sim.sky.world import Obstacle, SkyVehicle, World, held
 from quadmpc.sim.studies.engine import execute
 from quadmpc.sim.studies.spec import RunSpec
 
@@ -97,3 +97,27 @@ def test_a_clear_run_is_ok() -> None:
     assert res.status == "ok" and res.sky.collision is None
     assert compute(res)["collision"] is False
     assert res.t.size == 30 and res.pos.shape[0] == 1500
+
+
+def test_one_vehicle_diverging_ends_every_vehicle_there() -> None:
+    """A vehicle whose command is 2 km away is outside the plant's 1 km box at the first check
+    (the end of the first MPC period): the run ends there for both, and vehicle 0's result
+    names the other vehicle and the cause."""
+    world = World(
+        vehicles=(
+            SkyVehicle("a", "quadrotor", (0.0, 0.0, 1.0), held((1.0, 0.0, 1.0))),
+            SkyVehicle("b", "quadrotor", (0.0, 3.0, 1.0), held((2000.0, 3.0, 1.0))),
+        ),
+        avoid=AvoidConfig(enabled=False),
+    )
+    sc = Scenario(
+        name="far", duration=2.0, r0=(0.0, 0.0, 1.0), reference=held((1.0, 0.0, 1.0)),
+        mpc=MPCConfig(N=20), world=world,
+    )  # fmt: skip
+    res = run(sc, RunSettings())
+    assert res.status == "diverged"
+    assert res.divergence.cause.startswith("vehicle 'b': left the 1000 m box")
+    spm = round(res.mpc_config.ts / res.dt)
+    for r in res.sky.runs:
+        assert r.pos.shape[0] == spm and r.t.size == 1
+    assert res.sky.runs[1].status == "diverged" and res.sky.runs[0].divergence is None
