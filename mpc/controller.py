@@ -32,8 +32,9 @@ step, the soft problem's solution is the hard problem's, with s = 0 (the tiny qu
 zero gradient at s = 0, so it does not change that condition). When the rows cannot all hold
 (the vehicle is already inside an inflated obstacle), the solve still succeeds and s_j is
 the least violation the thrust set allows, weighed against the tracking cost. w =
-:data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it); its
-effect on a violation of s metres is a relative 1e-6 s. The rows' normals change each step
+:data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it) and
+PIQP convergent; its effect on a violation of s metres is a relative 0.01 s. The rows'
+normals change each step
 (a_jr' G_j), so the backends are given the new constraint matrix each step; with
 ``position_rows = 0`` none of this exists and the QP is the paper's, bit for bit.
 """
@@ -98,8 +99,14 @@ def _pick_solver(constraint: str, solver: str | None) -> str:
     return "piqp" if solver is None else solver
 
 
-SLACK_QUADRATIC = 1e-6
-"""The slacks' quadratic weight w relative to the penalty (w = 1e-6 penalty per m^2)."""
+SLACK_QUADRATIC = 1e-2
+"""The slacks' quadratic weight w relative to the penalty (w = 0.01 penalty per m^2).
+
+It keeps the Hessian positive definite (DAQP factors it) and the interior-point solvers
+convergent: on bench/bench_avoid.py's closed loops (960 steps with rows, PIQP) 1e-6 left 5
+steps at PIQP's iteration limit (250), 1e-2 none (at most 80 iterations). It does not touch
+exactness (its gradient is zero at s = 0) and weighs a violation of s metres differently
+by a relative 0.01 s (1e-5 for a millimetre)."""
 POSITION_ROWS_MAX = 64
 """Largest number of position rows per prediction step."""
 PENALTY_RANGE = (0.0, 1e8)

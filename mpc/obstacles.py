@@ -215,13 +215,17 @@ def _sign(x: np.ndarray) -> np.ndarray:
 
 
 def _box_nearest(h: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest surface points and normals of boxes of half extents h ((3,) or one row per
+    point, (k, 3)) to the points q (k, 3), all in the box's frame."""
+    h = np.broadcast_to(h, q.shape)
     d = np.abs(q) - h
     out = d.max(axis=1) > 0.0
     s = np.empty_like(q)
     n = np.zeros_like(q)
     # outside: the clamped point; the normal points from it to q
     qo = q[out]
-    so = np.clip(qo, -h, h)
+    ho = h[out]
+    so = np.clip(qo, -ho, ho)
     diff = qo - so
     s[out] = so
     n[out] = diff / np.linalg.norm(diff, axis=1, keepdims=True)
@@ -232,7 +236,7 @@ def _box_nearest(h: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rows = np.arange(qi.shape[0])
     sg = _sign(qi[rows, axis])
     si = qi.copy()
-    si[rows, axis] = sg * h[axis]
+    si[rows, axis] = sg * h[ins][rows, axis]
     ni = np.zeros_like(qi)
     ni[rows, axis] = sg
     s[ins] = si
@@ -241,8 +245,12 @@ def _box_nearest(h: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cylinder_nearest(
-    radius: float, half_height: float, q: np.ndarray
+    radius: float | np.ndarray, half_height: float | np.ndarray, q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest surface points and normals of cylinders (radius and half height: numbers or
+    one per point, (k,)) to the points q (k, 3), all in the cylinder's frame."""
+    radius = np.broadcast_to(np.asarray(radius, dtype=float), q.shape[:1])
+    half_height = np.broadcast_to(np.asarray(half_height, dtype=float), q.shape[:1])
     r = np.hypot(q[:, 0], q[:, 1])
     u = np.zeros((q.shape[0], 2))
     big = r > 0.0
@@ -264,12 +272,63 @@ def _cylinder_nearest(
     ins = ~out
     side = ins & (dr >= dz)
     cap = ins & ~side
-    s[side] = np.column_stack([radius * u[side], q[side, 2]])
+    s[side] = np.column_stack([radius[side, None] * u[side], q[side, 2]])
     n[side] = np.column_stack([u[side], np.zeros(int(side.sum()))])
     sg = _sign(q[cap, 2])
-    s[cap] = np.column_stack([q[cap, :2], sg * half_height])
+    s[cap] = np.column_stack([q[cap, :2], sg * half_height[cap]])
     n[cap] = np.column_stack([np.zeros((int(cap.sum()), 2)), sg])
     return s, n
+
+
+def _nearest_many(shapes: Sequence[Shape], p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`nearest_surface` of every shape at every point, (m, n, 3) each, computed per
+    kind of shape at once (one pass of numpy for all cylinders, all boxes, all spheres)."""
+    m, n_pts = len(shapes), p.shape[0]
+    surf = np.empty((m, n_pts, 3))
+    norm = np.empty((m, n_pts, 3))
+    kinds: dict[type, list[int]] = {}
+    for i, shape in enumerate(shapes):
+        if not isinstance(shape, Box | Cylinder | Sphere):
+            raise TypeError(f"shape must be a Box, Cylinder or Sphere, got {type(shape).__name__}")
+        kinds.setdefault(type(shape), []).append(i)
+    for kind, idx in kinds.items():
+        group = [shapes[i] for i in idx]
+        C = np.array([g.center for g in group], dtype=float)  # (g, 3)
+        d = p[None, :, :] - C[:, None, :]  # (g, n, 3)
+        if kind is Sphere:
+            rad = np.array([g.radius for g in group], dtype=float)
+            r = np.linalg.norm(d, axis=2)
+            nn = np.empty_like(d)
+            big = r > 0.0
+            nn[big] = d[big] / r[big][:, None]
+            nn[~big] = (0.0, 0.0, 1.0)
+            surf[idx] = C[:, None, :] + rad[:, None, None] * nn
+            norm[idx] = nn
+            continue
+        Rm = np.array([g.rotation for g in group], dtype=float).reshape(-1, 3, 3)
+        q = np.matmul(d, Rm).reshape(-1, 3)  # (p - c) R, per shape
+        if kind is Box:
+            h = np.repeat(np.array([g.half_size for g in group], dtype=float), n_pts, axis=0)
+            s_l, n_l = _box_nearest(h, q)
+        else:
+            rad = np.repeat(np.array([g.radius for g in group], dtype=float), n_pts)
+            hh = np.repeat(np.array([g.half_height for g in group], dtype=float), n_pts)
+            s_l, n_l = _cylinder_nearest(rad, hh, q)
+        s_l = s_l.reshape(len(idx), n_pts, 3)
+        n_l = n_l.reshape(len(idx), n_pts, 3)
+        Rt = Rm.transpose(0, 2, 1)
+        surf[idx] = np.matmul(s_l, Rt) + C[:, None, :]
+        norm[idx] = np.matmul(n_l, Rt)
+    return surf, norm
+
+
+def _bounding_radius(shape: Shape) -> float:
+    """The radius of the smallest sphere about the shape's centre that holds it [m]."""
+    if isinstance(shape, Sphere):
+        return float(shape.radius)
+    if isinstance(shape, Box):
+        return float(np.linalg.norm(shape.half_size))
+    return math.hypot(shape.radius, shape.half_height)
 
 
 def _check_rows(rows: int) -> None:
@@ -308,7 +367,8 @@ def obstacle_halfspaces(
         first) are constrained.
     reach : float
         Only shapes whose signed distance from points[j] is at most ``reach`` [m] get a row
-        (infinite: every shape, up to ``rows``).
+        (infinite: every shape, up to ``rows``). A finite reach also saves time: shapes whose
+        bounding sphere is farther than ``reach`` from every point are not looked at.
 
     Returns
     -------
@@ -326,13 +386,16 @@ def obstacle_halfspaces(
     b = np.full((n_pts, rows), FREE)
     if rows == 0 or not shapes or n_pts == 0:
         return A, b
-    m = len(shapes)
-    dist = np.empty((m, n_pts))
-    surf = np.empty((m, n_pts, 3))
-    norm = np.empty((m, n_pts, 3))
-    for i, shape in enumerate(shapes):
-        dist[i] = signed_distance(shape, p)
-        surf[i], norm[i] = nearest_surface(shape, p)
+    if math.isfinite(reach):  # drop shapes whose bounding sphere is beyond reach of every point
+        centres = np.array([sh.center for sh in shapes], dtype=float)
+        bound = np.array([_bounding_radius(sh) for sh in shapes])
+        gap = np.linalg.norm(p[None, :, :] - centres[:, None, :], axis=2).min(axis=1) - bound
+        shapes = [sh for sh, g in zip(shapes, gap, strict=True) if g <= reach]
+        if not shapes:
+            return A, b
+    surf, norm = _nearest_many(shapes, p)
+    # p = s + sd n inside and outside (nearest_surface), so sd = n . (p - s)
+    dist = (norm * (p[None, :, :] - surf)).sum(axis=2)
     order = np.argsort(dist, axis=0, kind="stable")[:rows]  # (k, N): nearest shapes per step
     k = order.shape[0]
     steps = np.arange(n_pts)

@@ -90,7 +90,7 @@ def reference(cfg, x, x_prev, u_prev, r, rows=None, penalty=None):
             cons.append(s >= 0)
             cost += penalty * cp.sum(s) + 0.5 * SLACK_QUADRATIC * penalty * cp.sum_squares(s)
         prob = cp.Problem(cp.Minimize(cost), cons)
-        prob.solve(solver=cp.SCS, eps_abs=1e-10, eps_rel=1e-10, max_iters=200_000)
+        prob.solve(solver=cp.SCS, eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
         assert prob.status == cp.OPTIMAL, prob.status
         sv = s.value if soft else np.zeros(N)
         return du.value.reshape(M, 3), sv, y.value.reshape(N, 3)

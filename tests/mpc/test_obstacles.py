@@ -391,3 +391,35 @@ def test_bvc_rows_nearest_neighbours_and_padding():
         separation_halfspaces(own, [far], 1.0, rows=1, right_hand_deg=90.0)
     with pytest.raises(ValueError, match="scale"):
         separation_halfspaces(own, [far], 1.0, rows=1, scale=(1.0, 0.0, 1.0))
+
+
+def test_many_mixed_shapes_give_the_rows_built_shape_by_shape():
+    """obstacle_halfspaces over a field of mixed, rotated shapes (each kind computed at once)
+    against rows written out from nearest_surface and signed_distance, one shape at a time:
+    the nearest `rows` shapes within reach, nearest first."""
+    rng = np.random.default_rng(21)
+    shapes = []
+    for i in range(30):
+        c = tuple(rng.uniform(-4, 4, 3))
+        if i % 3 == 0:
+            shapes.append(
+                Cylinder(c, float(rng.uniform(0.1, 0.5)), float(rng.uniform(0.2, 2)), _rot(i))
+            )
+        elif i % 3 == 1:
+            shapes.append(Box(c, tuple(rng.uniform(0.1, 0.8, 3)), _rot(i)))
+        else:
+            shapes.append(Sphere(c, float(rng.uniform(0.1, 0.6))))
+    p = rng.uniform(-4, 4, size=(25, 3))
+    inflate, rows, reach = 0.2, 5, 1.5
+    A, b = obstacle_halfspaces(shapes, p, inflate, rows, reach=reach)
+    for j in range(p.shape[0]):
+        sd = np.array([signed_distance(s, p[j : j + 1])[0] for s in shapes])
+        order = [i for i in np.argsort(sd, kind="stable") if sd[i] <= reach][:rows]
+        for r in range(rows):
+            if r < len(order):
+                s, n = nearest_surface(shapes[order[r]], p[j : j + 1])
+                np.testing.assert_allclose(A[j, r], -n[0], atol=1e-12)
+                assert b[j, r] == pytest.approx(-(n[0] @ s[0] + inflate), abs=1e-12)
+            else:
+                assert np.all(A[j, r] == 0.0) and b[j, r] == FREE
+    assert np.any(b < FREE) and np.any(b == FREE)  # both used and padded rows were checked
