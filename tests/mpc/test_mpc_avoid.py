@@ -296,3 +296,45 @@ def test_bad_rows_and_settings_are_refused():
     A[3, 0, 0] = np.nan
     res = mpc.step(HOVER, HOVER[0::2], (A, b))
     assert not res.ok and res.status == "non_finite_input"
+
+
+def test_eight_vehicles_swap_through_their_buffered_voronoi_cells():
+    """Eight double integrators on a circle fly to the antipodes, each MPC with the buffered
+    Voronoi cells of its neighbours' previous plans (every vehicle knows every other's plan of
+    the last sample) and the right-hand rule: every one arrives, and at every sample every pair
+    is at least the separation apart (the cells' guarantee, with the plans kept to their
+    rows). Without the turn (right_hand_deg = 0) this swap was seen to stop short at the
+    centre for more than 50 s."""
+    from quadmpc.mpc.obstacles import separation_halfspaces
+
+    cfg = MPCConfig(N=40)
+    ts, n_veh, d, rows = cfg.ts, 8, 0.6, 4
+    Ad = np.kron(np.eye(3), np.array([[1.0, ts], [0.0, 1.0]]))
+    Bd = np.kron(np.eye(3), np.array([[ts * ts / 2.0], [ts]]))
+    ang = 2 * np.pi * np.arange(n_veh) / n_veh
+    starts = np.column_stack([2 * np.cos(ang), 2 * np.sin(ang), np.ones(n_veh)])
+    goals = starts * [-1.0, -1.0, 1.0]
+    mpcs = [MPC(cfg, solver="daqp", position_rows=rows) for _ in range(n_veh)]
+    xs = [np.array([s[0], 0.0, s[1], 0.0, s[2], 0.0]) for s in starts]
+    plans = [np.tile(s, (cfg.N, 1)) for s in starts]
+    closest, arrived = np.inf, None
+    for k in range(800):  # 40 s
+        results = []
+        for i in range(n_veh):
+            others = [plans[j] for j in range(n_veh) if j != i]
+            cell = separation_halfspaces(plans[i], others, d, rows, right_hand_deg=10.0)
+            res = mpcs[i].step(xs[i], goals[i], cell)
+            assert res.ok and res.slack <= 1e-6
+            assert row_violation(cell, res.y_pred).max() <= 1e-6
+            results.append(res)
+        for i, res in enumerate(results):
+            xs[i] = Ad @ xs[i] + Bd @ res.u
+            plans[i] = np.vstack([res.y_pred[1:], res.y_pred[-1:]])
+        pos = np.array([x[0::2] for x in xs])
+        gaps = np.linalg.norm(pos[:, None] - pos[None], axis=2) + 1e9 * np.eye(n_veh)
+        closest = min(closest, gaps.min())
+        if np.linalg.norm(pos - goals, axis=1).max() < 0.2:
+            arrived = (k + 1) * ts
+            break
+    assert closest >= d - 1e-5  # (each plan keeps its rows to the solver's 1e-6)
+    assert arrived is not None and arrived < 40.0
