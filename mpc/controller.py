@@ -34,9 +34,9 @@ zero gradient at s = 0, so it does not change that condition). When the rows can
 the least violation the thrust set allows, weighed against the tracking cost. w =
 :data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it) and
 PIQP convergent; its effect on a violation of s metres is a relative 0.01 s. The rows'
-normals change each step
-(a_jr' G_j), so the backends are given the new constraint matrix each step; with
-``position_rows = 0`` none of this exists and the QP is the paper's, bit for bit.
+normals change each step (a_jr' G_j), so the backends are given the new constraint matrix
+each step; with ``position_rows = 0`` none of this exists and the QP is the paper's, bit for
+bit.
 """
 
 from __future__ import annotations
