@@ -414,7 +414,7 @@ def obstacle_halfspaces(
 def separation_halfspaces(
     own: np.ndarray,
     others: Sequence[np.ndarray],
-    distance: float,
+    distance: float | Sequence[float],
     rows: int,
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
     right_hand_deg: float = 0.0,
@@ -433,11 +433,11 @@ def separation_halfspaces(
     each other on their right. A scale such as (1, 1, 2) makes the kept set an ellipsoid
     taller than wide (room below and above for downwash).
 
-    The ``rows`` neighbours nearest own[j] (scaled distance) are constrained at step j; a pair
-    is guaranteed only where both vehicles constrain each other (each is among the other's
-    nearest ``rows``). Neighbours with a non-finite position at a step are skipped; a
-    neighbour at exactly the same point gets the normal +x (turned), which cannot separate
-    the pair (no plane can), so the slack of the MPC takes it.
+    The ``rows`` neighbours nearest own[j] (scaled distance less the pair's ``distance``) are
+    constrained at step j; a pair is guaranteed only where both vehicles constrain each other
+    (each is among the other's nearest ``rows``). Neighbours with a non-finite position at a
+    step are skipped; a neighbour at exactly the same point gets the normal +x (turned),
+    which cannot separate the pair (no plane can), so the slack of the MPC takes it.
 
     Parameters
     ----------
@@ -445,10 +445,13 @@ def separation_halfspaces(
         This vehicle's plan for steps 1..N [m].
     others : sequence of (N, 3) arrays
         The other vehicles' plans for the same steps [m].
-    distance : float
-        The smallest scaled centre distance to keep [m], > 0.
+    distance : float or sequence of floats
+        The smallest scaled centre distance to keep [m], > 0: one for every neighbour, or one
+        per neighbour (the pair's, e.g. the sum of the two bounding radii and a margin; both
+        vehicles of a pair must use the same).
     rows : int
-        Rows per step (nearest neighbours).
+        Rows per step: the neighbours nearest own[j] (by scaled distance less the pair's
+        ``distance``, nearest first).
     scale : (3,) floats
         Per-axis scale of the kept ellipsoid, each > 0.
     right_hand_deg : float
@@ -463,8 +466,13 @@ def separation_halfspaces(
     """
     y = _points(own)
     _check_rows(rows)
-    if not (math.isfinite(distance) and distance > 0.0):
-        raise ValueError(f"distance must be a finite number > 0, got {distance!r}")
+    dists = np.asarray(distance, dtype=float)
+    if dists.ndim == 0:
+        dists = np.full(len(others), float(dists))
+    if dists.shape != (len(others),) or not np.all(np.isfinite(dists)) or np.any(dists <= 0.0):
+        raise ValueError(
+            f"distance must be a finite number > 0 (or one per other plan), got {distance!r}"
+        )
     sc = np.asarray(scale, dtype=float)
     if sc.shape != (3,) or not np.all(np.isfinite(sc)) or np.any(sc <= 0.0):
         raise ValueError(f"scale must be 3 finite numbers > 0, got {scale!r}")
@@ -496,8 +504,8 @@ def separation_halfspaces(
         e[..., 0] = c * ex - s * ey
         e[..., 1] = s * ex + c * ey
     mid = 0.5 * (w + np.where(valid[..., None], wo, 0.0))  # (K, N, 3)
-    bound = np.einsum("knj,knj->kn", e, mid) - 0.5 * distance
-    order = np.argsort(dist, axis=0, kind="stable")[:rows]  # (k, N)
+    bound = np.einsum("knj,knj->kn", e, mid) - 0.5 * dists[:, None]
+    order = np.argsort(dist - dists[:, None], axis=0, kind="stable")[:rows]  # (k, N)
     steps = np.arange(n_pts)
     for r in range(order.shape[0]):
         idx = order[r]

@@ -423,3 +423,19 @@ def test_many_mixed_shapes_give_the_rows_built_shape_by_shape():
             else:
                 assert np.all(A[j, r] == 0.0) and b[j, r] == FREE
     assert np.any(b < FREE) and np.any(b == FREE)  # both used and padded rows were checked
+
+
+def test_bvc_distance_per_neighbour_and_nearest_by_the_gap():
+    """One distance per neighbour (the pair's): each row is pulled back by half its pair's
+    distance, and the nearest rows are those with the least gap (distance apart less the
+    pair's distance)."""
+    own = np.zeros((1, 3))
+    a = np.array([[1.0, 0.0, 0.0]])  # 1.0 apart, keep 0.5: gap 0.5
+    b = np.array([[0.0, 2.5, 0.0]])  # 2.5 apart, keep 2.4: gap 0.1
+    A, bb = separation_halfspaces(own, [a, b], [0.5, 2.4], rows=2)
+    np.testing.assert_allclose(A[0], [[0, 1, 0], [1, 0, 0]], atol=1e-15)
+    np.testing.assert_allclose(bb[0], [1.25 - 1.2, 0.5 - 0.25], atol=1e-15)
+    A1, _ = separation_halfspaces(own, [a, b], [0.5, 2.4], rows=1)
+    np.testing.assert_allclose(A1[0, 0], [0, 1, 0], atol=1e-15)
+    with pytest.raises(ValueError, match="one per other plan"):
+        separation_halfspaces(own, [a, b], [0.5], rows=1)
