@@ -27,7 +27,7 @@ nearest obstacles (the ground among them, :data:`GROUND_BOX`) grown by the vehic
 radius + ``avoid.margin_m``, taken at the vehicle's own shifted plan; and
 ``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et al., RA-L 2017) between the own
 shifted plan and each other's, turned by ``avoid.right_hand_deg`` about z, for the distance
-``avoid.separation_m`` (None: the largest sum of two bounding radii + the margin). Both
+``avoid.separation_m`` (None: the pair's two bounding radii + the margin). Both
 vehicles of a pair build their rows from the same two plans and the same distance, so their two
 half-spaces are one plane (opposite normals, the distance between them). The rows are soft (an
 exact penalty on one slack per step, ``avoid.penalty``); the largest slack is logged. The rows
@@ -252,11 +252,11 @@ def halfspaces(
     plans: list[np.ndarray],
     radii: np.ndarray,
     i: int,
-    distance: float,
     reach: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b;
-    rows on the steps 1 .. ``reach`` only (None: all N)."""
+    rows on the steps 1 .. ``reach`` only (None: all N). Each pair keeps its own distance
+    (:func:`~quadmpc.sim.sky.world.separation` of the two radii)."""
     a = world.avoid
     own = plans[i]
     blocks_A, blocks_b = [], []
@@ -271,8 +271,9 @@ def halfspaces(
     if a.neighbour_rows:
         others = [p for j, p in enumerate(plans) if j != i]
         if others:
+            dist = [separation(a, radii[i], radii[j]) for j in range(len(plans)) if j != i]
             A, b = ob.separation_halfspaces(
-                own, others, distance, a.neighbour_rows, right_hand_deg=a.right_hand_deg
+                own, others, dist, a.neighbour_rows, right_hand_deg=a.right_hand_deg
             )
         else:
             A = np.zeros((own.shape[0], a.neighbour_rows, 3))
@@ -363,10 +364,6 @@ def run_sky(
     mujoco.mj_forward(m, d)
     fleet_v[0].loop.observer = observer
     shapes = world.shapes() + ((GROUND_BOX,) if world.ground else ()) if rows else ()
-    dist = max(
-        (separation(a, radii[i], radii[j]) for i in range(len(vehicles)) for j in range(i)),
-        default=0.0,
-    )
     V = len(vehicles)
     clear: list[list[float]] = []
     collision: Contact | None = None
@@ -397,7 +394,7 @@ def run_sky(
         clear.append([clearance(m, d, sky, i, float(radii[i])) for i in range(V)])
         plans = [shared_plan(f, N) for f in fleet_v] if rows else []
         for i, f in enumerate(fleet_v):
-            hs = halfspaces(world, shapes, plans, radii, i, dist, reach) if rows else None
+            hs = halfspaces(world, shapes, plans, radii, i, reach) if rows else None
             gen: Generator[Any, Any, Any] = f.loop._mpc_step(k, n)
             obs = next(gen)
             try:

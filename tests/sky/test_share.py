@@ -42,18 +42,18 @@ def test_two_vehicles_separating_rows_are_one_plane(right_hand_deg: float) -> No
     world = World(obstacles=(Obstacle("sphere", (0.0, 5.0, 1.0), (0.5,), name="s"),), avoid=avoid)
     rng = np.random.default_rng(3)
     plans = [rng.normal(size=(N, 3)), rng.normal(size=(N, 3)) + 2.0]
-    radii = np.array([0.35, 0.35])
-    dist = 0.8
-    A0, b0 = halfspaces(world, world.shapes(), plans, radii, 0, dist)
-    A1, b1 = halfspaces(world, world.shapes(), plans, radii, 1, dist)
+    radii = np.array([0.35, 0.2])
+    dist = 0.35 + 0.2 + avoid.margin_m  # the pair's: its two radii and the margin
+    A0, b0 = halfspaces(world, world.shapes(), plans, radii, 0)
+    A1, b1 = halfspaces(world, world.shapes(), plans, radii, 1)
     assert A0.shape == (N, 3, 3) and b0.shape == (N, 3)
     a0, a1 = A0[:, 2], A1[:, 2]  # the neighbour rows follow the obstacle rows
     np.testing.assert_allclose(a0, -a1, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(a0, axis=1), 1.0)
     np.testing.assert_allclose(b0[:, 2] + b1[:, 2], -dist, atol=1e-12)  # the gap between them
     # the obstacle rows: the sphere grown by radius + margin is outside each one
-    grown = 0.5 + 0.35 + avoid.margin_m
-    for A, b in ((A0, b0), (A1, b1)):
+    for A, b, r in ((A0, b0, 0.35), (A1, b1, 0.2)):
+        grown = 0.5 + r + avoid.margin_m
         for j in range(N):
             a, bb = A[j, 0], b[j, 0]
             assert a @ np.array([0.0, 5.0, 1.0]) - np.linalg.norm(a) * grown >= bb - 1e-9
