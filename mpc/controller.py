@@ -32,10 +32,11 @@ step, the soft problem's solution is the hard problem's, with s = 0 (the tiny qu
 zero gradient at s = 0, so it does not change that condition). When the rows cannot all hold
 (the vehicle is already inside an inflated obstacle), the solve still succeeds and s_j is
 the least violation the thrust set allows, weighed against the tracking cost. w =
-:data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it); its
-effect on a violation of s metres is a relative 1e-6 s. The rows' normals change each step
-(a_jr' G_j), so the backends are given the new constraint matrix each step; with
-``position_rows = 0`` none of this exists and the QP is the paper's, bit for bit.
+:data:`SLACK_QUADRATIC` x penalty keeps the Hessian positive definite (DAQP factors it) and
+PIQP convergent; its effect on a violation of s metres is a relative 0.01 s. The rows'
+normals change each step (a_jr' G_j), so the backends are given the new constraint matrix
+each step; with ``position_rows = 0`` none of this exists and the QP is the paper's, bit for
+bit.
 """
 
 from __future__ import annotations
@@ -98,15 +99,22 @@ def _pick_solver(constraint: str, solver: str | None) -> str:
     return "piqp" if solver is None else solver
 
 
-SLACK_QUADRATIC = 1e-6
-"""The slacks' quadratic weight w relative to the penalty (w = 1e-6 penalty per m^2)."""
+SLACK_QUADRATIC = 1e-2
+"""The slacks' quadratic weight w relative to the penalty (w = 0.01 penalty per m^2).
+
+It keeps the Hessian positive definite (DAQP factors it) and the interior-point solvers
+convergent: on bench/bench_avoid.py's closed loops (960 steps with rows, PIQP) 1e-6 left 5
+steps at PIQP's iteration limit (250), 1e-2 none (at most 80 iterations). It does not touch
+exactness (its gradient is zero at s = 0) and weighs a violation of s metres differently
+by a relative 0.01 s (1e-5 for a millimetre)."""
 POSITION_ROWS_MAX = 64
 """Largest number of position rows per prediction step."""
 PENALTY_RANGE = (0.0, 1e8)
 """Allowed exact-penalty weights: (0, 1e8]."""
 _UNUSED_BOUND = 1.0
-"""The bound of an unused row (a = 0, b = FREE): -s_j <= 1 never binds (s_j >= 0), and stays
-finite (PIQP zeroes a row whose both bounds are infinite; Clarabel takes finite offsets)."""
+"""The bound of an unused row (a = 0, b = FREE), whose matrix row is all zero (0 <= 1): finite
+(PIQP zeroes a row whose both bounds are infinite, and says so; Clarabel takes finite
+offsets)."""
 
 INPUT_LIMIT = 1e6
 """Largest state or command entry [m, m/s] a step accepts; beyond it (finite, but absurd for a
@@ -333,7 +341,8 @@ class MPC:
         A = np.zeros((k_t + n_pos + N, n), order="F")
         A[:k_t, :n_du] = A_thrust
         steps = np.repeat(np.arange(N), R)
-        A[k_t + np.arange(n_pos), n_du + steps] = -1.0
+        # a used row's slack entry is -1, an unused row is all zero (0 <= 1): set per step
+        self._rows_slack = (k_t + np.arange(n_pos), n_du + steps)
         cone = cones is not None
         A[k_t + n_pos + np.arange(N), n_du + np.arange(N)] = -1.0 if cone else 1.0
         self._rows_A = A
@@ -346,6 +355,7 @@ class MPC:
             b = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.zeros(N)])
             pattern = np.zeros(A.shape, dtype=bool)
             pattern[k_t : k_t + n_pos, :n_du] = True
+            pattern[self._rows_slack] = True
             self._rows_b = b
             self.backend = make_cone_backend(
                 solver, P, A, b, [*cones, ("nonneg", n_pos + N)], pattern=pattern
@@ -354,7 +364,7 @@ class MPC:
             h_l = np.concatenate([lower, np.full(n_pos, -np.inf), np.zeros(N)])
             h_u = np.concatenate([upper, np.full(n_pos, _UNUSED_BOUND), np.full(N, np.inf)])
             self._rows_h_l, self._rows_h_u = h_l, h_u
-            self.backend = make_backend(solver, P, A, h_l, h_u)
+            self.backend = make_backend(solver, P, A, h_l, h_u, moving=True)
 
     def _solve_rows(
         self, c: np.ndarray, cb: np.ndarray, xi: np.ndarray, rows: tuple | None
@@ -370,15 +380,17 @@ class MPC:
             new_A = self._rows_active
             if new_A:
                 A[k_t : k_t + n_pos, :n_du] = 0.0
+                A[self._rows_slack] = 0.0
             bound = _UNUSED_BOUND
             self._rows_active = False
         else:
             a, b = rows
             aG = np.einsum("jra,jam->jrm", a, self._rows_G)
             A[k_t : k_t + n_pos, :n_du] = aG.reshape(n_pos, n_du)
-            free = (b >= FREE) & ~a.any(axis=2)
+            free = ((b >= FREE) & ~a.any(axis=2)).reshape(-1)
+            A[self._rows_slack] = np.where(free, 0.0, -1.0)
             y0 = (self.Phi @ xi).reshape(-1, 3)
-            bound = np.where(free, _UNUSED_BOUND, b - np.einsum("jra,ja->jr", a, y0)).reshape(-1)
+            bound = np.where(free, _UNUSED_BOUND, (b - np.einsum("jra,ja->jr", a, y0)).reshape(-1))
             new_A = True
             self._rows_active = True
         if self.config.constraint == "cone":

@@ -21,15 +21,18 @@ All vehicles solve at the same samples t_k = k Ts. At sample k, vehicle i knows:
   solve, and the others use it at the next sample. Before the first plan (k = 0) a vehicle's
   plan is its position held.
 
-Position rows of the QP (``avoid.enabled``; :mod:`quadmpc.mpc.obstacles`): per prediction step,
-``avoid.obstacle_rows`` tangent half-spaces of the nearest obstacles grown by the vehicle's
-bounding radius + ``avoid.margin_m``, taken at the vehicle's own shifted plan; and
+Position rows of the QP (``avoid.enabled``; :mod:`quadmpc.mpc.obstacles`), on the prediction
+steps 1 .. min(N, :data:`ROW_REACH` M): ``avoid.obstacle_rows`` tangent half-spaces of the
+nearest obstacles (the ground among them, :data:`GROUND_BOX`) grown by the vehicle's bounding
+radius + ``avoid.margin_m``, taken at the vehicle's own shifted plan; and
 ``avoid.neighbour_rows`` buffered Voronoi half-spaces (Zhou et al., RA-L 2017) between the own
-shifted plan and each other's, for the distance ``avoid.separation_m`` (None: the largest sum of
-two bounding radii + the margin), turned by ``avoid.right_hand_deg`` about z. Both vehicles of
-a pair build their rows from the same two plans, so their two half-spaces are one plane
-(opposite normals, the distance between them). The rows are soft (an exact penalty on one slack
-per step, ``avoid.penalty``); the largest slack is logged.
+shifted plan and each other's, turned by ``avoid.right_hand_deg`` about z, for the distance
+``avoid.separation_m`` (None: the pair's two bounding radii + the margin). Both
+vehicles of a pair build their rows from the same two plans and the same distance, so their two
+half-spaces are one plane (opposite normals, the distance between them). The rows are soft (an
+exact penalty on one slack per step, ``avoid.penalty``); the largest slack is logged. The rows
+hold at the prediction samples; the vehicles fly them within their tracking error (millimetres
+in the swaps here).
 
 Contacts: after every physics step the model's contacts (``d.contact[:d.ncon]``) are looked
 at; the first that touches a vehicle geom ends the run there (the arrays up to that step, as a
@@ -61,7 +64,7 @@ from quadmpc.sim.run.model import VehicleParams
 from quadmpc.sim.run.parts import inner_loop_for
 from quadmpc.sim.run.plant import Plant
 from quadmpc.sim.run.result import Divergence, Observer, RunResult
-from quadmpc.sim.run.scenarios import Scenario
+from quadmpc.sim.run.scenarios import MAX_POSITION, Scenario
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.run.validate import Plan, validate
 from quadmpc.sim.run.vehicle_files import DEFAULT_VEHICLE
@@ -72,6 +75,19 @@ from quadmpc.sim.sky.world import SkyVehicle, World, separation
 DISTMAX = 5.0
 """Farthest clearance [m] measured (``mj_geomDistance``'s ``distmax``); beyond it the clearance
 is this value."""
+
+ROW_REACH = 2
+"""The position rows constrain the prediction steps 1 .. min(N, ROW_REACH * M): the M moves
+and as many steps again. Beyond, the plan is the last input held, whose positions drift away
+quadratically; rows there can often be met only with slack, and a plan that carries that slack
+to the neighbours (shared plans) pushes theirs away in turn (measured on the 8-vehicle swap:
+with rows on all 40 steps slacks of 5-19 m and separations down to 0.4 m, with PIQP and DAQP
+answering differently; with 20 of 40 steps slack below 0.2 m and the same 0.868 m from both)."""
+
+GROUND_BOX = ob.Box((0.0, 0.0, -1.0), (2.0 * MAX_POSITION, 2.0 * MAX_POSITION, 1.0))
+"""The ground (z <= 0) as an obstacle of the position rows: a slab whose top is the plane z = 0
+over the whole +-1e6 m a run may reach (:data:`~quadmpc.sim.run.scenarios.MAX_POSITION`), so
+that its row is the plane itself, z >= radius + margin."""
 
 REFUSED = (
     "a run with obstacles or [[vehicles]] flies full mode with the mpc controller and the "
@@ -236,9 +252,11 @@ def halfspaces(
     plans: list[np.ndarray],
     radii: np.ndarray,
     i: int,
-    distance: float,
+    reach: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b."""
+    """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b;
+    rows on the steps 1 .. ``reach`` only (None: all N). Each pair keeps its own distance
+    (:func:`~quadmpc.sim.sky.world.separation` of the two radii)."""
     a = world.avoid
     own = plans[i]
     blocks_A, blocks_b = [], []
@@ -253,15 +271,20 @@ def halfspaces(
     if a.neighbour_rows:
         others = [p for j, p in enumerate(plans) if j != i]
         if others:
+            dist = [separation(a, radii[i], radii[j]) for j in range(len(plans)) if j != i]
             A, b = ob.separation_halfspaces(
-                own, others, distance, a.neighbour_rows, right_hand_deg=a.right_hand_deg
+                own, others, dist, a.neighbour_rows, right_hand_deg=a.right_hand_deg
             )
         else:
             A = np.zeros((own.shape[0], a.neighbour_rows, 3))
             b = np.full((own.shape[0], a.neighbour_rows), ob.FREE)
         blocks_A.append(A)
         blocks_b.append(b)
-    return np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
+    A, b = np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
+    if reach is not None:  # the held-input tail: no rows (ROW_REACH)
+        A[reach:] = 0.0
+        b[reach:] = ob.FREE
+    return A, b
 
 
 def clearance(m: mujoco.MjModel, d: mujoco.MjData, sky: SkyModel, i: int, radius: float) -> float:
@@ -340,17 +363,14 @@ def run_sky(
     spm, ipp, K, dt = spms.pop()
     mujoco.mj_forward(m, d)
     fleet_v[0].loop.observer = observer
-    shapes = world.shapes() if rows else ()
-    dist = max(
-        (separation(a, radii[i], radii[j]) for i in range(len(vehicles)) for j in range(i)),
-        default=0.0,
-    )
+    shapes = world.shapes() + ((GROUND_BOX,) if world.ground else ()) if rows else ()
     V = len(vehicles)
     clear: list[list[float]] = []
     collision: Contact | None = None
     t0 = time.perf_counter()
     n = 0
     N = fleet_v[0].cfg.N
+    reach = min(N, ROW_REACH * fleet_v[0].cfg.M)
     step = mujoco.mj_step
     loops = [f.loop for f in fleet_v]
     io = [f.plant.fast_io() for f in fleet_v]
@@ -374,7 +394,7 @@ def run_sky(
         clear.append([clearance(m, d, sky, i, float(radii[i])) for i in range(V)])
         plans = [shared_plan(f, N) for f in fleet_v] if rows else []
         for i, f in enumerate(fleet_v):
-            hs = halfspaces(world, shapes, plans, radii, i, dist) if rows else None
+            hs = halfspaces(world, shapes, plans, radii, i, reach) if rows else None
             gen: Generator[Any, Any, Any] = f.loop._mpc_step(k, n)
             obs = next(gen)
             try:

@@ -18,7 +18,9 @@ Read from a scenario file's top-level keys (:func:`parse_world`):
   cylinders standing on z = 0, centres uniform in the box ``low``..``high`` (x, y) and radii
   uniform in ``radius``, drawn with ``numpy.random.default_rng(seed)`` and drawn again (at most
   :data:`FIELD_TRIES` times) until none overlaps a start or a goal; ``swap = {count, radius,
-  altitude, model}`` puts ``count`` vehicles on a circle, each flying to its antipode.
+  altitude, model, speed}`` puts ``count`` vehicles on a circle, each flying to its antipode
+  (a goal held from t = 0; with ``speed`` [m/s], a command moving along the diameter at that
+  speed, then held).
 - ``avoid`` -- :class:`~quadmpc.mpc.avoid.AvoidConfig`'s keys.
 
 Without ``vehicles`` or ``world.swap`` the one vehicle is the scenario's own (its
@@ -28,7 +30,7 @@ Every refusal is one :class:`~quadmpc.errors.ConfigError` line naming the key's 
 (``obstacles[2].radius must be in (0, 100] m, got -1``): unknown keys, sizes outside
 (0, :data:`MAX_SIZE`] m, non-finite numbers, an obstacle that (grown by the vehicle's bounding
 radius and the margin) overlaps a start or a goal, a vehicle that starts within the separation of
-another, a start below the ground.
+another, a start or a goal below the ground.
 """
 
 from __future__ import annotations
@@ -51,9 +53,6 @@ from quadmpc.validate import finite_number
 MAX_SIZE = 100.0
 """Largest size [m] of an obstacle, a gate or a field region's side (a radius, a half-extent, a
 height): larger is a unit mistake, not a wall."""
-
-SWAP_SPEED_MAX = 20.0
-"""Fastest straight line of a swap [m/s]."""
 
 MAX_VEHICLES = 64
 """Most vehicles in one world (each flies its own MPC at every sample)."""
@@ -350,8 +349,8 @@ class World:
         """Refuse starts and goals the world cannot have (ConfigError, one line): a part that,
         grown by the vehicle's bounding radius plus ``avoid.margin_m``, overlaps a vehicle's
         start or goal; a vehicle starting within the separation of another (the
-        ``avoid.separation_m``, or the two radii plus the margin); a start whose vehicle would
-        reach below the ground."""
+        ``avoid.separation_m``, or the two radii plus the margin); a start or a goal whose
+        vehicle would reach below the ground."""
         where = _vehicle_paths(vehicles, self.vehicles)
         bad = _overlap(self.parts(), vehicles, radii, self.avoid.margin_m, duration)
         if bad is not None:
@@ -363,12 +362,15 @@ class World:
                 f"{radii[j]:.3g} m + margin {self.avoid.margin_m:g} m",
             )
         for j, v in enumerate(vehicles):
-            if self.ground and v.start[2] < radii[j]:
-                raise _err(
-                    f"{where[j]}.start",
-                    f"z = {v.start[2]:g} m is below the ground plus the vehicle's bounding "
-                    f"radius ({radii[j]:.3g} m)",
-                )
+            if not self.ground:
+                continue
+            for what, p in (("start", v.start), ("goal", v.goal(duration))):
+                if p[2] < radii[j]:
+                    raise _err(
+                        f"{where[j]}.{what}",
+                        f"z = {p[2]:g} m is below the ground plus the vehicle's bounding "
+                        f"radius ({radii[j]:.3g} m)",
+                    )
         for a in range(len(vehicles)):
             for b in range(a):
                 sep = separation(self.avoid, radii[a], radii[b])
@@ -555,7 +557,7 @@ def _vehicle(
 def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
     """``count`` vehicles on a circle of ``radius`` at ``altitude``, each flying to its
     antipode: vehicle i at angle 2 pi i / count, its reference the straight line to the antipode
-    at ``speed`` [m/s] (default 1; 0: the goal held from t = 0, a step)."""
+    at ``speed`` [m/s] when given, else the goal held from t = 0 (a step)."""
     t = _table("world.swap", t, _SWAP_KEYS)
     for k in ("count", "radius"):
         if k not in t:
@@ -568,18 +570,20 @@ def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
     model = t.get("model", default_model)
     if not isinstance(model, str) or not model:
         raise _err("world.swap.model", f"must be a vehicle name or an MJCF file, got {model!r}")
-    speed = finite_number("world.swap.speed", t.get("speed", 1.0), "m/s")
-    if not 0.0 <= speed <= SWAP_SPEED_MAX:
-        raise _err("world.swap.speed", f"must be in [0, {SWAP_SPEED_MAX:g}] m/s, got {speed}")
+    speed = None
+    if "speed" in t:
+        speed = finite_number("world.swap.speed", t["speed"], "m/s")
+        if not 0.0 < speed <= MAX_SIZE:
+            raise _err("world.swap.speed", f"must be in (0, {MAX_SIZE:g}] m/s, got {t['speed']!r}")
     out = []
     for i in range(n):
         a = 2.0 * math.pi * i / n
         x, y = r * math.cos(a), r * math.sin(a)
-        if speed > 0.0:
-            ref: Reference = Waypoints(((0.0, (x, y, alt)), (2.0 * r / speed, (-x, -y, alt))))
-        else:
-            ref = held((-x, -y, alt))
-        out.append(SkyVehicle(f"v{i}", model, (x, y, alt), ref))
+        start, goal = (x, y, alt), (-x, -y, alt)
+        ref: Reference = held(goal)
+        if speed is not None:  # along the diameter at that speed, then held
+            ref = Waypoints(((0.0, start), (2.0 * r / speed, goal)))
+        out.append(SkyVehicle(f"v{i}", model, start, ref))
     return tuple(out)
 
 
