@@ -98,9 +98,11 @@ class AvoidConfig:
     vertical_scale : float
         The separation as an ellipsoid stretched this many times along z, in [1, 10]: two
         vehicles one above the other keep vertical_scale x the separation, for the rotor
-        downwash a vehicle beneath meets. The default 2.5 is the Crazyswarm's ellipsoid
-        (radii 0.12, 0.12, 0.3 m: Preiss, Hoenig, Sukhatme and Ayanian, ICRA 2017); 1 is a
-        sphere. The downwash force itself is not simulated.
+        downwash a vehicle beneath meets. 2.5 is the Crazyswarm's ellipsoid (radii 0.12,
+        0.12, 0.3 m: Preiss, Hoenig, Sukhatme and Ayanian, ICRA 2017); the default 1 is a
+        sphere (with 2.5, an 8-vehicle swap to held goals needed 1.6 m of slack; on the 1 m/s
+        lines of ``swap4`` / ``swap8`` both fly without). The downwash force itself is not
+        simulated.
     """
 
     enabled: bool = declare(True, doc="obstacle and separation rows in the MPC's QP", kind="bool")
@@ -130,7 +132,7 @@ class AvoidConfig:
     )
 
     vertical_scale: float = declare(
-        2.5,
+        1.0,
         doc="vertical stretch of the separation ellipsoid (downwash; Crazyswarm: 0.3 / 0.12)",
         range="[1, 10]",
     )

@@ -273,7 +273,12 @@ def halfspaces(
         if others:
             dist = [separation(a, radii[i], radii[j]) for j in range(len(plans)) if j != i]
             A, b = ob.separation_halfspaces(
-                own, others, dist, a.neighbour_rows, right_hand_deg=a.right_hand_deg
+                own,
+                others,
+                dist,
+                a.neighbour_rows,
+                scale=(1.0, 1.0, a.vertical_scale),
+                right_hand_deg=a.right_hand_deg,
             )
         else:
             A = np.zeros((own.shape[0], a.neighbour_rows, 3))
