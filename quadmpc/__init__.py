@@ -8,6 +8,8 @@ The public API is what ``__all__`` lists; everything else (``quadmpc.mpc``, ``qu
   names; returns a :class:`Result` (metrics, time series, status, files).
 - :func:`study`: a study (a built-in name, a study file or a dict in its shape); returns a
   :class:`StudyResult` (the table of runs).
+- :func:`tune`: a tuning (a tune file or a dict in its shape: Optuna searches a space of
+  settings, the trials run on the study engines); returns a :class:`TuneResult`.
 - :class:`ConfigError`: what bad input raises; its message is one line naming the parameter and
   its allowed range (the line ``quadmpc`` prints before exiting with code 2).
 
@@ -24,11 +26,11 @@ from typing import TYPE_CHECKING, Any
 from quadmpc.errors import ConfigError
 
 if TYPE_CHECKING:
-    from quadmpc._api import Result, StudyResult, run, study
+    from quadmpc._api import Result, StudyResult, TuneResult, run, study, tune
 
-__all__ = ["ConfigError", "Result", "StudyResult", "run", "study"]
+__all__ = ["ConfigError", "Result", "StudyResult", "TuneResult", "run", "study", "tune"]
 
-_LAZY = {"Result", "StudyResult", "run", "study"}
+_LAZY = {"Result", "StudyResult", "TuneResult", "run", "study", "tune"}
 
 
 def __getattr__(name: str) -> Any:

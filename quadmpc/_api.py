@@ -607,3 +607,110 @@ def study(
             c for c in table.column_names if c.split("[", 1)[0] in set(st.grid) | set(st.random)
         ),
     )
+
+
+# ------------------------------------------------------------------ tunings
+@dataclass(frozen=True)
+class TuneResult:
+    """A finished tuning: where its files are and its best trial.
+
+    Attributes
+    ----------
+    name : str
+        The tuning's name (its folder's).
+    folder : Path
+        ``<out>/<name>/``: tune.db, trials.csv, best.toml, report.md, result.json, figures/.
+    trials, ran, failed, pruned : int
+        Trials in the tuning (trial 0 the file's own configuration), run now, failed, pruned.
+    best : dict or None
+        The best trial (result.json's ``best``: number, params, values, ...); None when no
+        complete trial meets the constraints.
+    result : dict
+        result.json: the best and the paper's trial, the gain, the held-out re-flight.
+    """
+
+    name: str
+    folder: Path
+    trials: int
+    ran: int
+    failed: int
+    pruned: int
+    best: dict[str, Any] | None
+    result: dict[str, Any]
+    wall_s: float = field(default=math.nan)
+    workers: int = 1
+
+    def __repr__(self) -> str:
+        return f"<quadmpc.TuneResult {self.name}: {self.trials} trials, {self.failed} failed>"
+
+
+def tune(
+    tune: Any,
+    out: Path | str = "results",
+    *,
+    engine: str = "local",
+    jobs: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    storage: str | None = None,
+    trials: int | None = None,
+    stream: Any = None,
+) -> TuneResult:
+    """Carry out a tuning (a tune file, or a dict in its shape) as ``quadmpc tune`` does.
+
+    Parameters
+    ----------
+    tune : str, Path or dict
+        A tune file (docs/tune.md), or a dict in its shape (relative paths from the working
+        folder).
+    out : path
+        Write ``out/<name>/`` (as ``--out``).
+    engine, jobs, address, resume, storage, trials
+        ``quadmpc tune``'s options of the same names.
+
+    Raises
+    ------
+    ConfigError
+        Bad input (the tune file, a space value that cannot run, an option out of range),
+        before any trial. A trial that fails is a FAIL trial, not an exception.
+    """
+    import json
+
+    # imported on use, for import cost: optuna, pyarrow, mujoco
+    from quadmpc.sim.studies import tuner, tuning
+
+    try:
+        if isinstance(tune, Mapping):
+            tn = tuning.parse(dict(tune), "tune table", Path.cwd())
+        elif isinstance(tune, str | Path):
+            tn = tuning.read(Path(tune))
+        else:
+            raise ConfigError(
+                f"tune must be a tune file or a dict in its shape, got {type(tune).__name__}"
+            )
+        res = tuner.run(
+            tn,
+            Path(out),
+            engine=engine,
+            jobs=jobs,
+            address=address,
+            resume=resume,
+            storage=storage,
+            trials=trials,
+            stream=stream,
+        )
+    except QuadmpcError as exc:
+        raise _as_config_error(exc) from None
+    result = json.loads((res.folder / "result.json").read_text(encoding="utf-8"))
+    return TuneResult(
+        name=tn.name,
+        folder=res.folder,
+        trials=res.trials,
+        ran=res.ran,
+        failed=res.failed,
+        pruned=res.pruned,
+        best=result.get("best"),
+        result=result,
+        wall_s=res.wall_s,
+        workers=res.workers,
+    )

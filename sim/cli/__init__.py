@@ -11,7 +11,7 @@ ends there with status "error", its files are written up to then, and one line n
 exception, file and line); 130 interrupted, 143 terminated (also how ``--serve`` and ``view
 --serve`` end on Ctrl-C / SIGTERM, with their files complete).
 
-The commands are one module each (:mod:`.run`, :mod:`.study`, :mod:`.reproduce`, :mod:`.view`,
+The commands are one module each (:mod:`.run`, :mod:`.study`, :mod:`.tune`, :mod:`.reproduce`, :mod:`.view`,
 :mod:`.vehicle`, :mod:`.listing`, :mod:`.codegen`), each with its ``add_parser``; what they
 share is in :mod:`._common`. This module assembles the parser and holds :func:`main` (the
 entry point).
@@ -28,7 +28,7 @@ import warnings
 from typing import Any, NoReturn
 
 from quadmpc.errors import OutputError, QuadmpcError, SimulationError, Terminated
-from quadmpc.sim.cli import codegen, listing, reproduce, run, study, vehicle, view
+from quadmpc.sim.cli import codegen, listing, reproduce, run, study, tune, vehicle, view
 from quadmpc.sim.cli._common import CONTROLLER_FAILED, DIVERGED, Parser
 from quadmpc.sim.run import jit
 
@@ -45,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
 
     ap.add_argument("--version", action="version", version=f"quadmpc {version('quadmpc')}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in (listing, vehicle, run, reproduce, study, view, codegen):
+    for command in (listing, vehicle, run, reproduce, study, tune, view, codegen):
         command.add_parser(sub)
     return ap
 
@@ -202,6 +202,8 @@ def _main(args: argparse.Namespace) -> int:
             return view.cmd_view(args)
         if args.command == "study":
             return study.cmd_study(args)
+        if args.command == "tune":
+            return tune.cmd_tune(args)
         if args.command == "codegen":
             return codegen.cmd_codegen(args)
         return reproduce.cmd_reproduce(args)
