@@ -11,8 +11,8 @@ ends there with status "error", its files are written up to then, and one line n
 exception, file and line); 130 interrupted, 143 terminated (also how ``--serve`` and ``view
 --serve`` end on Ctrl-C / SIGTERM, with their files complete).
 
-The commands are one module each (:mod:`.run`, :mod:`.study`, :mod:`.tune`, :mod:`.reproduce`, :mod:`.view`,
-:mod:`.vehicle`, :mod:`.listing`, :mod:`.codegen`), each with its ``add_parser``; what they
+The commands are one module each (:mod:`.run`, :mod:`.study`, :mod:`.tune`, :mod:`.reproduce`,
+:mod:`.view`, :mod:`.vehicle`, :mod:`.listing`, :mod:`.codegen`), each with its ``add_parser``; what they
 share is in :mod:`._common`. This module assembles the parser and holds :func:`main` (the
 entry point).
 """
