@@ -12,9 +12,9 @@ exception, file and line); 130 interrupted, 143 terminated (also how ``--serve``
 --serve`` end on Ctrl-C / SIGTERM, with their files complete).
 
 The commands are one module each (:mod:`.run`, :mod:`.study`, :mod:`.tune`, :mod:`.reproduce`,
-:mod:`.view`, :mod:`.vehicle`, :mod:`.listing`, :mod:`.codegen`), each with its ``add_parser``; what they
-share is in :mod:`._common`. This module assembles the parser and holds :func:`main` (the
-entry point).
+:mod:`.view`, :mod:`.vehicle`, :mod:`.listing`, :mod:`.codegen`), each with its
+``add_parser``; what they share is in :mod:`._common`. This module assembles the parser and
+holds :func:`main` (the entry point).
 """
 
 from __future__ import annotations
