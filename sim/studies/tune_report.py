@@ -28,9 +28,15 @@ def _optuna() -> Any:
     return _optuna()
 
 
+def result_of(t: Any) -> dict[str, Any]:
+    """A told trial's result (its seeds' runs, constraints, error, MPC period); {} for one
+    that was not told (abandoned, interrupted)."""
+    return t.user_attrs.get("result") or {}
+
+
 def feasible(t: Any) -> bool:
     """Whether a trial's constraints all hold (<= 0; no constraints: true)."""
-    c = t.user_attrs.get("constraints") or []
+    c = result_of(t).get("constraints") or []
     return all(v is not None and v <= 0 for v in c)
 
 
@@ -80,7 +86,7 @@ def trials_csv(tune: Tune, trials: list[Any]) -> str:
     seeds = list(tune.seeds) or [None]
     metrics: list[str] = []
     for t in trials:
-        for r in t.user_attrs.get("runs", []):
+        for r in result_of(t).get("runs", []):
             metrics.extend(k for k in r if k not in ("seed", "status", "error"))
     metrics = list(dict.fromkeys(metrics))
     head = ["number", "state", "batch", "paper", *names, *tune.objective.names]
@@ -96,9 +102,13 @@ def trials_csv(tune: Tune, trials: list[Any]) -> str:
         values = t.values if t.values is not None else [None] * len(tune.objective.names)
         row = [t.number, t.state.name, t.user_attrs.get("batch"), bool(t.user_attrs.get("paper"))]
         row += [t.params.get(n) for n in names] + list(values)
-        cons = t.user_attrs.get("constraints") or [None] * len(tune.objective.constraints)
-        row += [*cons, feasible(t) if t.values is not None else "", t.user_attrs.get("error", "")]
-        runs = {r.get("seed"): r for r in t.user_attrs.get("runs", [])}
+        cons = result_of(t).get("constraints") or [None] * len(tune.objective.constraints)
+        row += [
+            *cons,
+            feasible(t) if t.values is not None else "",
+            result_of(t).get("error") or t.user_attrs.get("error", ""),
+        ]
+        runs = {r.get("seed"): r for r in result_of(t).get("runs", [])}
         for s in seeds:
             r = runs.get(s, {})
             row += [r.get("status", "")] + [r.get(m) for m in metrics]
@@ -172,8 +182,8 @@ def write(
     from quadmpc.sim.studies.tuner import _counted
 
     optuna = _optuna()
-    trials = _counted(study, tune)
-    write_file_atomically(folder / "trials.csv", trials_csv(tune, trials))
+    trials = _counted(study, tune)  # the abandoned ones are in trials.csv only
+    write_file_atomically(folder / "trials.csv", trials_csv(tune, study.get_trials(deepcopy=False)))
     paper = next((t for t in trials if t.user_attrs.get("paper")), None)
     best = best_trial(tune, trials)
     states = {s.name: sum(t.state == s for t in trials) for s in optuna.trial.TrialState}
@@ -187,7 +197,7 @@ def write(
     }
 
     def summary(t: Any) -> dict[str, Any]:
-        runs = t.user_attrs.get("runs", [])
+        runs = result_of(t).get("runs", [])
         return {
             "number": t.number,
             "params": dict(t.params),
@@ -308,7 +318,7 @@ def _markdown(
     head = ["trial", *names, *vnames, "QP p99 max [us]", "feasible"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in done[:10]:
-        runs = t.user_attrs.get("runs", [])
+        runs = result_of(t).get("runs", [])
         cells = [str(t.number) + (" (paper)" if t.user_attrs.get("paper") else "")]
         cells += [_fmt(t.params.get(n)) for n in names] + [_fmt(v) for v in t.values]
         cells += [_fmt(_max(runs, "qp_p99_us")), "yes" if feasible(t) else "no"]
@@ -340,15 +350,20 @@ def _markdown(
             + ")",
             "",
             f"| configuration | {vnames[0]} (training) | {vnames[0]} (held-out) | "
-            "rms_error_settled_m (held-out) | QP p99 max [us] (held-out) |",
-            "|---|---|---|---|---|",
+            + ("" if vnames[0] == "rms_error_settled_m" else "rms_error_settled_m (held-out) | ")
+            + "QP p99 max [us] (held-out) |",
+            "|---|---|---|---|" + ("" if vnames[0] == "rms_error_settled_m" else "---|"),
         ]
         for who, t in (("best", best), ("paper", paper)):
             v = h[who]["values"]
+            rms = (
+                ""
+                if vnames[0] == "rms_error_settled_m"
+                else f" {_fmt(h[who]['rms_error_settled_m'])} |"
+            )
             lines.append(
                 f"| {who} (trial {t.number}) | {_fmt(t.values[0])} | "
-                f"{_fmt(None if v is None else v[0])} | "
-                f"{_fmt(h[who]['rms_error_settled_m'])} | {_fmt(h[who]['qp_p99_us_max'])} |"
+                f"{_fmt(None if v is None else v[0])} |{rms} {_fmt(h[who]['qp_p99_us_max'])} |"
             )
         sv = result.get("survived")
         lines += [
@@ -386,7 +401,7 @@ def _figures(
     fig, ax = plt.subplots(figsize=(7, 4.5))
     pts = []
     for t in done:
-        runs = t.user_attrs.get("runs", [])
+        runs = result_of(t).get("runs", [])
         x, y = _max(runs, "qp_p99_us") / 1000.0, _mean(runs, ymetric)
         if math.isfinite(x) and math.isfinite(y):
             pts.append((x, y, t))
@@ -401,9 +416,10 @@ def _figures(
             ax.scatter(
                 xs[~ok], ys[~ok], s=18, marker="x", c="tab:gray", label="trial (a constraint fails)"
             )
-        front = pareto_front([[p[0], p[1]] for p in pts])
+        held = [i for i in range(len(pts)) if ok[i]]
+        front = [held[i] for i in pareto_front([[xs[j], ys[j]] for j in held])] if held else []
         front.sort(key=lambda i: xs[i])
-        ax.plot(xs[front], ys[front], "-o", c="tab:red", ms=5, label="Pareto front")
+        ax.plot(xs[front], ys[front], "-o", c="tab:red", ms=5, label="Pareto front (they hold)")
         for t, mark, label in ((paper, "s", "paper's (trial 0)"), (best, "*", "best")):
             hit = [p for p in pts if t is not None and p[2].number == t.number]
             if hit:
@@ -418,7 +434,7 @@ def _figures(
                     label=label,
                     zorder=5,
                 )
-        periods = {p[2].user_attrs.get("period_s") for p in pts}
+        periods = {result_of(p[2]).get("period_s") for p in pts}
         for per in periods:
             if per is not None and math.isfinite(per) and per * 1000 <= 2 * xs.max():
                 ax.axvline(
@@ -435,7 +451,7 @@ def _figures(
     fig.savefig(folder / "pareto.png", dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 0.5 + 0.45 * max(1, len(tune.space))))
+    fig, ax = plt.subplots(figsize=(7, 1.2 + 0.45 * max(1, len(tune.space))))
     if isinstance(importances, str):
         ax.text(0.5, 0.5, importances, ha="center", va="center", transform=ax.transAxes, wrap=True)
         ax.set_axis_off()
@@ -443,7 +459,7 @@ def _figures(
         keys = list(importances)[::-1]
         ax.barh(keys, [importances[k] for k in keys], color="tab:blue")
         ax.set_xlabel("importance (PED-ANOVA, normalized)")
-    ax.set_title(f"{tune.name}: parameter importances ({tune.objective.names[0]})")
+    ax.set_title(f"{tune.name}: parameter importances\nfor {tune.objective.names[0]}", fontsize=10)
     fig.tight_layout()
     fig.savefig(folder / "importances.png", dpi=110)
     plt.close(fig)

@@ -318,8 +318,8 @@ def _tell(study: Any, number: int, rec: dict[str, Any]) -> None:
     optuna = _optuna()
     TrialState = optuna.trial.TrialState
     trial_id = study._storage.get_trial_id_from_study_id_trial_number(study._study_id, number)
-    for k, v in rec["attrs"].items():
-        study._storage.set_trial_user_attr(trial_id, k, _jsonable(v))
+    # one write: the trial's result (SQLite commits each write: a kill between them is likely)
+    study._storage.set_trial_user_attr(trial_id, "result", _jsonable(rec["attrs"]))
     state = getattr(TrialState, rec["state"])
     if state != TrialState.FAIL:  # what the sampler reads: <= 0 feasible
         have = study._storage.get_trial_system_attrs(trial_id)
@@ -416,6 +416,51 @@ def _ask(study: Any, tune: Tune, batch: int, n: int, paper: dict[str, Any]) -> l
     return out
 
 
+@contextlib.contextmanager
+def _signals_outside_fork_hooks() -> Any:
+    """Ctrl-C and SIGTERM raise where they land, as the study's do, except inside the fork
+    hooks of ``logging`` and ``threading`` (which every batch's worker processes run): an
+    exception raised there is printed and lost ("Exception ignored in _releaseLock"), so the
+    signal is sent again 50 ms later, when the fork is over."""
+    import logging
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hooks = {os.path.realpath(logging.__file__), os.path.realpath(threading.__file__)}
+    olds: dict[int, Any] = {}
+
+    def make(signum: int, old: Any) -> Callable[[int, Any], None]:
+        def handler(sig: int, frame: Any) -> None:
+            if frame is not None and os.path.realpath(frame.f_code.co_filename) in hooks:
+                t = threading.Timer(0.05, os.kill, (os.getpid(), sig))
+                t.daemon = True
+                t.start()
+                return
+            if callable(old):
+                old(sig, frame)
+            elif sig == signal.SIGINT:
+                raise KeyboardInterrupt
+
+        return handler
+
+    for signum in (signal.SIGINT, getattr(signal, "SIGTERM", None)):
+        if signum is None:
+            continue
+        old = signal.getsignal(signum)
+        if old in (signal.SIG_IGN, None) or (signum != signal.SIGINT and old is signal.SIG_DFL):
+            continue  # ignored, or the default action (nothing raises)
+        olds[signum] = old
+        signal.signal(signum, make(signum, old))
+    try:
+        yield
+    finally:
+        for signum, old in olds.items():
+            signal.signal(signum, old)
+
+
 def run(
     tune: Tune,
     out: Path,
@@ -455,7 +500,7 @@ def run(
         if jobs is None:
             workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
     try:
-        with runner._locked(folder):
+        with runner._locked(folder), _signals_outside_fork_hooks():
             _prepare(folder, tune, resume)
             return _run(
                 tune, folder, engine, workers, address, resume, storage, stream, t_start, on_batch

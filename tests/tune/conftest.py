@@ -31,7 +31,7 @@ def _tune_table(**over: Any) -> dict[str, Any]:
     return d
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def tune_table():
     """``tune_table(**over) -> dict``: the small tuning's table, keys replaced by ``over``."""
     return _tune_table
