@@ -13,6 +13,7 @@ import csv
 import io
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -263,12 +264,15 @@ def _importances(tune: Tune, study: Any, trials: list[Any]) -> dict[str, float] 
         return f"one parameter ({tune.space[0].name}): its importance is 1 by definition"
     view = optuna.create_study(directions=list(tune.objective.directions))
     view.add_trials(done)
+    sign = _sign(tune)[0]
     try:
-        imp = optuna.importance.get_param_importances(
-            view,
-            evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
-            target=(lambda t: t.values[0]) if tune.objective.multi else None,
-        )
+        with warnings.catch_warnings():  # "computes the importances ... to achieve low target"
+            warnings.simplefilter("ignore", UserWarning)
+            imp = optuna.importance.get_param_importances(
+                view,
+                evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+                target=lambda t: sign * t.values[0],  # lower is better, either direction
+            )
     except (RuntimeError, ValueError) as exc:
         return f"no importances: {exc}"
     return {k: float(v) for k, v in imp.items()}

@@ -102,9 +102,11 @@ def make_pruner(tune: Tune) -> Any:
 def check(tune: Tune) -> None:
     """Every space value against the file's own configuration, before any trial: each bound
     and each choice alone (the other settings the file's), on the first training seed, and
-    the file's own configuration on every seed. A TuneError (one line) names the first that
-    cannot run; a searched setting that applies to none of them (an MPC option when the file
-    flies PX4) too."""
+    the file's own configuration on every seed. A value that fails so, but runs with one other
+    searched setting at one of its bounds or choices (N = 8 against the file's M = 10, but
+    with M = 5), is kept: such trials are FAIL trials. A TuneError (one line) names the first
+    that runs with none; a searched setting that applies to none of them (an MPC option when
+    the file flies PX4) too."""
     first = tune.seeds[:1]
     checked: list[specs_mod.RunSpec] = []
 
@@ -127,7 +129,11 @@ def check(tune: Tune) -> None:
                 continue
             for v in dim.candidates():
                 text = specs_mod.value_text(v) if not isinstance(v, str) else v
-                expand({**paper, dim.name: v}, first, f"space {dim.name!r} = {text}")
+                try:
+                    expand({**paper, dim.name: v}, first, f"space {dim.name!r} = {text}")
+                except TuneError:
+                    if not _runs_with_another(tune, paper, dim, v, first, expand):
+                        raise
     tune.paper_params()  # trial 0's values: in the ranges
     grid = {d.path: [0, 1] for d in tune.space}
     probe = replace(tune.base, name=f"tune {tune.name}", grid=grid)
@@ -137,6 +143,28 @@ def check(tune: Tune) -> None:
         raise TuneError(
             str(exc).replace("study tune ", "tune ").replace("factor ", "space ")
         ) from None
+
+
+def _runs_with_another(
+    tune: Tune,
+    paper: dict[str, Any],
+    dim: Any,
+    v: Any,
+    seeds: tuple[int, ...],
+    expand: Callable[..., None],
+) -> bool:
+    """Whether ``dim = v`` runs with one other (scalar) searched setting at one of its
+    candidates."""
+    for other in tune.space:
+        if other.name == dim.name or other.component is not None:
+            continue
+        for w in other.candidates():
+            try:
+                expand({**paper, dim.name: v, other.name: w}, seeds, "")
+            except TuneError:
+                continue
+            return True
+    return False
 
 
 # --------------------------------------------------------------------------- the folder
