@@ -83,6 +83,7 @@ nav:
   - Scenario files: scenarios.md
   - Conditions: conditions.md
   - Studies: studies.md
+  - Tuning: tune.md
   - Vehicles: vehicles.md
   - Controllers: controllers.md
   - Inner loops: inner.md

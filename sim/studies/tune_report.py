@@ -14,19 +14,32 @@ import io
 import json
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from quadmpc.sim.studies import spec as specs_mod
-from quadmpc.sim.studies.tuning import Tune
+from quadmpc.sim.studies.tuning import REPORT_METRICS, Tune, _optuna, per_seed
+
+BATCH_KEY = "batch:"
+"""A batch's results in the study's attributes: ``batch:<b>`` -> {trial number: record}."""
 
 
-def _optuna() -> Any:
-    from quadmpc.sim.studies.tuner import _optuna
+def _records(study: Any) -> dict[int, dict[str, Any]]:
+    out = {}
+    for k, v in study.user_attrs.items():
+        if k.startswith(BATCH_KEY):
+            out[int(k[len(BATCH_KEY) :])] = v
+    return out
 
-    return _optuna()
+
+def _counted(study: Any, tune: Tune) -> list[Any]:
+    """The trials of the batches written (not those abandoned), in order."""
+    records = _records(study)
+    numbers = {int(n) for r in records.values() for n in r}
+    return [t for t in study.get_trials(deepcopy=False) if t.number in numbers]
 
 
 def result_of(t: Any) -> dict[str, Any]:
@@ -129,10 +142,8 @@ def best_table(tune: Tune, trial: Any) -> dict[str, Any]:
 
 
 def _fly_heldout(
-    tune: Tune, best: Any, paper: Any, engine: str, workers: int, address: str | None
+    tune: Tune, best: Any, paper: Any, fly: Callable[[list[Any]], list[dict[str, Any]]]
 ) -> dict[str, list[dict[str, Any]]]:
-    from quadmpc.sim.studies.tuner import REPORT_METRICS, _fly
-
     seeds = tune.heldout_seeds
     if not seeds:
         return {}
@@ -144,7 +155,7 @@ def _fly_heldout(
         for sp in specs_mod.expand(st):
             specs.append(dict_replace(sp, len(specs)))
             owners.append(who)
-    rows = _fly(specs, engine, workers, address)
+    rows = fly(specs)
     out: dict[str, list[dict[str, Any]]] = {"best": [], "paper": []}
     k = {"best": 0, "paper": 0}
     for who, r in zip(owners, rows, strict=True):
@@ -164,7 +175,6 @@ def dict_replace(sp: Any, index: int) -> Any:
 
 def _values_on(tune: Tune, runs: list[dict[str, Any]]) -> list[float] | None:
     from quadmpc.sim.studies.summary import FINISHED
-    from quadmpc.sim.studies.tuner import per_seed
 
     if not runs or any(r["status"] not in FINISHED for r in runs):
         return None
@@ -173,14 +183,14 @@ def _values_on(tune: Tune, runs: list[dict[str, Any]]) -> list[float] | None:
 
 
 def write(
-    tune: Tune, study: Any, folder: Path, engine: str, workers: int, address: str | None
+    tune: Tune, study: Any, folder: Path, fly: Callable[[list[Any]], list[dict[str, Any]]]
 ) -> dict[str, Any]:
-    """Write the tuning's files; returns result.json's content."""
+    """Write the tuning's files; returns result.json's content. ``fly(specs) -> rows``: the
+    tuning's engine, for the held-out re-flight."""
     # imported on use, for import cost: mujoco, tomli_w
     import tomli_w
 
     from quadmpc.sim.output.folders import write_atomically, write_file_atomically
-    from quadmpc.sim.studies.tuner import _counted
 
     optuna = _optuna()
     trials = _counted(study, tune)  # the abandoned ones are in trials.csv only
@@ -220,7 +230,7 @@ def write(
         )
         write_file_atomically(folder / "best.toml", head + tomli_w.dumps(table))
         if paper is not None:
-            heldout = _fly_heldout(tune, best, paper, engine, workers, address)
+            heldout = _fly_heldout(tune, best, paper, fly)
     gain = survived = None
     if best is not None and paper is not None and paper.values is not None:
         s = _sign(tune)[0]

@@ -23,7 +23,6 @@ import math
 import os
 import sys
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,41 +33,14 @@ import numpy as np
 from quadmpc.errors import QuadmpcError
 from quadmpc.sim.run.paths import check_out
 from quadmpc.sim.studies import engine as engines
-from quadmpc.sim.studies import ray_engine, runner
+from quadmpc.sim.studies import ray_engine, runner, tune_report
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies.options import StudyOptions, about, option_error
 from quadmpc.sim.studies.summary import FINISHED
-from quadmpc.sim.studies.tuning import Tune, TuneError
+from quadmpc.sim.studies.tune_report import BATCH_KEY, _counted, _records
+from quadmpc.sim.studies.tuning import REPORT_METRICS, Tune, TuneError, _optuna, per_seed
 
-REPORT_METRICS = (
-    "rms_error_settled_m",
-    "max_error_settled_m",
-    "qp_median_us",
-    "qp_p99_us",
-    "violations_act.count",
-    "solver_failures",
-)
-"""The metrics kept per seed of every trial (with those the objective reads)."""
-
-BATCH_KEY = "batch:"
 META = "tune.json"
-
-
-def available() -> bool:
-    """Whether Optuna is installed (the ``tune`` extra)."""
-    import importlib.util
-
-    return importlib.util.find_spec("optuna") is not None
-
-
-def _optuna() -> Any:
-    if not available():
-        raise QuadmpcError("quadmpc tune needs Optuna: pip install 'quadmpc[tune]'")
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    return optuna
 
 
 def batch_seed(seed: int, batch: int) -> int:
@@ -259,18 +231,6 @@ def _row_failure(tune: Tune, k: int, row: dict[str, Any]) -> str:
     return f"{_seed_label(tune, k)}: {row['status']}: {row.get('error') or ''}".strip()
 
 
-def per_seed(rows: list[dict[str, Any]], names: tuple[str, ...]) -> dict[str, list[float]]:
-    """Each metric's values over the rows (one per seed; NaN where a row has none)."""
-    out: dict[str, list[float]] = {}
-    for m in names:
-        vals = []
-        for r in rows:
-            v = r.get(f"metric.{m}")
-            vals.append(math.nan if v is None else float(v))
-        out[m] = vals
-    return out
-
-
 def _evaluate(
     tune: Tune, slots: list[_Slot], engine: str, jobs: int | None, address: str | None
 ) -> None:
@@ -364,14 +324,6 @@ def _tell(study: Any, number: int, rec: dict[str, Any]) -> None:
 def _jsonable(v: Any) -> Any:
     """Values as JSON keeps them (inf/nan as strings would be lost: None)."""
     return json.loads(json.dumps(v, default=float, allow_nan=True).replace("NaN", "null"))
-
-
-def _records(study: Any) -> dict[int, dict[str, Any]]:
-    out = {}
-    for k, v in study.user_attrs.items():
-        if k.startswith(BATCH_KEY):
-            out[int(k[len(BATCH_KEY) :])] = v
-    return out
 
 
 def recover(study: Any) -> int:
@@ -611,9 +563,11 @@ def _run(
         raise
     if live:
         stream.write("\n")
-    from quadmpc.sim.studies import tune_report
 
-    best = tune_report.write(tune, study, folder, engine, workers, address)
+    def fly(specs: list[specs_mod.RunSpec]) -> list[dict[str, Any]]:
+        return _fly(specs, engine, workers, address)
+
+    best = tune_report.write(tune, study, folder, fly)
     trials_ok = _counted(study, tune)
     return TuneOutcome(
         folder=folder,
@@ -625,13 +579,6 @@ def _run(
         best=best,
         workers=workers,
     )
-
-
-def _counted(study: Any, tune: Tune) -> list[Any]:
-    """The trials of the batches written (not those abandoned), in order."""
-    records = _records(study)
-    numbers = {int(n) for r in records.values() for n in r}
-    return [t for t in study.get_trials(deepcopy=False) if t.number in numbers]
 
 
 def load(path: str | os.PathLike[str]) -> Tune:

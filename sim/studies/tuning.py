@@ -34,12 +34,14 @@ import json
 import math
 import re
 import tomllib
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from quadmpc.errors import QuadmpcError
 from quadmpc.sim.studies import spec as specs_mod
 from quadmpc.sim.studies.spec import Study, StudyError
 
@@ -411,6 +413,46 @@ def parse_objective(d: Any, metrics: set[str]) -> Objective:
         constraints=tuple(parse_constraint(c, metrics) for c in cons),
         prune=prune,
     )
+
+
+REPORT_METRICS = (
+    "rms_error_settled_m",
+    "max_error_settled_m",
+    "qp_median_us",
+    "qp_p99_us",
+    "violations_act.count",
+    "solver_failures",
+)
+"""The metrics kept per seed of every trial (with those the objective reads)."""
+
+
+def available() -> bool:
+    """Whether Optuna is installed (the ``tune`` extra)."""
+    import importlib.util
+
+    return importlib.util.find_spec("optuna") is not None
+
+
+def _optuna() -> Any:
+    if not available():
+        raise QuadmpcError("quadmpc tune needs Optuna: pip install 'quadmpc[tune]'")
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    return optuna
+
+
+def per_seed(rows: list[dict[str, Any]], names: tuple[str, ...]) -> dict[str, list[float]]:
+    """Each metric's values over the rows (one per seed; NaN where a row has none)."""
+    out: dict[str, list[float]] = {}
+    for m in names:
+        vals = []
+        for r in rows:
+            v = r.get(f"metric.{m}")
+            vals.append(math.nan if v is None else float(v))
+        out[m] = vals
+    return out
 
 
 # --------------------------------------------------------------------------- the tuning

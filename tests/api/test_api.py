@@ -31,7 +31,15 @@ def pulse_ideal():
 
 
 def test_public_names_are_few_and_documented():
-    assert sorted(quadmpc.__all__) == ["ConfigError", "Result", "StudyResult", "run", "study"]
+    assert sorted(quadmpc.__all__) == [
+        "ConfigError",
+        "Result",
+        "StudyResult",
+        "TuneResult",
+        "run",
+        "study",
+        "tune",
+    ]
     for name in quadmpc.__all__:
         assert getattr(quadmpc, name).__doc__, name
     for name in ("metrics", "timeseries", "status", "save", "record"):

@@ -13,7 +13,9 @@ in the checkout does), each in a fresh process with the venv's ``bin`` first on 
   ``random``, ``set``, ``output``, ``scenario``, ``seed_path``) through the study loader
   ``quadmpc.sim.studies.runner.load`` and the check ``quadmpc study`` makes before its first
   run (``spec.check_first``: every run's configuration read), any other as a **scenario**
-  file through ``quadmpc.sim.run.config_file.load``;
+  file through ``quadmpc.sim.run.config_file.load``; a **tune** file (one with a ``[space]``)
+  through ``quadmpc.sim.studies.tuning.read`` and the check ``quadmpc tune`` makes before its
+  first trial (``tuner.check``: every bound and choice flown against the file's own settings);
 - ``python`` blocks: executed by the venv's interpreter (``python -c``), exit 0;
 - ``text`` blocks: output shown to the reader, not run.
 
@@ -138,8 +140,14 @@ def _load_toml(block: Block, folder: Path, where: str) -> str | None:
     path = folder / name
     path.write_text(block.code)
     kind = "study" if STUDY_KEYS & set(data) else "scenario"
+    if "space" in data:
+        kind = "tune"  # a study's shape with a [space]
     try:
-        if kind == "study":
+        if kind == "tune":
+            from quadmpc.sim.studies import tuner, tuning
+
+            tuner.check(tuning.read(path))  # what `quadmpc tune` checks before its first trial
+        elif kind == "study":
             from quadmpc.sim.studies import runner, spec
 
             spec.check_first(runner.load(str(path)))  # what `quadmpc study` checks first

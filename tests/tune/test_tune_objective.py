@@ -83,7 +83,7 @@ def _trial(number, values, constraints=(), state="COMPLETE", paper=False):
         number=number,
         values=values,
         state=getattr(optuna.trial.TrialState, state),
-        user_attrs={"constraints": list(constraints), "paper": paper},
+        user_attrs={"result": {"constraints": list(constraints)}, "paper": paper},
         params={},
     )
 
