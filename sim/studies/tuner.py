@@ -453,7 +453,10 @@ def run(
     stream: TextIO | None = None,
     on_batch: Callable[[int], None] | None = None,
 ) -> TuneOutcome:
-    """Carry out ``tune`` into ``out/<name>/``; bad input raises before any trial runs."""
+    """Carry out ``tune`` into ``out/<name>/``; bad input raises before any trial runs.
+
+    Trials are asked ``jobs`` at a time (default: the workers of ``engine``, one on serial): the
+    trial sequence depends on the file and ``jobs``, not on the engine."""
     t_start = time.perf_counter()
     opts = StudyOptions(engine=engine, jobs=jobs, address=address)  # the study's one check
     jobs = opts.jobs
@@ -469,7 +472,9 @@ def run(
     runner._check_unlocked(folder)
     _prepare(folder, tune, resume)
     check(tune)  # every bound and choice: a TuneError (exit 2) before anything is written
-    workers = 1 if engine == "serial" else (jobs or engines.default_jobs())
+    # the batch size: --jobs (on serial too, so that a serial tuning asks the same trials as a
+    # local one with that many workers), else the workers there are
+    workers = jobs or (1 if engine == "serial" else engines.default_jobs())
     ray_started = False
     if engine == "ray":
         import ray
@@ -577,7 +582,7 @@ def _run(
         pruned=sum(t.state == TrialState.PRUNED for t in trials_ok),
         wall_s=time.perf_counter() - t_start,
         best=best,
-        workers=workers,
+        workers=1 if engine == "serial" else workers,
     )
 
 

@@ -89,3 +89,15 @@ def test_bad_input_from_python_is_a_config_error(tune_table, tmp_path):
         quadmpc.tune(tune_table(), tmp_path, jobs=0)
     with pytest.raises(quadmpc.ConfigError, match=r"space 'mpc.N': int range \[9, 8\] is empty"):
         quadmpc.tune(tune_table(space={"mpc.N": {"int": [9, 8]}}), tmp_path)
+
+
+def test_the_trials_depend_on_jobs_not_on_the_engine(tune_table, tmp_path):
+    table = tune_table(trials=4, heldout_seeds=[])
+    del table["heldout_seeds"]
+    table["set"]["duration"] = 4.0
+    serial = quadmpc.tune(table, tmp_path / "serial", engine="serial", jobs=2)
+    local = quadmpc.tune(table, tmp_path / "local", engine="local", jobs=2)
+    keep = ("number", "state", "batch", "mpc.N", "mpc.M", "rms_error_settled_m")
+    a = [[r[k] for k in keep] for r in _rows(serial.folder)]
+    b = [[r[k] for k in keep] for r in _rows(local.folder)]
+    assert a == b and [r[2] for r in a] == ["0", "0", "1", "1"]  # batches of two
