@@ -364,12 +364,23 @@ def _open(tune: Tune, storage: str, resume: bool) -> Any:
             f"the storage {storage} already holds a tuning named {tune.name!r}; give --resume "
             "to continue it, or another name (nothing was changed)"
         ) from None
-    except (ImportError, ValueError) as exc:
-        raise option_error_storage(f"cannot open {storage}: {exc}") from None
+    except Exception as exc:  # SQLAlchemy's errors (no such dialect, driver, database)
+        raise storage_error(storage, exc) from None
 
 
-def option_error_storage(detail: str) -> QuadmpcError:
-    return QuadmpcError(f"--storage: {detail}")
+def storage_error(url: str, exc: BaseException) -> QuadmpcError:
+    """``--storage``: the URL cannot be opened (one line, exit 2)."""
+    why = " ".join(str(exc).split()) or type(exc).__name__
+    return QuadmpcError(f"--storage: cannot open {url}: {why}")
+
+
+def check_storage(url: str) -> None:
+    """Open ``url`` as Optuna's storage once, before anything is written; a QuadmpcError."""
+    optuna = _optuna()
+    try:
+        optuna.storages.get_storage(url)
+    except Exception as exc:
+        raise storage_error(url, exc) from None
 
 
 def _ask(study: Any, tune: Tune, batch: int, n: int, paper: dict[str, Any]) -> list[Any]:
@@ -472,6 +483,8 @@ def run(
     runner._check_unlocked(folder)
     _prepare(folder, tune, resume)
     check(tune)  # every bound and choice: a TuneError (exit 2) before anything is written
+    if storage is not None:
+        check_storage(storage)
     # the batch size: --jobs (on serial too, so that a serial tuning asks the same trials as a
     # local one with that many workers), else the workers there are
     workers = jobs or (1 if engine == "serial" else engines.default_jobs())
@@ -515,10 +528,12 @@ def _run(
     optuna = _optuna()
     TrialState = optuna.trial.TrialState
     url = storage or default_storage(folder)
-    if not (folder / META).exists():
+    fresh = not (folder / META).exists()
+    # a tuning of this name already in a storage another folder shares: only with --resume
+    study = _open(tune, url, resume=resume or not fresh)
+    if fresh:
         meta = {"name": tune.name, "digest": tune.digest, "storage": url, "tune": tune.raw}
         write_file_atomically(folder / META, json.dumps(meta, indent=2, default=str) + "\n")
-    study = _open(tune, url, resume=True)
     recover(study)
     paper = tune.paper_params()
     records = _records(study)

@@ -187,3 +187,24 @@ def test_existing_folder_without_resume_is_refused(write_tune, tmp_path, capsys)
     assert main(["tune", str(f), "--out", str(tmp_path / "out")]) == 2
     assert "give --resume" in capsys.readouterr().err
     assert (folder / "trials.csv").read_text(encoding="utf-8") == "kept"
+
+
+def test_bad_storage_url_is_refused_before_anything_is_written(write_tune, tmp_path, capsys):
+    f = write_tune()
+    code = main(["tune", str(f), "--out", str(tmp_path / "out"), "--storage", "nodb://x"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0
+    assert "--storage: cannot open nodb://x" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_shared_storage_holding_the_tuning_needs_resume(write_tune, tmp_path, capsys):
+    import optuna
+
+    url = f"sqlite:///{tmp_path / 'shared.db'}"
+    optuna.create_study(storage=url, study_name="fig8")  # another folder's tuning of that name
+    f = write_tune()
+    assert main(["tune", str(f), "--out", str(tmp_path / "out"), "--storage", url]) == 2
+    err = capsys.readouterr().err
+    assert "already holds a tuning named 'fig8'; give --resume" in err
+    assert not (tmp_path / "out" / "fig8" / "tune.json").exists()
