@@ -208,3 +208,16 @@ def test_a_shared_storage_holding_the_tuning_needs_resume(write_tune, tmp_path, 
     err = capsys.readouterr().err
     assert "already holds a tuning named 'fig8'; give --resume" in err
     assert not (tmp_path / "out" / "fig8" / "tune.json").exists()
+
+
+def test_the_shipped_figure_eight_tuning_reads_and_checks():
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    t = tuning.read(examples / "figure_eight_tune.toml")
+    tuner.check(t)  # every bound and choice against the scenario, as quadmpc tune does first
+    assert t.paper_params() == {
+        "mpc.N": 70,
+        "mpc.M": 10,
+        "mpc.rho": 0.5,
+        "mpc.constraint": "pyramid",
+    }
+    assert t.trials <= 60 and t.seeds == (1, 2, 3) and t.heldout_seeds == (101, 102, 103)
