@@ -76,8 +76,10 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     the dataclass field's.
     """
     from quadmpc.attitude.control import AttitudeGains
+    from quadmpc.mpc.avoid import AvoidConfig
     from quadmpc.mpc.config import MPCConfig
     from quadmpc.sim.conditions import aero, estimator, sensors, vehicle, wind
+    from quadmpc.sim.sky import world as sw
     from quadmpc.sim.run import config_file as cf
     from quadmpc.sim.run.settings import RunSettings
 
@@ -103,6 +105,17 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[aero]", _declared(aero.AeroConfig)),
         ("[sensors]", _declared(sensors.SensorConfig)),
         ("[estimator]", [kind, *_declared(estimator.KalmanConfig)]),
+        # the shared sky (quadmpc.sim.sky.world: the keys its reader checks a file against)
+        ("[world]", table(set(sw._WORLD_KEYS), {"ground": False})),
+        ("[world.field]", table(set(sw._FIELD_KEYS), {"seed": 0, "radius": [0.2, 0.5]})),
+        ("[world.swap]", table(set(sw._SWAP_KEYS), {"altitude": 1.5})),
+        ("[[obstacles]]", table(set(sw._OBSTACLE_KEYS), {"yaw_deg": 0.0})),
+        (
+            "[[gates]]",
+            table(set(sw._GATE_KEYS), {"yaw_deg": 0.0, "width": 1.0, "height": 1.0, "bar": 0.1}),
+        ),
+        ("[[vehicles]]", table(set(sw._VEHICLE_KEYS), {"model": "quadrotor"})),
+        ("[avoid]", _declared(AvoidConfig)),
     ]
 
 

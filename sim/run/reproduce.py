@@ -81,6 +81,15 @@ def inner_plan(plan: list[tuple[Scenario, Any]]) -> list[Any]:
     return cases
 
 
+def sky_plan() -> list[Any]:
+    """The shared sky's runs of ``reproduce`` (:func:`quadmpc.sim.output.sky_report.sky_plan`):
+    the built-in worlds, not the paper's."""
+    # imported on use, for import cost: mujoco, matplotlib
+    from quadmpc.sim.output.sky_report import sky_plan as plan
+
+    return plan()
+
+
 def comparison_plan(controllers: tuple[str, ...] = ()) -> list[Any]:
     """The constraint-set comparison of ``reproduce`` (:mod:`quadmpc.sim.output.comparison`),
     with the users' ``--controller`` specs."""
@@ -328,7 +337,7 @@ def reproduce(
     inner = inner_plan(plan)
     names = {run_name(sc, st) for sc, st in plan + extra}
     inner_extra = [c.run for c in inner if c.name not in names]
-    sky = sky_report.sky_plan()
+    sky = sky_plan()
     sky_runs = [(c.scenario, c.settings) for c in sky]
     t0 = time.perf_counter()
     rows, runs = run_plan(
@@ -355,6 +364,6 @@ def reproduce(
         out,
         comparison=comparison.markdown_table(cases, by_name),
         inner_loops=inner_loops.section(inner, by_name) if inner else None,
-        sky=sky_report.section(sky, by_name),
+        sky=sky_report.section(sky, by_name) if sky else None,
     )
     return paper_rows, extra, report, time.perf_counter() - t0

@@ -177,11 +177,11 @@ class Scenario:
             raise ConfigError("conditions must be a Conditions")
         if self.heading is not None and not isinstance(self.heading, Heading):
             raise ConfigError("heading must be a Heading or None")
-        if self.world is not None:
-            from quadmpc.sim.sky.world import World  # the sky's (which imports this module)
-
-            if not isinstance(self.world, World):
-                raise ConfigError("world must be a World (quadmpc.sim.sky.world) or None")
+        # a World by what it has (quadmpc.sim.sky.world imports this module: no import back)
+        if self.world is not None and not all(
+            callable(getattr(self.world, a, None)) for a in ("parts", "shapes", "to_tables")
+        ):
+            raise ConfigError("world must be a World (quadmpc.sim.sky.world) or None")
         for name, (lo, hi), unit in (("mpc_mass", MASS_RANGE, "kg"), ("mpc_g", G_RANGE, "m/s^2")):
             v = getattr(self, name)
             if v is not None:

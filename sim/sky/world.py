@@ -681,7 +681,7 @@ def parse_world(
     """
     if not any(k in doc for k in TOP_KEYS):
         return None
-    from quadmpc.sim.sky.mjcf import bounding_radius  # MuJoCo, only for a world
+    from quadmpc.sim.sky.vehicle import bounding_radius  # MuJoCo, only for a world
 
     w = _table("world", doc.get("world", {}), _WORLD_KEYS)
     ground = w.get("ground", False)

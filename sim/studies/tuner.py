@@ -410,9 +410,9 @@ def _ask(study: Any, tune: Tune, batch: int, n: int, paper: dict[str, Any]) -> l
 @contextlib.contextmanager
 def _signals_outside_fork_hooks() -> Any:
     """Ctrl-C and SIGTERM raise where they land, as the study's do, except inside the fork
-    hooks of ``logging`` and ``threading`` (which every batch's worker processes run): an
-    exception raised there is printed and lost ("Exception ignored in _releaseLock"), so the
-    signal is sent again 50 ms later, when the fork is over."""
+    hooks of ``logging`` and ``threading`` (which every batch's worker processes run) and in a
+    finalizer (``__del__``, e.g. a worker's pipe being collected): an exception raised there is
+    printed and lost ("Exception ignored in ..."), so the signal is sent again 50 ms later."""
     import logging
     import signal
     import threading
@@ -425,7 +425,11 @@ def _signals_outside_fork_hooks() -> Any:
 
     def make(signum: int, old: Any) -> Callable[[int, Any], None]:
         def handler(sig: int, frame: Any) -> None:
-            if frame is not None and os.path.realpath(frame.f_code.co_filename) in hooks:
+            lost = frame is not None and (
+                frame.f_code.co_name == "__del__"  # a finalizer: Python prints and drops it
+                or os.path.realpath(frame.f_code.co_filename) in hooks
+            )
+            if lost:
                 t = threading.Timer(0.05, os.kill, (os.getpid(), sig))
                 t.daemon = True
                 t.start()
@@ -580,6 +584,10 @@ def _run(
             with contextlib.suppress(Exception):
                 study._storage.set_trial_user_attr(s.trial._trial_id, "error", "interrupted")
                 study._storage.set_trial_state_values(s.trial._trial_id, TrialState.FAIL)
+        # a signal while a batch is asked (its trials RUNNING in the storage, not yet slots) or
+        # told (its record written): what --resume would do, now (told from the record, or FAIL)
+        with contextlib.suppress(Exception):
+            recover(study)
         raise
     if live:
         stream.write("\n")

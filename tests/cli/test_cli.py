@@ -356,6 +356,7 @@ def test_reproduce_writes_runs_figures_report_and_table(tmp_path, monkeypatch, c
         if c.scenario == "pulse" and c.mode == "full"
     ]
     monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): cases)
+    monkeypatch.setattr(rep, "sky_plan", lambda: [])  # the shared sky: tests/sky
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--record"]) == 0
     printed = capsys.readouterr().out

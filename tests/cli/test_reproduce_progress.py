@@ -32,6 +32,7 @@ def two_short_runs(monkeypatch):
     short = [(replace(sc, duration=1.0, settle_time=0.0), st) for sc, st in plan[:2]]
     monkeypatch.setattr(rep, "reproduce_plan", lambda: short)
     monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): [])
+    monkeypatch.setattr(rep, "sky_plan", lambda: [])  # the shared sky: tests/sky
     return [naming.run_name(sc, st) for sc, st in short]
 
 

@@ -61,6 +61,7 @@ def _short_plan(monkeypatch, duration: float):
     assert len(short) == 2
     monkeypatch.setattr(rep, "reproduce_plan", lambda: short)
     monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): [])
+    monkeypatch.setattr(rep, "sky_plan", lambda: [])  # the shared sky: tests/sky
 
 
 def _table_rows(report: str, section: str) -> tuple[list[str], list[list[str]]]:

@@ -324,6 +324,7 @@ def test_the_scenario_key_reference_is_what_the_reader_accepts(table, toml, tmp_
     if table == "top level":  # the top level's list also names the sections
         allowed -= {"reference", "disturbance", "mpc", "run", "attitude", "controller", "inner"}
         allowed -= {"vehicle", "wind", "aero", "sensors", "estimator"}
+        allowed -= {"world", "obstacles", "gates", "vehicles", "avoid"}  # the shared sky's
     assert listed == allowed
 
 

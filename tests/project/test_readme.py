@@ -25,8 +25,8 @@ def _blocks(lang: str) -> list[str]:
     return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
 
 
-TOML_BLOCKS = [t for t in _blocks("toml") if "grid" not in tomllib.loads(t)]
-"""The scenario files the docs show (not the study files)."""
+TOML_BLOCKS = [t for t in _blocks("toml") if not {"grid", "space"} & set(tomllib.loads(t))]
+"""The scenario files the docs show (not the study files, nor the tune files)."""
 EXIT = {"flip": 3}
 """Exit code of the README's scenario files that are meant to fail (by name); others give 0."""
 
@@ -51,7 +51,7 @@ def _python_block(marker: str) -> str:
 
 
 def test_readme_python_example_runs(capsys):
-    code = _python_block("MPCConfig")
+    code = _python_block("MPC(MPCConfig(N=70, M=10))")
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
     res = scope["res"]

@@ -124,3 +124,39 @@ def test_recording_draws_the_world_and_every_vehicle(tmp_path: Path) -> None:
     gpaths = {c.entity_path.lstrip("/") for c in RrdReader(gpath).stream()}
     bars = {p for p in gpaths if p.startswith("world/obstacles/gate-1/")}
     assert len(bars) == 4, bars
+
+
+def test_reproduce_writes_the_shared_sky_section_and_records_a_collision(tmp_path, monkeypatch):
+    """``quadmpc reproduce`` (its paper plan cut to one short run) flies the sky's cases: the
+    report has the section with one row per case, the corridor without rows a collision, the
+    overview figure exists, and ``--record`` records the run that ended at a contact (its last
+    MPC period partial)."""
+    from dataclasses import replace
+
+    from quadmpc.sim.cli import main
+    from quadmpc.sim.output import sky_report
+    from quadmpc.sim.run import reproduce as rep
+    from quadmpc.sim.run.settings import RunSettings
+
+    pulse = rep.reproduce_plan()[0][0]
+    monkeypatch.setattr(
+        rep, "reproduce_plan", lambda: [(replace(pulse, duration=1.0), RunSettings(mode="ideal"))]
+    )
+    monkeypatch.setattr(rep, "comparison_plan", lambda controllers=(): [])
+    short = tuple(
+        (label, {**t, "duration": 3.0, "settle_time": 1.0})
+        for label, t in sky_report.CASES
+        if t["base"] == "corridor"
+    )
+    monkeypatch.setattr(sky_report, "CASES", short)
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out), "--record", "--jobs", "1"]) == 0
+    report = (out / "report.md").read_text()
+    assert "## The shared sky" in report
+    rows = [ln for ln in report.splitlines() if ln.startswith("| corridor")]
+    assert len(rows) == 2, rows
+    assert "| ok |" in rows[0] and "collision at" in rows[1] and "pillar-1" in rows[1]
+    assert (out / "figures" / "sky_overview.png").stat().st_size > 10_000
+    rrd = out / "corridor-rows-off-full" / "recording.rrd"
+    paths = {c.entity_path.lstrip("/") for c in RrdReader(rrd).stream()}
+    assert "world/sky/collision" in paths and "world/obstacles/pillar-1" in paths

@@ -224,7 +224,14 @@ def _send_trajectory(rec: rr.RecordingStream, t_ns: np.ndarray, segments: list[n
 
 
 def _steps_per_mpc(result: RunResult) -> int:
-    spm, rest = divmod(result.t_phys.size, result.t.size)
+    """Physics steps per MPC step. A run that ended at a contact (status ``collision``, checked
+    at every physics step) ends inside its last MPC period: its last row is partial."""
+    K, n = result.t.size, result.t_phys.size
+    if getattr(result, "sky", None) is not None and K > 1 and result.dt > 0:
+        spm = round((result.t[1] - result.t[0]) / result.dt)
+        if spm >= 1 and (K - 1) * spm < n <= K * spm:
+            return spm
+    spm, rest = divmod(n, K)
     if rest or spm < 1:
         raise ValueError(
             f"run has {result.t_phys.size} physics rows for {result.t.size} MPC rows; expected a "
@@ -267,8 +274,4 @@ def _send_result(rec: rr.RecordingStream, result: RunResult, scene: _Scene) -> N
     _send_pose(rec, tp_ns, result.pos, result.quat)
     _send_forces(rec, tp_ns, result.pos, result.rotor, result.f_act)
     _send_trajectory(rec, *_trajectory_rows(result, np.arange(1, result.t.size + 1)))
-    if getattr(result, "sky", None) is not None:  # obstacles, other vehicles (sim/sky)
-        # imported on use: the module imports this one
-        from quadmpc.sim.output.recorder.sky import send_sky
 
-        send_sky(rec, result.sky)

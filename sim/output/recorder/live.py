@@ -37,6 +37,7 @@ from quadmpc.sim.output.recorder.columns import (
 )
 from quadmpc.sim.output.recorder.entities import APP_ID
 from quadmpc.sim.output.recorder.scene import _scene_of, _vehicle_of
+from quadmpc.sim.output.recorder.sky import send_sky
 from quadmpc.sim.output.recorder.writer import (
     DISCONNECT_TIMEOUT_S,
     _close_quietly,
@@ -440,8 +441,6 @@ class LiveRecorder:
         ks = np.flatnonzero(~live_seg[1:]) + 1
         _send_trajectory(rec, *_trajectory_rows(result, ks))
         if getattr(result, "sky", None) is not None:  # obstacles, other vehicles (sim/sky)
-            from quadmpc.sim.output.recorder.sky import send_sky
-
             send_sky(rec, result.sky)
 
     def close(self) -> None:

@@ -103,7 +103,8 @@ def _index(t: np.ndarray) -> list[rr.TimeColumn]:
 def _segments(run: Any) -> tuple[np.ndarray, list[np.ndarray]]:
     """The flown path as one strip per MPC step (as ``world/trajectory``)."""
     k, n = run.t.size, run.t_phys.size
-    spm = max(n // max(k, 1), 1)
+    ts = run.t[1] - run.t[0] if k > 1 else run.dt
+    spm = max(round(ts / run.dt), 1)  # the last period may be partial (a contact ends it)
     ks = np.arange(1, k + 1)
     ends = np.minimum(ks * spm, n - 1)
     return run.t_phys[ends], [run.pos[(i - 1) * spm : e + 1] for i, e in zip(ks, ends, strict=True)]

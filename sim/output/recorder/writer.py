@@ -20,6 +20,7 @@ from quadmpc.sim.output.recorder.blueprint import default_blueprint
 from quadmpc.sim.output.recorder.columns import _send_result, _strict
 from quadmpc.sim.output.recorder.entities import APP_ID
 from quadmpc.sim.output.recorder.scene import _scene_of, _vehicle_of
+from quadmpc.sim.output.recorder.sky import send_sky, sky_trail_paths
 from quadmpc.sim.run.result import RunResult
 
 DISCONNECT_TIMEOUT_S: Final[float] = 1.0
@@ -94,13 +95,13 @@ def record(
     try:
         trails = ()
         if getattr(result, "sky", None) is not None:
-            from quadmpc.sim.output.recorder.sky import sky_trail_paths
-
             trails = tuple(sky_trail_paths(result.sky))
         rec.save(tmp, default_blueprint=default_blueprint(result.r_d, trails))
         rec.send_recording_name(result.name)
         with _strict():
             _send_result(rec, result, scene)
+            if getattr(result, "sky", None) is not None:  # obstacles, other vehicles (sim/sky)
+                send_sky(rec, result.sky)
         try:  # the file writer's errors surface here, as RuntimeError without the cause
             _write_out(rec, tmp)
             os.replace(tmp, path)
