@@ -79,9 +79,9 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
     from quadmpc.mpc.avoid import AvoidConfig
     from quadmpc.mpc.config import MPCConfig
     from quadmpc.sim.conditions import aero, estimator, sensors, vehicle, wind
-    from quadmpc.sim.sky import world as sw
     from quadmpc.sim.run import config_file as cf
     from quadmpc.sim.run.settings import RunSettings
+    from quadmpc.sim.sky import world as sw
 
     def table(keys: set[str], defaults: dict[str, Any]) -> list[dict[str, str]]:
         return [{"key": k, "default": _toml(defaults.get(k, ""))} for k in sorted(keys)]

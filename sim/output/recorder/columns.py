@@ -274,4 +274,3 @@ def _send_result(rec: rr.RecordingStream, result: RunResult, scene: _Scene) -> N
     _send_pose(rec, tp_ns, result.pos, result.quat)
     _send_forces(rec, tp_ns, result.pos, result.rotor, result.f_act)
     _send_trajectory(rec, *_trajectory_rows(result, np.arange(1, result.t.size + 1)))
-
