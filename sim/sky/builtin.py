@@ -5,7 +5,8 @@ Each is a scenario file like a user's (``quadmpc run --config``), named by its s
 waypoints), ``swap4`` and ``swap8`` (antipodal swaps of 4 and 8 vehicles on a circle), ``field``
 (random pillars from a seed). A file or a study names one as ``base = "corridor"``: the built-in
 table is read first, then the file's own keys over it (tables merged key by key, everything
-else replaced), so ``base = "field"`` with ``[world.field] seed = 7`` changes the seed only.
+else replaced; a ``[reference]`` with a ``shape`` replaces the built-in's), so ``base = "field"``
+with ``[world.field] seed = 7`` changes the seed only.
 """
 
 from __future__ import annotations
@@ -54,4 +55,8 @@ def expand(d: dict[str, Any]) -> dict[str, Any]:
     name = d.get("base")
     if not isinstance(name, str) or name not in SKY_SCENARIOS:
         return d
-    return merged(table(name), {k: v for k, v in d.items() if k != "base"})
+    base = table(name)
+    ref = d.get("reference")
+    if isinstance(ref, dict) and "shape" in ref:  # a new shape replaces the reference, as on
+        base.pop("reference", None)  # a paper base (its keys would not fit the new shape)
+    return merged(base, {k: v for k, v in d.items() if k != "base"})

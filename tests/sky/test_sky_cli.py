@@ -60,6 +60,10 @@ def test_base_merges_tables_and_replaces_values() -> None:
     assert a.duration == b.duration == builtin.table("field")["duration"]
     merged = builtin.merged({"x": {"y": 1, "z": [1, 2]}, "w": 1}, {"x": {"z": [3]}})
     assert merged == {"x": {"y": 1, "z": [3]}, "w": 1}
+    # a [reference] with its own shape replaces the built-in's (whose keys would not fit it)
+    steps = {"shape": "steps", "steps": [{"t": 0.0, "position": [9.0, 0.0, 1.5]}]}
+    c, _ = config_file.from_dict({"base": "field", "reference": steps}, "c", "c")
+    assert c.reference.kind == "steps" and c.reference.steps[0][1] == (9.0, 0.0, 1.5)
 
 
 def test_unknown_base_names_the_choices() -> None:

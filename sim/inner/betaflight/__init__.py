@@ -28,7 +28,7 @@ each motor give a quarter of the commanded collective thrust through the vehicle
 the MJCF's own rotor lag (a ``filter`` actuator) acts on it.
 
 Options (the ``[inner]`` table): ``angle_margin_deg`` (5), ``yaw_gain`` [1/s] (2.0),
-``yaw_rate_max_deg`` [deg/s] (200), ``timeout`` [s] (10: how long an answer may take before
+``yaw_rate_max_deg`` [deg/s] (200), ``timeout`` [s] (30: how long an answer may take before
 the SITL counts as dead), ``cli`` (a list of extra CLI commands, run after quadmpc's).
 """
 
@@ -72,7 +72,7 @@ class BetaflightInner:
         angle_margin_deg: float = 5.0,
         yaw_gain: float = 2.0,
         yaw_rate_max_deg: float = 200.0,
-        timeout: float = 10.0,
+        timeout: float = 30.0,
         cli: Sequence[str] = (),
     ) -> None:
         for name, v, lo, hi in (
