@@ -37,9 +37,11 @@ if TYPE_CHECKING:
     from quadmpc.sim.studies.runner import Outcome
     from quadmpc.sim.studies.spec import Study
 
+from quadmpc.sim.sky.builtin import SKY_SCENARIOS  # light: tomllib and the file names
+
 PAPER = ("pulse", "spiral", "spiral-printed", "abrupt")
 SWEEPS = ("sweep-N", "sweep-M")
-SKY = ("corridor", "gates", "swap4", "swap8", "field")
+SKY = SKY_SCENARIOS
 """The shared sky's built-in scenarios (:data:`quadmpc.sim.sky.builtin.SKY_SCENARIOS`)."""
 
 

@@ -107,16 +107,23 @@ def scenario_keys() -> list[tuple[str, list[dict[str, str]]]]:
         ("[estimator]", [kind, *_declared(estimator.KalmanConfig)]),
         # the shared sky (quadmpc.sim.sky.world: the keys its reader checks a file against)
         ("[world]", table(set(sw._WORLD_KEYS), {"ground": False})),
-        ("[world.field]", table(set(sw._FIELD_KEYS), {"seed": 0, "radius": [0.2, 0.5]})),
-        ("[world.swap]", table(set(sw._SWAP_KEYS), {"altitude": 1.5})),
-        ("[[obstacles]]", table(set(sw._OBSTACLE_KEYS), {"yaw_deg": 0.0})),
+        ("[world.field]", table(set(sw._FIELD_KEYS), sw.FIELD_DEFAULTS)),
+        ("[world.swap]", table(set(sw._SWAP_KEYS), sw.SWAP_DEFAULTS)),
+        ("[[obstacles]]", table(set(sw._OBSTACLE_KEYS), _defaults(sw.Obstacle))),
         (
             "[[gates]]",
-            table(set(sw._GATE_KEYS), {"yaw_deg": 0.0, "width": 1.0, "height": 1.0, "bar": 0.1}),
+            table(set(sw._GATE_KEYS), _defaults(sw.Gate)),
         ),
         ("[[vehicles]]", table(set(sw._VEHICLE_KEYS), {"model": "quadrotor"})),
         ("[avoid]", _declared(AvoidConfig)),
     ]
+
+
+def _defaults(cls: Any) -> dict[str, Any]:
+    """A dataclass's field defaults by name (the fields without one left out)."""
+    return {
+        f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING
+    }
 
 
 def _declared(cls: Any) -> list[dict[str, str]]:

@@ -86,6 +86,7 @@ from quadmpc.sim.run.scenarios import (
 )
 from quadmpc.sim.run.settings import RunSettings
 from quadmpc.sim.sky import builtin as sky_builtin
+from quadmpc.sim.sky.world import TOP_KEYS as SKY_TOP_KEYS
 from quadmpc.sim.sky.world import parse_world
 from quadmpc.validate import finite_number
 
@@ -99,7 +100,7 @@ _SECTIONS = (
         "sensors",
         "estimator",
     }
-    | set(sky_builtin.SKY_KEYS)
+    | set(SKY_TOP_KEYS)
 )
 _ESTIMATORS = ("none", "kalman")
 _SHAPES = {

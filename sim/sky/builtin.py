@@ -19,10 +19,6 @@ from typing import Any
 
 _FOLDER = Path(__file__).resolve().parent / "scenarios"
 
-SKY_KEYS: frozenset[str] = frozenset({"world", "obstacles", "gates", "vehicles", "avoid"})
-"""The top-level keys of a scenario file that make it a run in the shared sky
-(:func:`quadmpc.sim.sky.world.parse_world` reads them)."""
-
 SKY_SCENARIOS: tuple[str, ...] = ("corridor", "gates", "swap4", "swap8", "field")
 """The built-in shared-sky scenarios by name (the stems of ``scenarios/*.toml``)."""
 

@@ -20,13 +20,12 @@ def _finite_min(a: np.ndarray) -> float | None:
     return float(a.min()) if a.size else None
 
 
-def _stated(sky: SkyResult) -> float | None:
+def stated_separation(sky: SkyResult) -> float | None:
     """The centre distance the world states between its vehicles (the largest pairwise
     :func:`~quadmpc.sim.sky.world.separation`); None for one vehicle."""
-    from quadmpc.sim.sky.world import separation
-
     r = [float(v) for v in sky.radius]
-    pairs = [separation(sky.world.avoid, a, b) for i, a in enumerate(r) for b in r[i + 1 :]]
+    avoid = sky.world.avoid
+    pairs = [avoid.separation(a, b) for i, a in enumerate(r) for b in r[i + 1 :]]
     return max(pairs) if pairs else None
 
 
@@ -60,7 +59,7 @@ def sky_metrics(sky: SkyResult) -> dict[str, Any]:
         "min_clearance_m": _finite_min(sky.clearance),
         "time_below_margin_s": float(below.sum() * ts),
         "min_separation_m": _finite_min(sky.separation),
-        "separation_stated_m": _stated(sky),
+        "separation_stated_m": stated_separation(sky),
         "max_slack_m": float(sky.slack.max()) if sky.slack.size else 0.0,
         "vehicles": len(sky.names),
         "reached_goals": int(sum(e <= GOAL_TOLERANCE for e in final)),

@@ -70,7 +70,7 @@ from quadmpc.sim.run.validate import Plan, validate
 from quadmpc.sim.run.vehicle_files import DEFAULT_VEHICLE
 from quadmpc.sim.sky.mjcf import SkyModel, bounding_radius, build
 from quadmpc.sim.sky.result import Contact, SkyResult
-from quadmpc.sim.sky.world import SkyVehicle, World, separation
+from quadmpc.sim.sky.world import SkyVehicle, World
 
 DISTMAX = 5.0
 """Farthest clearance [m] measured (``mj_geomDistance``'s ``distmax``); beyond it the clearance
@@ -271,7 +271,7 @@ def halfspaces(
     if a.neighbour_rows:
         others = [p for j, p in enumerate(plans) if j != i]
         if others:
-            dist = [separation(a, radii[i], radii[j]) for j in range(len(plans)) if j != i]
+            dist = [a.separation(radii[i], radii[j]) for j in range(len(plans)) if j != i]
             A, b = ob.separation_halfspaces(
                 own,
                 others,

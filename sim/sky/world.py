@@ -69,6 +69,12 @@ KINDS = ("box", "cylinder", "sphere")
 GROUND = "ground"
 """The name of the ground plane (a contact with it names this)."""
 
+FIELD_DEFAULTS: dict[str, Any] = {"seed": 0, "radius": [0.2, 0.5], "height": 3.0}
+"""``[world.field]``'s defaults (``count``, ``low`` and ``high`` must be given)."""
+SWAP_DEFAULTS: dict[str, Any] = {"altitude": 1.5}
+"""``[world.swap]``'s defaults (``count`` and ``radius`` must be given; ``model``: the
+scenario's vehicle; ``speed``: none, the goal held)."""
+
 _WORLD_KEYS = ("ground", "field", "swap")
 _FIELD_KEYS = ("count", "seed", "low", "high", "radius", "height")
 _SWAP_KEYS = ("count", "radius", "altitude", "model", "speed")
@@ -373,7 +379,7 @@ class World:
                     )
         for a in range(len(vehicles)):
             for b in range(a):
-                sep = separation(self.avoid, radii[a], radii[b])
+                sep = self.avoid.separation(radii[a], radii[b])
                 d = math.dist(vehicles[a].start, vehicles[b].start)
                 if d < sep:
                     raise _err(
@@ -399,14 +405,6 @@ class World:
             if getattr(self.avoid, f.name) is not None
         }
         return out
-
-
-def separation(avoid: AvoidConfig, r_a: float, r_b: float) -> float:
-    """The least centre distance [m] two vehicles keep: ``avoid.separation_m``, or the sum of
-    their bounding radii plus the margin."""
-    if avoid.separation_m is not None:
-        return float(avoid.separation_m)
-    return float(r_a + r_b + avoid.margin_m)
 
 
 def _vehicle_paths(vehicles: Sequence[SkyVehicle], own: Sequence[SkyVehicle]) -> list[str]:
@@ -564,7 +562,7 @@ def _swap(t: object, default_model: str) -> tuple[SkyVehicle, ...]:
             raise _err(f"world.swap.{k}", "is missing")
     n = _count("world.swap.count", t["count"], 2, MAX_VEHICLES)
     r = _size("world.swap.radius", t["radius"])
-    alt = finite_number("world.swap.altitude", t.get("altitude", 1.5), "m")
+    alt = finite_number("world.swap.altitude", t.get("altitude", SWAP_DEFAULTS["altitude"]), "m")
     if abs(alt) > MAX_POSITION:
         raise _err("world.swap.altitude", f"must lie within +-{MAX_POSITION:g} m, got {alt}")
     model = t.get("model", default_model)
@@ -601,7 +599,7 @@ def _field(
         if k not in t:
             raise _err(f"world.field.{k}", "is missing")
     n = _count("world.field.count", t["count"], 0, MAX_OBSTACLES)
-    seed = _count("world.field.seed", t.get("seed", 0), 0, 2**63 - 1)
+    seed = _count("world.field.seed", t.get("seed", FIELD_DEFAULTS["seed"]), 0, 2**63 - 1)
     low = _vec("world.field.low", t["low"], 2)
     high = _vec("world.field.high", t["high"], 2)
     for i in range(2):
@@ -611,13 +609,13 @@ def _field(
                 f"must exceed low[{i}] = {low[i]:g} m by at most {10 * MAX_SIZE:g} m, "
                 f"got {high[i]:g}",
             )
-    rr = t.get("radius", [0.2, 0.5])
+    rr = t.get("radius", FIELD_DEFAULTS["radius"])
     if isinstance(rr, str | bytes) or not isinstance(rr, Sequence) or len(rr) != 2:
         raise _err("world.field.radius", f"must be [lo, hi] [m], got {rr!r}")
     r_lo, r_hi = (_size(f"world.field.radius[{i}]", v) for i, v in enumerate(rr))
     if r_hi < r_lo:
         raise _err("world.field.radius[1]", f"must be >= radius[0] = {r_lo:g} m, got {r_hi:g}")
-    h = _size("world.field.height", t.get("height", 3.0))
+    h = _size("world.field.height", t.get("height", FIELD_DEFAULTS["height"]))
     rng = np.random.default_rng(seed)
     start = len(fixed)
     for _ in range(FIELD_TRIES):

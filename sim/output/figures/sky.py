@@ -80,13 +80,12 @@ def sky_figure(run: Any, out_dir: Path) -> Path:
     if finite.any():
         ax_c.legend(loc="best", fontsize=7)
     if len(sky.names) > 1:
-        from quadmpc.sim.sky.world import separation
+        from quadmpc.sim.sky.metrics import stated_separation
 
-        r = [float(v) for v in sky.radius]
-        kept = min(separation(avoid, a, b) for i, a in enumerate(r) for b in r[i + 1 :])
+        kept = stated_separation(sky)
         tp = sky.runs[0].t_phys[: sky.separation.size]
         ax_s.plot(tp, sky.separation, color="k", lw=1.2, label="min centre distance")
-        ax_s.axhline(kept, label=f"separation kept {kept:.2f} m", **LIMIT_STYLE)
+        ax_s.axhline(kept, label=f"separation stated {kept:.2f} m", **LIMIT_STYLE)
         ax_s.set_ylabel("separation [m]")
         ax_s.set_ylim(bottom=0.0)
     else:

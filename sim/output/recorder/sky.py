@@ -31,8 +31,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from quadmpc.sim.output.recorder.columns import _strips
-from quadmpc.sim.output.recorder.entities import TIMELINE
+from quadmpc.sim.output.recorder.columns import _index, _ns, _strips
 from quadmpc.sim.output.recorder.scene import GeomShape, _scene_of, geom_archetype, wxyz_to_xyzw
 
 OBSTACLE_RGBA = (0.55, 0.55, 0.6, 0.85)
@@ -92,14 +91,6 @@ def world_geoms(world: Any) -> tuple[GeomShape, ...]:
     return tuple(out)
 
 
-def _ns(t: np.ndarray) -> np.ndarray:
-    return np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
-
-
-def _index(t: np.ndarray) -> list[rr.TimeColumn]:
-    return [rr.TimeColumn(TIMELINE, duration=_ns(t))]
-
-
 def _segments(run: Any) -> tuple[np.ndarray, list[np.ndarray]]:
     """The flown path as one strip per MPC step (as ``world/trajectory``)."""
     k, n = run.t.size, run.t_phys.size
@@ -140,7 +131,7 @@ def send_sky(rec: rr.RecordingStream, sky: Any) -> None:
             rec.log(f"world/sky/{name}/body/{g.name}", geom_archetype(g), static=True, strict=True)
         rec.send_columns(
             f"world/sky/{name}/body",
-            indexes=_index(run.t_phys),
+            indexes=_index(_ns(run.t_phys)),
             columns=rr.Transform3D.columns(translation=run.pos, quaternion=wxyz_to_xyzw(run.quat)),
             strict=True,
         )
@@ -154,7 +145,7 @@ def send_sky(rec: rr.RecordingStream, sky: Any) -> None:
         if segs:
             rec.send_columns(
                 f"world/sky/{name}/trajectory",
-                indexes=_index(t_seg),
+                indexes=_index(_ns(t_seg)),
                 columns=rr.LineStrips3D.columns(strips=_strips(segs)),
                 strict=True,
             )
@@ -168,7 +159,7 @@ def send_sky(rec: rr.RecordingStream, sky: Any) -> None:
         if ok.any():
             rec.send_columns(
                 f"world/sky/{name}/prediction",
-                indexes=_index(run.t[ok]),
+                indexes=_index(_ns(run.t[ok])),
                 columns=rr.LineStrips3D.columns(strips=np.asarray(run.y_pred[ok], dtype=float)),
                 strict=True,
             )
