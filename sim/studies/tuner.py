@@ -30,7 +30,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from quadmpc.errors import QuadmpcError
+from quadmpc.errors import QuadmpcError, Terminated
 from quadmpc.sim.run.paths import check_out
 from quadmpc.sim.studies import engine as engines
 from quadmpc.sim.studies import ray_engine, runner, tune_report
@@ -412,7 +412,9 @@ def _signals_outside_fork_hooks() -> Any:
     """Ctrl-C and SIGTERM raise where they land, as the study's do, except inside the fork
     hooks of ``logging`` and ``threading`` (which every batch's worker processes run) and in a
     finalizer (``__del__``, e.g. a worker's pipe being collected): an exception raised there is
-    printed and lost ("Exception ignored in ..."), so the signal is sent again 50 ms later."""
+    printed and lost ("Exception ignored in ..."), so the signal is sent again 50 ms later; and
+    where else Python drops the raise (a weakref callback: it hands the exception to
+    ``sys.unraisablehook``), the hook sends it again the same way."""
     import logging
     import signal
     import threading
@@ -449,9 +451,25 @@ def _signals_outside_fork_hooks() -> Any:
             continue  # ignored, or the default action (nothing raises)
         olds[signum] = old
         signal.signal(signum, make(signum, old))
+    # wherever else the raise is lost (a weakref callback, a finalizer this check cannot name),
+    # Python hands the exception to sys.unraisablehook instead of propagating it: send it again
+    previous_hook = sys.unraisablehook
+
+    def unraisable(u: Any) -> None:
+        lost = {KeyboardInterrupt: signal.SIGINT, Terminated: getattr(signal, "SIGTERM", None)}
+        for exc_type, sig in lost.items():
+            if u.exc_type is not None and issubclass(u.exc_type, exc_type) and sig in olds:
+                t = threading.Timer(0.05, os.kill, (os.getpid(), sig))
+                t.daemon = True
+                t.start()
+                return
+        previous_hook(u)
+
+    sys.unraisablehook = unraisable
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         for signum, old in olds.items():
             signal.signal(signum, old)
 
