@@ -341,6 +341,47 @@ def test_a_sitl_that_never_answers(tmp_path, run_cli):
     assert len(p.stderr.strip().splitlines()) == 1
 
 
+SLOW_GETADDRINFO = r"""
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <netdb.h>
+#include <time.h>
+int getaddrinfo(const char *node, const char *service, const struct addrinfo *hints,
+                struct addrinfo **res)
+{
+    static int (*real)(const char *, const char *, const struct addrinfo *, struct addrinfo **);
+    if (!real) real = dlsym(RTLD_NEXT, "getaddrinfo");
+    const struct timespec wait = {0, 50 * 1000 * 1000};
+    nanosleep(&wait, NULL);
+    return real(node, service, hints, res);
+}
+"""
+
+
+@pytest.mark.slow
+def test_a_slow_getaddrinfo_at_start_up_still_answers(tmp_path, monkeypatch):
+    """The SITL's TCP library frees a stream that is not yet listening when its thread runs
+    between the stream's making and its ``listen`` (load on the machine; in CI, 3 starts in
+    about 150 answered neither CLI nor MSP). A 50 ms ``getaddrinfo`` (preloaded into the
+    SITL only) makes that window certain: without the start-up gate of ``build.PATCHES``
+    every start fails so ("the SITL's MSP (TCP ...) never answered"); with it, the CLI run
+    (an empty eeprom cache) and the MSP handshake both answer and the run flies."""
+    lib = tmp_path / "slow_gai.so"
+    src = tmp_path / "slow_gai.c"
+    src.write_text(SLOW_GETADDRINFO)
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(lib), str(src), "-ldl"], check=True)
+    exe = build.sitl_binary()  # built (or found) before the preload
+    cache = tmp_path / "cache"
+    (cache / exe.parent.name).mkdir(parents=True)
+    (cache / exe.parent.name / exe.name).symlink_to(exe)
+    monkeypatch.setenv("QUADMPC_SITL_CACHE", str(cache))
+    monkeypatch.setenv("LD_PRELOAD", str(lib))  # the SITL's environment, not this process's
+    spec = {"base": "pulse", "duration": 1.0, "run": {"inner": "betaflight"}}
+    r = quadmpc.run({**spec, "inner": {"timeout": 5.0}})
+    assert r.status == "ok"
+    assert list((cache / "betaflight-eeprom").glob("*.bin")), "the CLI path was not taken"
+
+
 def test_without_a_compiler_one_line_saying_what_to_install(tmp_path, run_cli):
     env = dict(os.environ, QUADMPC_SITL_CACHE=str(tmp_path / "empty"), PATH=str(tmp_path))
     p = run_cli("run", "pulse", "--inner", "betaflight", "--out", "o", cwd=tmp_path, env=env)

@@ -39,7 +39,15 @@ the build with the file named, rather than building something else):
 5. ``barometer.c``: in lockstep the virtual barometer counts as calibrated (its calibration
    never finished here; angle mode does not read it, and the firmware refuses to arm while a
    sensor calibrates).
-6. ``gyro_sync.c``: the virtual gyro's sample rate from ``QUADMPC_SITL_GYRO_HZ`` (default 8000,
+6. TCP start-up (``sitl.c``): the TCP thread polls its sockets only once the main loop runs.
+   Betaflight's TCP library (dyad) is not thread-safe: its update, on that thread, frees every
+   stream not yet listening, and the main thread's init makes UART1's stream and only then
+   listens on it. A thread that ran in between (a machine under load; a slow ``getaddrinfo``
+   forces it) left a socket that listened, was connected to, and was never accepted: the CLI
+   or MSP never answered (with two busy processes, 4 starts in 250 failed so; with the gate,
+   0 in 250: ``bench/bench_betaflight_starts.py``). Connections made earlier wait in the
+   socket's backlog.
+7. ``gyro_sync.c``: the virtual gyro's sample rate from ``QUADMPC_SITL_GYRO_HZ`` (default 8000,
    the firmware's): the PID loop's rate, and so the dT its filters and its D and I terms are
    computed with, equals the rate the simulation sends IMU packets at.
 
@@ -84,6 +92,8 @@ static volatile uint64_t qmpcSimNs = 0;
 static volatile bool qmpcClockOn = false;
 static volatile uint64_t qmpcPendingNs = 0;
 static volatile bool qmpcPendingOn = false;
+// the main loop runs: init has opened every TCP serial port (the TCP thread may poll them)
+static volatile bool qmpcMainLoopOn = false;
 uint64_t nanos64_real(void);
 
 static void qmpcClock(double timestamp)
@@ -109,6 +119,7 @@ static void qmpcClock(double timestamp)
 // be a whole packet period)
 void qmpcClockTick(void)
 {
+    qmpcMainLoopOn = true;
     if (qmpcPendingOn) {
         if (qmpcPendingNs > qmpcSimNs) {
             qmpcSimNs = qmpcPendingNs;
@@ -267,6 +278,19 @@ PATCHES: tuple[tuple[str, str, str], ...] = (
         "        }\n"
         "        if (n == sizeof(fdm_packet)) {\n"
         "            memcpy(&fdmPkt, &both.fdm, sizeof(fdm_packet));\n",
+    ),
+    (
+        "src/platform/SIMULATOR/sitl.c",
+        "    dyad_setUpdateTimeout(0.01f);\n\n    while (workerRunning) {\n",
+        "    dyad_setUpdateTimeout(0.01f);\n\n"
+        "    // quadmpc: dyad is not thread-safe. Its update reaps every stream still CLOSED, and\n"
+        "    // the listening stream init makes on the main thread is CLOSED until it listens:\n"
+        "    // reaped then, its socket listens but is never accepted. Poll once init is done.\n"
+        "    while (workerRunning && !qmpcMainLoopOn) {\n"
+        "        const struct timespec ms = {0, 1000000};\n"
+        "        nanosleep(&ms, NULL);\n"
+        "    }\n"
+        "    while (workerRunning) {\n",
     ),
     (
         "src/main/drivers/serial_tcp.c",
