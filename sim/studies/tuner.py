@@ -407,6 +407,10 @@ def _ask(study: Any, tune: Tune, batch: int, n: int, paper: dict[str, Any]) -> l
     return out
 
 
+_DEFER_MAX = 100
+"""Most times in a row a signal that lands in a storage call is sent again (50 ms apart: 5 s)."""
+
+
 @contextlib.contextmanager
 def _signals_outside_fork_hooks() -> Any:
     """Ctrl-C and SIGTERM raise where they land, as the study's do, except inside the fork
@@ -414,7 +418,11 @@ def _signals_outside_fork_hooks() -> Any:
     finalizer (``__del__``, e.g. a worker's pipe being collected): an exception raised there is
     printed and lost ("Exception ignored in ..."), so the signal is sent again 50 ms later; and
     where else Python drops the raise (a weakref callback: it hands the exception to
-    ``sys.unraisablehook``), the hook sends it again the same way."""
+    ``sys.unraisablehook``), the hook sends it again the same way. Nor inside a call to the
+    storage (SQLAlchemy anywhere on the stack): raised there, SQLAlchemy invalidates the
+    connection and then logs its failure to close the cursor, a traceback on stderr; so it is
+    sent again 50 ms later too, at most :data:`_DEFER_MAX` times in a row (a storage call that
+    hangs still ends on the signal)."""
     import logging
     import signal
     import threading
@@ -424,6 +432,14 @@ def _signals_outside_fork_hooks() -> Any:
         return
     hooks = {os.path.realpath(logging.__file__), os.path.realpath(threading.__file__)}
     olds: dict[int, Any] = {}
+    deferred = [0]
+
+    def in_storage(frame: Any) -> bool:
+        while frame is not None:
+            if frame.f_globals.get("__name__", "").startswith("sqlalchemy."):
+                return True
+            frame = frame.f_back
+        return False
 
     def make(signum: int, old: Any) -> Callable[[int, Any], None]:
         def handler(sig: int, frame: Any) -> None:
@@ -431,11 +447,15 @@ def _signals_outside_fork_hooks() -> Any:
                 frame.f_code.co_name == "__del__"  # a finalizer: Python prints and drops it
                 or os.path.realpath(frame.f_code.co_filename) in hooks
             )
+            if not lost and deferred[0] < _DEFER_MAX and in_storage(frame):
+                deferred[0] += 1
+                lost = True
             if lost:
                 t = threading.Timer(0.05, os.kill, (os.getpid(), sig))
                 t.daemon = True
                 t.start()
                 return
+            deferred[0] = 0
             if callable(old):
                 old(sig, frame)
             elif sig == signal.SIGINT:

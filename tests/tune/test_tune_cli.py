@@ -157,7 +157,7 @@ def test_sigterm_stops_cleanly_then_resume_equals_uninterrupted(
 ):
     code, err = _stop_mid_run(quadmpc_cli, tune_file, tmp_path, signal.SIGTERM)
     assert code == 143, err
-    assert "terminated (SIGTERM)" in err and "Traceback" not in err
+    assert "terminated (SIGTERM)" in err and "Traceback" not in err, err
     db = tmp_path / "fig8" / "tune.db"
     assert _states(db).get("RUNNING", 0) == 0  # the trials in flight were marked FAIL
     again = _tune(quadmpc_cli, tune_file, tmp_path)
