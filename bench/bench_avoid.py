@@ -4,8 +4,11 @@ A closed loop on the exact double integrator flies from (0, 0, 1) m to (6, 0, 1)
 field of vertical cylinders (and, in the second world, at a wall it must stop before). Each
 step the rows come from :func:`quadmpc.mpc.obstacles.obstacle_halfspaces` on the previous plan
 (its predicted positions shifted by one step; the start position on the first), inflated by
-0.3 m, R rows per prediction step; R = 0 is the paper's MPC (``position_rows = 0``), which
-flies through the obstacles. Timed per step: the MPC's own ``solve_time`` (gradient, bounds,
+0.3 m, R rows per prediction step on the steps 1 .. S; R = 0 is the paper's MPC
+(``position_rows = 0``), which flies through the obstacles. S = N (keys ``.../R{R}``) puts rows
+and slacks on every step; S = 2M = 20 (keys ``.../R{R}/S20``, the MPC's ``row_steps``) is what
+the shared sky flies (``quadmpc.sim.sky.run.ROW_REACH``): a QP of 3M + S variables instead of
+3M + N. Timed per step: the MPC's own ``solve_time`` (gradient, bounds,
 the rows' matrix and the solve) and the whole ``MPC.step`` call; the rows' construction
 (``obstacle_halfspaces``) is timed apart. Also reported: iterations, failed steps, PIQP's and
 Clarabel's unpolished answers, the largest slack and the plan's largest row violation.
@@ -53,13 +56,16 @@ WORLDS = {
 BACKENDS = (("pyramid", "piqp"), ("pyramid", "daqp"), ("cone", "clarabel"))
 
 
-def fly(world: str, constraint: str, solver: str, N: int, R: int, steps: int) -> dict:
+def fly(
+    world: str, constraint: str, solver: str, N: int, R: int, steps: int, S: int | None = None
+) -> dict:
     cfg = MPCConfig(constraint=constraint, N=N)
+    S = N if S is None else S
     shapes = WORLDS[world]
     ts = cfg.ts
     Ad = np.kron(np.eye(3), np.array([[1.0, ts], [0.0, 1.0]]))
     Bd = np.kron(np.eye(3), np.array([[ts * ts / 2.0], [ts]]))
-    mpc = MPC(cfg, solver=solver, position_rows=R)
+    mpc = MPC(cfg, solver=solver, position_rows=R, row_steps=S) if R else MPC(cfg, solver=solver)
     x = START.copy()
     plan = np.tile(x[0::2], (N, 1))
     solve, call, rows_t, iters = [], [], [], []
@@ -68,7 +74,7 @@ def fly(world: str, constraint: str, solver: str, N: int, R: int, steps: int) ->
         rows = None
         if R:
             t0 = time.perf_counter()
-            rows = obstacle_halfspaces(shapes, plan, INFLATE, R)
+            rows = obstacle_halfspaces(shapes, plan[:S], INFLATE, R)
             rows_t.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         res = mpc.step(x, GOAL, rows)
@@ -80,7 +86,7 @@ def fly(world: str, constraint: str, solver: str, N: int, R: int, steps: int) ->
             slack = max(slack, res.slack)
             if rows is not None:
                 A, b = rows
-                v = np.einsum("jra,ja->jr", A, res.y_pred) - b
+                v = np.einsum("jra,ja->jr", A, res.y_pred[:S]) - b
                 viol = max(viol, float(np.maximum(v, 0.0).max()))
             plan = np.vstack([res.y_pred[1:], res.y_pred[-1:]])
         x = Ad @ x + Bd @ res.u
@@ -112,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     out: dict = {
         "what": (
-            "MPC.step with R obstacle rows per prediction step (M=10), closed loop through a "
-            "cylinder field and at a wall; R=0 is the paper's QP"
+            "MPC.step with R obstacle rows per prediction step (M=10) on every step or on the "
+            "first S, closed loop through a cylinder field and at a wall; R=0 is the paper's QP"
         ),
         "python": sys.version.split()[0],
         "machine": platform.machine(),
@@ -123,13 +129,13 @@ def main(argv: list[str] | None = None) -> int:
     for world in WORLDS:
         for constraint, solver in BACKENDS:
             for N in (70, 40):
-                for R in (0, 4, 8):
+                for R, S in ((0, None), (4, None), (8, None), (4, 20), (8, 20)):
                     reps = [
-                        fly(world, constraint, solver, N, R, args.steps)
+                        fly(world, constraint, solver, N, R, args.steps, S)
                         for _ in range(args.repeats)
                     ]
                     best = min(reps, key=lambda d: d["step_median_us"])
-                    key = f"{world}/{solver}/N{N}/R{R}"
+                    key = f"{world}/{solver}/N{N}/R{R}" + (f"/S{S}" if S else "")
                     out["runs"][key] = best
                     print(
                         f"{key:28s} step median {best['step_median_us']:9.1f} us  "

@@ -19,12 +19,16 @@ Psi and the cones' offsets b (which move with u(k-1)) change.
 
 Position rows (issue 28: obstacles and other vehicles, :mod:`quadmpc.mpc.obstacles`). With
 ``position_rows = R > 0`` the decision variable becomes z = [Du; s] with one slack s_j >= 0 per
-prediction step j = 1..N, and each step carries R rows on the predicted position
-y(k+j) = G_j Du + Phi_j xi(k) (eq. 31, block row j):
+constrained prediction step j = 1..S (``row_steps = S``, at most N; N by default), and each of
+those steps carries R rows on the predicted position y(k+j) = G_j Du + Phi_j xi(k) (eq. 31,
+block row j):
 
     a_jr' G_j Du - s_j <= b_jr - a_jr' Phi_j xi(k),      r = 1..R,
 
-with the cost 0.5 Du' Gamma Du + Psi' Du + penalty sum_j s_j + 0.5 w sum_j s_j^2. This is
+with the cost 0.5 Du' Gamma Du + Psi' Du + penalty sum_j s_j + 0.5 w sum_j s_j^2. Steps past S
+carry no row and no slack: the same optimum as zero rows there (their slacks would be 0), in
+a QP of 3M + S variables and S (R + 1) more rows instead of 3M + N and N (R + 1), which the
+dense backends' cost per iteration grows with. This is
 an exact L1 penalty (Fletcher, Practical Methods of Optimization, 2nd ed., Sec. 12.3; the
 soft constraints of Kerrigan and Maciejowski, 2000): when the hard rows are feasible and
 ``penalty`` exceeds, at every step j, the sum of the hard rows' Lagrange multipliers at that
@@ -174,11 +178,14 @@ class MPC:
     position_rows : int
         Rows per prediction step on the predicted positions (obstacles, other vehicles), in
         [0, POSITION_ROWS_MAX]; 0: the paper's QP, unchanged. ``step(..., halfspaces=(A, b))``
-        passes them, A (N, R, 3) and b (N, R): a . y(k+j) <= b per row (unused rows a = 0,
+        passes them, A (S, R, 3) and b (S, R): a . y(k+j) <= b per row (unused rows a = 0,
         b = :data:`~quadmpc.mpc.obstacles.FREE`). Soft, with one slack per step and an exact
         penalty (module docstring).
     penalty : float
         The exact-penalty weight on the slacks [cost per metre], in (0, 1e8].
+    row_steps : int or None
+        S: the prediction steps 1 .. S that carry the position rows, in [1, N]; None: all N.
+        Only with ``position_rows`` > 0.
     """
 
     def __init__(
@@ -187,6 +194,7 @@ class MPC:
         solver: str | None = None,
         position_rows: int = 0,
         penalty: float = 1e4,
+        row_steps: int | None = None,
     ) -> None:
         cfg = config if config is not None else MPCConfig()
         self.config = cfg
@@ -205,8 +213,19 @@ class MPC:
             or not PENALTY_RANGE[0] < penalty <= PENALTY_RANGE[1]
         ):
             raise ConfigError(f"penalty must be a number in (0, 1e8], got {penalty!r}")
+        if row_steps is not None and (
+            isinstance(row_steps, bool)
+            or not isinstance(row_steps, int | np.integer)
+            or not 1 <= row_steps <= cfg.N
+        ):
+            raise ConfigError(
+                f"row_steps must be None or an integer in [1, N] = [1, {cfg.N}], got {row_steps!r}"
+            )
+        if row_steps is not None and not position_rows:
+            raise ConfigError("row_steps applies only with position_rows > 0")
         self.position_rows = int(position_rows)
         self.penalty = float(penalty)
+        self.row_steps = cfg.N if row_steps is None else int(row_steps)
         N, M = cfg.N, cfg.M
         self.Ad, self.Bd, self.Cd = discrete_model(cfg.ts)
         self.A_t, self.B_t, self.C_t = incremental_model(self.Ad, self.Bd, self.Cd)
@@ -330,7 +349,7 @@ class MPC:
         rows one nonnegative cone after the thrust set's cones.
         """
         cfg = self.config
-        N, R = cfg.N, self.position_rows
+        N, R = self.row_steps, self.position_rows  # N here: the S steps with rows
         n_du = 3 * cfg.M
         n = n_du + N
         k_t = A_thrust.shape[0]
@@ -348,7 +367,7 @@ class MPC:
         self._rows_A = A
         self._rows_k = k_t
         self._rows_n_du = n_du
-        self._rows_G = self.G.reshape(N, 3, n_du)
+        self._rows_G = self.G.reshape(cfg.N, 3, n_du)[:N]
         self._rows_c = np.full(n, self.penalty)
         self._rows_active = False  # whether A holds rows (else every row is unused)
         if cone:
@@ -372,7 +391,7 @@ class MPC:
         """One solve of the problem with position rows (``_setup_rows``): the thrust set's
         bounds from K v, the position rows' normals a' G_j and bounds b - a' Phi_j xi."""
         k_t, n_du = self._rows_k, self._rows_n_du
-        n_pos = self.config.N * self.position_rows
+        n_pos = self.row_steps * self.position_rows
         A = self._rows_A
         zc = self._rows_c
         zc[:n_du] = c
@@ -389,7 +408,7 @@ class MPC:
             A[k_t : k_t + n_pos, :n_du] = aG.reshape(n_pos, n_du)
             free = ((b >= FREE) & ~a.any(axis=2)).reshape(-1)
             A[self._rows_slack] = np.where(free, 0.0, -1.0)
-            y0 = (self.Phi @ xi).reshape(-1, 3)
+            y0 = (self.Phi @ xi).reshape(-1, 3)[: self.row_steps]
             bound = np.where(free, _UNUSED_BOUND, (b - np.einsum("jra,ja->jr", a, y0)).reshape(-1))
             new_A = True
             self._rows_active = True
@@ -406,7 +425,7 @@ class MPC:
         return self.backend.solve(zc, h_l, h_u, A=A if new_A else None)  # type: ignore[call-arg]
 
     def _check_rows(self, halfspaces: object) -> tuple[np.ndarray, np.ndarray] | None:
-        """``halfspaces`` as (A (N, R, 3), b (N, R)) float arrays, or None (no rows this step)."""
+        """``halfspaces`` as (A (S, R, 3), b (S, R)) float arrays, or None (no rows this step)."""
         if halfspaces is None:
             return None
         try:
@@ -415,11 +434,11 @@ class MPC:
             raise ValueError("halfspaces must be None or a pair (A, b)") from None
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
-        N, R = self.config.N, self.position_rows
-        if a.shape != (N, R, 3) or b.shape != (N, R):
+        S, R = self.row_steps, self.position_rows
+        if a.shape != (S, R, 3) or b.shape != (S, R):
             raise ValueError(
-                f"halfspaces must be A of shape (N, R, 3) = ({N}, {R}, 3) and b of shape "
-                f"({N}, {R}) (R = position_rows), got {a.shape} and {b.shape}"
+                f"halfspaces must be A of shape (S, R, 3) = ({S}, {R}, 3) and b of shape "
+                f"({S}, {R}) (S = row_steps, R = position_rows), got {a.shape} and {b.shape}"
             )
         if R == 0:
             return None
@@ -458,10 +477,10 @@ class MPC:
         r_d : (3,) or (N, 3) array
             The current command r_d(k) [m] (paper mode, stacked N times as in eq. 36), or,
             with ``preview=True``, the future commands r_d(k+1..k+N).
-        halfspaces : None or (A (N, R, 3), b (N, R))
-            With ``position_rows = R``: the rows a . y(k+j) <= b on the predicted positions
-            y(k+1..k+N) [m] (from :mod:`quadmpc.mpc.obstacles`; unused rows a = 0,
-            b = FREE); None: every row unused. A non-finite entry falls back with status
+        halfspaces : None or (A (S, R, 3), b (S, R))
+            With ``position_rows = R`` and ``row_steps = S``: the rows a . y(k+j) <= b on the
+            predicted positions y(k+1..k+S) [m] (from :mod:`quadmpc.mpc.obstacles`; unused
+            rows a = 0, b = FREE); None: every row unused. A non-finite entry falls back with status
             ``"non_finite_input"``.
 
         A failed solve (any status but solved, or a non-finite state, command or solution)

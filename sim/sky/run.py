@@ -202,7 +202,13 @@ class _Vehicle:
         self.inner = inner_loop_for(plan.vehicle, settings.gains, (plan.cfg.f_min, plan.cfg.f_max))
         solver = settings.solver
         self.mpc = (
-            MPC(plan.cfg, solver=solver, position_rows=rows, penalty=penalty)
+            MPC(
+                plan.cfg,
+                solver=solver,
+                position_rows=rows,
+                penalty=penalty,
+                row_steps=min(plan.cfg.N, ROW_REACH * plan.cfg.M),
+            )
             if rows
             else MPC(plan.cfg, solver=solver)
         )
@@ -254,10 +260,11 @@ def halfspaces(
     i: int,
     reach: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Vehicle ``i``'s position rows (the module's description): A (N, R_o + R_n, 3), b;
-    rows on the steps 1 .. ``reach`` only (None: all N). Each pair keeps its own distance
-    (:func:`~quadmpc.sim.sky.world.separation` of the two radii)."""
+    """Vehicle ``i``'s position rows (the module's description): A (S, R_o + R_n, 3), b for
+    the steps 1 .. S = ``reach`` (None: all N), the MPC's ``row_steps``. Each pair keeps its
+    own distance (:meth:`~quadmpc.mpc.avoid.AvoidConfig.separation` of the two radii)."""
     a = world.avoid
+    plans = [p[:reach] for p in plans] if reach is not None else plans
     own = plans[i]
     blocks_A, blocks_b = [], []
     if a.obstacle_rows:
@@ -285,11 +292,7 @@ def halfspaces(
             b = np.full((own.shape[0], a.neighbour_rows), ob.FREE)
         blocks_A.append(A)
         blocks_b.append(b)
-    A, b = np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
-    if reach is not None:  # the held-input tail: no rows (ROW_REACH)
-        A[reach:] = 0.0
-        b[reach:] = ob.FREE
-    return A, b
+    return np.concatenate(blocks_A, axis=1), np.concatenate(blocks_b, axis=1)
 
 
 def clearance(m: mujoco.MjModel, d: mujoco.MjData, sky: SkyModel, i: int, radius: float) -> float:

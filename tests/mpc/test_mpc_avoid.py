@@ -168,6 +168,37 @@ def test_rows_give_the_hard_qps_optimum_when_it_is_feasible(constraint, solver):
 
 
 @pytest.mark.parametrize("constraint, solver", BACKENDS, ids=IDS)
+def test_rows_on_the_first_steps_only_are_zero_rows_after(constraint, solver):
+    """``row_steps = S``: the QP with rows and slacks on steps 1..S only has the optimum of the
+    QP with rows on all N steps whose rows past S are unused (a = 0, b = FREE; their slacks
+    are 0 at the optimum), and of the reference written from scratch with those rows; with
+    rows that can be met (zero slack) and with a wall the vehicle is already inside (slack)."""
+    cfg = MPCConfig(constraint=constraint)
+    S = 2 * cfg.M
+    r = np.array([3.0, 0.0, 1.0])
+    shapes = [Sphere((1.2, 0.5, 1.3), 0.4), Cylinder((2.0, -0.4, 1.0), 0.3, 2.0)]
+    inside = HOVER + np.array([1.3, 0.0, 0.0, 0.0, 0.0, 0.0])  # 0.1 m from the wall's face
+    checked = 0
+    for x, world, inflate in ((HOVER, shapes, 0.25), (inside, [WALL], 0.3)):
+        plain = MPC(cfg, solver=solver).step(x, r)
+        A, b = obstacle_halfspaces(world, plain.y_pred[:S], inflate, 4)
+        A_n = np.concatenate([A, np.zeros((cfg.N - S, 4, 3))])
+        b_n = np.concatenate([b, np.full((cfg.N - S, 4), FREE)])
+        short = MPC(cfg, solver=solver, position_rows=4, row_steps=S).step(x, r, (A, b))
+        whole = MPC(cfg, solver=solver, position_rows=4).step(x, r, (A_n, b_n))
+        du, slack, y = reference(cfg, x, x, np.zeros(3), r, (A_n, b_n), penalty=1e4)
+        assert short.ok and whole.ok
+        atol = 1e-5 if constraint == "cone" else 1e-8
+        np.testing.assert_allclose(short.u, whole.u, atol=atol)
+        np.testing.assert_allclose(short.u, du[0], atol=atol)
+        np.testing.assert_allclose(short.y_pred, y, atol=10 * atol)
+        assert short.slack == pytest.approx(slack.max(), abs=10 * atol)
+        assert short.slack == pytest.approx(whole.slack, abs=10 * atol)
+        checked += 1
+    assert checked == 2 and short.slack > 0.01  # the second case needed slack
+
+
+@pytest.mark.parametrize("constraint, solver", BACKENDS, ids=IDS)
 def test_a_wall_the_plan_must_not_cross(constraint, solver):
     """Flying at a wall: without rows the predicted path goes through it; with them every
     predicted position keeps the rows (x <= 1.4 - 0.3) within 1e-6, over a closed loop of
@@ -285,9 +316,20 @@ def test_bad_rows_and_settings_are_refused():
     for bad in (0.0, -1.0, 2e8, float("nan")):
         with pytest.raises(ConfigError, match=r"penalty must be a number in \(0, 1e8\]"):
             MPC(cfg, position_rows=1, penalty=bad)
+    for bad in (0, cfg.N + 1, 2.5, True):
+        says = rf"row_steps must be None or an integer in \[1, N\] = \[1, {cfg.N}\]"
+        with pytest.raises(ConfigError, match=says):
+            MPC(cfg, position_rows=2, row_steps=bad)
+    with pytest.raises(ConfigError, match="row_steps applies only with position_rows > 0"):
+        MPC(cfg, row_steps=5)
     mpc = MPC(cfg, position_rows=2)
-    with pytest.raises(ValueError, match=r"halfspaces must be A of shape \(N, R, 3\)"):
+    says = r"halfspaces must be A of shape \(S, R, 3\) = \(70, 2, 3\)"
+    with pytest.raises(ValueError, match=says):
         mpc.step(HOVER, HOVER[0::2], (np.zeros((cfg.N, 3, 3)), np.zeros((cfg.N, 3))))
+    with pytest.raises(ValueError, match=r"\(S, R, 3\) = \(20, 2, 3\)"):  # S = row_steps
+        MPC(cfg, position_rows=2, row_steps=20).step(
+            HOVER, HOVER[0::2], wall_rows(cfg, HOVER[0::2], R=2)
+        )
     with pytest.raises(ValueError, match="pair"):
         mpc.step(HOVER, HOVER[0::2], np.zeros(3))
     with pytest.raises(ValueError, match="halfspaces must be A of shape"):
