@@ -378,7 +378,6 @@ def run_sky(
     t0 = time.perf_counter()
     n = 0
     N = fleet_v[0].cfg.N
-    reach = min(N, ROW_REACH * fleet_v[0].cfg.M)
     step = mujoco.mj_step
     loops = [f.loop for f in fleet_v]
     io = [f.plant.fast_io() for f in fleet_v]
@@ -402,7 +401,7 @@ def run_sky(
         clear.append([clearance(m, d, sky, i, float(radii[i])) for i in range(V)])
         plans = [shared_plan(f, N) for f in fleet_v] if rows else []
         for i, f in enumerate(fleet_v):
-            hs = halfspaces(world, shapes, plans, radii, i, reach) if rows else None
+            hs = halfspaces(world, shapes, plans, radii, i, f.mpc.row_steps) if rows else None
             gen: Generator[Any, Any, Any] = f.loop._mpc_step(k, n)
             obs = next(gen)
             try:
