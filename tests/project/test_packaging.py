@@ -17,13 +17,12 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run(
+    built = subprocess.run(
         [
             sys.executable,
             "-m",
             "pip",
             "wheel",
-            "--quiet",
             "--no-deps",
             "--no-build-isolation",
             "--wheel-dir",
@@ -32,9 +31,22 @@ def wheel(tmp_path_factory) -> Path:
         ],
         check=True,
         capture_output=True,
+        text=True,
     )
+    (out / "build.log").write_text(built.stdout + built.stderr, encoding="utf-8")
     (whl,) = out.glob("quadmpc-*.whl")
     return whl
+
+
+def test_the_build_ships_every_data_folder_as_a_package(wheel):
+    """Setuptools warns, on every user's install, of a folder with package data that is not in
+    ``packages`` (it would stop shipping it); each is listed, and its files are in the wheel."""
+    log = (wheel.parent / "build.log").read_text(encoding="utf-8")
+    assert "absent from the `packages` configuration" not in log, log
+    names = zipfile.ZipFile(wheel).namelist()
+    data = ("sim/embedded/c/harness.c", "sim/embedded/c/link.ld", "sim/sky/scenarios/field.toml")
+    for name in data:
+        assert f"quadmpc/{name}" in names, name
 
 
 def test_the_wheel_has_one_top_level_name(wheel):
