@@ -79,11 +79,12 @@ def run_one(
             f"({res.divergence.cause}); files up to then -> {folder}"
         )
     elif sky is not None:
+        sep = metrics["min_separation_m"]  # None with one vehicle: no pair to measure
+        sep_text = "" if sep is None else f"min separation {fmt(sep, '.2f')} m, "
         line = (
             f"{label} {res.name}: {metrics['reached_goals']}/{metrics['vehicles']} vehicles at "
-            f"their goals, min clearance {fmt(metrics['min_clearance_m'], '.2f')} m, min "
-            f"separation {fmt(metrics['min_separation_m'], '.2f')} m, max final error "
-            f"{fmt(metrics['max_final_error_m'], '.2f', 100)} cm, "
+            f"their goals, min clearance {fmt(metrics['min_clearance_m'], '.2f')} m, {sep_text}"
+            f"max final error {fmt(metrics['max_final_error_m'], '.2f', 100)} cm, "
             f"{fmt(metrics['real_time_factor'], '.1f')}x real time -> {folder}"
         )
     else:

@@ -363,7 +363,7 @@ class World:
             j, what, o = bad
             label = self.label(self.parts()[o].name)
             raise _err(
-                f"{where[j]}.{what}",
+                _point(where[j], what),
                 f"lies within {label} grown by the vehicle's bounding radius "
                 f"{radii[j]:.3g} m + margin {self.avoid.margin_m:g} m",
             )
@@ -373,7 +373,7 @@ class World:
             for what, p in (("start", v.start), ("goal", v.goal(duration))):
                 if p[2] < radii[j]:
                     raise _err(
-                        f"{where[j]}.{what}",
+                        _point(where[j], what),
                         f"z = {p[2]:g} m is below the ground plus the vehicle's bounding "
                         f"radius ({radii[j]:.3g} m)",
                     )
@@ -405,6 +405,14 @@ class World:
             if getattr(self.avoid, f.name) is not None
         }
         return out
+
+
+def _point(path: str, what: str) -> str:
+    """The key a user wrote for a vehicle's start or goal: ``vehicles[i].start`` / ``.goal``;
+    for the scenario's own vehicle ``initial_position`` and the ``reference`` (its end)."""
+    if path != "initial_position":
+        return f"{path}.{what}"
+    return "initial_position" if what == "start" else "reference (its goal, the end)"
 
 
 def _vehicle_paths(vehicles: Sequence[SkyVehicle], own: Sequence[SkyVehicle]) -> list[str]:

@@ -164,3 +164,17 @@ def test_reproduce_writes_the_shared_sky_section_and_records_a_collision(tmp_pat
     rrd = out / "corridor-rows-off-full" / "recording.rrd"
     paths = {c.entity_path.lstrip("/") for c in RrdReader(rrd).stream()}
     assert "world/sky/collision" in paths and "world/obstacles/pillar-1" in paths
+
+
+def test_the_run_line_names_separation_only_where_there_is_a_pair(tmp_path: Path) -> None:
+    """One vehicle has no pair: its line says nothing of separation (not "n/a m"); a swap's
+    line gives its least separation."""
+    lines = {}
+    for name in ("gates", "swap4"):
+        f = tmp_path / f"{name}.toml"
+        f.write_text(f'base = "{name}"\nduration = 3.0\nsettle_time = 1.0\n')
+        out = cli("run", "--config", str(f), "--out", str(tmp_path / "out"), cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        (lines[name],) = [ln for ln in out.stderr.splitlines() if "vehicles at their goals" in ln]
+    assert "separation" not in lines["gates"] and "n/a m" not in lines["gates"]
+    assert "min separation 0." in lines["swap4"] or "min separation 1." in lines["swap4"]

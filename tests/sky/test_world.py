@@ -255,3 +255,29 @@ def test_obstacle_dataclass_checks_itself() -> None:
         Obstacle("box", (0, 0, 0), (1, 1, 0))
     with pytest.raises(ConfigError, match=r"^obstacles\[1\]\.name 'x' is already the name"):
         World(obstacles=(Obstacle("sphere", (0, 0, 0), (1,), name="x"),) * 2)
+
+
+@pytest.mark.parametrize(
+    ("at", "match"),
+    [
+        ([0.0, 0.0, 1.5], r"^initial_position lies within obstacles\[0\] 'blocker' grown by"),
+        ([5.0, 0.0, 1.5], r"^reference \(its goal, the end\) lies within obstacles\[0\] 'blocker'"),
+    ],
+    ids=["start", "goal"],
+)
+def test_the_scenarios_own_vehicle_is_named_by_the_keys_the_user_wrote(at, match) -> None:
+    """A scenario without [[vehicles]] flies one vehicle from ``initial_position`` along its
+    ``reference``: an obstacle over either names that key (not a made-up ``.start``/``.goal``)."""
+    import quadmpc
+
+    doc = {
+        "duration": 6.0,
+        "initial_position": [0.0, 0.0, 1.5],
+        "reference": {"shape": "waypoints", "waypoints": [
+            {"t": 0.0, "position": [0.0, 0.0, 1.5]}, {"t": 5.0, "position": [5.0, 0.0, 1.5]}]},
+        "run": {"mode": "full"},
+        "obstacles": [{"kind": "sphere", "name": "blocker", "position": at, "radius": 0.3}],
+    }  # fmt: skip
+    with pytest.raises(ConfigError, match=match) as exc:
+        quadmpc.run(doc)
+    assert "\n" not in str(exc.value)
