@@ -103,9 +103,17 @@ def check(tune: Tune) -> None:
                 text = specs_mod.value_text(v) if not isinstance(v, str) else v
                 try:
                     expand({**paper, dim.name: v}, first, f"space {dim.name!r} = {text}")
-                except TuneError:
+                except TuneError as exc:
                     if not _runs_with_another(tune, paper, dim, v, first, expand):
-                        raise
+                        others = [
+                            o.name for o in tune.space if o.name != dim.name and o.component is None
+                        ]
+                        if not others or vector:
+                            raise
+                        raise TuneError(
+                            f"{exc} (with the file's other values, and with each bound of "
+                            f"{', '.join(repr(o) for o in others)} too)"
+                        ) from None
     tune.paper_params()  # trial 0's values: in the ranges
     grid = {d.path: [0, 1] for d in tune.space}
     probe = replace(tune.base, name=f"tune {tune.name}", grid=grid)

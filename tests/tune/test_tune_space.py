@@ -115,6 +115,13 @@ BAD_TO_FLY = [
     ({"mpc.constraint": {"choice": ["pyramid", "sphere"]}}, "space 'mpc.constraint' = sphere", ""),
     # a bound the scenario refuses (M > N = 70 of trial 0)
     ({"mpc.M": {"int": [5, 90]}}, "space 'mpc.M' = 90", "M"),
+    # the same with N searched too, but never as high as 90: the message says N's bounds were
+    # tried (the number in it is the file's N, 70)
+    (
+        {"mpc.M": {"int": [5, 90]}, "mpc.N": {"int": [30, 80]}},
+        "space 'mpc.M' = 90",
+        "and with each bound of 'mpc.N' too",
+    ),
     # a setting that does not apply: PX4's rate when the MPC flies
     ({"run.px4_rate_hz": {"float": [20, 100]}}, "space 'run.px4_rate_hz' = 20", "px4 only"),
 ]
