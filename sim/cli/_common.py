@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
-from quadmpc.errors import QuadmpcError, SimulationError, Terminated
+from quadmpc.errors import QuadmpcError, SimulationError
 from quadmpc.sim.output.serve import (
     DEFAULT_BIND,
     DEFAULT_GRPC_PORT,
@@ -206,18 +206,28 @@ def keep_serving(
     server: Any, serve: Any, code: int, what: str, announce: Callable[[], None]
 ) -> int:
     """Serve until Ctrl-C (130), SIGTERM (143) or ``--serve-for``; then ``code``. The URL line
-    is printed by then (``announce``); the status line on standard error does not repeat it."""
+    is printed by then (``announce``); the status line on standard error does not repeat it.
+
+    While serving, Ctrl-C and SIGTERM only note themselves (a handler that raises can lose its
+    exception: one that lands in a finalizer or a weakref callback is printed and dropped, and
+    the server would be served on); the wait loop sees the note within 0.2 s."""
     announce()
     how = "until Ctrl-C" if serve.serve_for_s is None else f"for {serve.serve_for_s:g} s"
     print(f"quadmpc: serving {what} {how}", file=sys.stderr, flush=True)
+    got: list[int] = []
+    olds = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        olds[sig] = signal.signal(sig, lambda signum, _frame: got.append(signum))
     try:
-        ended = not server.wait(serve.serve_for_s)
-    except KeyboardInterrupt:
+        ended = not server.wait(serve.serve_for_s, until=lambda: bool(got))
+    finally:
+        for sig, old in olds.items():
+            signal.signal(sig, old)
+    if got:
         server.stop()
-        print("quadmpc: stopped serving (interrupted); files are complete", file=sys.stderr)
-        return 130
-    except Terminated:
-        server.stop()
+        if got[0] == signal.SIGINT:
+            print("quadmpc: stopped serving (interrupted); files are complete", file=sys.stderr)
+            return 130
         print("quadmpc: stopped serving (SIGTERM); files are complete", file=sys.stderr)
         return 128 + signal.SIGTERM
     if ended:

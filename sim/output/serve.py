@@ -32,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -341,10 +342,13 @@ class WebViewer:
         """Whether the server still runs."""
         return self.process is not None and self.process.poll() is None
 
-    def wait(self, seconds: float | None) -> bool:
-        """Serve for ``seconds`` (None: until a signal); False if the server ended by itself."""
+    def wait(self, seconds: float | None, until: Callable[[], bool] | None = None) -> bool:
+        """Serve for ``seconds`` (None: until a signal), or until ``until()`` is true (checked
+        every 0.2 s at most); False if the server ended by itself."""
         end = math.inf if seconds is None else time.monotonic() + seconds
         while time.monotonic() < end:
+            if until is not None and until():
+                return True
             if not self.alive():
                 return False
             time.sleep(min(0.2, max(0.0, end - time.monotonic())))

@@ -85,6 +85,7 @@ def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env={**os.environ, "PYTHONFAULTHANDLER": "1"},  # SIGABRT dumps every thread's stack
     )
 
 
@@ -318,7 +319,12 @@ def browser():
 
 def _stop(p: subprocess.Popen[str], sig: int) -> tuple[int, str]:
     p.send_signal(sig)
-    code = p.wait(30)
+    try:
+        code = p.wait(30)
+    except subprocess.TimeoutExpired:  # where it hangs: its threads' stacks (faulthandler)
+        p.send_signal(signal.SIGABRT)
+        p.wait(30)
+        pytest.fail(f"quadmpc did not end 30 s after signal {sig}; its stderr:\n{p.stderr.read()}")
     return code, p.stderr.read()
 
 
