@@ -105,14 +105,12 @@ def check(tune: Tune) -> None:
                     expand({**paper, dim.name: v}, first, f"space {dim.name!r} = {text}")
                 except TuneError as exc:
                     if not _runs_with_another(tune, paper, dim, v, first, expand):
-                        others = [
-                            o.name for o in tune.space if o.name != dim.name and o.component is None
-                        ]
+                        others = _scalar_others(tune, dim)
                         if not others or vector:
                             raise
                         raise TuneError(
                             f"{exc} (with the file's other values, and with each bound of "
-                            f"{', '.join(repr(o) for o in others)} too)"
+                            f"{', '.join(repr(o.name) for o in others)} too)"
                         ) from None
     tune.paper_params()  # trial 0's values: in the ranges
     grid = {d.path: [0, 1] for d in tune.space}
@@ -125,6 +123,11 @@ def check(tune: Tune) -> None:
         ) from None
 
 
+def _scalar_others(tune: Tune, dim: Any) -> list[Any]:
+    """The searched settings other than ``dim`` that are not a vector's component."""
+    return [o for o in tune.space if o.name != dim.name and o.component is None]
+
+
 def _runs_with_another(
     tune: Tune,
     paper: dict[str, Any],
@@ -135,9 +138,7 @@ def _runs_with_another(
 ) -> bool:
     """Whether ``dim = v`` runs with one other (scalar) searched setting at one of its
     candidates."""
-    for other in tune.space:
-        if other.name == dim.name or other.component is not None:
-            continue
+    for other in _scalar_others(tune, dim):
         for w in other.candidates():
             try:
                 expand({**paper, dim.name: v, other.name: w}, seeds, "")

@@ -14,7 +14,7 @@ import sys
 import pytest
 
 CHILD = """
-import gc, os, signal, subprocess, sys, time
+import os, subprocess, sys, time
 from types import SimpleNamespace
 from quadmpc.sim.cli._common import keep_serving
 from quadmpc.sim.output.serve import WebViewer
